@@ -1,0 +1,353 @@
+"""Singular sets of the spherical arm: the generic exact analysis, the arm's catalogue, and proximity.
+
+Three layers, in data-flow order:
+
+1. :func:`find_singular_sets` — the generic rank-deficiency analysis (Abdel-Malek; second seed) for any
+   position map Φ(q) given as sympy expressions. The engine is :mod:`sph4_env.rank_deficiency`, whose
+   docstring explains the algorithm.
+2. :class:`Catalogue` — the analysis applied to the arm of an :class:`~sph4_env.arm.ArmSpec`. For the
+   paper's arm it is shipped as data (``sph4_env/data/singular_catalogue.json``, written by
+   ``scripts/generate_catalogue.py`` and checked by a test that regenerates it), so nothing at run time
+   needs sympy; any other spec is analysed on first use and cached.
+3. :meth:`Catalogue.distance` — a vectorized, normalized distance from joint vectors to the nearest
+   catalogued set, cheap enough for ``env.step``.
+
+The proximity metric. Every set of the arm's catalogue fixes some joints to constants and leaves the
+others free, so the joint-space distance from ``q`` to the set involves only the fixed joints — the free
+ones can always be matched — and is exact and closed form (no projection or optimisation)::
+
+    d_s(q) = sqrt( sum_{j fixed in s} ((q_j - v_j) / range_j)^2 ),   distance(q) = min_s d_s(q)
+
+Each joint's offset is divided by the width of its range (255° for q3, 400 mm for q2 and q4; 360° for
+the continuous q1, whose offsets are wrapped), so radians and millimetres become commensurate and the
+result is dimensionless: 0 on a singular set, about 0.65 at most for the paper's arm. A Cartesian
+distance to the singular surfaces Ψ_i would need a nearest-point search per step, and the manipulability
+measure (:func:`~sph4_env.kinematics.manipulability`) mixes units and does not say which set is near;
+the joint-space distance says both and costs a few microseconds.
+
+Command line: ``python -m sph4_env.singular`` prints the arm's catalogue as a table, ``--json`` as
+``{"sets": [{"type", "fixed", "paper", "implied_by"}, ...]}`` with revolute values in degrees and
+prismatic in mm; ``--derive`` recomputes it with sympy instead of reading the shipped file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .arm import JOINT_NAMES, N_JOINTS, PAPER_ARM, REVOLUTE, ArmSpec
+
+__all__ = [
+    "PAPER_SETS",
+    "Catalogue",
+    "CatalogueSet",
+    "arm_model",
+    "catalogue",
+    "derive_catalogue",
+    "find_singular_sets",
+]
+
+CATALOGUE_FILE = "singular_catalogue.json"
+
+#: The singular sets the paper reports (section "Verification"), in paper units: S(1) = ∅,
+#: S(2) = {p1, p2}, S(3) = {p3 … p14}. Used only to label and compare, never to build the catalogue.
+PAPER_SETS: dict[str, dict[str, float]] = {
+    "p1": {"q3": 90.0, "q4": 0.0},
+    "p2": {"q3": 90.0, "q4": 400.0},
+    "p3": {"q2": 0.0, "q3": -75.0},
+    "p4": {"q2": 0.0, "q3": 180.0},
+    "p5": {"q2": 0.0, "q4": 0.0},
+    "p6": {"q2": 0.0, "q4": 400.0},
+    "p7": {"q2": 400.0, "q3": -75.0},
+    "p8": {"q2": 400.0, "q3": 180.0},
+    "p9": {"q2": 400.0, "q4": 0.0},
+    "p10": {"q2": 400.0, "q4": 400.0},
+    "p11": {"q3": -75.0, "q4": 0.0},
+    "p12": {"q3": -75.0, "q4": 400.0},
+    "p13": {"q3": 180.0, "q4": 0.0},
+    "p14": {"q3": 180.0, "q4": 400.0},
+}
+#: The paper's type for each of its sets.
+PAPER_TYPES: dict[str, int] = {"p1": 2, "p2": 2, **{f"p{i}": 3 for i in range(3, 15)}}
+
+
+# ============================================================================================ generic API
+def find_singular_sets(phi: Sequence, joints: Sequence, limits: Mapping | None = None) -> list:
+    """Every singular set of a position map Φ(q) with joint limits, by Jacobian rank deficiency.
+
+    Args:
+        phi: The position vector Φ(q) as a sequence of sympy expressions (usually three: x, y, z; a
+            planar arm may give two). Revolute joints enter through ``sin``/``cos`` of the joint symbol
+            (sums such as ``cos(q2 + q3)`` and multiples such as ``sin(2*q)`` are expanded); prismatic
+            joints enter polynomially. Other free symbols are parameters (link lengths), assumed generic.
+        joints: The joint symbols, in order.
+        limits: Joint symbol -> ``(lower, upper)`` (radians for revolute joints; floats that are exact
+            multiples of π are recognised as such), or ``None`` / absent for an unlimited or continuous
+            joint (it is never held at a limit; its solutions are reported in (−π, π]).
+
+    Returns:
+        A list of :class:`~sph4_env.rank_deficiency.SingularSet`, each with ``.type`` (1, 2 or 3),
+        ``.fixed`` (joint symbol -> sympy number or float), ``.at_limit``, ``.relations``, ``.free`` and
+        ``.implied_by`` (index of a reported set with fewer constraints that contains it, else ``None``).
+        Sorted by type, then by the number of constraints.
+
+    Raises:
+        ValueError: for empty ``phi``, repeated or non-Symbol joints, limits naming non-joints, empty
+            ranges, or joints inside trigonometric arguments other than the joint itself.
+
+    Joints that do not appear in ``phi`` are left out (their Jacobian column is zero); use
+    :func:`sph4_env.rank_deficiency.analyse` to get them listed with run statistics.
+    """
+    from .rank_deficiency import analyse  # sympy only when an analysis is actually run
+
+    return analyse(phi, joints, limits).sets
+
+
+# ============================================================================================ the arm
+def arm_model(spec: ArmSpec = PAPER_ARM):
+    """The arm's Φ(q) (eq. 19) as sympy expressions with exact numbers, its joint symbols and limits.
+
+    Lengths become rationals and angle limits exact multiples of π where they are (−75° -> −5π/12).
+    Continuous joints get ``None`` (no limit to hold them at).
+    """
+    import sympy as sp
+
+    from .rank_deficiency import _exact
+
+    q1, q2, q3, q4 = joints = sp.symbols(" ".join(JOINT_NAMES), real=True)
+    d1, d4 = (sp.nsimplify(v, rational=True) for v in (spec.d1, spec.d4))
+    reach = q4 + d4
+    phi = [reach * sp.cos(q1) * sp.cos(q3), reach * sp.sin(q1) * sp.cos(q3), reach * sp.sin(q3) + q2 + d1]
+    limits = {
+        j: None if spec.continuous[i] else (_exact(spec.lower[i]), _exact(spec.upper[i]))
+        for i, j in enumerate(joints)
+    }
+    return phi, list(joints), limits
+
+
+@dataclass(frozen=True)
+class CatalogueSet:
+    """One singular set of the arm, in internal units.
+
+    Attributes:
+        type: 1, 2 or 3 (see :mod:`sph4_env.rank_deficiency`).
+        fixed: Joint index (0-based) -> value, rad for revolute joints and mm for prismatic ones.
+        exact: Joint name -> exact value as sympy prints it (``'pi/2'``, ``'400'``), for provenance.
+        paper: The paper's label (``'p1'`` … ``'p14'``) when the set is one the paper lists, else ``None``.
+        implied_by: Index of a catalogued set with fewer constraints that contains this one, else ``None``.
+        at_limit: Joint indices held at a limit in the analysis that found the set (their Jacobian
+            columns removed); empty for type 1.
+    """
+
+    type: int
+    fixed: Mapping[int, float]
+    exact: Mapping[str, str]
+    paper: str | None
+    implied_by: int | None
+    at_limit: tuple[int, ...] = ()
+
+    def fixed_paper_units(self) -> dict[str, float]:
+        """``{"q3": 90.0, "q4": 0.0}``: joint name -> value in degrees (revolute) or mm (prismatic)."""
+        return {JOINT_NAMES[j]: _to_paper(j, v) for j, v in self.fixed.items()}
+
+    def to_json(self) -> dict:
+        return {"type": self.type, "fixed": self.fixed_paper_units(), "paper": self.paper,
+                "implied_by": self.implied_by}
+
+
+class Catalogue:
+    """The singular sets of one arm spec, with a vectorized proximity measure.
+
+    Build it with :func:`catalogue` (shipped data or a cached derivation) rather than directly.
+    """
+
+    def __init__(self, spec: ArmSpec, sets: Sequence[CatalogueSet]):
+        self.spec = spec
+        self.sets: tuple[CatalogueSet, ...] = tuple(sets)
+        minimal = [s for s in self.sets if s.implied_by is None]
+        # Proximity arrays: one row per minimal set; ``mask`` marks the joints the set fixes.
+        self._values = np.zeros((len(minimal), N_JOINTS))
+        self._mask = np.zeros((len(minimal), N_JOINTS), dtype=bool)
+        for row, s in enumerate(minimal):
+            for j, v in s.fixed.items():
+                self._values[row, j] = v
+                self._mask[row, j] = True
+        self._scale = np.asarray(spec.range_array)
+        self._continuous = np.asarray(spec.continuous)
+        # Plain-float copies for the single-configuration path (a numpy call costs ~1 µs each).
+        self._rows = [tuple((j, float(v), 1.0 / float(self._scale[j])) for j, v in sorted(s.fixed.items()))
+                      for s in minimal]
+        self._wrap = tuple(bool(c) for c in spec.continuous)
+
+    def __len__(self) -> int:
+        return len(self.sets)
+
+    def minimal_sets(self) -> list[CatalogueSet]:
+        """The sets whose union is the whole singular locus (those not implied by another)."""
+        return [s for s in self.sets if s.implied_by is None]
+
+    def distance(self, q: np.ndarray) -> np.ndarray:
+        """Normalized joint-space distance from ``q`` (..., 4) [rad, mm, rad, mm] to the nearest set.
+
+        Returns an array of shape (...) (dimensionless; 0 on a set; see the module docstring). Inside
+        the joint box it is ≤ about 0.65 for the paper's arm. Raises ``ValueError`` for non-finite
+        values, a wrong shape or joints outside their limits (the catalogue describes the joint box only).
+        """
+        q = self.spec.validate_joints(q)
+        diff = q[..., None, :] - self._values
+        if self._continuous.any():
+            wrapped = np.remainder(diff + math.pi, 2 * math.pi) - math.pi
+            diff = np.where(self._continuous, wrapped, diff)
+        scaled = np.where(self._mask, diff / self._scale, 0.0)
+        return np.sqrt(np.min(np.einsum("...sj,...sj->...s", scaled, scaled), axis=-1))
+
+    def distance_single(self, q: Sequence[float]) -> float:
+        """:meth:`distance` for one configuration (4 floats), in plain Python: ~10× faster per call.
+
+        For the env's hot path; it does not range-check (the env keeps q inside the box) but rejects
+        non-finite values.
+        """
+        if isinstance(q, np.ndarray):
+            q = q.tolist()  # arithmetic on numpy scalars is ~3x slower than on floats
+        if len(q) != N_JOINTS or not all(math.isfinite(v) for v in q):
+            self.spec.validate_joints(np.asarray(q, dtype=np.float64), check_limits=False)
+        best = math.inf
+        wrap = self._wrap
+        for row in self._rows:
+            total = 0.0
+            for j, v, inv_scale in row:
+                d = q[j] - v
+                if wrap[j]:
+                    d = (d + math.pi) % (2 * math.pi) - math.pi
+                d *= inv_scale
+                total += d * d
+            best = min(best, total)
+        return math.sqrt(best)
+
+    def nearest(self, q: np.ndarray) -> np.ndarray:
+        """Index (into :attr:`sets`) of the nearest minimal set for each configuration, shape (...)."""
+        q = self.spec.validate_joints(q)
+        diff = q[..., None, :] - self._values
+        if self._continuous.any():
+            wrapped = np.remainder(diff + math.pi, 2 * math.pi) - math.pi
+            diff = np.where(self._continuous, wrapped, diff)
+        scaled = np.where(self._mask, diff / self._scale, 0.0)
+        row = np.argmin(np.einsum("...sj,...sj->...s", scaled, scaled), axis=-1)
+        minimal_index = np.array([i for i, s in enumerate(self.sets) if s.implied_by is None])
+        return minimal_index[row]
+
+    # ------------------------------------------------------------------ (de)serialisation
+    def to_json(self) -> dict:
+        return {"spec": _spec_json(self.spec), "sets": [s.to_json() for s in self.sets],
+                "exact": [dict(s.exact) for s in self.sets],
+                "at_limit": [[JOINT_NAMES[j] for j in s.at_limit] for s in self.sets]}
+
+    @classmethod
+    def from_json(cls, data: Mapping, spec: ArmSpec) -> Catalogue:
+        if data.get("spec") != _spec_json(spec):
+            raise ValueError("catalogue file was generated for another arm spec")
+        sets = []
+        for s, exact, at_limit in zip(data["sets"], data["exact"], data["at_limit"]):
+            fixed = {JOINT_NAMES.index(name): _from_paper(JOINT_NAMES.index(name), v)
+                     for name, v in s["fixed"].items()}
+            sets.append(CatalogueSet(s["type"], fixed, exact, s["paper"], s["implied_by"],
+                                     tuple(JOINT_NAMES.index(name) for name in at_limit)))
+        return cls(spec, sets)
+
+
+def derive_catalogue(spec: ArmSpec = PAPER_ARM) -> Catalogue:
+    """Run the exact analysis on the arm of ``spec`` (needs sympy; about a tenth of a second)."""
+    phi, joints, limits = arm_model(spec)
+    found = find_singular_sets(phi, joints, limits)
+    index = {j: i for i, j in enumerate(joints)}
+    sets = []
+    for s in found:
+        fixed = {index[j]: float(v) for j, v in s.fixed.items()}
+        if s.relations:  # the arm's sets are all constant-coordinate ones; anything else is a new finding
+            raise RuntimeError(f"unexpected relation set for the arm: {s.describe()}")
+        sets.append(CatalogueSet(s.type, fixed, {str(j): str(v) for j, v in s.fixed.items()},
+                                 _paper_label(fixed), s.implied_by, tuple(index[j] for j in s.at_limit)))
+    return Catalogue(spec, sets)
+
+
+@lru_cache(maxsize=8)
+def catalogue(spec: ArmSpec = PAPER_ARM) -> Catalogue:
+    """The arm's catalogue: the shipped file for the paper's arm, else derived once and cached."""
+    if spec == PAPER_ARM:
+        text = resources.files("sph4_env").joinpath("data", CATALOGUE_FILE).read_text()
+        return Catalogue.from_json(json.loads(text), spec)
+    return derive_catalogue(spec)
+
+
+def _paper_label(fixed: Mapping[int, float]) -> str | None:
+    paper = {JOINT_NAMES[j]: _to_paper(j, v) for j, v in fixed.items()}
+    for label, values in PAPER_SETS.items():
+        if values.keys() == paper.keys() and all(abs(values[k] - paper[k]) < 1e-9 for k in values):
+            return label
+    return None
+
+
+def _to_paper(joint: int, value: float) -> float:
+    return round(math.degrees(value), 10) + 0.0 if REVOLUTE[joint] else round(float(value), 10) + 0.0
+
+
+def _from_paper(joint: int, value: float) -> float:
+    return math.radians(value) if REVOLUTE[joint] else float(value)
+
+
+def _spec_json(spec: ArmSpec) -> dict:
+    lower, upper = spec.paper_limits()
+    return {"d1": float(spec.d1), "d4": float(spec.d4), "lower": [round(float(v), 10) for v in lower],
+            "upper": [round(float(v), 10) for v in upper], "continuous": list(spec.continuous)}
+
+
+def write_shipped_catalogue(path: Path | None = None) -> Path:
+    """Derive the paper arm's catalogue and write it (atomically) where the package reads it."""
+    path = path or Path(__file__).with_name("data") / CATALOGUE_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(derive_catalogue(PAPER_ARM).to_json(), indent=1) + "\n")
+    tmp.replace(path)
+    return path
+
+
+# ============================================================================================ CLI
+def _table(cat: Catalogue) -> str:
+    lines = [(f"Singular sets of the spherical arm (d1 = {cat.spec.d1:g} mm, d4 = {cat.spec.d4:g} mm); "
+              "degrees for q1, q3, mm for q2, q4"),
+             f"{'#':>3}  {'type':>4}  {'fixed joints':<28}  {'paper':<5}  {'implied by':>10}",
+             "-" * 60]
+    for i, s in enumerate(cat.sets):
+        fixed = ", ".join(f"{k} = {v:g}" for k, v in s.fixed_paper_units().items())
+        implied = "" if s.implied_by is None else f"#{s.implied_by}"
+        lines.append(f"{i:>3}  {s.type:>4}  {fixed:<28}  {s.paper or '-':<5}  {implied:>10}")
+    n_min = len(cat.minimal_sets())
+    lines.append(f"{len(cat.sets)} sets, {n_min} not implied by another")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sph4_env.singular", description=__doc__.split("\n")[0])
+    parser.add_argument("--json", action="store_true", help="print the catalogue as JSON")
+    parser.add_argument("--derive", action="store_true", help="derive with sympy instead of reading the shipped file")
+    args = parser.parse_args(argv)
+    cat = derive_catalogue(PAPER_ARM) if args.derive else catalogue(PAPER_ARM)
+    if args.json:
+        json.dump({"sets": [s.to_json() for s in cat.sets]}, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+    else:
+        print(_table(cat))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,50 @@
+"""Smoke tests of scripts/plot_workspace.py and scripts/bench.py: they run, with small sizes, and write
+what they promise (a real PNG; one JSON object with the documented keys). Timings are not checked."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from sph4_env.singular import catalogue
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+MIN_PNG_BYTES = 5_000  # an empty figure of this size is already larger; a blank/truncated file is not
+
+
+def load_script(name: str):
+    """Import ``scripts/<name>.py`` as a module (the scripts folder is not a package)."""
+    spec = importlib.util.spec_from_file_location(f"scripts_{name}", SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_plot_workspace_writes_a_png(tmp_path):
+    plot_workspace = load_script("plot_workspace")
+    out = tmp_path / "sub" / "workspace.png"
+    written = plot_workspace.main(["--out", str(out), "--samples", "5000", "--cloud", "300", "--grid", "9",
+                                   "--dpi", "50"])
+    assert written == out and out.is_file()
+    data = out.read_bytes()
+    assert data.startswith(PNG_SIGNATURE)
+    assert len(data) > MIN_PNG_BYTES
+    assert [p.name for p in out.parent.iterdir()] == [out.name]  # the temporary file was renamed, not left
+
+
+def test_bench_singular_json():
+    cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "singular", "--json", "--repeat", "1",
+           "--batch", "500", "--min-time", "0.001"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=True)
+    result = json.loads(proc.stdout)  # stdout holds the JSON object only; the table went to stderr
+    keys = ("numpy_call_us", "singular_distance_single_us", "singular_distance_fast_single_us",
+            "singular_distance_batch_us_per_config")
+    for key in keys:
+        assert result[key] > 0, key
+    assert result["n_minimal_sets"] == len(catalogue().minimal_sets())
+    assert "fk_single_us" not in result  # --only singular ran nothing else
+    assert "singular_distance_single_us" in proc.stderr
