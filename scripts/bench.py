@@ -39,14 +39,8 @@ import time
 import timeit
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-
-try:
-    import sph4_env  # noqa: F401
-except ImportError:  # run from a checkout without `pip install -e .`: the package is the script's parent folder
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sph4_env import kinematics
 from sph4_env.arm import PAPER_ARM, ArmSpec

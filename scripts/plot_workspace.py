@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import sys
 import tempfile
 import time
 from collections.abc import Sequence
@@ -34,11 +33,6 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")  # before pyplot: headless, no display needed
-
-try:
-    import sph4_env  # noqa: F401
-except ImportError:  # run from a checkout without `pip install -e .`: the package is the script's parent folder
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import matplotlib.patches
 import matplotlib.pyplot as plt

@@ -21,10 +21,17 @@ How the minors are solved (exactly, with sympy's sparse polynomial rings):
    A factor in one joint only has finitely many roots: for a revolute joint they are found through the
    half-angle substitution t = tan(θ/2) (plus θ = π, which t misses), exactly when the coefficients are
    rational and to 50 digits otherwise; roots outside the joint's limits are dropped; each root is
-   substituted and the branch continues. A factor in two or more joints is kept as a *relation* (for
-   example the anthropomorphic arm's shoulder singularity a2 c2 + a3 c23 = 0); it is dropped when it has
-   no real zero inside the joint box. A branch ends when every minor vanishes on it; it is one singular
-   set: the joints held at limits, the joints solved for, the relations, and the free rest.
+   substituted and the branch continues. One-joint factors are split off as contents (gcds of small
+   polynomials); a full multivariate factorisation is done only when no minor splits that way. A factor
+   in two or more joints is kept as a *relation* (for example the anthropomorphic arm's shoulder
+   singularity a2 c2 + a3 c23 = 0); it is dropped when it has no real zero inside the joint box (no sign
+   change over 4096 samples and no Gauss–Newton projection onto it that lands inside the box). Whether
+   another minor vanishes on a relation is proved by exact division when possible and otherwise checked
+   numerically at 64 points projected onto the relation (relative 1e-9): a Gröbner basis in a dozen
+   generators takes sympy minutes per branch. After two relations the remaining minors are reported
+   as further relations and the set is marked ``complete=False``. A branch ends when every minor
+   vanishes on it; it is one singular set: the joints held at limits, the joints solved for, the
+   relations, and the free rest.
 3. Values that are not rational (the cosine of −75°, a root of a cubic) enter the polynomials as extra
    symbols with a 50-digit numerical value; a polynomial whose coefficients all evaluate to zero at that
    precision counts as zero. Factors that contain only the model's own parameters (link lengths left as
@@ -33,6 +40,10 @@ How the minors are solved (exactly, with sympy's sparse polynomial rings):
    analysis in which it needs no coincidence: type 1 before type 3 before type 2), sorted, and each set
    contained in another, smaller reported set (fewer constraints) is marked ``implied_by`` that set, so
    the union is the non-implied sets and nothing is listed twice unmarked.
+
+Every reported constant-coordinate set is finally re-checked in floats with a Jacobian differentiated
+afresh from Φ (not the polynomial form): at random values of its free joints the reduced Jacobian must
+be rank deficient, or the analysis raises — a failed check is a bug, never a finding.
 
 Joints that do not appear in Φ at all (the 7-DOF model's q9) have a zero Jacobian column: they are left
 out of the analysis and reported in :attr:`Analysis.inert_joints`.
@@ -265,7 +276,7 @@ class _Model:
             rep[sp.Symbol(str(gen))] = sp.Float(value, 20)
         for k, p_sym in enumerate(self.params):
             rep[sp.Symbol(f"A_{k}")] = p_sym
-        return sp.factor_terms(p.as_expr().xreplace(rep))
+        return p.as_expr().xreplace(rep)
 
 
 # ============================================================================================ branch state
@@ -1005,9 +1016,16 @@ def _value_key(model: _Model, joint: sp.Symbol, value) -> float:
     return round(v, 9)
 
 
+def _relation_key(expr: sp.Expr) -> str:
+    """A canonical text for a relation, up to its sign (no ``simplify``: that takes seconds each)."""
+    expanded = sp.expand(expr)
+    negated = sp.expand(-expr)
+    return min(str(expanded), str(negated))
+
+
 def _key(model: _Model, s: SingularSet) -> tuple:
     return (tuple((str(j), _value_key(model, j, v)) for j, v in s.fixed.items()),
-            tuple(sorted(str(sp.simplify(r)) for r in s.relations)))
+            tuple(sorted(_relation_key(r) for r in s.relations)))
 
 
 def _contains(model: _Model, a: SingularSet, b: SingularSet) -> bool:
@@ -1017,10 +1035,9 @@ def _contains(model: _Model, a: SingularSet, b: SingularSet) -> bool:
     for j, v in a.fixed.items():
         if j not in b.fixed or _value_key(model, j, b.fixed[j]) != _value_key(model, j, v):
             return False
-    for r in a.relations:
-        r_on_b = sp.simplify(r.subs({j: v for j, v in b.fixed.items()}))
-        if r_on_b == 0:
-            continue
-        if not any(sp.simplify(sp.cancel(r_on_b / rb)).is_number for rb in b.relations):
+    b_keys = {_relation_key(rb) for rb in b.relations}
+    for r in a.relations:  # each of a's relations must vanish on b: identically, or be one of b's
+        r_on_b = sp.expand(r.subs({j: v for j, v in b.fixed.items()}))
+        if r_on_b != 0 and _relation_key(r_on_b) not in b_keys:
             return False
     return True

@@ -174,19 +174,24 @@ class Catalogue:
         self.spec = spec
         self.sets: tuple[CatalogueSet, ...] = tuple(sets)
         minimal = [s for s in self.sets if s.implied_by is None]
-        # Proximity arrays: one row per minimal set; ``mask`` marks the joints the set fixes.
-        self._values = np.zeros((len(minimal), N_JOINTS))
-        self._mask = np.zeros((len(minimal), N_JOINTS), dtype=bool)
-        for row, s in enumerate(minimal):
-            for j, v in s.fixed.items():
-                self._values[row, j] = v
-                self._mask[row, j] = True
         self._scale = np.asarray(spec.range_array)
         self._continuous = np.asarray(spec.continuous)
-        # Plain-float copies for the single-configuration path (a numpy call costs ~1 µs each).
-        self._rows = [tuple((j, float(v), 1.0 / float(self._scale[j])) for j, v in sorted(s.fixed.items()))
-                      for s in minimal]
-        self._wrap = tuple(bool(c) for c in spec.continuous)
+        # Batched path: the sets share few distinct (joint, value) pairs, so the squared normalized
+        # offsets are computed once per pair (P columns) and summed per set by a 0/1 incidence matrix
+        # (P x S) — one small matmul instead of an (N, S, 4) temporary.
+        pairs = sorted({(j, float(v)) for s in minimal for j, v in s.fixed.items()})
+        self._pair_joint = np.array([j for j, _ in pairs], dtype=np.intp)
+        self._pair_value = np.array([v for _, v in pairs])
+        self._pair_inv_scale = 1.0 / self._scale[self._pair_joint]
+        self._pair_wrap = np.array([spec.continuous[j] for j, _ in pairs], dtype=bool)
+        self._incidence = np.zeros((len(pairs), len(minimal)))
+        for col, s in enumerate(minimal):
+            for j, v in s.fixed.items():
+                self._incidence[pairs.index((j, float(v))), col] = 1.0
+        # Plain-float copies of the same for the single-configuration path (a numpy call costs ~1 µs).
+        self._pair_list = [(int(j), float(v), float(inv), bool(w)) for j, v, inv, w in
+                           zip(self._pair_joint, self._pair_value, self._pair_inv_scale, self._pair_wrap)]
+        self._set_pairs = [tuple(np.flatnonzero(self._incidence[:, col]).tolist()) for col in range(len(minimal))]
 
     def __len__(self) -> int:
         return len(self.sets)
@@ -202,13 +207,15 @@ class Catalogue:
         the joint box it is ≤ about 0.65 for the paper's arm. Raises ``ValueError`` for non-finite
         values, a wrong shape or joints outside their limits (the catalogue describes the joint box only).
         """
-        q = self.spec.validate_joints(q)
-        diff = q[..., None, :] - self._values
-        if self._continuous.any():
-            wrapped = np.remainder(diff + math.pi, 2 * math.pi) - math.pi
-            diff = np.where(self._continuous, wrapped, diff)
-        scaled = np.where(self._mask, diff / self._scale, 0.0)
-        return np.sqrt(np.min(np.einsum("...sj,...sj->...s", scaled, scaled), axis=-1))
+        return np.sqrt(np.min(self._squared_distances(self.spec.validate_joints(q)), axis=-1))
+
+    def _squared_distances(self, q: np.ndarray) -> np.ndarray:
+        """Squared normalized distance to each minimal set, shape (..., S); ``q`` already validated."""
+        offsets = q[..., self._pair_joint] - self._pair_value
+        if self._pair_wrap.any():
+            offsets = np.where(self._pair_wrap, np.remainder(offsets + math.pi, 2 * math.pi) - math.pi, offsets)
+        offsets *= self._pair_inv_scale
+        return np.square(offsets, out=offsets) @ self._incidence
 
     def distance_single(self, q: Sequence[float]) -> float:
         """:meth:`distance` for one configuration (4 floats), in plain Python: ~10× faster per call.
@@ -220,28 +227,25 @@ class Catalogue:
             q = q.tolist()  # arithmetic on numpy scalars is ~3x slower than on floats
         if len(q) != N_JOINTS or not all(math.isfinite(v) for v in q):
             self.spec.validate_joints(np.asarray(q, dtype=np.float64), check_limits=False)
+        squared = []
+        for j, v, inv_scale, wrap in self._pair_list:
+            d = q[j] - v
+            if wrap:
+                d = (d + math.pi) % (2 * math.pi) - math.pi
+            d *= inv_scale
+            squared.append(d * d)
         best = math.inf
-        wrap = self._wrap
-        for row in self._rows:
+        for members in self._set_pairs:
             total = 0.0
-            for j, v, inv_scale in row:
-                d = q[j] - v
-                if wrap[j]:
-                    d = (d + math.pi) % (2 * math.pi) - math.pi
-                d *= inv_scale
-                total += d * d
-            best = min(best, total)
+            for k in members:
+                total += squared[k]
+            if total < best:  # noqa: PLR1730 - a comparison is cheaper than a min() call on this hot path
+                best = total
         return math.sqrt(best)
 
     def nearest(self, q: np.ndarray) -> np.ndarray:
         """Index (into :attr:`sets`) of the nearest minimal set for each configuration, shape (...)."""
-        q = self.spec.validate_joints(q)
-        diff = q[..., None, :] - self._values
-        if self._continuous.any():
-            wrapped = np.remainder(diff + math.pi, 2 * math.pi) - math.pi
-            diff = np.where(self._continuous, wrapped, diff)
-        scaled = np.where(self._mask, diff / self._scale, 0.0)
-        row = np.argmin(np.einsum("...sj,...sj->...s", scaled, scaled), axis=-1)
+        row = np.argmin(self._squared_distances(self.spec.validate_joints(q)), axis=-1)
         minimal_index = np.array([i for i, s in enumerate(self.sets) if s.implied_by is None])
         return minimal_index[row]
 
