@@ -66,10 +66,7 @@ __all__ = ["Analysis", "SingularSet", "analyse"]
 _PREC = 50  # decimal digits for every non-rational constant
 _ZERO = mpmath.mpf("1e-30")  # |value| below this (relative) counts as zero at _PREC digits
 _ANGLE_TOL = 1e-10  # rad or length unit: a root this close to a limit is that limit
-_MAX_RELATIONS = 2
-_FACTOR_TRIES = 3  # minors factored per branch (smallest first) when looking for one-joint factors
-_DEBUG = bool(__import__("os").environ.get("SPH4_RANK_DEBUG"))  # relations per branch before the remaining minors are reported as relations
-mpmath.mp.dps = max(mpmath.mp.dps, _PREC)
+_MAX_RELATIONS = 2  # relations per branch before the remaining minors are reported as relations
 
 
 @dataclass(frozen=True)
@@ -803,8 +800,6 @@ class _Solver:
                 if not _relation_feasible(self.model, f, br, self.rng) or \
                         _points_on(self.model, br.relations + [f], br) is None:
                     continue  # no real zero of the relation(s) inside the joint box
-                if _DEBUG:
-                    print("relation", self.model.to_expr(f, br.consts), "fixed", br.fixed, "K", sorted(br.limit_cols))
                 out += self.solve(_Branch(br.limit_cols, dict(br.fixed), dict(br.consts), dict(br.subs),
                                           br.relations + [f]))
         return out
@@ -906,6 +901,11 @@ class _Solver:
 
 def analyse(phi: Sequence, joints: Sequence[sp.Symbol], limits: Mapping | None = None) -> Analysis:
     """Run the complete type 1/2/3 analysis; see :func:`sph4_env.singular.find_singular_sets`."""
+    with mpmath.workdps(_PREC):  # local precision: the caller's mpmath context is left as it was
+        return _analyse(phi, joints, limits)
+
+
+def _analyse(phi: Sequence, joints: Sequence[sp.Symbol], limits: Mapping | None) -> Analysis:
     model = _Model(phi, joints, limits)
     solver = _Solver(model)
     m, n = model.rows, len(model.joints)
