@@ -14,7 +14,9 @@ multiple of it: a single-configuration function cannot be cheaper than the few n
 
 Timing is timeit's best-of-N: each figure is the smallest of ``--repeat`` rounds, each round looping the
 call until it has run for at least ``--min-time`` seconds (garbage collection off, ``time.perf_counter``).
-Figures are microseconds per call (``*_us``) or per configuration of a batch (``*_us_per_config``).
+Figures are microseconds per call (``*_us``) or per configuration of a batch (``*_us_per_config``);
+the ``generator`` part reports throughputs (``*_points_per_s``). A figure that could not be measured (an
+optional package missing) is ``null`` in the JSON object and ``n/a`` in the table.
 
 Parts (``--only``):
 
@@ -22,6 +24,11 @@ Parts (``--only``):
   configuration and on a batch (``--batch``, 100 000 by default).
 * ``singular`` — :meth:`~sph4_env.singular.Catalogue.distance` on one configuration and on a batch, and
   :meth:`~sph4_env.singular.Catalogue.distance_single` (the env's per-step path).
+* ``generator`` — the paper's geometric path generator (``sph4_env.geometric.plan_batch``) against the
+  Robotics Toolbox for Python solving the same Cartesian path points with Levenberg–Marquardt IK
+  (``ikine_LM`` in Python, ``ik_LM`` in C++), in points per second. Needs the ``bench`` extra
+  (``pip install -e .[bench]``); without it the RTB figures are ``null`` and the part says so.
+  See :func:`bench_generator` for what exactly is timed.
 
 Adding a part: write ``def bench_<name>(ctx: Context) -> list[Figure]`` and add it to :data:`PARTS`. Its
 figures appear in the table and in the JSON object under their keys; keys must be unique across parts.
@@ -32,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import sys
@@ -43,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sph4_env import kinematics
-from sph4_env.arm import PAPER_ARM, ArmSpec
+from sph4_env.arm import PAPER_ARM, REVOLUTE, ArmSpec
 from sph4_env.singular import catalogue
 
 
@@ -70,13 +78,13 @@ class Figure:
 
     Attributes:
         key: JSON key, unique across parts (e.g. ``"fk_single_us"``).
-        value: The number, in ``unit``.
-        unit: ``"us/call"``, ``"us/config"`` or ``""`` for counts and ratios.
+        value: The number, in ``unit``; ``None`` where it could not be measured (JSON ``null``).
+        unit: ``"us/call"``, ``"us/config"``, ``"points/s"``, ``"mm"`` or ``""`` for counts and ratios.
         label: What was measured, for the table.
     """
 
     key: str
-    value: float
+    value: float | None
     unit: str
     label: str
 
@@ -157,10 +165,231 @@ def bench_singular(ctx: Context) -> list[Figure]:
     ]
 
 
+# ---------------------------------------------------------------------------------------------- generator vs RTB
+#: Divisions of each straight segment: the generator returns ``GENERATOR_N_DIV + 1`` joint vectors per task.
+GENERATOR_N_DIV = 10
+#: Tasks (random pairs of configurations) in the generator's batched call; ``--batch`` caps it.
+GENERATOR_TASKS = 10_000
+#: Feasible tasks whose path points the Robotics Toolbox solves one by one; ``--batch`` caps it.
+RTB_SEGMENTS = 20
+#: Tip tolerance asked of RTB's LM solvers, mm. Their ``tol`` bounds the residual ``E = ½ eᵀ W e`` with ``e``
+#: in metres, so ``tol = ½ (RTB_TIP_TOL_MM · 1e-3)²`` (RTB's default 1e-6 would accept 1.4 mm).
+RTB_TIP_TOL_MM = 1e-6
+#: RTB's ``fkine`` must reproduce :func:`~sph4_env.kinematics.forward` to this, mm.
+RTB_FKINE_TOL_MM = 1e-9
+#: Configurations of the fkine check.
+RTB_FKINE_SAMPLES = 1000
+#: Position-only IK: RTB's Cartesian weights (x, y, z, rx, ry, rz); the 4-DOF arm cannot hold an orientation.
+RTB_POSITION_MASK = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
+#: Metres per millimetre. The RTB model is built in SI units: its LM solvers are tuned for them (in mm
+#: the same warm-started solves took some 70x more iterations, with random restarts, and some failed).
+_M_PER_MM = 1e-3
+
+
+def rtb_joint_scale() -> np.ndarray:
+    """Factors (4,) taking the package's joint vectors [rad, mm, rad, mm] to RTB's [rad, m, rad, m]."""
+    return np.where(REVOLUTE, 1.0, _M_PER_MM)
+
+
+def rtb_model(spec: ArmSpec = PAPER_ARM):
+    """The arm as a ``roboticstoolbox.DHRobot`` (metres and radians), built from ``spec``.
+
+    Every constant comes from :func:`~sph4_env.kinematics.dh_parameters` evaluated at ``q = 0``, so the model
+    is the package's standard-DH table (module docstring of :mod:`sph4_env.kinematics`) by construction:
+    at ``q = 0`` the joint's own parameter is its offset. RTB's conventions: a ``RevoluteDH`` has θ as its
+    variable, ``θ = q + offset`` (link 3: offset +90°); a ``PrismaticDH`` has d as its variable with θ fixed,
+    ``d = q + offset`` (link 4: offset d4). RTB joint vectors are ``q * rtb_joint_scale()``.
+
+    Joint limits are the spec's, except that a continuous joint (q1) gets its range widened by 2π on either
+    side: RTB knows no continuous joint, and its solvers reject a solution outside ``qlim`` and restart
+    from a random configuration, which a base angle stepping across 0° would trigger. Wrap the result
+    with :meth:`ArmSpec.wrap`.
+
+    Raises:
+        ImportError: if roboticstoolbox-python is not installed (the ``bench`` extra).
+    """
+    import roboticstoolbox as rtb
+
+    scale = rtb_joint_scale()
+    widen = np.where(spec.continuous, 2 * math.pi, 0.0)
+    lower, upper = (spec.lower_array - widen) * scale, (spec.upper_array + widen) * scale
+    theta, d, a, alpha = (np.asarray(v, dtype=np.float64) for v in kinematics.dh_parameters(np.zeros(4), spec=spec))
+    links = []
+    for i, revolute in enumerate(REVOLUTE):
+        qlim = [float(lower[i]), float(upper[i])]
+        if revolute:
+            links.append(rtb.RevoluteDH(d=d[i] * _M_PER_MM, a=a[i] * _M_PER_MM, alpha=alpha[i], offset=theta[i],
+                                        qlim=qlim))
+        else:
+            links.append(rtb.PrismaticDH(theta=theta[i], a=a[i] * _M_PER_MM, alpha=alpha[i],
+                                         offset=d[i] * _M_PER_MM, qlim=qlim))
+    return rtb.DHRobot(links, name="sph4 (from ArmSpec)")
+
+
+def rtb_fkine_mm(robot, q: np.ndarray) -> np.ndarray:
+    """Tip positions (n, 3) in mm from RTB's ``fkine`` on package joint vectors ``q`` (n, 4)."""
+    poses = robot.fkine(np.asarray(q, dtype=np.float64).reshape(-1, 4) * rtb_joint_scale())
+    return np.asarray(poses.A).reshape(-1, 4, 4)[:, :3, 3] / _M_PER_MM
+
+
+def _import_rtb() -> tuple[str, str] | None:
+    """``None`` if roboticstoolbox imports, else ``(short reason, details)``."""
+    try:
+        import roboticstoolbox  # noqa: F401
+    except ImportError as exc:
+        return "roboticstoolbox-python not installed", f"{exc}; install the bench extra: pip install -e '.[bench]'"
+    except Exception as exc:  # noqa: BLE001 - a broken install (e.g. a numpy ABI clash) must not stop the bench
+        return "roboticstoolbox-python not importable", f"{type(exc).__name__}: {exc}"
+    return None
+
+
+#: The RTB solvers timed: figure-key stem, description.
+_RTB_SOLVERS: tuple[tuple[str, str], ...] = (
+    ("ikine_lm", "robot.ikine_LM (Python LM)"),
+    ("ik_lm", "robot.ik_LM (C++ LM)"),
+    ("ets_ik_lm", "ets.ik_LM (C++ LM, ETS built once)"),
+)
+
+
+def _rtb_keys() -> list[tuple[str, str]]:
+    """(key, unit) of every RTB figure, in report order."""
+    keys = [("rtb_fkine_max_error_mm", "mm"), ("rtb_points", "")]
+    for stem, _ in _RTB_SOLVERS:
+        keys += [(f"rtb_{stem}_points_per_s", "points/s"), (f"rtb_{stem}_success_fraction", ""),
+                 (f"rtb_{stem}_max_tip_error_mm", "mm")]
+    return keys
+
+
+def bench_generator(ctx: Context) -> list[Figure]:
+    """The paper's geometric path generator against the Robotics Toolbox's numerical IK, in points/s.
+
+    Tasks are pairs ``(q_initial, q_goal)`` drawn uniformly in the joint box. The generator plans
+    ``min(GENERATOR_TASKS, --batch)`` of them in one ``plan_batch(q_initial, q_goal, GENERATOR_N_DIV)`` call;
+    every task counts ``n_div + 1`` points, feasible or not. It is also timed on a single task (B = 1).
+    Its accuracy, over the feasible tasks: the largest distance of ``forward(plan.q)`` from the straight
+    line through the task's two tips, and of the first/last point from those tips (the start tip is that of
+    ``plan.q_initial``, the configuration actually used: a re-planned task's q3_initial is replaced).
+
+    RTB then solves the same Cartesian points, ``forward(plan.q)`` of the first ``min(RTB_SEGMENTS,
+    --batch)`` feasible tasks, position only (mask ``RTB_POSITION_MASK``, tip tolerance
+    ``RTB_TIP_TOL_MM``), point after point as a tracker would: the first point starts from
+    ``plan.q_initial``, each later one warm-starts from the previous solution (from the last successful one
+    after a failure). All ``n_div + 1`` points of a segment are solved and counted, the first (already
+    solved by its start) included. Timed per round of all segments, best of ``--repeat`` rounds. A success is
+    RTB's own flag (residual under ``tol`` within the joint limits); the tip error is measured with
+    :func:`~sph4_env.kinematics.forward` on RTB's solution. Before any of this, RTB's ``fkine`` is checked
+    against ``forward`` on ``RTB_FKINE_SAMPLES`` configurations (``RuntimeError`` beyond
+    ``RTB_FKINE_TOL_MM``).
+
+    Without roboticstoolbox-python the generator figures are still measured and every RTB figure is
+    ``None`` (JSON ``null``), with a line on stderr saying why.
+    """
+    from sph4_env.geometric import plan_batch  # imported here: the other parts do not need it
+
+    spec, n_div = ctx.spec, GENERATOR_N_DIV
+    n_points = n_div + 1
+    n_tasks = min(GENERATOR_TASKS, ctx.args.batch)
+    q_initial, q_goal = ctx.configurations(n_tasks), ctx.configurations(n_tasks)
+
+    plan = plan_batch(q_initial, q_goal, n_div, spec=spec)
+    q_plan, feasible = np.asarray(plan.q, dtype=np.float64), np.asarray(plan.feasible, dtype=bool)
+    if q_plan.shape != (n_tasks, n_points, 4) or feasible.shape != (n_tasks,):
+        raise RuntimeError(f"plan_batch returned q {q_plan.shape}, feasible {feasible.shape}; expected "
+                           f"({n_tasks}, {n_points}, 4) and ({n_tasks},)")
+    # A re-planned task (eq. 30-34) starts from a replaced q3_initial: its segment starts at that tip.
+    q_start = np.asarray(plan.q_initial, dtype=np.float64)[feasible]
+    batch_us = time_us(ctx, lambda: plan_batch(q_initial, q_goal, n_div, spec=spec), per=n_tasks * n_points)
+    qa1, qb1 = q_initial[:1], q_goal[:1]
+    single_us = time_us(ctx, lambda: plan_batch(qa1, qb1, n_div, spec=spec), per=n_points)
+
+    x = kinematics.forward(q_plan[feasible], spec=spec)  # (F, n_points, 3) mm
+    xa, xb = kinematics.forward(q_start, spec=spec), kinematics.forward(q_goal[feasible], spec=spec)
+    if len(x):
+        chord = xb - xa
+        length = np.linalg.norm(chord, axis=-1, keepdims=True)
+        u = np.divide(chord, length, out=np.zeros_like(chord), where=length > 0)[:, None, :]
+        rel = x - xa[:, None, :]
+        line_error = float(np.linalg.norm(rel - (rel * u).sum(-1, keepdims=True) * u, axis=-1).max())
+        end_error = float(max(np.linalg.norm(x[:, 0] - xa, axis=-1).max(),
+                              np.linalg.norm(x[:, -1] - xb, axis=-1).max()))
+    else:
+        line_error = end_error = None
+    figures = [
+        Figure("generator_points_per_s", 1e6 / batch_us, "points/s",
+               f"plan_batch: {n_tasks} tasks x {n_points} points, one call"),
+        Figure("generator_single_points_per_s", 1e6 / single_us, "points/s",
+               f"plan_batch: 1 task x {n_points} points, one call"),
+        Figure("generator_feasible_fraction", float(feasible.mean()), "", "tasks the generator reports feasible"),
+        Figure("generator_max_line_error_mm", line_error, "mm",
+               "feasible tasks: largest distance of forward(plan.q) from the straight line"),
+        Figure("generator_max_endpoint_error_mm", end_error, "mm",
+               "feasible tasks: first/last point's distance from forward(plan.q_initial / q_goal)"),
+    ]
+
+    why_not = _import_rtb()
+    n_seg = min(RTB_SEGMENTS, ctx.args.batch, int(feasible.sum()))
+    if why_not is None and n_seg == 0:
+        why_not = "no feasible task to give RTB", "every planned task is infeasible"
+    if why_not is not None:
+        print(f"generator: {why_not[0]} ({why_not[1]}): the RTB figures are null", file=sys.stderr)
+        return figures + [Figure(key, None, unit, f"not measured: {why_not[0]}") for key, unit in _rtb_keys()]
+
+    robot = rtb_model(spec)
+    scale = rtb_joint_scale()
+    q_check = ctx.configurations(RTB_FKINE_SAMPLES)
+    fkine_error = float(np.abs(rtb_fkine_mm(robot, q_check) - kinematics.forward(q_check, spec=spec)).max())
+    if not fkine_error <= RTB_FKINE_TOL_MM:
+        raise RuntimeError(f"the RTB model's fkine differs from kinematics.forward by {fkine_error:.3g} mm "
+                           f"(> {RTB_FKINE_TOL_MM:g} mm): rtb_model() does not match the DH table")
+
+    targets = x[:n_seg]  # (S, n_points, 3) mm: the generator's own points
+    poses = np.broadcast_to(np.eye(4), targets.shape[:2] + (4, 4)).copy()
+    poses[..., :3, 3] = targets * _M_PER_MM
+    starts = q_start[:n_seg] * scale
+    mask = np.array(RTB_POSITION_MASK)
+    tol = 0.5 * (RTB_TIP_TOL_MM * _M_PER_MM) ** 2
+    ets = robot.ets()
+    seed = ctx.args.seed
+    solve = {
+        "ikine_lm": lambda pose, q0: robot.ikine_LM(pose, q0=q0, mask=mask, tol=tol, seed=seed),
+        "ik_lm": lambda pose, q0: robot.ik_LM(pose, q0=q0, mask=mask, tol=tol),
+        "ets_ik_lm": lambda pose, q0: ets.ik_LM(pose, q0=q0, mask=mask, tol=tol),
+    }
+
+    def track(step: Callable) -> tuple[np.ndarray, np.ndarray]:
+        q_out, ok = np.empty((n_seg, n_points, 4)), np.zeros((n_seg, n_points), dtype=bool)
+        for s in range(n_seg):
+            q = starts[s]
+            for k in range(n_points):
+                sol = step(poses[s, k], q)
+                q_out[s, k], ok[s, k] = sol.q, sol.success
+                if sol.success:
+                    q = sol.q
+        return q_out, ok
+
+    figures += [Figure("rtb_fkine_max_error_mm", fkine_error, "mm",
+                       f"RTB fkine vs kinematics.forward, {RTB_FKINE_SAMPLES} random configurations"),
+                Figure("rtb_points", float(n_seg * n_points), "",
+                       f"points RTB solves: {n_seg} feasible segments x {n_points}, warm-started")]
+    for stem, text in _RTB_SOLVERS:
+        q_rtb, ok = track(solve[stem])
+        tip_error = np.linalg.norm(kinematics.forward(q_rtb / scale, spec=spec) - targets, axis=-1)
+        seconds = best_of(lambda step=solve[stem]: track(step), repeat=ctx.args.repeat, min_time=0.0)
+        figures += [
+            Figure(f"rtb_{stem}_points_per_s", n_seg * n_points / seconds, "points/s",
+                   f"{text}, mask {list(RTB_POSITION_MASK)}, tip tol {RTB_TIP_TOL_MM:g} mm"),
+            Figure(f"rtb_{stem}_success_fraction", float(ok.mean()), "", f"{text}: points solved"),
+            Figure(f"rtb_{stem}_max_tip_error_mm", float(tip_error[ok].max()) if ok.any() else None, "mm",
+                   f"{text}: solved points' tip error"),
+        ]
+    return figures
+
+
 #: The selectable parts, in the order they run. Keys are the names ``--only`` accepts.
 PARTS: dict[str, Callable[[Context], list[Figure]]] = {
     "kinematics": bench_kinematics,
     "singular": bench_singular,
+    "generator": bench_generator,
 }
 
 #: Ratios worth a line of their own: (key, numerator key, denominator key, description). A ratio is
@@ -173,18 +402,30 @@ RATIOS: tuple[tuple[str, str, str, str], ...] = (
      "distance(q) / distance_single(q) on one config"),
     ("singular_distance_fast_over_batch", "singular_distance_fast_single_us", "singular_distance_batch_us_per_config",
      "distance_single(q) / one config of a batched distance"),
+    ("generator_over_rtb_ik_lm", "generator_points_per_s", "rtb_ik_lm_points_per_s",
+     "points/s: batched plan_batch / RTB robot.ik_LM (C++)"),
+    ("generator_over_rtb_ikine_lm", "generator_points_per_s", "rtb_ikine_lm_points_per_s",
+     "points/s: batched plan_batch / RTB robot.ikine_LM (Python)"),
+    ("generator_over_rtb_ets_ik_lm", "generator_points_per_s", "rtb_ets_ik_lm_points_per_s",
+     "points/s: batched plan_batch / RTB ets.ik_LM (C++, ETS built once)"),
+    ("generator_single_over_rtb_ik_lm", "generator_single_points_per_s", "rtb_ik_lm_points_per_s",
+     "points/s: plan_batch on one task / RTB robot.ik_LM (C++)"),
+    ("rtb_ik_lm_over_ikine_lm", "rtb_ik_lm_points_per_s", "rtb_ikine_lm_points_per_s",
+     "points/s: RTB C++ ik_LM / Python ikine_LM"),
 )
 
 
 # ---------------------------------------------------------------------------------------------- report
-def ratios(values: dict[str, float]) -> list[Figure]:
-    """The :data:`RATIOS` whose figures are present, plus every per-call figure over the numpy reference."""
+def ratios(values: dict[str, float | None]) -> list[Figure]:
+    """The :data:`RATIOS` whose figures are present (and not ``None``), plus every per-call figure over the
+    numpy reference."""
     out = [Figure(key, values[num] / values[den], "", text)
-           for key, num, den, text in RATIOS if num in values and den in values]
+           for key, num, den, text in RATIOS if values.get(num) is not None and values.get(den)]
     ref = values.get("numpy_call_us")
     if ref:
         out += [Figure(f"{key.removesuffix('_us')}_over_numpy_call", value / ref, "", f"{key} / numpy_call_us")
-                for key, value in values.items() if key.endswith("_us") and key != "numpy_call_us"]
+                for key, value in values.items()
+                if key.endswith("_us") and key != "numpy_call_us" and value is not None]
     return out
 
 
@@ -192,8 +433,9 @@ def table(figures: Sequence[Figure], derived: Sequence[Figure], ref_us: float) -
     """The human-readable report: figures with their cost in numpy calls, then the ratios."""
     lines = [f"{'figure':<42} {'value':>10}  {'unit':<9} {'x numpy call':>12}  what", "-" * 118]
     for f in figures:
-        in_calls = f"{f.value / ref_us:12.1f}" if f.unit == "us/call" and ref_us else " " * 12
-        value = f"{f.value:10.4g}" if f.unit else f"{f.value:10g}"
+        measured = f.value is not None
+        in_calls = f"{f.value / ref_us:12.1f}" if measured and f.unit == "us/call" and ref_us else " " * 12
+        value = f"{'n/a':>10}" if not measured else f"{f.value:10.4g}" if f.unit else f"{f.value:10g}"
         lines.append(f"{f.key:<42} {value}  {f.unit:<9} {in_calls}  {f.label}")
     named = [f for f in derived if not f.key.endswith("_over_numpy_call")]
     if named:

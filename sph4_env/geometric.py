@@ -310,7 +310,7 @@ def plan_batch(q_initial: np.ndarray, q_goal: np.ndarray, n_div: int, *, spec: A
             trial_sub = trial[sub]
             trial_sub[:, 2] = np.clip(trial_sub[:, 2], spec.lower[2], spec.upper[2])  # round-off at a limit only
             p2, q_2, _ = _joints_on_segment(trial_sub, q_goal[idx[sub]], n_div, spec)
-            bp, bj = _violations(q_2, spec)
+            bp, _ = _violations(q_2, spec)
             good = bp < 0
             take = idx[sub[good]]
             points[take], q[take] = p2[good], q_2[good]

@@ -161,7 +161,7 @@ def test_cli_json_schema_and_printed_case():
 
 def test_cli_rejects_bad_input_with_message():
     res = subprocess.run([sys.executable, "-m", "sph4_env.geometric", "--q-initial", "0", "0", "200", "0",
-                          "--q-goal", "0", "0", "0", "0", "--n-div", "3"], capture_output=True, text=True)
+                          "--q-goal", "0", "0", "0", "0", "--n-div", "3"], capture_output=True, text=True, check=False)
     assert res.returncode == 2 and "q3 = 200° is outside the allowed range [-75°, 180°]" in res.stderr
 
 
