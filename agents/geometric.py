@@ -16,7 +16,7 @@ from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.geometric import Plan, plan
 from sph4_env.kinematics import forward
 
-__all__ = ["GeometricExpert"]
+__all__ = ["GeometricExpert", "PlanFollower"]
 
 
 class GeometricExpert:
@@ -53,3 +53,43 @@ class GeometricExpert:
     def target(self, q: np.ndarray) -> np.ndarray:
         """Joint target (..., 4) for joint states (..., 4): the next plan point's joints."""
         return self.plan.q[self.target_index(q)]
+
+
+class PlanFollower:
+    """Drives an env through the expert's own plan, point after point (open loop in the plan's points).
+
+    Each call returns the normalized joint-velocity action that moves straight (in joint space) towards
+    the current plan point at the env's joint-speed limits, scaled down uniformly so no joint exceeds its
+    limit; once the joints are at that point it moves on to the next. Because an action that reaches a
+    point lands on it exactly, the tip passes through every plan point (to rounding), which is how the
+    env's tracking of the paper's plan is checked.
+
+    Args:
+        expert_plan: a :class:`~sph4_env.geometric.Plan` (e.g. ``env.unwrapped.task.plan``).
+        joint_speeds: (4,) maximum joint speeds of the env (rad/s, mm/s).
+        control_period: the env's control period, s.
+    """
+
+    def __init__(self, expert_plan: Plan, joint_speeds: Sequence[float], control_period: float):
+        self.plan = expert_plan
+        self.step_size = np.asarray(joint_speeds, dtype=np.float64) * float(control_period)
+        self.index = 1
+
+    def act(self, q: np.ndarray) -> np.ndarray:
+        """Action (4,) in [−1, 1] for the current joints ``q`` (4,).
+
+        float64 on purpose: a float32 action would miss the plan point by ~1e-6 of a step.
+        """
+        q = np.asarray(q, dtype=np.float64)
+        n = self.plan.n_div
+        while self.index <= n and np.allclose(q, self.plan.q[self.index], rtol=0, atol=1e-12):
+            self.index += 1
+        if self.index > n:
+            return np.zeros(4, dtype=np.float32)
+        delta = self.plan.q[self.index] - q
+        delta[0] = (delta[0] + np.pi) % (2 * np.pi) - np.pi  # q1 turns the short way
+        action = delta / self.step_size
+        peak = np.max(np.abs(action))
+        if peak > 1.0:
+            action /= peak
+        return action

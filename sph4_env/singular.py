@@ -192,6 +192,7 @@ class Catalogue:
         self._pair_list = [(int(j), float(v), float(inv), bool(w)) for j, v, inv, w in
                            zip(self._pair_joint, self._pair_value, self._pair_inv_scale, self._pair_wrap)]
         self._set_pairs = [tuple(np.flatnonzero(self._incidence[:, col]).tolist()) for col in range(len(minimal))]
+        self._squared_min = _straight_line_min(self._pair_list, self._set_pairs)
 
     def __len__(self) -> int:
         return len(self.sets)
@@ -217,31 +218,18 @@ class Catalogue:
         offsets *= self._pair_inv_scale
         return np.square(offsets, out=offsets) @ self._incidence
 
-    def distance_single(self, q: Sequence[float]) -> float:
-        """:meth:`distance` for one configuration (4 floats), in plain Python: ~10× faster per call.
+    def distance_single(self, q: Sequence[float], *, check: bool = True) -> float:
+        """:meth:`distance` for one configuration (4 floats), in plain Python: ~15× faster per call.
 
-        For the env's hot path; it does not range-check (the env keeps q inside the box) but rejects
-        non-finite values.
+        For the env's hot path: it does not range-check (the env keeps q inside the box); with
+        ``check`` (default) it rejects a wrong length or non-finite values, and ``check=False`` skips even
+        that for callers that guarantee finite input.
         """
         if isinstance(q, np.ndarray):
             q = q.tolist()  # arithmetic on numpy scalars is ~3x slower than on floats
-        if len(q) != N_JOINTS or not all(math.isfinite(v) for v in q):
+        if check and (len(q) != N_JOINTS or not all(math.isfinite(v) for v in q)):
             self.spec.validate_joints(np.asarray(q, dtype=np.float64), check_limits=False)
-        squared = []
-        for j, v, inv_scale, wrap in self._pair_list:
-            d = q[j] - v
-            if wrap:
-                d = (d + math.pi) % (2 * math.pi) - math.pi
-            d *= inv_scale
-            squared.append(d * d)
-        best = math.inf
-        for members in self._set_pairs:
-            total = 0.0
-            for k in members:
-                total += squared[k]
-            if total < best:  # noqa: PLR1730 - a comparison is cheaper than a min() call on this hot path
-                best = total
-        return math.sqrt(best)
+        return math.sqrt(self._squared_min(q))
 
     def nearest(self, q: np.ndarray) -> np.ndarray:
         """Index (into :attr:`sets`) of the nearest minimal set for each configuration, shape (...)."""
@@ -266,6 +254,29 @@ class Catalogue:
             sets.append(CatalogueSet(s["type"], fixed, exact, s["paper"], s["implied_by"],
                                      tuple(JOINT_NAMES.index(name) for name in at_limit)))
         return cls(spec, sets)
+
+
+def _straight_line_min(pairs: Sequence[tuple[int, float, float, bool]], set_pairs: Sequence[tuple[int, ...]]):
+    """Compile ``q -> min over sets of the squared normalized distance`` as straight-line Python.
+
+    Why generated code: on one configuration a loop over sets and pairs costs ~2 µs in the interpreter;
+    the same arithmetic unrolled (one local per (joint, value) pair, one sum per set) costs well under
+    1 µs, and this runs in every ``env.step``. The source is built only from the catalogue's floats.
+    """
+    lines = ["def squared_min(q):"]
+    for k, (j, v, inv, wrap) in enumerate(pairs):
+        if wrap:
+            lines.append(f"    d = (q[{j}] - {v!r} + {math.pi!r}) % {2 * math.pi!r} - {math.pi!r}")
+        else:
+            lines.append(f"    d = q[{j}] - {v!r}")
+        lines.append(f"    s{k} = d * d * {inv * inv!r}")
+    if not set_pairs:
+        lines.append("    return math.inf")
+    else:
+        lines.append("    return min(" + ", ".join(" + ".join(f"s{k}" for k in members) for members in set_pairs) + ")")
+    namespace: dict = {"math": math}
+    exec("\n".join(lines), namespace)  # noqa: S102 - source built above from numbers only
+    return namespace["squared_min"]
 
 
 def derive_catalogue(spec: ArmSpec = PAPER_ARM) -> Catalogue:

@@ -1,0 +1,389 @@
+"""``Sph4StraightPath-v0``: follow a straight segment with the 4-DOF spherical arm."""
+
+from __future__ import annotations
+
+import inspect
+import math
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .arm import N_JOINTS, PAPER_ARM, ArmSpec
+from .singular import catalogue
+from .task import RewardWeights, Task, TaskDistribution, pinned_task, sample_task
+
+__all__ = ["DEFAULT_JOINT_SPEEDS", "OBS_SIZE", "Sph4StraightPathEnv", "Sph4StraightPathGoalEnv", "make_env"]
+
+#: Maximum joint speeds [q1 rad/s, q2 mm/s, q3 rad/s, q4 mm/s] that a full action (±1) commands.
+DEFAULT_JOINT_SPEEDS = (math.radians(90.0), 200.0, math.radians(90.0), 200.0)
+DEFAULT_CONTROL_PERIOD = 0.05  # s
+DEFAULT_SUCCESS_TOLERANCE = 2.0  # mm
+OBS_SIZE = 24
+BACKENDS = ("analytic", "mujoco")
+OBSERVATION_MODES = ("vector", "goal")
+
+
+class Sph4StraightPathEnv(gym.Env):
+    """Move the tip of the spherical arm along a straight segment and arrive at its end.
+
+    The arm is the 4-DOF spherical manipulator of Ehsan's paper (q1 base rotation, q2 vertical slide,
+    q3 elevation, q4 radial slide; d1 = d4 = 30 mm). Each episode poses a task: start at q_initial and
+    move the end-effector along the straight segment from FK(q_initial) to FK(q_goal), staying away from
+    singular configurations (the exact catalogue of :mod:`sph4_env.singular`) and joint limits.
+
+    ## Action Space
+    ``Box(-1, 1, (4,), float32)``: joint-velocity commands as fractions of ``joint_speeds``
+    (default 90°/s, 200 mm/s, 90°/s, 200 mm/s), held for one ``control_period`` (default 0.05 s).
+    Actions outside [−1, 1] are clipped, as Gymnasium's envs do. The joint box is never left: a slide or
+    the elevation joint that would pass a limit stops at it (the mechanical stop); q1 turns freely.
+    NaN or infinite actions raise ``ValueError`` and leave the state untouched.
+
+    ## Observation Space
+    ``Box(-1, 1, (24,), float32)`` (``observation_mode="vector"``), finite and bounded:
+
+    | idx | observation | scaling |
+    |---|---|---|
+    | 0–1 | sin q1, cos q1 | — |
+    | 2–4 | q2, q3, q4 | mapped from their ranges to [−1, 1] |
+    | 5–7 | tip position | / R (R = d1 + d4 + q2_max + q4_max, 860 mm) |
+    | 8–10 | deviation vector: tip − nearest point of the segment | / 2R |
+    | 11–13 | goal − tip | / 2R |
+    | 14–16 | unit direction of the segment | — |
+    | 17 | progress along the segment, t ∈ [0, 1] | — |
+    | 18 | distance to the goal | / (2√3 R) |
+    | 19 | singular distance (normalized, see :mod:`sph4_env.singular`) | capped at 1 |
+    | 20–23 | previous action | — |
+
+    With ``observation_mode="goal"`` the space is a ``Dict`` with ``observation`` (the 24 values),
+    ``achieved_goal`` (tip / R) and ``desired_goal`` (goal / R), and :meth:`compute_reward` recomputes the
+    reward for any goal from ``achieved_goal``, ``desired_goal`` and ``info["line_start"]`` (vectorized),
+    as SB3's HER needs.
+
+    ## Rewards
+    ``r = −w_dev·deviation_mm − w_sing·singular_penalty − w_lim·limit_penalty − w_act·mean(a²)
+    + w_prog·Δprogress + w_succ·[success]`` with the weights of :class:`~sph4_env.task.RewardWeights`.
+    Every term is reported in ``info["reward_terms"]`` (signed, summing to the reward); also
+    ``info["deviation_mm"]``, ``info["singular_distance"]``, ``info["is_success"]``,
+    ``info["ee_position_mm"]`` (the tip, after ``reset`` too), ``info["progress"]``, ``info["line_start"]``
+    and ``info["task"]`` (paper units).
+
+    ## Starting State
+    A task sampled from the env's RNG among configuration pairs the paper's geometric generator can plan
+    (:class:`~sph4_env.task.TaskDistribution`); if the plan was re-planned, its start is the episode's.
+    ``reset(options={"q_initial": [q1°, q2 mm, q3°, q4 mm], "q_goal": [...]})`` pins a task (paper units),
+    so the paper's cases are episodes; a task that cannot be planned is a ``ValueError`` saying why.
+
+    ## Episode End
+    Terminates when the tip is within ``success_tolerance`` (default 2 mm) of the goal; truncated at
+    ``max_episode_steps`` (200 when made through ``gymnasium.make``).
+
+    ## Arguments
+    ``backend`` ("analytic"; "mujoco" arrives with the MuJoCo backend), ``arm`` (an ArmSpec),
+    ``reward_weights`` (RewardWeights or a dict of its fields), ``control_period`` (s),
+    ``joint_speeds`` (4 values, rad/s and mm/s), ``success_tolerance`` (mm), ``task_distribution``
+    (TaskDistribution or dict), ``observation_mode`` ("vector" | "goal"), ``render_mode``
+    ("rgb_array" | "human"). An unknown keyword is a ``TypeError`` listing the valid ones.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        *,
+        backend: str = "analytic",
+        arm: ArmSpec = PAPER_ARM,
+        reward_weights: RewardWeights | dict | None = None,
+        control_period: float = DEFAULT_CONTROL_PERIOD,
+        joint_speeds: Sequence[float] = DEFAULT_JOINT_SPEEDS,
+        success_tolerance: float = DEFAULT_SUCCESS_TOLERANCE,
+        task_distribution: TaskDistribution | dict | None = None,
+        observation_mode: str = "vector",
+        render_mode: str | None = None,
+    ):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend = {backend!r} is not one of {list(BACKENDS)}")
+        if backend == "mujoco":
+            raise NotImplementedError("backend='mujoco' is not available yet (the MuJoCo backend issue)")
+        if observation_mode not in OBSERVATION_MODES:
+            raise ValueError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode = {render_mode!r} is not one of {self.metadata['render_modes']} or None")
+        if not (math.isfinite(control_period) and control_period > 0):
+            raise ValueError(f"control_period = {control_period!r} s must be finite and > 0")
+        speeds = np.asarray(joint_speeds, dtype=np.float64)
+        if speeds.shape != (N_JOINTS,) or not np.all(np.isfinite(speeds) & (speeds > 0)):
+            raise ValueError(f"joint_speeds = {joint_speeds!r} must be 4 finite values > 0 (rad/s, mm/s, rad/s, mm/s)")
+        if not (math.isfinite(success_tolerance) and success_tolerance > 0):
+            raise ValueError(f"success_tolerance = {success_tolerance!r} mm must be finite and > 0")
+        self.arm = arm
+        self.backend = backend
+        self.weights = reward_weights if isinstance(reward_weights, RewardWeights) else RewardWeights(**(reward_weights or {}))
+        self.task_distribution = (task_distribution if isinstance(task_distribution, TaskDistribution)
+                                  else TaskDistribution(**(task_distribution or {})))
+        self.task_distribution.box(arm)  # validate now, not at the first reset
+        self.control_period = float(control_period)
+        self.joint_speeds = speeds
+        self.success_tolerance = float(success_tolerance)
+        self.observation_mode = observation_mode
+        self.render_mode = render_mode
+        self.catalogue = catalogue(arm)
+
+        self.action_space = spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float32)
+        vector = spaces.Box(-1.0, 1.0, (OBS_SIZE,), np.float32)
+        if observation_mode == "vector":
+            self.observation_space = vector
+        else:
+            goal = spaces.Box(-1.0, 1.0, (3,), np.float32)
+            self.observation_space = spaces.Dict({"observation": vector, "achieved_goal": goal, "desired_goal": goal})
+
+        # Plain-float constants for the step (numpy calls on scalars cost ~1 µs each).
+        self._step = [float(v) * self.control_period for v in speeds]
+        self._lo = list(arm.lower)
+        self._hi = list(arm.upper)
+        self._range = [h - lo for lo, h in zip(self._lo, self._hi)]
+        self._limited = [not c for c in arm.continuous]
+        self._reach = arm.d1 + arm.d4 + arm.upper[1] + arm.upper[3]
+        self._two_r = 2.0 * self._reach
+        self._dist_scale = 2.0 * math.sqrt(3.0) * self._reach
+
+        self.task: Task | None = None
+        self._q: list[float] = [0.0] * N_JOINTS
+        self._trace: list[tuple[float, float, float]] = []
+        self._renderer = None
+
+    # ================================================================== gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        pinned = {k: options.pop(k) for k in ("q_initial", "q_goal") if k in options}
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; valid: ['q_initial', 'q_goal']")
+        if pinned:
+            if set(pinned) != {"q_initial", "q_goal"}:
+                raise ValueError("reset options must give both 'q_initial' and 'q_goal' (paper units)")
+            self.task = pinned_task(pinned["q_initial"], pinned["q_goal"], spec=self.arm,
+                                    n_div=self.task_distribution.n_div)
+        else:
+            self.task = sample_task(self.np_random, spec=self.arm, distribution=self.task_distribution)
+        self._set_line(self.task)
+        self._q = [float(v) for v in self.task.q_initial]
+        self._prev_action = [0.0] * N_JOINTS
+        tip = self._tip()
+        self._progress = self._line_state(tip)[3]
+        self._trace = [tip]
+        obs, info = self._observe(tip, {"deviation": 0.0, "singular": 0.0, "limit": 0.0, "action": 0.0,
+                                        "progress": 0.0, "success": 0.0}, success=False)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        if self.task is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        if type(action) is np.ndarray and action.shape == (N_JOINTS,):
+            a = action.tolist()  # plain floats: scalar numpy arithmetic costs ~10x more per operation
+        else:
+            arr = np.asarray(action, dtype=np.float64)
+            if arr.size != N_JOINTS:
+                raise ValueError(f"action must have shape ({N_JOINTS},), got {np.shape(action)}")
+            a = arr.reshape(-1).tolist()
+        for j in range(N_JOINTS):
+            if not math.isfinite(a[j]):
+                raise ValueError(f"action[{j}] = {a[j]!r} is not finite (allowed range [-1, 1]); state unchanged")
+        q = self._q
+        new_q = [0.0] * N_JOINTS
+        act_sq = 0.0
+        for j in range(N_JOINTS):
+            v = a[j]
+            v = -1.0 if v < -1.0 else (min(v, 1.0))  # clipped like Gymnasium's Box actions
+            a[j] = v
+            act_sq += v * v
+            x = q[j] + v * self._step[j]
+            if self._limited[j]:  # mechanical stop
+                x = self._lo[j] if x < self._lo[j] else (min(x, self._hi[j]))
+            else:
+                x = self._lo[j] + (x - self._lo[j]) % (2.0 * math.pi)
+            new_q[j] = x
+        self._q = new_q
+        tip = self._tip()
+        dev, _, _, progress, goal_dist = self._line_state(tip)
+        sing = self.catalogue.distance_single(new_q, check=False)  # new_q is finite: the action was checked
+        w = self.weights
+        sing_pen = max(0.0, 1.0 - sing / w.singular_margin) ** 2
+        lim_pen = 0.0
+        for j in range(N_JOINTS):
+            if self._limited[j]:
+                m = min(new_q[j] - self._lo[j], self._hi[j] - new_q[j]) / self._range[j]
+                if m < w.limit_margin:
+                    lim_pen += (1.0 - m / w.limit_margin) ** 2
+        success = goal_dist <= self.success_tolerance
+        terms = {
+            "deviation": -w.deviation * dev,
+            "singular": -w.singular * sing_pen,
+            "limit": -w.limit * lim_pen,
+            "action": -w.action * act_sq / N_JOINTS,
+            "progress": w.progress * (progress - self._progress),
+            "success": w.success if success else 0.0,
+        }
+        self._progress = progress
+        self._prev_action = a
+        self._trace.append(tip)
+        obs, info = self._observe(tip, terms, success, dev=dev, sing=sing)
+        if self.observation_mode == "goal":
+            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))  # GoalEnv only
+        else:
+            reward = (terms["deviation"] + terms["singular"] + terms["limit"] + terms["action"]
+                      + terms["progress"] + terms["success"])
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, bool(success), False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from .render import ArmRenderer  # drawing code only when rendering
+
+        if self._renderer is None:
+            self._renderer = ArmRenderer(self.arm)
+        frame = self._renderer.draw(np.array(self._q), self.task.start, self.task.end, np.array(self._trace))
+        if self.render_mode == "human":
+            self._renderer.show(frame, self.metadata["render_fps"])
+            return None
+        return frame
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ================================================================== internals
+    def _set_line(self, task: Task) -> None:
+        self._a = [float(v) for v in task.start]
+        self._b = [float(v) for v in task.end]
+        d = [b - a for a, b in zip(self._a, self._b)]
+        self._length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        self._u = [c / self._length for c in d]
+        self._line_start = tuple(self._a)  # immutable: safe to hand out in every info
+
+    def _tip(self) -> tuple[float, float, float]:
+        q1, q2, q3, q4 = self._q
+        r = q4 + self.arm.d4
+        c3 = math.cos(q3)
+        return (r * math.cos(q1) * c3, r * math.sin(q1) * c3, r * math.sin(q3) + q2 + self.arm.d1)
+
+    def _line_state(self, tip):
+        """(deviation mm, deviation vector, closest point, progress t, distance to goal mm)."""
+        a, u, b = self._a, self._u, self._b
+        rel = (tip[0] - a[0], tip[1] - a[1], tip[2] - a[2])
+        s = rel[0] * u[0] + rel[1] * u[1] + rel[2] * u[2]
+        s = 0.0 if s < 0.0 else (min(s, self._length))
+        closest = (a[0] + s * u[0], a[1] + s * u[1], a[2] + s * u[2])
+        dv = (tip[0] - closest[0], tip[1] - closest[1], tip[2] - closest[2])
+        dev = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+        g = (b[0] - tip[0], b[1] - tip[1], b[2] - tip[2])
+        goal_dist = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+        self._dv, self._g = dv, g
+        return dev, dv, closest, s / self._length, goal_dist
+
+    def _observe(self, tip, terms: dict, success: bool, *, dev: float | None = None, sing: float | None = None):
+        if dev is None:
+            dev, _, _, _, _ = self._line_state(tip)
+        if sing is None:
+            sing = self.catalogue.distance_single(self._q)
+        q = self._q
+        r, two_r = self._reach, self._two_r
+        dv, g = self._dv, self._g
+        goal_dist = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+        lo, rng = self._lo, self._range
+        vec = [
+            math.sin(q[0]), math.cos(q[0]),
+            2.0 * (q[1] - lo[1]) / rng[1] - 1.0, 2.0 * (q[2] - lo[2]) / rng[2] - 1.0, 2.0 * (q[3] - lo[3]) / rng[3] - 1.0,
+            tip[0] / r, tip[1] / r, tip[2] / r,
+            dv[0] / two_r, dv[1] / two_r, dv[2] / two_r,
+            g[0] / two_r, g[1] / two_r, g[2] / two_r,
+            self._u[0], self._u[1], self._u[2],
+            self._progress, goal_dist / self._dist_scale, min(1.0, sing),
+            *self._prev_action,
+        ]
+        obs = np.array(vec, dtype=np.float32)  # every entry is within [-1, 1] by construction (see the table)
+        info = {
+            "reward_terms": terms,
+            "deviation_mm": dev,
+            "singular_distance": sing,
+            "is_success": bool(success),
+            "ee_position_mm": np.array(tip),
+            "progress": self._progress,
+            "line_start": self._line_start,
+        }
+        if self.observation_mode == "goal":
+            obs = {"observation": obs,
+                   "achieved_goal": np.array([tip[0] / r, tip[1] / r, tip[2] / r], dtype=np.float32),
+                   "desired_goal": np.array([self._b[0] / r, self._b[1] / r, self._b[2] / r], dtype=np.float32)}
+        return obs, info
+
+    @property
+    def joints(self) -> np.ndarray:
+        """Current joints (4,), internal units (a copy)."""
+        return np.array(self._q)
+
+
+class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
+    """The env with ``observation_mode="goal"``: a ``Dict`` observation and :meth:`compute_reward` for HER.
+
+    A separate class because checkers (SB3's among them) treat any env with a ``compute_reward`` method
+    as goal-conditioned.
+    """
+
+    def __init__(self, **kwargs):
+        kwargs.setdefault("observation_mode", "goal")
+        if kwargs["observation_mode"] != "goal":
+            raise ValueError("Sph4StraightPathGoalEnv needs observation_mode='goal'")
+        super().__init__(**kwargs)
+
+    def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
+        """The reward of ``observation_mode="goal"``, for any goal (vectorized; what HER relabels with).
+
+        ``r = −w_dev·deviation_mm − dist_mm / length_mm + w_succ·[dist ≤ success_tolerance]``: the
+        deviation of the tip from the line from ``info["line_start"]`` to the (possibly relabelled) goal,
+        its distance to that goal relative to the line's length, and the success bonus.
+
+        Args:
+            achieved_goal, desired_goal: (..., 3) tip and goal scaled by 1/R, as in the observation.
+            info: one info dict or a sequence of them (one per row), each with ``line_start`` (3,) in mm.
+        Returns:
+            (...) float64 rewards.
+        """
+        achieved = np.asarray(achieved_goal, dtype=np.float64) * self._reach
+        desired = np.asarray(desired_goal, dtype=np.float64) * self._reach
+        if isinstance(info, dict):
+            start = np.asarray(info["line_start"], dtype=np.float64)
+        else:
+            start = np.array([i["line_start"] for i in info], dtype=np.float64).reshape(achieved.shape)
+        axis = desired - start
+        length2 = np.maximum(np.sum(axis * axis, axis=-1), 1e-12)
+        t = np.clip(np.sum((achieved - start) * axis, axis=-1) / length2, 0.0, 1.0)
+        deviation = np.linalg.norm(achieved - (start + t[..., None] * axis), axis=-1)
+        dist = np.linalg.norm(desired - achieved, axis=-1)
+        w = self.weights
+        return -w.deviation * deviation - dist / np.sqrt(length2) + w.success * (dist <= self.success_tolerance)
+
+
+def make_env(**kwargs) -> Sph4StraightPathEnv:
+    """Entry point for ``gymnasium.make``: an unknown keyword is a TypeError that lists the valid ones.
+
+    Returns :class:`Sph4StraightPathGoalEnv` for ``observation_mode="goal"``, else the plain env.
+    """
+    valid = [p for p in inspect.signature(Sph4StraightPathEnv.__init__).parameters if p != "self"]
+    unknown = sorted(set(kwargs) - set(valid))
+    if unknown:
+        raise TypeError(f"Sph4StraightPath-v0 got unknown keyword(s) {unknown}; valid keywords: {valid}")
+    if kwargs.get("observation_mode") == "goal":
+        return Sph4StraightPathGoalEnv(**kwargs)
+    return Sph4StraightPathEnv(**kwargs)
