@@ -156,6 +156,7 @@ class Sph4StraightPathEnv(gym.Env):
         self._q: list[float] = [0.0] * N_JOINTS
         self._trace: list[tuple[float, float, float]] = []
         self._renderer = None
+        self._framed: Task | None = None
 
     # ================================================================== gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -252,6 +253,12 @@ class Sph4StraightPathEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = ArmRenderer(self.arm)
+        if self._framed is not self.task:  # frame each task once: column, segment, the plan's arm poses
+            plan_q = self.task.plan.q
+            pivots = np.stack([np.zeros(len(plan_q)), np.zeros(len(plan_q)), self.arm.d1 + plan_q[:, 1]], axis=1)
+            self._renderer.frame_points(np.concatenate([[[0.0, 0.0, 0.0]], pivots, self.task.plan.tip,
+                                                        [self.task.start, self.task.end]]))
+            self._framed = self.task
         frame = self._renderer.draw(np.array(self._q), self.task.start, self.task.end, np.array(self._trace))
         if self.render_mode == "human":
             self._renderer.show(frame, self.metadata["render_fps"])

@@ -45,13 +45,17 @@ class ArmRenderer:
         self._up = np.array([-math.cos(az) * math.sin(el), -math.sin(az) * math.sin(el), math.cos(el)])
         reach = spec.d4 + spec.upper[3]
         top = spec.d1 + spec.upper[1] + reach
-        corners = np.array([[x, y, z] for x in (-reach, reach) for y in (-reach, reach) for z in (-reach, top)])
-        u, v = corners @ self._right, corners @ self._up
-        margin = 0.05
-        self._scale = (1 - 2 * margin) * min(self.width / (u.max() - u.min()), self.height / (v.max() - v.min()))
+        self.frame_points(np.array([[x, y, z] for x in (-reach, reach) for y in (-reach, reach) for z in (-reach, top)]))
+        self._figure = None
+
+    def frame_points(self, points: np.ndarray, margin: float = 0.08) -> None:
+        """Fit the view to world points (K, 3) mm (the env frames each task: column, segment, plan)."""
+        points = np.asarray(points, dtype=np.float64)
+        u, v = points @ self._right, points @ self._up
+        span_u, span_v = max(u.max() - u.min(), 1.0), max(v.max() - v.min(), 1.0)
+        self._scale = (1 - 2 * margin) * min(self.width / span_u, self.height / span_v)
         self._u0 = (u.max() + u.min()) / 2
         self._v0 = (v.max() + v.min()) / 2
-        self._figure = None
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """World points (..., 3) mm -> pixel coordinates (..., 2) as (column, row) floats."""
