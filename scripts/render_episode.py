@@ -15,10 +15,10 @@ import gymnasium as gym
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402 - after choosing the headless backend
+import matplotlib.pyplot as plt
 
-import sph4_env  # noqa: E402,F401 - registers the env
-from agents.geometric import PlanFollower  # noqa: E402
+import sph4_env  # noqa: F401 - registers the env
+from agents.geometric import PlanFollower
 
 
 def main() -> None:
