@@ -370,6 +370,8 @@ def plan_report(p: Plan, *, spec: ArmSpec = PAPER_ARM, substeps: int = 50) -> di
     step_paper = ArmSpec.to_paper_units(abs_steps)
     dq2_sign = np.sign(p.q_goal[1] - p.q_initial[1])
     reversals = int(np.sum(np.sign(steps[:, 1]) * dq2_sign < 0)) if dq2_sign != 0 else 0
+    nominal = abs(p.q_goal[1] - p.q_initial[1]) / p.n_div
+    q2_jump = float(abs_steps[:, 1].max() / nominal) if nominal > 0 else None
 
     s = np.linspace(0.0, 1.0, substeps + 1)[:-1]
     interp = q[:-1, None, :] + steps[:, None, :] * s[None, :, None]  # shortest-way q1 interpolation
@@ -398,6 +400,7 @@ def plan_report(p: Plan, *, spec: ArmSpec = PAPER_ARM, substeps: int = 50) -> di
         "max_joint_step": {name: float(v) for name, v in zip(JOINT_NAMES, step_paper.max(axis=0))},
         "max_joint_step_at": {name: int(v) for name, v in zip(JOINT_NAMES, abs_steps.argmax(axis=0))},
         "q2_reversals": reversals,
+        "q2_max_step_over_nominal": q2_jump,
         "singular_min_distance": per_set,
         "max_interp_deviation_mm": float(deviation.max()),
         "interp_leaves_limits": bool(not inside.all()),
