@@ -101,6 +101,7 @@ from numpy.typing import ArrayLike
 
 from sph4_env import kinematics as kin
 from sph4_env.arm import JOINT_NAMES, N_JOINTS, PAPER_ARM, ArmSpec
+from sph4_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_JOINT_SPEEDS
 from sph4_env.singular import catalogue
 
 __all__ = [
@@ -120,7 +121,7 @@ __all__ = [
 #: The tracking laws, see the module docstring.
 METHODS: tuple[str, ...] = ("pinv", "transpose", "dls")
 #: Default joint speed limits ``(q1 rad/s, q2 mm/s, q3 rad/s, q4 mm/s)``.
-DEFAULT_MAX_JOINT_SPEED: tuple[float, float, float, float] = (1.0, 200.0, 1.0, 200.0)
+DEFAULT_MAX_JOINT_SPEED = DEFAULT_JOINT_SPEEDS  # the env's limits: CLIK and the env move the arm alike
 #: Start and goal tips closer than this (mm) do not define a segment.
 COINCIDENT_TOL = 1e-9
 #: Central finite-difference step for ∇w, as a fraction of each joint's range.
@@ -174,7 +175,7 @@ class ClikConfig:
 
     method: Literal["pinv", "transpose", "dls"] = "dls"
     gain: float = 10.0
-    dt: float = 0.05
+    dt: float = DEFAULT_CONTROL_PERIOD
     max_joint_speed: tuple[float, float, float, float] = DEFAULT_MAX_JOINT_SPEED
     cartesian_speed: float = 100.0
     cartesian_accel: float = 200.0
