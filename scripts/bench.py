@@ -15,8 +15,10 @@ multiple of it: a single-configuration function cannot be cheaper than the few n
 Timing is timeit's best-of-N: each figure is the smallest of ``--repeat`` rounds, each round looping the
 call until it has run for at least ``--min-time`` seconds (garbage collection off, ``time.perf_counter``).
 Figures are microseconds per call (``*_us``) or per configuration of a batch (``*_us_per_config``);
-the ``generator`` part reports throughputs (``*_points_per_s``). A figure that could not be measured (an
-optional package missing) is ``null`` in the JSON object and ``n/a`` in the table.
+the ``generator`` part reports throughputs (``*_points_per_s``), the ``vector`` part env-steps per second.
+A figure that could not be measured (an optional package missing) is ``null`` in the JSON object and
+``n/a`` in the table. A figure with a sub-key (``Figure.sub``, e.g. one per number of sub-envs) is
+``key[sub]`` in the table and ``{"key": {"sub": value, ...}}`` in the JSON object.
 
 Parts (``--only``):
 
@@ -29,6 +31,13 @@ Parts (``--only``):
   (``ikine_LM`` in Python, ``ik_LM`` in C++), in points per second. Needs the ``bench`` extra
   (``pip install -e .[bench]``); without it the RTB figures are ``null`` and the part says so.
   See :func:`bench_generator` for what exactly is timed.
+* ``env`` — one ``gymnasium.make("Sph4StraightPath-v0")`` env (default wrappers) against Gymnasium's
+  ``Pendulum-v1`` and ``Reacher-v5`` (MuJoCo; needs ``mujoco`` and ``imageio``, else ``null``), timed the same
+  way in interleaved rounds: µs per ``env.step(action)`` with pre-generated actions, resets on episode end
+  included in the average. See :func:`bench_env`.
+* ``vector`` — env-steps/s of the native vector env (``make_vec(..., "vector_entry_point")``) and of a
+  ``SyncVectorEnv`` of the single env at N = 1, 64, 4096 sub-envs (``--batch`` caps N), auto-resets
+  included, and the native env's peak memory at the largest N. See :func:`bench_vector`.
 
 Adding a part: write ``def bench_<name>(ctx: Context) -> list[Figure]`` and add it to :data:`PARTS`. Its
 figures appear in the table and in the JSON object under their keys; keys must be unique across parts.
@@ -38,6 +47,8 @@ Configurations are drawn uniformly inside the arm's joint box from a seeded nump
 from __future__ import annotations
 
 import argparse
+import gc
+import itertools
 import json
 import math
 import os
@@ -64,10 +75,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--repeat", type=int, default=5, help="rounds per figure; the best round is reported")
     parser.add_argument("--min-time", type=float, default=0.05, help="seconds each round loops for, at least")
     parser.add_argument("--batch", type=int, default=100_000, help="configurations in a batched call")
+    parser.add_argument("--round-time", type=float, default=0.2,
+                        help="seconds each round of the env and vector parts loops for, at least")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random configurations")
     args = parser.parse_args(argv)
-    if args.repeat < 1 or args.batch < 1 or args.min_time < 0:
-        parser.error("--repeat and --batch must be >= 1 and --min-time >= 0")
+    if args.repeat < 1 or args.batch < 1 or args.min_time < 0 or args.round_time < 0:
+        parser.error("--repeat and --batch must be >= 1, --min-time and --round-time >= 0")
     return args
 
 
@@ -79,14 +92,23 @@ class Figure:
     Attributes:
         key: JSON key, unique across parts (e.g. ``"fk_single_us"``).
         value: The number, in ``unit``; ``None`` where it could not be measured (JSON ``null``).
-        unit: ``"us/call"``, ``"us/config"``, ``"points/s"``, ``"mm"`` or ``""`` for counts and ratios.
+        unit: ``"us/call"``, ``"us/config"``, ``"points/s"``, ``"steps/s"``, ``"mm"``, ``"MB"`` or ``""`` for
+            counts and ratios.
         label: What was measured, for the table.
+        sub: ``None``, or the figure's entry in the JSON object ``key`` (e.g. the number of sub-envs, as a
+            string): figures sharing a key and differing in ``sub`` form one JSON object.
     """
 
     key: str
     value: float | None
     unit: str
     label: str
+    sub: str | None = None
+
+    @property
+    def name(self) -> str:
+        """``key``, or ``key[sub]``: unique across the run."""
+        return self.key if self.sub is None else f"{self.key}[{self.sub}]"
 
 
 @dataclass
@@ -385,11 +407,342 @@ def bench_generator(ctx: Context) -> list[Figure]:
     return figures
 
 
+# ---------------------------------------------------------------------------------------------- env and vector env
+#: The env under test, as registered by ``import sph4_env``.
+ENV_ID = "Sph4StraightPath-v0"
+#: Gymnasium's envs timed beside it in the ``env`` part: (figure-key stem, id).
+REFERENCE_ENVS: tuple[tuple[str, str], ...] = (("pendulum", "Pendulum-v1"), ("reacher", "Reacher-v5"))
+#: Pre-generated actions each single env cycles through (drawn once, uniformly in its action space).
+ACTION_POOL = 1024
+#: Sub-env counts of the ``vector`` part (each capped by ``--batch``).
+VECTOR_SIZES = (1, 64, 4096)
+#: Pre-generated action batches each vector env cycles through.
+VECTOR_ACTION_POOL = 32
+#: A SyncVectorEnv with more sub-envs than this is timed on a short window only (:data:`SYNC_SHORT_CALLS`).
+SYNC_FULL_MAX = 64
+#: ``step`` calls per round of the short SyncVectorEnv window (no episode ends inside it).
+SYNC_SHORT_CALLS = 8
+#: Steps after the reset in the memory measurement of the native vector env.
+MEMORY_STEPS = 100
+
+
+def _box_actions(space, count: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """``count`` actions drawn uniformly in the Box ``space`` (its dtype), each its own (shape,) array."""
+    low, high = np.broadcast_to(space.low, space.shape), np.broadcast_to(space.high, space.shape)
+    draws = rng.uniform(low, high, (count, *space.shape)).astype(space.dtype)
+    return [draws[k] for k in range(count)]
+
+
+def _timed(fn: Callable[[], object]) -> float:
+    """Seconds of one ``fn()`` call, garbage collection off (as timeit does)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        t0 = time.perf_counter()
+        fn()
+        return time.perf_counter() - t0
+    finally:
+        if enabled:
+            gc.enable()
+
+
+class _SingleEnvLoop:
+    """Steps one env over a cycle of pre-generated actions, resetting when an episode ends (timed with it)."""
+
+    def __init__(self, env, actions: list[np.ndarray]):
+        self.env, self.actions = env, actions
+        self.steps = self.ended = 0
+        self._pos = 0
+
+    def run(self, n: int) -> None:
+        step, reset, actions, pool = self.env.step, self.env.reset, self.actions, len(self.actions)
+        ended = 0
+        start = self._pos
+        for action in itertools.islice(itertools.cycle(actions[start:] + actions[:start]), n):
+            _, _, terminated, truncated, _ = step(action)
+            if terminated or truncated:
+                reset()
+                ended += 1
+        self._pos = (start + n) % pool
+        self.steps += n
+        self.ended += ended
+
+    def calibrate(self, round_time: float) -> int:
+        """Steps per round: doubled until one round takes ``round_time`` (the doubling warms the env up)."""
+        n = 64
+        while _timed(lambda n=n: self.run(n)) < round_time and n < 1 << 24:
+            n *= 2
+        return n
+
+
+def _make_env(env_id: str):
+    """``(gymnasium.make(env_id), None)``, or ``(None, reason)`` if it cannot be made."""
+    import gymnasium as gym
+
+    import sph4_env  # noqa: F401 - registers Sph4StraightPath-v0
+
+    try:
+        return gym.make(env_id), None
+    except Exception as exc:  # noqa: BLE001 - a missing optional dependency (mujoco, imageio) must not stop the bench
+        return None, f"{type(exc).__name__}: {exc}"
+
+
+def bench_env(ctx: Context) -> list[Figure]:
+    """The single env's step and reset against Gymnasium's Pendulum-v1 and Reacher-v5, timed alike.
+
+    Every env is built with ``gymnasium.make`` (its default wrappers: TimeLimit, OrderEnforcing,
+    PassiveEnvChecker), reset with ``--seed``, and stepped over a pool of :data:`ACTION_POOL` actions drawn
+    once, uniformly in its action space (sampling inside the loop would cost more than a Pendulum step).
+    When an episode ends (terminated or truncated) the loop calls ``reset()`` and that time stays in the
+    round: ``*_step_us`` is the average cost of a step *with its share of the resets*, which differs between
+    the envs (this env and Pendulum truncate at 200 steps, Reacher at 50; this env's reset samples and plans a
+    task, see ``env_reset_us``). Each env's steps per round are doubled until one round takes
+    ``--round-time``; then ``--repeat`` rounds run interleaved (this env, Pendulum, Reacher, this env, ...),
+    garbage collection off. ``*_step_us`` is each env's best round; ``env_over_pendulum`` and
+    ``env_over_reacher`` are the *median over rounds* of the ratio of that round's two figures, which
+    machine noise hits alike. ``*_reset_us`` times ``reset()`` alone (best of ``--repeat``, ``--min-time``).
+
+    Without Reacher-v5 (mujoco or imageio missing) its figures are ``None``, with a line on stderr saying why.
+    """
+    import statistics
+
+    stems = ["env"] + [stem for stem, _ in REFERENCE_ENVS]
+    ids = dict([("env", ENV_ID), *REFERENCE_ENVS])
+    loops: dict[str, _SingleEnvLoop] = {}
+    for stem in stems:
+        env, why = _make_env(ids[stem])
+        if env is None:
+            if stem == "env":
+                raise RuntimeError(f"gymnasium.make({ENV_ID!r}) failed: {why}")
+            print(f"env: {ids[stem]} unavailable ({why}): its figures are null", file=sys.stderr)
+            continue
+        env.reset(seed=ctx.args.seed)
+        env.action_space.seed(ctx.args.seed)
+        loops[stem] = _SingleEnvLoop(env, _box_actions(env.action_space, ACTION_POOL, ctx.rng))
+
+    counts = {stem: loop.calibrate(ctx.args.round_time) for stem, loop in loops.items()}
+    for loop in loops.values():
+        loop.steps = loop.ended = 0  # count episode ends over the timed rounds only
+    rounds: dict[str, list[float]] = {stem: [] for stem in loops}
+    for _ in range(ctx.args.repeat):
+        for stem, loop in loops.items():
+            rounds[stem].append(_timed(lambda loop=loop, n=counts[stem]: loop.run(n)) * 1e6 / counts[stem])
+
+    figures = []
+    for stem in stems:
+        env_id = ids[stem]
+        loop = loops.get(stem)
+        if loop is None:
+            figures.append(Figure(f"{stem}_step_us", None, "us/call", f"not measured: {env_id} unavailable"))
+            continue
+        per_1000 = 1000 * loop.ended / loop.steps
+        figures.append(Figure(f"{stem}_step_us", min(rounds[stem]), "us/call",
+                              f"{env_id} step, resets included ({per_1000:.1f} episode ends/1000 steps), "
+                              f"{counts[stem]} steps/round"))
+    for stem in stems:
+        loop = loops.get(stem)
+        value = time_us(ctx, loop.env.reset) if loop is not None else None
+        figures.append(Figure(f"{stem}_reset_us", value, "us/call", f"{ids[stem]} reset() alone"))
+    for stem, env_id in REFERENCE_ENVS:
+        if stem in loops:
+            per_round = [a / b for a, b in zip(rounds["env"], rounds[stem])]
+            value = statistics.median(per_round)
+            text = (f"env step / {env_id} step: median of {len(per_round)} interleaved rounds "
+                    f"(range {min(per_round):.3g}-{max(per_round):.3g})")
+        else:
+            value, text = None, f"not measured: {env_id} unavailable"
+        figures.append(Figure(f"env_over_{stem}", value, "", text))
+    for loop in loops.values():
+        loop.env.close()
+    return figures
+
+
+def _vector_rounds(venv, actions: list[np.ndarray], calls: int, repeat: int) -> float:
+    """Best seconds of ``repeat`` rounds of ``calls`` ``venv.step`` calls cycling ``actions``; state carries on."""
+    pool = len(actions)
+    position = [0]
+
+    def run() -> None:
+        step, start = venv.step, position[0]
+        for k in range(start, start + calls):
+            step(actions[k % pool])
+        position[0] = (start + calls) % pool
+
+    return min(_timed(run) for _ in range(repeat))
+
+
+def _vector_env(n: int, mode: str):
+    import gymnasium as gym
+
+    import sph4_env  # noqa: F401 - registers Sph4StraightPath-v0
+
+    return gym.make_vec(ENV_ID, num_envs=n, vectorization_mode=mode)
+
+
+def _throughput(ctx: Context, n: int, mode: str, period: int) -> tuple[float, str]:
+    """Env-steps/s of ``make_vec(ENV_ID, n, mode)`` and a description of the window timed.
+
+    Full protocol: rounds of a multiple of ``period`` calls (an episode plus its NEXT_STEP reset call), at
+    least two periods and ``--round-time``, so that every round holds the auto-resets at their steady rate
+    (every sub-env ends an episode at least once per period: truncation). Short window (a SyncVectorEnv with
+    more than :data:`SYNC_FULL_MAX` sub-envs): rounds of :data:`SYNC_SHORT_CALLS` calls, all inside the first
+    episode, so no reset is timed.
+    """
+    venv = _vector_env(n, mode)
+    try:
+        venv.reset(seed=ctx.args.seed)
+        actions = _box_actions(venv.action_space, VECTOR_ACTION_POOL, ctx.rng)
+        if mode == "sync" and n > SYNC_FULL_MAX:
+            venv.step(actions[-1])  # one warm-up call
+            rounds = max(1, min(ctx.args.repeat, (period - 3) // SYNC_SHORT_CALLS))
+            seconds = _vector_rounds(venv, actions, SYNC_SHORT_CALLS, rounds)
+            return (n * SYNC_SHORT_CALLS / seconds,
+                    f"{SYNC_SHORT_CALLS} calls x best of {rounds} rounds inside the first episode: no reset timed")
+        warm = _vector_rounds(venv, actions, 2 * period, 1)  # warm-up, and the cost of a period
+        periods = max(2, math.ceil(ctx.args.round_time / (warm / 2)))
+        calls = periods * period
+        seconds = _vector_rounds(venv, actions, calls, ctx.args.repeat)
+        return n * calls / seconds, f"{calls} calls/round ({periods} x {period}): auto-resets included"
+    finally:
+        venv.close()
+
+
+def _traced_peak_mb(ctx: Context, n: int) -> float:
+    """tracemalloc's peak (MB, 1e6 bytes) over ``reset()`` + :data:`MEMORY_STEPS` steps of the native env."""
+    import tracemalloc
+
+    venv = _vector_env(n, "vector_entry_point")
+    actions = _box_actions(venv.action_space, min(VECTOR_ACTION_POOL, MEMORY_STEPS), ctx.rng)
+    gc.collect()
+    tracing = tracemalloc.is_tracing()
+    if not tracing:
+        tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        tracemalloc.reset_peak()
+        venv.reset(seed=ctx.args.seed)
+        for k in range(MEMORY_STEPS):
+            venv.step(actions[k % len(actions)])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        if not tracing:
+            tracemalloc.stop()
+        venv.close()
+    return (peak - base) / 1e6
+
+
+#: Run in a fresh interpreter by :func:`_rss_delta_mb`: argv n, seed, steps; prints ``<bytes> <method>``.
+#: On Linux the high-water mark is reset (``/proc/self/clear_refs``) and the growth is ``VmHWM`` after the calls
+#: minus ``VmRSS`` before. Elsewhere it is the growth of ``getrusage``'s ``ru_maxrss``, which only moves once
+#: the process passes its earlier peak (the imports; or, after a fork, the parent's size): a lower bound.
+_RSS_PROBE = """
+import re, resource, sys
+import gymnasium as gym
+import numpy as np
+import sph4_env
+n, seed, steps = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+venv = gym.make_vec("Sph4StraightPath-v0", num_envs=n, vectorization_mode="vector_entry_point")
+actions = np.random.default_rng(seed).uniform(-1, 1, (8, n, 4)).astype(np.float32)
+def status(key):
+    with open("/proc/self/status") as f:
+        return int(re.search(key + r":\\s+(\\d+) kB", f.read()).group(1)) * 1024
+try:
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+    before, method = status("VmRSS"), "VmHWM"
+except OSError:
+    unit = 1 if sys.platform == "darwin" else 1024  # ru_maxrss: bytes on macOS, KiB on Linux
+    before, method = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * unit, "ru_maxrss"
+venv.reset(seed=seed)
+for k in range(steps):
+    venv.step(actions[k % 8])
+after = status("VmHWM") if method == "VmHWM" else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * unit
+print(after - before, method)
+"""
+
+
+def _rss_delta_mb(ctx: Context, n: int) -> tuple[float | None, str]:
+    """Peak-RSS growth over ``reset()`` + :data:`MEMORY_STEPS` steps in a fresh interpreter (MB) and how it
+    was read (``"VmHWM"`` or ``"ru_maxrss"``, see :data:`_RSS_PROBE`), or ``(None, why)``."""
+    import subprocess
+
+    cmd = [sys.executable, "-c", _RSS_PROBE, str(n), str(ctx.args.seed), str(MEMORY_STEPS)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=True)
+        grown, method = proc.stdout.split()[-2:]
+        return int(grown) / 1e6, method
+    except Exception as exc:  # noqa: BLE001 - no resource module (Windows), a failed probe: report null
+        detail = getattr(exc, "stderr", "") or ""
+        return None, f"{type(exc).__name__}: {exc} {detail.strip()[-300:]}"
+
+
+def bench_vector(ctx: Context) -> list[Figure]:
+    """Env-steps/s of the native vector env and of a SyncVectorEnv of the single env; the native env's memory.
+
+    N runs over :data:`VECTOR_SIZES` (1, 64, 4096), each capped by ``--batch``. An env-step is one sub-env
+    advanced by one ``step`` call: a call on N sub-envs counts N, the calls in which a finished sub-env resets
+    (NEXT_STEP auto-reset) included. Actions: :data:`VECTOR_ACTION_POOL` batches drawn once, uniformly in
+    [-1, 1], cycled. The native env (``make_vec(..., vectorization_mode="vector_entry_point")``) is timed
+    over whole periods of ``max_episode_steps + 1`` calls, at least two (402 calls at N = 4096): every sub-env
+    is truncated at 200 steps if not done before, so each round holds its episode ends and the re-sampling of
+    their tasks (``_install`` / ``sample_tasks``) at the steady rate. Best of ``--repeat`` rounds of at least
+    ``--round-time``.
+
+    The ``SyncVectorEnv`` (``vectorization_mode="sync"``: ``gymnasium.make`` envs with their wrappers) is timed
+    the same way up to N = :data:`SYNC_FULL_MAX`; above, a step costs tens of ms and a reset wave seconds, so
+    it is timed on :data:`SYNC_SHORT_CALLS`-call rounds inside the first episode, *without* resets. Its ratio
+    ``vector_over_sync[4096]`` (native with resets / sync without) therefore understates the native env's lead.
+
+    Memory at the largest N: ``vector_peak_memory_mb_<N>`` is tracemalloc's peak of traced allocations (Python
+    objects and numpy buffers) over ``reset()`` + :data:`MEMORY_STEPS` steps of a freshly built env (its
+    constructor's arrays not counted; 100 steps hold no auto-reset, the reset samples all N tasks), in
+    10^6 bytes; ``vector_rss_delta_mb_<N>`` is the growth of the peak resident set over the same calls in a
+    fresh interpreter, after the imports and the env's construction (``/proc``'s ``VmHWM`` reset before the
+    calls on Linux, else ``getrusage``'s ``ru_maxrss``: a lower bound; see :data:`_RSS_PROBE`).
+    """
+    import gymnasium as gym
+
+    import sph4_env  # noqa: F401 - registers Sph4StraightPath-v0
+
+    period = gym.spec(ENV_ID).max_episode_steps + 1
+    sizes = sorted({min(n, ctx.args.batch) for n in VECTOR_SIZES})
+    figures: list[Figure] = []
+    native: dict[int, float] = {}
+    sync: dict[int, float] = {}
+    for n in sizes:
+        native[n], text = _throughput(ctx, n, "vector_entry_point", period)
+        figures.append(Figure("vector_steps_per_s", native[n], "steps/s", f"native vector env, N={n}: {text}",
+                              sub=str(n)))
+    for n in sizes:
+        sync[n], text = _throughput(ctx, n, "sync", period)
+        figures.append(Figure("sync_vector_steps_per_s", sync[n], "steps/s", f"SyncVectorEnv, N={n}: {text}",
+                              sub=str(n)))
+    for n in sizes:
+        short = n > SYNC_FULL_MAX
+        figures.append(Figure("vector_over_sync", native[n] / sync[n], "",
+                              f"env-steps/s, N={n}: native / SyncVectorEnv"
+                              + (" (sync timed without resets: an underestimate)" if short else ""), sub=str(n)))
+    n = sizes[-1]
+    figures.append(Figure(f"vector_peak_memory_mb_{n}", _traced_peak_mb(ctx, n), "MB",
+                          f"native, N={n}: tracemalloc peak over reset() + {MEMORY_STEPS} steps"))
+    rss, how = _rss_delta_mb(ctx, n)
+    if rss is None:
+        print(f"vector: the RSS probe failed ({how}): vector_rss_delta_mb_{n} is null", file=sys.stderr)
+        how = "probe failed"
+    elif how != "VmHWM":
+        how += ", a lower bound"
+    figures.append(Figure(f"vector_rss_delta_mb_{n}", rss, "MB",
+                          f"native, N={n}: peak-RSS growth over reset() + {MEMORY_STEPS} steps, fresh process ({how})"))
+    return figures
+
+
 #: The selectable parts, in the order they run. Keys are the names ``--only`` accepts.
 PARTS: dict[str, Callable[[Context], list[Figure]]] = {
     "kinematics": bench_kinematics,
     "singular": bench_singular,
     "generator": bench_generator,
+    "env": bench_env,
+    "vector": bench_vector,
 }
 
 #: Ratios worth a line of their own: (key, numerator key, denominator key, description). A ratio is
@@ -436,11 +789,11 @@ def table(figures: Sequence[Figure], derived: Sequence[Figure], ref_us: float) -
         measured = f.value is not None
         in_calls = f"{f.value / ref_us:12.1f}" if measured and f.unit == "us/call" and ref_us else " " * 12
         value = f"{'n/a':>10}" if not measured else f"{f.value:10.4g}" if f.unit else f"{f.value:10g}"
-        lines.append(f"{f.key:<42} {value}  {f.unit:<9} {in_calls}  {f.label}")
+        lines.append(f"{f.name:<42} {value}  {f.unit:<9} {in_calls}  {f.label}")
     named = [f for f in derived if not f.key.endswith("_over_numpy_call")]
     if named:
         lines += ["", "ratios (same run):"]
-        lines += [f"  {f.key:<40} {f.value:10.3g}  {f.label}" for f in named]
+        lines += [f"  {f.name:<40} {f.value:10.3g}  {f.label}" for f in named]
     return "\n".join(lines)
 
 
@@ -453,18 +806,26 @@ def main(argv: Sequence[str] | None = None) -> dict:
     ctx.numpy_call_us = figures[0].value
     for name in selected:
         figures += PARTS[name](ctx)
-    values = {f.key: f.value for f in figures}
-    if len(values) != len(figures):
+    names = {f.name for f in figures}
+    values = {f.key: f.value for f in figures if f.sub is None}
+    grouped: dict[str, dict[str, float | None]] = {}
+    for f in figures:
+        if f.sub is not None:
+            grouped.setdefault(f.key, {})[f.sub] = f.value
+    if len(names) != len(figures) or set(values) & set(grouped):
         raise RuntimeError("two parts report the same figure key")
     derived = ratios(values)
 
     report = table(figures, derived, ctx.numpy_call_us)
-    header = (f"sph4_env bench: parts {', '.join(selected)}; best of {args.repeat} rounds of >= {args.min_time:g} s; "
+    header = (f"sph4_env bench: parts {', '.join(selected)}; best of {args.repeat} rounds of >= {args.min_time:g} s "
+              f"(env, vector: >= {args.round_time:g} s); "
               f"batch {args.batch}; {platform.machine()} with {os.cpu_count()} CPUs, shared: compare ratios only")
     result = {
         **values,
+        **grouped,
         **{f.key: f.value for f in derived},
-        "meta": {"parts": selected, "repeat": args.repeat, "min_time_s": args.min_time, "batch": args.batch,
+        "meta": {"parts": selected, "repeat": args.repeat, "min_time_s": args.min_time,
+                 "round_time_s": args.round_time, "batch": args.batch,
                  "seed": args.seed, "python": platform.python_version(), "numpy": np.__version__,
                  "machine": platform.machine(), "cpus": os.cpu_count()},
     }

@@ -13,7 +13,7 @@ from gymnasium import spaces
 
 from .arm import N_JOINTS, PAPER_ARM, ArmSpec
 from .singular import catalogue
-from .task import RewardWeights, Task, TaskDistribution, pinned_task, sample_task
+from .task import RewardWeights, Task, TaskBatch, TaskDistribution, pinned_task, sample_task_batch
 
 __all__ = ["DEFAULT_JOINT_SPEEDS", "OBS_SIZE", "Sph4StraightPathEnv", "Sph4StraightPathGoalEnv", "make_env"]
 
@@ -22,6 +22,7 @@ DEFAULT_JOINT_SPEEDS = (math.radians(90.0), 200.0, math.radians(90.0), 200.0)
 DEFAULT_CONTROL_PERIOD = 0.05  # s
 DEFAULT_SUCCESS_TOLERANCE = 2.0  # mm
 OBS_SIZE = 24
+TASK_BUFFER = 64  # tasks sampled (and planned) at once for the coming resets
 BACKENDS = ("analytic", "mujoco")
 OBSERVATION_MODES = ("vector", "goal")
 
@@ -157,6 +158,8 @@ class Sph4StraightPathEnv(gym.Env):
         self._trace: list[tuple[float, float, float]] = []
         self._renderer = None
         self._framed: Task | None = None
+        self._task_buffer: TaskBatch | None = None
+        self._buffer_pos = 0
 
     # ================================================================== gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -171,7 +174,7 @@ class Sph4StraightPathEnv(gym.Env):
             self.task = pinned_task(pinned["q_initial"], pinned["q_goal"], spec=self.arm,
                                     n_div=self.task_distribution.n_div)
         else:
-            self.task = sample_task(self.np_random, spec=self.arm, distribution=self.task_distribution)
+            self.task = self._next_sampled_task(reseeded=seed is not None)
         self._set_line(self.task)
         self._q = [float(v) for v in self.task.q_initial]
         self._prev_action = [0.0] * N_JOINTS
@@ -271,6 +274,20 @@ class Sph4StraightPathEnv(gym.Env):
             self._renderer = None
 
     # ================================================================== internals
+    def _next_sampled_task(self, reseeded: bool) -> Task:
+        """The next task from a buffer sampled in batches of TASK_BUFFER from the env's RNG.
+
+        Planning tasks one by one costs ~0.4 ms per reset, in a batch of 64 ~25 µs each; a seed still
+        fixes the whole sequence (the buffer is refilled from ``np_random`` and dropped on reseeding).
+        """
+        if reseeded or self._task_buffer is None or self._buffer_pos >= len(self._task_buffer):
+            self._task_buffer = sample_task_batch(self.np_random, TASK_BUFFER, spec=self.arm,
+                                                  distribution=self.task_distribution)
+            self._buffer_pos = 0
+        task = self._task_buffer.task(self._buffer_pos)
+        self._buffer_pos += 1
+        return task
+
     def _set_line(self, task: Task) -> None:
         self._a = [float(v) for v in task.start]
         self._b = [float(v) for v in task.end]

@@ -14,15 +14,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from .arm import PAPER_ARM, ArmSpec
-from .geometric import Plan, plan, plan_batch
+from .geometric import BatchPlan, Plan, plan, plan_batch
 from .kinematics import forward
 
-__all__ = ["RewardWeights", "Task", "TaskDistribution", "pinned_task", "sample_task", "sample_tasks"]
+__all__ = ["RewardWeights", "Task", "TaskBatch", "TaskDistribution", "pinned_task", "sample_task", "sample_task_batch",
+           "sample_tasks"]
 
 
 @dataclass(frozen=True)
@@ -92,13 +93,29 @@ class TaskDistribution:
 
 @dataclass(frozen=True)
 class Task:
-    """One episode's task. ``q_initial`` is the start actually used (the re-planned one if re-planned)."""
+    """One episode's task. ``q_initial`` is the start actually used (the re-planned one if re-planned).
+
+    The expert plan is built on first access from the batch it was sampled in (most episodes never
+    need it as an object).
+    """
 
     q_initial: np.ndarray
     q_goal: np.ndarray
     start: np.ndarray  # (3,) mm, FK(q_initial)
     end: np.ndarray  # (3,) mm, FK(q_goal)
-    plan: Plan = field(repr=False)
+    _plan: Plan | None = field(default=None, repr=False)
+    _source: tuple[BatchPlan, int] | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def plan(self) -> Plan:
+        """The geometric generator's plan of this task (:class:`~sph4_env.geometric.Plan`)."""
+        if self._plan is None:
+            b, k = self._source
+            object.__setattr__(self, "_plan", Plan(
+                points=b.points[k], q=b.q[k], tip=b.tip[k], feasible=True, replanned=bool(b.replanned[k]),
+                q3_new=float(b.q3_new[k]) if b.replanned[k] else None, q_initial=b.q_initial[k],
+                q_goal=b.q_goal[k], reason=None))
+        return self._plan
 
     @property
     def length(self) -> float:
@@ -111,7 +128,46 @@ class Task:
 
 def _task_from_plan(p: Plan, spec: ArmSpec) -> Task:
     return Task(q_initial=p.q_initial.copy(), q_goal=p.q_goal.copy(), start=forward(p.q_initial, spec=spec),
-                end=forward(p.q_goal, spec=spec), plan=p)
+                end=forward(p.q_goal, spec=spec), _plan=p)
+
+
+@dataclass(frozen=True)
+class TaskBatch:
+    """Sampled tasks as arrays (what the vector env installs), with their batched plans.
+
+    Attributes:
+        plans: the :class:`~sph4_env.geometric.BatchPlan` of the tasks (all feasible).
+    """
+
+    plans: BatchPlan
+
+    def __len__(self) -> int:
+        return len(self.plans.q_initial)
+
+    @property
+    def q_initial(self) -> np.ndarray:
+        """(K, 4) starts actually used, internal units."""
+        return self.plans.q_initial
+
+    @property
+    def q_goal(self) -> np.ndarray:
+        return self.plans.q_goal
+
+    @property
+    def start(self) -> np.ndarray:
+        """(K, 3) mm: the plans' first points, FK(q_initial)."""
+        return self.plans.points[:, 0]
+
+    @property
+    def end(self) -> np.ndarray:
+        """(K, 3) mm: the plans' last points, FK(q_goal)."""
+        return self.plans.points[:, -1]
+
+    def task(self, k: int) -> Task:
+        """Task ``k`` as an object (its plan built on demand)."""
+        b = self.plans
+        return Task(q_initial=b.q_initial[k], q_goal=b.q_goal[k], start=b.points[k, 0], end=b.points[k, -1],
+                    _source=(b, k))
 
 
 def pinned_task(q_initial_paper: Sequence[float], q_goal_paper: Sequence[float], *, spec: ArmSpec = PAPER_ARM,
@@ -127,31 +183,50 @@ def pinned_task(q_initial_paper: Sequence[float], q_goal_paper: Sequence[float],
     return _task_from_plan(p, spec)
 
 
-def sample_tasks(rng: np.random.Generator, count: int, *, spec: ArmSpec = PAPER_ARM,
-                 distribution: TaskDistribution = TaskDistribution()) -> list[Task]:
-    """``count`` tasks drawn with ``rng`` (rejection sampling, batched plans)."""
+def sample_task_batch(rng: np.random.Generator, count: int, *, spec: ArmSpec = PAPER_ARM,
+                      distribution: TaskDistribution = TaskDistribution()) -> TaskBatch:
+    """``count`` tasks drawn with ``rng``: uniform pairs in the box, kept when long enough and plannable.
+
+    One batched FK and one batched plan per round of draws (rounds repeat until ``count`` are found).
+    """
     lo, hi = distribution.box(spec)
-    tasks: list[Task] = []
-    tries = 0
-    while len(tasks) < count:
-        if tries >= distribution.max_tries:
-            raise RuntimeError(f"no feasible task found in {distribution.max_tries} draws from {distribution}")
-        need = count - len(tasks)
-        batch = max(2 * need, 8)
-        q_i = rng.uniform(lo, hi, (batch, 4))
-        q_g = rng.uniform(lo, hi, (batch, 4))
-        tries += batch
-        length = np.linalg.norm(forward(q_g, spec=spec) - forward(q_i, spec=spec), axis=-1)
-        keep = length >= max(distribution.min_length_mm, 1e-6)
+    found: list[BatchPlan] = []
+    have = tries = 0
+    while have < count:
+        if tries >= distribution.max_tries * max(count, 1):
+            raise RuntimeError(f"no feasible task found in {tries} draws from {distribution}")
+        need = count - have
+        draws = max(need + need // 8 + 8, 16)  # ~99 % of draws are kept: one round almost always suffices
+        q_i = rng.uniform(lo, hi, (draws, 4))
+        q_g = rng.uniform(lo, hi, (draws, 4))
+        tries += draws
+        ends = forward(np.concatenate([q_i, q_g]), spec=spec)
+        keep = np.linalg.norm(ends[draws:] - ends[:draws], axis=-1) >= max(distribution.min_length_mm, 1e-6)
         if not keep.any():
             continue
         b = plan_batch(q_i[keep], q_g[keep], distribution.n_div, spec=spec)
-        for k in np.flatnonzero(b.feasible)[:need]:
-            p = Plan(points=b.points[k], q=b.q[k], tip=b.tip[k], feasible=True, replanned=bool(b.replanned[k]),
-                     q3_new=float(b.q3_new[k]) if b.replanned[k] else None, q_initial=b.q_initial[k],
-                     q_goal=b.q_goal[k], reason=None)
-            tasks.append(_task_from_plan(p, spec))
-    return tasks
+        idx = np.flatnonzero(b.feasible)[:need]
+        if len(idx):
+            found.append(_take(b, idx))
+            have += len(idx)
+    return TaskBatch(_concat(found))
+
+
+def _take(b: BatchPlan, idx: np.ndarray) -> BatchPlan:
+    return BatchPlan(**{f.name: getattr(b, f.name)[idx] for f in fields(BatchPlan)})
+
+
+def _concat(parts: list[BatchPlan]) -> BatchPlan:
+    if len(parts) == 1:
+        return parts[0]
+    return BatchPlan(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(BatchPlan)})
+
+
+def sample_tasks(rng: np.random.Generator, count: int, *, spec: ArmSpec = PAPER_ARM,
+                 distribution: TaskDistribution = TaskDistribution()) -> list[Task]:
+    """``count`` tasks drawn with ``rng``, as :class:`Task` objects (see :func:`sample_task_batch`)."""
+    batch = sample_task_batch(rng, count, spec=spec, distribution=distribution)
+    return [batch.task(k) for k in range(len(batch))]
 
 
 def sample_task(rng: np.random.Generator, *, spec: ArmSpec = PAPER_ARM,

@@ -30,9 +30,8 @@ from .env import (
     OBS_SIZE,
     Sph4StraightPathEnv,
 )
-from .kinematics import forward
 from .singular import catalogue
-from .task import RewardWeights, Task, TaskDistribution, pinned_task, sample_tasks
+from .task import RewardWeights, Task, TaskDistribution, pinned_task, sample_task_batch
 
 __all__ = ["SB3VecEnv", "Sph4StraightPathVectorEnv", "make_vector_env"]
 
@@ -120,7 +119,7 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         self._prev_action = np.zeros((N_JOINTS, n))
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
-        self.tasks: list[Task | None] = [None] * n
+        self._task_refs: list = [None] * n  # per sub-env: a Task, or (TaskBatch, index) built on demand
 
     # ================================================================== API
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
@@ -160,6 +159,7 @@ class Sph4StraightPathVectorEnv(VectorEnv):
                              "(allowed range [-1, 1]); state unchanged")
         a = np.clip(actions.T, -1.0, 1.0)  # (4, N); clipped as Gymnasium's Box actions
         stepping = ~self._autoreset  # NEXT_STEP: sub-envs that finished last step reset instead
+        everyone = bool(stepping.all())  # the common case: skip the masking
         q = self._q
         for j in range(N_JOINTS):
             x = q[j] + a[j] * self._step_size[j]
@@ -167,7 +167,7 @@ class Sph4StraightPathVectorEnv(VectorEnv):
                 np.clip(x, self._lo[j], self._hi[j], out=x)
             else:
                 x = self._lo[j] + np.mod(x - self._lo[j], 2 * math.pi)
-            q[j] = np.where(stepping, x, q[j])
+            q[j] = x if everyone else np.where(stepping, x, q[j])
         sing = self.singular_distance()
         dev, prog, goal_dist = self._line()
         w = self.weights
@@ -187,18 +187,21 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         }
         reward = terms["deviation"] + terms["singular"] + terms["limit"] + terms["action"] + terms["progress"] \
             + terms["success"]
-        self._progress = np.where(stepping, prog, self._progress)
-        self._prev_action = np.where(stepping, a, self._prev_action)
+        if everyone:
+            self._progress, self._prev_action = prog, a
+        else:
+            self._progress = np.where(stepping, prog, self._progress)
+            self._prev_action = np.where(stepping, a, self._prev_action)
         self._steps += stepping
         terminated = success & stepping
         truncated = (self._steps >= self.max_episode_steps) & stepping & ~terminated
-        if not stepping.all():
+        if not everyone:
             reward = np.where(stepping, reward, 0.0)
             for t in TERMS:
                 terms[t] = np.where(stepping, terms[t], 0.0)
 
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            if not stepping.all():
+            if not everyone:
                 self._install(~stepping, None)
                 sing = self.singular_distance()
                 dev, _, _ = self._line()
@@ -249,24 +252,31 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         if not len(idx):
             return
         if tasks is None:
-            tasks = sample_tasks(self.np_random, len(idx), spec=self.arm, distribution=self.task_distribution)
+            batch = sample_task_batch(self.np_random, len(idx), spec=self.arm, distribution=self.task_distribution)
+            q0, start, end = batch.q_initial, batch.start, batch.end
+            for j, k in enumerate(idx):
+                self._task_refs[k] = (batch, j)
         else:
-            tasks = [tasks[k] for k in idx]
-        for k, task in zip(idx, tasks):
-            self.tasks[k] = task
-        q0 = np.array([t.q_initial for t in tasks])
+            chosen = [tasks[k] for k in idx]
+            q0 = np.array([t.q_initial for t in chosen])
+            start = np.array([t.start for t in chosen])
+            end = np.array([t.end for t in chosen])
+            for k, t in zip(idx, chosen):
+                self._task_refs[k] = t
         self._q[:, idx] = q0.T
-        self._start[:, idx] = np.array([t.start for t in tasks]).T
-        self._end[:, idx] = np.array([t.end for t in tasks]).T
+        self._start[:, idx] = start.T
+        self._end[:, idx] = end.T
         axis = self._end[:, idx] - self._start[:, idx]
         self._length[idx] = np.sqrt(np.sum(axis * axis, axis=0))
         self._dir[:, idx] = axis / self._length[idx]
         self._prev_action[:, idx] = 0.0
         self._steps[idx] = 0
-        tip = forward(q0, spec=self.arm).T
-        rel = tip - self._start[:, idx]
-        along = rel[0] * self._dir[0, idx] + rel[1] * self._dir[1, idx] + rel[2] * self._dir[2, idx]
-        self._progress[idx] = np.clip(along / self._length[idx], 0.0, 1.0)
+        self._progress[idx] = 0.0  # every task starts at its segment's start: FK(q_initial) = start
+
+    def task(self, i: int) -> Task:
+        """Sub-env ``i``'s current task (built on demand)."""
+        ref = self._task_refs[i]
+        return ref if isinstance(ref, Task) else ref[0].task(ref[1])
 
     def _line(self):
         """Tip, deviation vector and goal vector (cached for :meth:`_observe`); returns (dev, t, goal dist)."""

@@ -48,3 +48,23 @@ def test_bench_singular_json():
     assert result["n_minimal_sets"] == len(catalogue().minimal_sets())
     assert "fk_single_us" not in result  # --only singular ran nothing else
     assert "singular_distance_single_us" in proc.stderr
+
+
+def test_bench_env_and_vector_json():
+    """The env and vector parts on small sizes: every documented key, the per-N objects keyed by N."""
+    cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "env", "--only", "vector", "--json", "--repeat", "1",
+           "--batch", "128", "--min-time", "0.001", "--round-time", "0.005"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True)
+    result = json.loads(proc.stdout)
+    for key in ("env_step_us", "pendulum_step_us", "env_reset_us", "env_over_pendulum",
+                "vector_peak_memory_mb_128"):
+        assert result[key] > 0, key
+    for key in ("reacher_step_us", "env_over_reacher"):  # null where Reacher-v5 cannot be made (no mujoco/imageio)
+        assert result[key] is None or result[key] > 0, key
+    assert result["vector_rss_delta_mb_128"] is None or result["vector_rss_delta_mb_128"] >= 0
+    sizes = ["1", "64", "128"]  # (1, 64, 4096) capped by --batch
+    for key in ("vector_steps_per_s", "sync_vector_steps_per_s", "vector_over_sync"):
+        assert sorted(result[key], key=int) == sizes, key
+        assert all(v > 0 for v in result[key].values()), key
+    assert "fk_single_us" not in result
+    assert "vector_steps_per_s[4096]" not in proc.stderr and "vector_steps_per_s[128]" in proc.stderr
