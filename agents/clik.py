@@ -100,8 +100,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from sph4_env import kinematics as kin
-from sph4_env.arm import JOINT_NAMES, N_JOINTS, PAPER_ARM, ArmSpec
-from sph4_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_JOINT_SPEEDS
+from sph4_env.arm import DEFAULT_JOINT_SPEEDS, JOINT_NAMES, N_JOINTS, PAPER_ARM, ArmSpec
+from sph4_env.env import DEFAULT_CONTROL_PERIOD
 from sph4_env.singular import catalogue
 
 __all__ = [

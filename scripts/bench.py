@@ -475,14 +475,14 @@ class _SingleEnvLoop:
         return n
 
 
-def _make_env(env_id: str):
-    """``(gymnasium.make(env_id), None)``, or ``(None, reason)`` if it cannot be made."""
+def _make_env(env_id: str, **kwargs):
+    """``(gymnasium.make(env_id, **kwargs), None)``, or ``(None, reason)`` if it cannot be made."""
     import gymnasium as gym
 
     import sph4_env  # noqa: F401 - registers Sph4StraightPath-v0
 
     try:
-        return gym.make(env_id), None
+        return gym.make(env_id, **kwargs), None
     except Exception as exc:  # noqa: BLE001 - a missing optional dependency (mujoco, imageio) must not stop the bench
         return None, f"{type(exc).__name__}: {exc}"
 
@@ -737,12 +737,61 @@ def bench_vector(ctx: Context) -> list[Figure]:
 
 
 #: The selectable parts, in the order they run. Keys are the names ``--only`` accepts.
+def bench_mujoco(ctx: Context) -> list[Figure]:
+    """The MuJoCo backend's env step against Reacher-v5, timed alike (interleaved rounds, resets included).
+
+    Both through ``gymnasium.make``; the same loop as :func:`bench_env`. Note what a step is: here one
+    0.05 s control period = 25 physics steps of 2 ms; Reacher-v5's is 0.02 s = 2 steps of 10 ms.
+    ``mujoco_step_per_sim_s_over_reacher`` compares the cost per *simulated second* as well.
+    """
+    import statistics
+
+    env, why = _make_env(ENV_ID, backend="mujoco")
+    if env is None:
+        raise RuntimeError(f"gymnasium.make({ENV_ID!r}, backend='mujoco') failed: {why}")
+    reacher, why_r = _make_env("Reacher-v5")
+    loops = {"mujoco": _SingleEnvLoop(env, _box_actions(env.action_space, ACTION_POOL, ctx.rng))}
+    if reacher is None:
+        print(f"mujoco: Reacher-v5 unavailable ({why_r}): its figures are null", file=sys.stderr)
+    else:
+        loops["reacher"] = _SingleEnvLoop(reacher, _box_actions(reacher.action_space, ACTION_POOL, ctx.rng))
+    for loop in loops.values():
+        loop.env.reset(seed=ctx.args.seed)
+    counts = {stem: loop.calibrate(ctx.args.round_time) for stem, loop in loops.items()}
+    rounds: dict[str, list[float]] = {stem: [] for stem in loops}
+    for _ in range(ctx.args.repeat):
+        for stem, loop in loops.items():
+            rounds[stem].append(_timed(lambda loop=loop, n=counts[stem]: loop.run(n)) * 1e6 / counts[stem])
+    step_s = {"mujoco": env.unwrapped.control_period}
+    figures = [Figure("mujoco_step_us", min(rounds["mujoco"]), "us/call",
+                      f"{ENV_ID} backend='mujoco' step (frame_skip {env.unwrapped._backend.frame_skip}, "
+                      f"timestep {env.unwrapped._backend.timestep * 1e3:g} ms), resets included")]
+    if "reacher" in loops:
+        step_s["reacher"] = reacher.unwrapped.dt
+        per_round = [a / b for a, b in zip(rounds["mujoco"], rounds["reacher"])]
+        figures += [
+            Figure("reacher_step_us", min(rounds["reacher"]), "us/call",
+                   f"Reacher-v5 step (dt {reacher.unwrapped.dt * 1e3:g} ms), resets included"),
+            Figure("mujoco_over_reacher", statistics.median(per_round), "",
+                   f"mujoco step / Reacher-v5 step: median of {len(per_round)} interleaved rounds"),
+            Figure("mujoco_step_per_sim_s_over_reacher",
+                   statistics.median(per_round) * step_s["reacher"] / step_s["mujoco"], "",
+                   "the same ratio per simulated second (a mujoco step simulates 2.5x longer)"),
+        ]
+    else:
+        figures.append(Figure("reacher_step_us", None, "us/call", f"not measured: {why_r}"))
+    for loop in loops.values():
+        loop.env.close()
+    return figures
+
+
 PARTS: dict[str, Callable[[Context], list[Figure]]] = {
     "kinematics": bench_kinematics,
     "singular": bench_singular,
     "generator": bench_generator,
     "env": bench_env,
     "vector": bench_vector,
+    "mujoco": bench_mujoco,
 }
 
 #: Ratios worth a line of their own: (key, numerator key, denominator key, description). A ratio is

@@ -37,6 +37,10 @@ JOINT_NAMES: tuple[str, ...] = ("q1", "q2", "q3", "q4")
 REVOLUTE: tuple[bool, ...] = (True, False, True, False)
 N_JOINTS = 4
 
+#: Default maximum joint speeds [q1 rad/s, q2 mm/s, q3 rad/s, q4 mm/s] — what a full action (±1) commands
+#: in the env, the CLIK trackers' rate limits and the MuJoCo servos' design speeds.
+DEFAULT_JOINT_SPEEDS: tuple[float, float, float, float] = (math.radians(90.0), 200.0, math.radians(90.0), 200.0)
+
 # Joints whose values lie within this distance (rad or mm) outside a limit are accepted as at the limit:
 # round-off from a conversion degrees -> radians must not make a printed configuration "out of range".
 LIMIT_TOLERANCE = 1e-9

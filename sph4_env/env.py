@@ -11,14 +11,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .arm import N_JOINTS, PAPER_ARM, ArmSpec
+from .arm import DEFAULT_JOINT_SPEEDS, N_JOINTS, PAPER_ARM, ArmSpec
 from .singular import catalogue
 from .task import RewardWeights, Task, TaskBatch, TaskDistribution, pinned_task, sample_task_batch
 
 __all__ = ["DEFAULT_JOINT_SPEEDS", "OBS_SIZE", "Sph4StraightPathEnv", "Sph4StraightPathGoalEnv", "make_env"]
 
-#: Maximum joint speeds [q1 rad/s, q2 mm/s, q3 rad/s, q4 mm/s] that a full action (±1) commands.
-DEFAULT_JOINT_SPEEDS = (math.radians(90.0), 200.0, math.radians(90.0), 200.0)
 DEFAULT_CONTROL_PERIOD = 0.05  # s
 DEFAULT_SUCCESS_TOLERANCE = 2.0  # mm
 OBS_SIZE = 24
@@ -109,8 +107,6 @@ class Sph4StraightPathEnv(gym.Env):
     ):
         if backend not in BACKENDS:
             raise ValueError(f"backend = {backend!r} is not one of {list(BACKENDS)}")
-        if backend == "mujoco":
-            raise NotImplementedError("backend='mujoco' is not available yet (the MuJoCo backend issue)")
         if observation_mode not in OBSERVATION_MODES:
             raise ValueError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -134,6 +130,11 @@ class Sph4StraightPathEnv(gym.Env):
         self.observation_mode = observation_mode
         self.render_mode = render_mode
         self.catalogue = catalogue(arm)
+        self._backend = None  # None: the analytic backend, integrated inline in step()
+        if backend == "mujoco":
+            from .backends.mujoco import MujocoBackend  # MuJoCo only when asked for
+
+            self._backend = MujocoBackend(arm, control_period=self.control_period, joint_speeds=tuple(speeds))
 
         self.action_space = spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float32)
         vector = spaces.Box(-1.0, 1.0, (OBS_SIZE,), np.float32)
@@ -158,6 +159,7 @@ class Sph4StraightPathEnv(gym.Env):
         self._trace: list[tuple[float, float, float]] = []
         self._renderer = None
         self._framed: Task | None = None
+        self._window = None
         self._task_buffer: TaskBatch | None = None
         self._buffer_pos = 0
 
@@ -177,6 +179,9 @@ class Sph4StraightPathEnv(gym.Env):
             self.task = self._next_sampled_task(reseeded=seed is not None)
         self._set_line(self.task)
         self._q = [float(v) for v in self.task.q_initial]
+        if self._backend is not None:
+            self._backend.reset(self.task.q_initial)
+            self._q = self._backend.joints().tolist()
         self._prev_action = [0.0] * N_JOINTS
         tip = self._tip()
         self._progress = self._line_state(tip)[3]
@@ -214,8 +219,13 @@ class Sph4StraightPathEnv(gym.Env):
             else:
                 x = self._lo[j] + (x - self._lo[j]) % (2.0 * math.pi)
             new_q[j] = x
-        self._q = new_q
-        tip = self._tip()
+        if self._backend is None:
+            self._q = new_q
+            tip = self._tip()
+        else:  # MuJoCo: the action moves the servo targets; the joints are what the physics made of them
+            self._backend.step(np.array(a))
+            self._q = new_q = self._backend.joints().tolist()
+            tip = tuple(self._backend.tip().tolist())
         dev, _, _, progress, goal_dist = self._line_state(tip)
         sing = self.catalogue.distance_single(new_q, check=False)  # new_q is finite: the action was checked
         w = self.weights
@@ -252,19 +262,31 @@ class Sph4StraightPathEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
-        from .render import ArmRenderer  # drawing code only when rendering
-
         if self._renderer is None:
-            self._renderer = ArmRenderer(self.arm)
+            if self._backend is None:
+                from .render import ArmRenderer  # drawing code only when rendering
+
+                self._renderer = ArmRenderer(self.arm)
+            else:
+                from .backends.mujoco import MujocoRenderer
+
+                self._renderer = MujocoRenderer(self._backend.model)
         if self._framed is not self.task:  # frame each task once: column, segment, the plan's arm poses
             plan_q = self.task.plan.q
             pivots = np.stack([np.zeros(len(plan_q)), np.zeros(len(plan_q)), self.arm.d1 + plan_q[:, 1]], axis=1)
             self._renderer.frame_points(np.concatenate([[[0.0, 0.0, 0.0]], pivots, self.task.plan.tip,
                                                         [self.task.start, self.task.end]]))
             self._framed = self.task
-        frame = self._renderer.draw(np.array(self._q), self.task.start, self.task.end, np.array(self._trace))
+        if self._backend is None:
+            frame = self._renderer.draw(np.array(self._q), self.task.start, self.task.end, np.array(self._trace))
+        else:
+            frame = self._renderer.draw(self._backend.data, self.task.start, self.task.end, np.array(self._trace))
         if self.render_mode == "human":
-            self._renderer.show(frame, self.metadata["render_fps"])
+            if self._window is None:
+                from .render import HumanWindow
+
+                self._window = HumanWindow()
+            self._window.show(frame, self.metadata["render_fps"])
             return None
         return frame
 
@@ -272,6 +294,9 @@ class Sph4StraightPathEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
     # ================================================================== internals
     def _next_sampled_task(self, reseeded: bool) -> Task:
@@ -295,6 +320,16 @@ class Sph4StraightPathEnv(gym.Env):
         self._length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
         self._u = [c / self._length for c in d]
         self._line_start = tuple(self._a)  # immutable: safe to hand out in every info
+
+    def _normalized_joints(self, q) -> tuple[float, float, float]:
+        """q2, q3, q4 mapped from their ranges to [−1, 1] (MuJoCo's soft limits may pass a stop by ~0.25 mm:
+        clamped there, so the observation stays in its Box)."""
+        lo, rng = self._lo, self._range
+        values = (2.0 * (q[1] - lo[1]) / rng[1] - 1.0, 2.0 * (q[2] - lo[2]) / rng[2] - 1.0,
+                  2.0 * (q[3] - lo[3]) / rng[3] - 1.0)
+        if self._backend is None:
+            return values  # the analytic backend never leaves the box
+        return tuple(-1.0 if v < -1.0 else (min(v, 1.0)) for v in values)
 
     def _tip(self) -> tuple[float, float, float]:
         q1, q2, q3, q4 = self._q
@@ -325,10 +360,9 @@ class Sph4StraightPathEnv(gym.Env):
         r, two_r = self._reach, self._two_r
         dv, g = self._dv, self._g
         goal_dist = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-        lo, rng = self._lo, self._range
         vec = [
             math.sin(q[0]), math.cos(q[0]),
-            2.0 * (q[1] - lo[1]) / rng[1] - 1.0, 2.0 * (q[2] - lo[2]) / rng[2] - 1.0, 2.0 * (q[3] - lo[3]) / rng[3] - 1.0,
+            *self._normalized_joints(q),
             tip[0] / r, tip[1] / r, tip[2] / r,
             dv[0] / two_r, dv[1] / two_r, dv[2] / two_r,
             g[0] / two_r, g[1] / two_r, g[2] / two_r,
@@ -354,8 +388,14 @@ class Sph4StraightPathEnv(gym.Env):
 
     @property
     def joints(self) -> np.ndarray:
-        """Current joints (4,), internal units (a copy)."""
+        """Current joints (4,), internal units (a copy): measured on the MuJoCo backend."""
         return np.array(self._q)
+
+    @property
+    def commanded_joints(self) -> np.ndarray:
+        """Where the actions so far have commanded the joints (4,): the servo targets on MuJoCo, the
+        joints themselves on the analytic backend. Feeding a plan open loop drives these, not ``joints``."""
+        return np.array(self._q) if self._backend is None else self._backend.targets()
 
 
 class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):

@@ -3,7 +3,7 @@
 Why by hand: the env must render headless on a bare install (no display, no GL, no matplotlib), and a
 frame must cost milliseconds, not the ~50 ms of a matplotlib figure. The scene is projected
 orthographically from a fixed oblique camera and drawn with numpy: thick lines are sampled every half
-pixel and stamped as squares. ``"human"`` mode shows frames with matplotlib if it is installed.
+pixel and stamped as squares. :class:`HumanWindow` shows frames (of either backend) with matplotlib.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from .arm import ArmSpec
 
-__all__ = ["ArmRenderer"]
+__all__ = ["ArmRenderer", "HumanWindow"]
 
 BACKGROUND = (245, 245, 240)
 COLUMN = (90, 90, 100)
@@ -46,7 +46,6 @@ class ArmRenderer:
         reach = spec.d4 + spec.upper[3]
         top = spec.d1 + spec.upper[1] + reach
         self.frame_points(np.array([[x, y, z] for x in (-reach, reach) for y in (-reach, reach) for z in (-reach, top)]))
-        self._figure = None
 
     def frame_points(self, points: np.ndarray, margin: float = 0.08) -> None:
         """Fit the view to world points (K, 3) mm (the env frames each task: column, segment, plan)."""
@@ -108,8 +107,19 @@ class ArmRenderer:
         self._dots(frame, self.project(tip[None]), TRACE, 7)
         return frame
 
+
+    def close(self) -> None:
+        """Nothing to release (the frame buffers are plain arrays)."""
+
+
+class HumanWindow:
+    """A matplotlib window that shows frames at ``fps`` (``render_mode="human"``, any backend's frames)."""
+
+    def __init__(self):
+        self._figure = None
+        self._image = None
+
     def show(self, frame: np.ndarray, fps: float) -> None:
-        """Display a frame in a window (``render_mode="human"``); needs matplotlib and a display."""
         try:
             import matplotlib.pyplot as plt
         except ImportError as err:  # pragma: no cover - depends on the install

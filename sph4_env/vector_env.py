@@ -326,14 +326,26 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         }
 
 
-def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **kwargs) -> Sph4StraightPathVectorEnv:
-    """Vector entry point for ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``."""
+def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **kwargs):
+    """Vector entry point for ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``.
+
+    The analytic backend gets the native :class:`Sph4StraightPathVectorEnv`. ``backend="mujoco"`` gets a
+    ``SyncVectorEnv`` of single MuJoCo envs (``mujoco.batch`` stepped 256 copies only ~1.2x faster than a
+    loop on 2 cores — the physics dominates — so a batched MuJoCo path is not worth its complexity here).
+    """
     import inspect
 
     valid = [p for p in inspect.signature(Sph4StraightPathVectorEnv.__init__).parameters if p not in ("self",)]
     unknown = sorted(set(kwargs) - set(valid))
     if unknown:
         raise TypeError(f"Sph4StraightPath-v0 (vector) got unknown keyword(s) {unknown}; valid keywords: {valid}")
+    if kwargs.get("backend", "analytic") == "mujoco":
+        from . import ENV_ID
+
+        steps = 200 if max_episode_steps is None else max_episode_steps
+        single = {k: v for k, v in kwargs.items() if k != "autoreset_mode"}
+        return gym.vector.SyncVectorEnv([lambda: gym.make(ENV_ID, max_episode_steps=steps, **single)
+                                         for _ in range(num_envs)])
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = max_episode_steps
     return Sph4StraightPathVectorEnv(num_envs, **kwargs)

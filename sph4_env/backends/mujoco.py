@@ -1,0 +1,652 @@
+"""MuJoCo backend: the spherical arm as a dynamic model, built in code with ``mujoco.MjSpec``.
+
+The model is generated from an :class:`~sph4_env.arm.ArmSpec` (no XML file, no copied numbers):
+
+==========  ========================  ===========================================================
+body        joint                     what it is
+==========  ========================  ===========================================================
+pedestal    (fixed, world)            stand under the base; reaches below the lowest tip position
+turret      ``q1`` hinge about +z     base and vertical column, turning with q1 (unlimited)
+carriage    ``q2`` slide along +z     block on the column; its origin is the q3 pivot at
+                                      ``(0, 0, d1 + q2)``
+arm         ``q3`` hinge about −y     elevation housing (sleeve); at ``q3 = 0`` the arm points along
+                                      the turret's +x (the q1 direction), ``q3 = +90°`` points up
+rod         ``q4`` slide along +x     telescoping rod; the ``tip`` site sits at ``x = d4`` in its
+                                      frame, i.e. ``q4 + d4`` from the pivot along the arm
+==========  ========================  ===========================================================
+
+so the ``tip`` site is exactly :func:`sph4_env.kinematics.forward` (paper eq. 19).
+
+Units. The package's internal units (``[q1 rad, q2 mm, q3 rad, q4 mm]``, Cartesian mm) at this module's
+interface; SI inside MuJoCo (metres, kg, s, rad; ``spec.compiler.degree = False``). Slides are converted
+mm <-> m on every read and write.
+
+Physical parameters (:class:`MujocoParams`, all documented there) are what the kinematic spec does not
+say: masses (turret 2 kg, carriage 1 kg, sleeve 0.5 kg, rod 0.3 kg — a desktop arm of about 0.9 m),
+reflected rotor inertia (armature), viscous joint damping, gravity (on, −9.81 m/s² along z). Inertias
+come from the shapes: each body's mass sits on one primitive (cylinder or box) whose size follows from
+the spec, and MuJoCo computes the inertia of that primitive. All geoms are visual (no contacts): the
+stops are the joint limits.
+
+Actuation: integrated-velocity servos
+-------------------------------------
+One ``intvelocity`` actuator per joint (MuJoCo's shortcut: an integrator activation plus position
+feedback). The control is a **velocity** (``ctrl = action · joint_speed``, rad/s or m/s, ``ctrlrange =
+±joint_speed``); the activation ``act`` integrates it and is the **position target** of a PD servo
+``force = kp (act − q) − kv q̇``, clamped to ``±forcerange`` (``forcelimited``). Why this rather than a
+plain position or velocity servo:
+
+* The env's action *is* a joint-velocity command; integrating it into a target is exactly what the
+  analytic backend does with the joints themselves, so the target sequence equals the analytic
+  backend's joint sequence (up to floating-point round-off: the sum is accumulated over substeps).
+* The target ramps linearly inside each control period (one ``mj_step(m, d, frame_skip)`` call, no
+  Python loop), so the servo is not hit by a staircase of 10 mm steps every 50 ms.
+* For limited joints ``actrange`` = joint range (``actlimited``): the target stops at the mechanical
+  stop, like the analytic backend's joints. For the continuous q1 ``actlimited`` is off, so its target
+  is the **unwrapped** angle (hinges are not wrapped by MuJoCo: a target of 2π + 0.1 means one more
+  turn). :meth:`MujocoBackend.reset` starts it from the given q1; it drifts by at most
+  ``joint_speed · t``, which keeps double precision far below 1e-9 rad for any episode length in use.
+* A pure velocity servo would let gravity creep the slides down while the command is zero.
+* ``actearly`` is on: the force uses the activation of the end of the substep (no one-step delay).
+
+Gains (computed per spec by :func:`build_spec`, see :class:`MujocoParams`): with ``τ = servo_lag``
+and ``I_j`` the largest joint-space inertia of joint j over the workspace (diagonal of the mass
+matrix incl. armature, from a grid of configurations), ``kp_j = 4 I_j / τ²`` and ``kv_j = τ kp_j − b_j``
+(``b_j`` the joint damping). Every joint then has the same ramp lag ``(kv + b)/kp = τ`` (default
+10 ms: 2 mm at 200 mm/s, 0.9° at 90°/s, *the same time delay on all joints*, so a coordinated motion
+lags along its path rather than off it; read after a physics step, target − joint is ``(τ − dt)·v``
+because the target has already made that step), critical damping at the worst-case inertia and
+overdamping elsewhere. Gravity sag is ``load/kp``; for a slide carrying only its own load it is ``g τ²/4`` scaled
+by ``m/(m + armature)`` (≈ 0.2 mm by default): small, but visible in the tests. Force limits:
+``forcerange_j = force_margin · (G_j + I_j a_j)`` with ``G_j`` the largest gravity load over the grid and
+``a_j = 2 v_j ω / e`` (``ω = 2/τ``) the peak acceleration a continuous-time critically damped servo needs
+when a full-speed command reverses. At ``ω·dt = 0.4`` (dt = 2 ms) the discrete servo's peak force is
+larger — measured up to 1.76× that estimate on q1–q3 and 2.06× on q4 (pushed by q2's and q3's
+reactions) under random ±1 commands — so ``force_margin = 2.5`` keeps every env command, bang-bang
+included, clear of the limit; only harder demands (e.g. a slide started against a load) saturate.
+
+Rendering: :class:`MujocoRenderer` makes the OpenGL context only when it is constructed (importing this
+module touches no GL). Headless, set ``MUJOCO_GL=egl`` (or ``osmesa``) *before* ``mujoco`` is first
+imported: ``import mujoco`` picks its GL backend from that variable once.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Self
+
+import mujoco
+import numpy as np
+
+from ..arm import DEFAULT_JOINT_SPEEDS, JOINT_NAMES, N_JOINTS, PAPER_ARM, REVOLUTE, ArmSpec
+
+__all__ = [
+    "DEFAULT_JOINT_SPEEDS",
+    "DEFAULT_PARAMS",
+    "MujocoBackend",
+    "MujocoParams",
+    "MujocoRenderer",
+    "RenderingUnavailableError",
+    "build_model",
+    "build_spec",
+]
+
+DEFAULT_TIMESTEP = 0.002  # s
+DEFAULT_CONTROL_PERIOD = 0.05  # s
+
+#: Internal unit -> MuJoCo unit, per joint (rad -> rad, mm -> m).
+_TO_SI = np.array([1.0 if rev else 1e-3 for rev in REVOLUTE])
+#: MuJoCo unit -> internal unit, per joint.
+_FROM_SI = np.array([1.0 if rev else 1e3 for rev in REVOLUTE])
+_BODY_NAMES = ("turret", "carriage", "arm", "rod")
+TIP_SITE = "tip"
+
+_RGBA = {
+    "pedestal": (0.35, 0.35, 0.38, 1.0),
+    "turret": (0.45, 0.45, 0.52, 1.0),
+    "carriage": (0.90, 0.55, 0.15, 1.0),
+    "arm": (0.16, 0.35, 0.67, 1.0),
+    "rod": (0.75, 0.78, 0.82, 1.0),
+    "tip": (0.85, 0.10, 0.10, 1.0),
+    "line": (0.15, 0.65, 0.25, 0.9),
+    "goal": (0.05, 0.45, 0.10, 1.0),
+    "trace": (0.85, 0.15, 0.15, 1.0),
+}
+
+
+@dataclass(frozen=True)
+class MujocoParams:
+    """Physical parameters of the simulated arm that the kinematic :class:`~sph4_env.arm.ArmSpec` leaves open.
+
+    Masses are a desktop arm of the paper's size (about 0.9 m tall and 0.43 m reach): aluminium column and
+    carriage, a light sleeve and a hollow rod. Inertias follow from these masses on the parts' shapes.
+
+    Args:
+        turret_mass: Base and vertical column turning with q1, kg (a cylinder on the z-axis).
+        carriage_mass: Carriage sliding on the column (q2), kg (a box centred on the q3 pivot).
+        arm_mass: Elevation housing turning with q3, kg (a cylinder along the arm, behind and up to
+            ``d4 + q4_min`` in front of the pivot).
+        rod_mass: Telescoping rod (q4), kg (a cylinder ending at the tip, as long as the q4 stroke).
+        revolute_armature: Reflected rotor inertia added to q1 and q3, kg m².
+        prismatic_armature: Reflected rotor inertia of the slide drives added to q2 and q4, kg.
+        revolute_damping: Viscous friction of q1 and q3, N m s/rad.
+        prismatic_damping: Viscous friction of q2 and q4, N s/m.
+        servo_lag: τ, s: the ramp lag ``(kv + b)/kp`` of every servo; sets the gains (module docstring).
+        force_margin: Factor on the continuous-time force estimate of a full-speed reversal, giving
+            ``forcerange`` (the discrete servo needs up to ~2.1x the estimate: module docstring).
+        width_fraction: Cosmetic: thickness of the parts relative to the arm's overall size
+            ``d1 + d4 + (q2 range) + (q4 range)`` (only looks, and the inertias through the shapes).
+
+    Raises:
+        ValueError: on a non-finite value, a mass, lag, margin or width ≤ 0, or a negative armature or
+            damping.
+    """
+
+    turret_mass: float = 2.0
+    carriage_mass: float = 1.0
+    arm_mass: float = 0.5
+    rod_mass: float = 0.3
+    revolute_armature: float = 0.005
+    prismatic_armature: float = 0.1
+    revolute_damping: float = 0.05
+    prismatic_damping: float = 2.0
+    servo_lag: float = 0.01
+    force_margin: float = 2.5
+    width_fraction: float = 0.04
+
+    def __post_init__(self) -> None:
+        positive = {"turret_mass", "carriage_mass", "arm_mass", "rod_mass", "servo_lag", "force_margin",
+                    "width_fraction"}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not math.isfinite(value):
+                raise ValueError(f"MujocoParams.{f.name} = {value!r} must be finite")
+            if f.name in positive and value <= 0:
+                raise ValueError(f"MujocoParams.{f.name} = {value!r} must be > 0")
+            if f.name not in positive and value < 0:
+                raise ValueError(f"MujocoParams.{f.name} = {value!r} must be >= 0")
+
+
+DEFAULT_PARAMS = MujocoParams()
+
+
+# ============================================================================================== model
+def _check_buildable(arm: ArmSpec, timestep: float, speeds: np.ndarray) -> None:
+    """Raise ValueError, naming the value and the allowed range, for what the builder cannot realise."""
+    if not isinstance(arm, ArmSpec):
+        raise TypeError(f"arm must be an ArmSpec, got {type(arm).__name__}")
+    if not (math.isfinite(timestep) and 0 < timestep <= 0.1):
+        raise ValueError(f"timestep = {timestep!r} s must be finite and in (0, 0.1] s")
+    if speeds.shape != (N_JOINTS,) or not np.all(np.isfinite(speeds) & (speeds > 0)):
+        raise ValueError(f"joint_speeds = {speeds.tolist()!r} must be 4 finite values > 0 (rad/s, mm/s, rad/s, mm/s)")
+    near = arm.d4 + arm.lower[3]
+    if not near > 0:
+        raise ValueError(
+            f"d4 + q4_min = {arm.d4:g} + {arm.lower[3]:g} = {near:g} mm must be > 0: the telescoping rod's tip "
+            "cannot retract into the q3 pivot (allowed: d4 > -q4_min)"
+        )
+
+
+def _grid(arm: ArmSpec) -> np.ndarray:
+    """Configurations (n, 4), internal units, that bracket the joint-space inertia and the gravity load."""
+    lo3, hi3 = (arm.lower[2], arm.upper[2]) if not arm.continuous[2] else (-math.pi, math.pi)
+    q3 = np.concatenate([np.linspace(lo3, hi3, 13), [v for v in (0.0, math.pi / 2, -math.pi / 2, math.pi)
+                                                     if lo3 <= v <= hi3]])
+    q4 = np.array([arm.lower[3], arm.upper[3]])
+    g3, g4 = np.meshgrid(q3, q4, indexing="ij")
+    q = np.zeros((g3.size, N_JOINTS))
+    q[:, 0] = arm.lower[0]
+    q[:, 1] = arm.lower[1]
+    q[:, 2] = g3.ravel()
+    q[:, 3] = g4.ravel()
+    return q
+
+
+def build_spec(
+    arm: ArmSpec = PAPER_ARM,
+    *,
+    timestep: float = DEFAULT_TIMESTEP,
+    joint_speeds: Sequence[float] = DEFAULT_JOINT_SPEEDS,
+    params: MujocoParams = DEFAULT_PARAMS,
+) -> mujoco.MjSpec:
+    """The arm as an ``mujoco.MjSpec`` (bodies, joints, geoms, ``tip`` site, servos with tuned gains).
+
+    Args:
+        arm: Link lengths and joint limits (internal units: rad, mm).
+        timestep: Physics step, s.
+        joint_speeds: Full-action speeds [rad/s, mm/s, rad/s, mm/s]: the servos' velocity-command range,
+            and (with the inertias) their force limits.
+        params: Masses, armature, damping, servo lag (:class:`MujocoParams`).
+
+    Returns:
+        A spec whose ``compile()`` gives the model of :func:`build_model` (the spec compiles once inside,
+        to measure the inertias the gains are tuned to).
+
+    Raises:
+        ValueError: for a spec the builder cannot realise (``d4 + q4_min ≤ 0``), a bad timestep or bad
+            joint speeds, each naming the value and the allowed range.
+    """
+    speeds = np.asarray(joint_speeds, dtype=np.float64)
+    _check_buildable(arm, timestep, speeds)
+    si_speeds = speeds * _TO_SI
+    lo_si = np.asarray(arm.lower) * _TO_SI
+    hi_si = np.asarray(arm.upper) * _TO_SI
+    d1, d4 = arm.d1 * 1e-3, arm.d4 * 1e-3
+    reach = (arm.d4 + arm.upper[3]) * 1e-3  # largest tip distance from the pivot
+    near = (arm.d4 + arm.lower[3]) * 1e-3  # smallest tip distance from the pivot (> 0, checked)
+    stroke = hi_si[3] - lo_si[3]
+    size = (arm.d1 + arm.d4 + (arm.upper[1] - arm.lower[1]) + (arm.upper[3] - arm.lower[3])) * 1e-3
+    w = params.width_fraction * size
+    z_pivot_lo, z_pivot_hi = d1 + lo_si[1], d1 + hi_si[1]
+    z_floor = min(0.0, z_pivot_lo - reach) - w
+    z_top = max(0.0, z_pivot_hi) + 1.5 * w
+
+    spec = mujoco.MjSpec()
+    spec.modelname = "sph4_arm"
+    spec.compiler.degree = False  # every angle below is in radians
+    spec.compiler.autolimits = True
+    spec.option.timestep = timestep
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    # implicitfast integrates the servos' kv (and joint damping) implicitly: stable at these stiff gains.
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Every geom is visual (contype = conaffinity = 0): skipping collision detection saves ~20 % per step.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 1280
+    spec.stat.center = [0.0, 0.0, 0.5 * (z_pivot_lo + z_pivot_hi)]
+    spec.stat.extent = 0.5 * (z_pivot_hi - z_pivot_lo) + reach
+
+    def visual(body, **kw):
+        """A geom that never collides (contype = conaffinity = 0)."""
+        return body.add_geom(contype=0, conaffinity=0, **kw)
+
+    def massless(body, **kw):
+        return visual(body, mass=0.0, **kw)
+
+    cyl, box = mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_BOX
+    world = spec.worldbody
+    world.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, 0.0, z_top + size],
+                    dir=[0.3, 0.2, -1.0], diffuse=[0.6, 0.6, 0.6], castshadow=False)
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.96, 0.96, 0.94], rgb2=[0.72, 0.78, 0.86], width=64, height=384)
+    spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.88, 0.88, 0.86], rgb2=[0.80, 0.80, 0.78], width=64, height=64)
+    floor_mat = spec.add_material(name="floor", texrepeat=[4.0, 4.0])
+    floor_mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    visual(world, name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, pos=[0.0, 0.0, z_floor],
+           size=[reach + 2 * w, reach + 2 * w, 0.05], material="floor")
+    visual(world, name="pedestal", type=cyl, fromto=[0.0, 0.0, z_floor, 0.0, 0.0, 0.0], size=[1.2 * w, 0, 0],
+           rgba=_RGBA["pedestal"])
+
+    def joint(body, i: int, axis):
+        kind = mujoco.mjtJoint.mjJNT_HINGE if REVOLUTE[i] else mujoco.mjtJoint.mjJNT_SLIDE
+        j = body.add_joint(name=JOINT_NAMES[i], type=kind, axis=list(axis),
+                           damping=params.revolute_damping if REVOLUTE[i] else params.prismatic_damping,
+                           armature=params.revolute_armature if REVOLUTE[i] else params.prismatic_armature)
+        if arm.continuous[i]:
+            j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        else:
+            j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+            j.range = [lo_si[i], hi_si[i]]
+        return j
+
+    # q1: turret (base disc, massless, and the column, which carries the turret's mass)
+    turret = world.add_body(name="turret")
+    joint(turret, 0, (0.0, 0.0, 1.0))
+    massless(turret, name="base", type=cyl, fromto=[0.0, 0.0, 0.0, 0.0, 0.0, 0.4 * w], size=[2.5 * w, 0, 0],
+             rgba=_RGBA["turret"])
+    visual(turret, name="column", type=cyl, fromto=[0.0, 0.0, min(0.0, z_pivot_lo - w), 0.0, 0.0, z_top],
+           size=[0.45 * w, 0, 0], mass=params.turret_mass, rgba=_RGBA["turret"])
+
+    # q2: carriage, its origin on the z-axis at height d1 (+ q2): the q3 pivot
+    carriage = turret.add_body(name="carriage", pos=[0.0, 0.0, d1])
+    joint(carriage, 1, (0.0, 0.0, 1.0))
+    visual(carriage, name="carriage", type=box, size=[0.9 * w, 0.9 * w, 1.1 * w], mass=params.carriage_mass,
+           rgba=_RGBA["carriage"])
+
+    # q3: elevation about -y, so a positive q3 turns +x (the arm) towards +z
+    sleeve = carriage.add_body(name="arm")
+    joint(sleeve, 2, (0.0, -1.0, 0.0))
+    visual(sleeve, name="sleeve", type=cyl, fromto=[-3.0 * w, 0.0, 0.0, near, 0.0, 0.0], size=[0.38 * w, 0, 0],
+           mass=params.arm_mass, rgba=_RGBA["arm"])
+
+    # q4: rod along the arm, its tip at d4 (+ q4) from the pivot
+    rod = sleeve.add_body(name="rod")
+    joint(rod, 3, (1.0, 0.0, 0.0))
+    visual(rod, name="rod", type=cyl, fromto=[d4 - stroke, 0.0, 0.0, d4, 0.0, 0.0], size=[0.22 * w, 0, 0],
+           mass=params.rod_mass, rgba=_RGBA["rod"])
+    rod.add_site(name=TIP_SITE, type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[d4, 0.0, 0.0], size=[0.32 * w, 0, 0],
+                 rgba=_RGBA["tip"])
+
+    # --- tune the servos to the compiled inertias (module docstring, "Gains")
+    model = spec.compile()
+    inertia, load = _inertia_and_load(model, arm)
+    tau = params.servo_lag
+    damping = np.array([params.revolute_damping if rev else params.prismatic_damping for rev in REVOLUTE])
+    kp = 4.0 * inertia / tau**2
+    kv = tau * kp - damping
+    if np.any(kv < 0):
+        j = int(np.argmax(kv < 0))
+        raise ValueError(f"servo_lag = {tau!r} s is too long for joint {JOINT_NAMES[j]}'s damping {damping[j]!r}: "
+                         f"needs servo_lag < 4 I / b = {4 * inertia[j] / damping[j]:.4g} s")
+    omega = 2.0 / tau
+    force = params.force_margin * (load + inertia * 2.0 * si_speeds * omega / math.e)
+    for i in range(N_JOINTS):
+        act = spec.add_actuator(name=f"servo_{JOINT_NAMES[i]}", target=JOINT_NAMES[i],
+                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_intvelocity(kp=float(kp[i]), kv=float(kv[i]))
+        act.actearly = True
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = [-si_speeds[i], si_speeds[i]]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-force[i], force[i]]
+        if arm.continuous[i]:
+            act.actlimited = mujoco.mjtLimited.mjLIMITED_FALSE  # unwrapped target
+        else:
+            act.actlimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.actrange = [lo_si[i], hi_si[i]]
+    return spec
+
+
+def _inertia_and_load(model: mujoco.MjModel, arm: ArmSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Largest diagonal of the mass matrix (incl. armature) and largest |gravity load| per joint, SI units."""
+    data = mujoco.MjData(model)
+    qm = np.zeros((model.nv, model.nv))
+    inertia = np.zeros(N_JOINTS)
+    load = np.zeros(N_JOINTS)
+    for q in _grid(arm):
+        data.qpos[:] = q * _TO_SI
+        data.qvel[:] = 0.0
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, qm)
+        inertia = np.maximum(inertia, np.diag(qm))
+        load = np.maximum(load, np.abs(data.qfrc_bias))  # = gravity at zero velocity
+    return inertia, load
+
+
+def build_model(
+    arm: ArmSpec = PAPER_ARM,
+    *,
+    timestep: float = DEFAULT_TIMESTEP,
+    joint_speeds: Sequence[float] = DEFAULT_JOINT_SPEEDS,
+    params: MujocoParams = DEFAULT_PARAMS,
+) -> mujoco.MjModel:
+    """Compile the MuJoCo model of ``arm`` (see :func:`build_spec` for the arguments and errors).
+
+    The model's joints ``q1..q4`` (qpos order = joint order; slides in metres), actuators ``servo_q1..q4``
+    (intvelocity: ``ctrl`` in rad/s or m/s, ``act`` the position target) and site ``tip``.
+    """
+    return build_spec(arm, timestep=timestep, joint_speeds=joint_speeds, params=params).compile()
+
+
+# ============================================================================================== backend
+class MujocoBackend:
+    """Dynamic simulation of the arm: velocity commands -> servo targets -> MuJoCo physics.
+
+    Args:
+        arm: The arm (internal units rad, mm).
+        control_period: Seconds per :meth:`step` (one env step).
+        joint_speeds: Full-action speeds [q1 rad/s, q2 mm/s, q3 rad/s, q4 mm/s].
+        timestep: Physics step, s. ``frame_skip = round(control_period / timestep)`` physics steps make one
+            :meth:`step`; ``control_period`` must be that multiple of ``timestep`` within 1e-9 s.
+        params: Physical parameters (:class:`MujocoParams`).
+
+    Attributes:
+        model, data: The ``mujoco.MjModel`` and ``mujoco.MjData`` (for rendering; read, do not keep views).
+        frame_skip: Physics steps per :meth:`step`.
+
+    Raises:
+        ValueError: on a control period that is not a positive multiple of the timestep, and on the
+            errors of :func:`build_spec`.
+
+    All state accessors return new arrays in internal units; the same :meth:`reset` and actions give
+    bit-identical states (MuJoCo is deterministic on one thread).
+    """
+
+    def __init__(
+        self,
+        arm: ArmSpec = PAPER_ARM,
+        control_period: float = DEFAULT_CONTROL_PERIOD,
+        joint_speeds: Sequence[float] = DEFAULT_JOINT_SPEEDS,
+        timestep: float = DEFAULT_TIMESTEP,
+        *,
+        params: MujocoParams = DEFAULT_PARAMS,
+    ):
+        if not (math.isfinite(control_period) and control_period > 0):
+            raise ValueError(f"control_period = {control_period!r} s must be finite and > 0")
+        if not (math.isfinite(timestep) and timestep > 0):
+            raise ValueError(f"timestep = {timestep!r} s must be finite and > 0")
+        frame_skip = round(control_period / timestep)
+        if frame_skip < 1 or abs(frame_skip * timestep - control_period) > 1e-9:
+            raise ValueError(
+                f"control_period = {control_period!r} s must be a whole multiple (>= 1) of timestep = {timestep!r} s "
+                f"within 1e-9 s (nearest: {max(frame_skip, 1)} x {timestep!r} s = {max(frame_skip, 1) * timestep!r} s)"
+            )
+        self.arm = arm
+        self.control_period = float(control_period)
+        self.timestep = float(timestep)
+        self.frame_skip = int(frame_skip)
+        self.joint_speeds = np.array(joint_speeds, dtype=np.float64)
+        self.params = params
+        self.model = build_model(arm, timestep=timestep, joint_speeds=self.joint_speeds, params=params)
+        self.data = mujoco.MjData(self.model)
+        self._ctrl_scale = self.joint_speeds * _TO_SI  # action -> ctrl (rad/s, m/s)
+        self._site = self.model.site(TIP_SITE).id
+        self._lo = np.asarray(arm.lower)
+        self._hi = np.asarray(arm.upper)
+        self._limited = arm.limited_mask
+        self._wrap = [i for i in range(N_JOINTS) if arm.continuous[i]]
+        self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self.reset(np.clip(np.zeros(N_JOINTS), self._lo, self._hi))
+
+    # ------------------------------------------------------------------ commands
+    def reset(self, q) -> None:
+        """Put the arm at rest at ``q`` (4,) [rad, mm, rad, mm], with the servo targets at ``q``.
+
+        The MjData is reset first (time, warm starts), so a reset followed by the same actions reproduces a
+        run bit for bit. q1 is taken as given (unwrapped); a limited joint must lie in its range (round-off
+        up to ``arm.LIMIT_TOLERANCE`` is clipped to the limit).
+
+        Raises:
+            ValueError: if ``q`` is not 4 finite values or a limited joint is out of range (naming it).
+        """
+        q = self.arm.validate_joints(np.asarray(q, dtype=np.float64).reshape(-1), name="q")
+        if q.shape != (N_JOINTS,):
+            raise ValueError(f"q must have shape ({N_JOINTS},), got {q.shape}")
+        q = np.where(self._limited, np.clip(q, self._lo, self._hi), q)
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = q * _TO_SI
+        d.act[:] = d.qpos
+        mujoco.mj_forward(m, d)
+
+    def step(self, action) -> None:
+        """Advance one control period under the velocity command ``action`` (4,), fractions of ``joint_speeds``.
+
+        The servo targets move by ``action · joint_speeds · control_period`` (linearly over the period;
+        limited joints' targets stop at the limits; q1's is unwrapped), then ``frame_skip`` physics steps
+        run. Actions are expected in [-1, 1] (the env clips); larger ones are clamped by the actuators'
+        ``ctrlrange``.
+
+        Raises:
+            ValueError: if ``action`` is not 4 finite values (the state is then untouched).
+            RuntimeError: if MuJoCo reports a diverged simulation (bad accelerations).
+        """
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (N_JOINTS,) or not np.isfinite(a).all():
+            raise ValueError(f"action must be {N_JOINTS} finite values in [-1, 1], got {action!r}")
+        m, d = self.model, self.data
+        np.multiply(a, self._ctrl_scale, out=d.ctrl)
+        mujoco.mj_step(m, d, self.frame_skip)
+        # mj_step leaves positions derived (site_xpos, xpos) one substep behind qpos: bring them to the state.
+        mujoco.mj_kinematics(m, d)
+        if d.warning[self._badqacc].number:
+            raise RuntimeError(f"MuJoCo simulation diverged (bad qacc at t = {d.time:.4f} s); call reset()")
+
+    # ------------------------------------------------------------------ state
+    def joints(self, wrap: bool = True) -> np.ndarray:
+        """Joint positions (4,) float64 [rad, mm, rad, mm], a new array.
+
+        With ``wrap`` (default) continuous joints (q1) are wrapped into ``[lower, lower + 2π)``, as the
+        analytic backend reports them; ``wrap=False`` gives MuJoCo's unwrapped angle (compare it with
+        ``targets(wrap=False)``).
+        """
+        q = self.data.qpos[:N_JOINTS] * _FROM_SI
+        if wrap:
+            for i in self._wrap:
+                q[i] = self._lo[i] + (q[i] - self._lo[i]) % (2.0 * math.pi)
+        return q
+
+    def joint_velocities(self) -> np.ndarray:
+        """Joint velocities (4,) float64 [rad/s, mm/s, rad/s, mm/s], a new array."""
+        return self.data.qvel[:N_JOINTS] * _FROM_SI
+
+    def targets(self, wrap: bool = True) -> np.ndarray:
+        """Servo position targets (4,) float64 [rad, mm, rad, mm], a new array (``wrap`` as in :meth:`joints`)."""
+        q = self.data.act[:N_JOINTS] * _FROM_SI
+        if wrap:
+            for i in self._wrap:
+                q[i] = self._lo[i] + (q[i] - self._lo[i]) % (2.0 * math.pi)
+        return q
+
+    def tip(self) -> np.ndarray:
+        """Position (3,) of the ``tip`` site in mm (world frame), a new array."""
+        return self.data.site_xpos[self._site] * 1e3
+
+    def actuator_forces(self) -> np.ndarray:
+        """Servo forces (4,) after limiting, SI units [N m, N, N m, N], a new array."""
+        return self.data.actuator_force[:N_JOINTS].copy()
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the last reset, s."""
+        return float(self.data.time)
+
+
+# ============================================================================================== rendering
+class RenderingUnavailableError(RuntimeError):
+    """No OpenGL context could be created for MuJoCo's renderer."""
+
+
+class MujocoRenderer:
+    """Offscreen frames of a model built by :func:`build_model`, plus the target segment and the tip trace.
+
+    A free camera frames the whole workspace (a capsule of radius ``d4 + q4_max`` around the pivot's path
+    on the z-axis), computed from the model's ``stat`` (set by :func:`build_spec` from the arm's reach);
+    :meth:`frame_points` zooms onto given points instead (a task), as ``ArmRenderer.frame_points`` does.
+
+    Args:
+        model: The compiled model.
+        width, height: Frame size in pixels (at most 1280, the model's offscreen buffer).
+        azimuth, elevation: Camera direction, degrees (MuJoCo's convention: negative elevation looks down).
+
+    Raises:
+        RenderingUnavailableError (a RuntimeError): if no OpenGL context can be made — set ``MUJOCO_GL=egl``
+            (or ``osmesa``) before ``mujoco`` is first imported.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int = 480, height: int = 480, *, azimuth: float = 135.0,
+                 elevation: float = -20.0):
+        renderer_cls = getattr(mujoco, "Renderer", None)  # mujoco imports its renderer only if OpenGL loads
+        if renderer_cls is None:
+            raise RenderingUnavailableError(_GL_HINT.format(err="mujoco.Renderer is not available"))
+        try:
+            self._renderer = renderer_cls(model, height=height, width=width)
+        except (mujoco.FatalError, ImportError, OSError, AttributeError, RuntimeError) as exc:
+            raise RenderingUnavailableError(_GL_HINT.format(err=f"{type(exc).__name__}: {exc}")) from exc
+        self.model = model
+        self.width, self.height = width, height
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.azimuth = azimuth
+        self.camera.elevation = elevation
+        self._width_m = 0.5 * float(model.geom("column").size[0])  # line thickness, m
+        self.frame_workspace()
+
+    def frame_points(self, points_mm, margin: float = 0.08) -> None:
+        """Aim the camera at the bounding sphere of ``points_mm`` (n, 3) (e.g. a task's segment and arm poses).
+
+        ``margin`` enlarges the sphere's radius by that fraction. The direction (azimuth, elevation) stays.
+        """
+        p = np.asarray(points_mm, dtype=np.float64).reshape(-1, 3) * 1e-3
+        if len(p) == 0 or not np.isfinite(p).all():
+            raise ValueError(f"points_mm must be a non-empty finite (n, 3) array, got shape {np.shape(points_mm)}")
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        radius = max(float(np.linalg.norm(p - centre, axis=1).max()), 4.0 * self._width_m) * (1.0 + margin)
+        self.camera.lookat[:] = centre
+        self.camera.distance = radius / math.sin(0.5 * math.radians(self.model.vis.global_.fovy))
+
+    def frame_workspace(self) -> None:
+        """Aim the camera at the whole workspace (the default framing)."""
+        self.camera.lookat[:] = self.model.stat.center
+        self.camera.distance = 1.05 * self.model.stat.extent / math.sin(0.5 * math.radians(self.model.vis.global_.fovy))
+
+    @property
+    def scene(self) -> mujoco.MjvScene:
+        """The ``mujoco.MjvScene`` of the last :meth:`draw` (model geoms, then the user geoms it added)."""
+        return self._renderer.scene
+
+    def draw(self, data: mujoco.MjData, line_start_mm, line_end_mm, trace_mm) -> np.ndarray:
+        """Render ``data``'s state with the segment ``line_start → line_end`` and the tip ``trace``.
+
+        Args:
+            data: The MjData to show (its kinematics must be current, as after :meth:`MujocoBackend.step`).
+            line_start_mm, line_end_mm: (3,) segment ends, mm.
+            trace_mm: (n, 3) past tip positions, mm (``n`` may be 0); subsampled if the scene runs out of
+                geoms.
+
+        Returns:
+            (height, width, 3) uint8 frame, a new array.
+        """
+        r = self._renderer
+        r.update_scene(data, camera=self.camera)
+        scene = r.scene
+        a = np.asarray(line_start_mm, dtype=np.float64) * 1e-3
+        b = np.asarray(line_end_mm, dtype=np.float64) * 1e-3
+        w = self._width_m
+        cap, sphere = mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_SPHERE
+        self._add(scene, cap, _RGBA["line"], a, b, 0.5 * w)
+        self._add(scene, sphere, _RGBA["line"], a, None, 1.6 * w)
+        self._add(scene, sphere, _RGBA["goal"], b, None, 1.6 * w)
+        trace = np.asarray(trace_mm, dtype=np.float64).reshape(-1, 3) * 1e-3
+        if len(trace) >= 2:
+            room = scene.maxgeom - scene.ngeom
+            if room > 0:
+                idx = np.unique(np.linspace(0, len(trace) - 1, min(len(trace), room + 1)).round().astype(int))
+                for p, q in zip(trace[idx[:-1]], trace[idx[1:]]):
+                    if np.any(p != q):
+                        self._add(scene, cap, _RGBA["trace"], p, q, 0.6 * w)
+        return r.render()
+
+    @staticmethod
+    def _add(scene: mujoco.MjvScene, kind, rgba, p, q, width: float) -> None:
+        """Append one user geom (a sphere at ``p``, or a connector ``p → q``) if the scene has room."""
+        if scene.ngeom >= scene.maxgeom:
+            return
+        g = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(g, kind, np.array([width, width, width]), np.asarray(p, dtype=np.float64),
+                            np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+        if q is not None:
+            mujoco.mjv_connector(g, kind, width, np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64))
+        scene.ngeom += 1
+
+    def close(self) -> None:
+        """Free the GL context (idempotent)."""
+        if getattr(self, "_renderer", None) is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_GL_HINT = (
+    "MuJoCo could not create an OpenGL context ({err}). For headless rendering set the environment variable "
+    "MUJOCO_GL=egl (GPU/EGL) or MUJOCO_GL=osmesa (software) before mujoco is first imported."
+)
