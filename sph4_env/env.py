@@ -79,8 +79,22 @@ class Sph4StraightPathEnv(gym.Env):
     Terminates when the tip is within ``success_tolerance`` (default 2 mm) of the goal; truncated at
     ``max_episode_steps`` (200 when made through ``gymnasium.make``).
 
+    ## Backends
+    * ``"analytic"`` (default): the joints integrate the commanded velocities exactly; the tip is the
+      closed-form FK. Fast (a step costs about what Pendulum-v1's does) and batched in the vector env.
+    * ``"mujoco"``: the arm as a rigid-body model built from the ArmSpec with ``mujoco.MjSpec``
+      (:mod:`sph4_env.backends.mujoco`): masses, joint damping and armature, gravity, and one
+      integrated-velocity servo per joint whose target moves exactly as the analytic backend's joints do.
+      Physics timestep 2 ms, frame skip 25 (one 0.05 s control period per step). Where it differs: the
+      joints **lag** their targets by the servo time constant (10 ms: about 2 mm at 200 mm/s, 0.9° at
+      90°/s); the slides **sag** under gravity (about 0.2 mm); joint limits are **soft** constraints (a
+      joint pushed into a stop passes it by up to about 0.25 mm / 0.002°; the normalized joints in the
+      observation are clamped to [−1, 1]). ``info["ee_position_mm"]`` is the tip site's position;
+      :attr:`commanded_joints` are the servo targets (what an open-loop plan drives). Rendering uses
+      ``mujoco.Renderer`` (headless with ``MUJOCO_GL=egl``).
+
     ## Arguments
-    ``backend`` ("analytic"; "mujoco" arrives with the MuJoCo backend), ``arm`` (an ArmSpec),
+    ``backend`` ("analytic" | "mujoco"), ``arm`` (an ArmSpec),
     ``reward_weights`` (RewardWeights or a dict of its fields), ``control_period`` (s),
     ``joint_speeds`` (4 values, rad/s and mm/s), ``success_tolerance`` (mm), ``task_distribution``
     (TaskDistribution or dict), ``observation_mode`` ("vector" | "goal"), ``render_mode``
