@@ -341,10 +341,7 @@ def _split_one_joint(model: _Model, p) -> tuple[list, object]:
                 pieces.append((joint, rest))
                 rest = model.R.one
             break
-        small = model.small_rings.get(tuple(idx))
-        if small is None:
-            small = ring([str(model.R.gens[k]) for k in idx], sp.QQ, sp.polys.orderings.lex)[0]
-            model.small_rings[tuple(idx)] = small
+        small = _small_ring(model, idx)
         groups: dict[tuple, dict] = {}
         for monom, c in rest.terms():
             key = tuple(0 if k in idx else e for k, e in enumerate(monom))
@@ -376,6 +373,15 @@ def _split_one_joint(model: _Model, p) -> tuple[list, object]:
     return pieces, rest
 
 
+def _small_ring(model: _Model, idx: Sequence[int]):
+    """The (cached) polynomial ring over only the model's generators ``idx``."""
+    key = tuple(idx)
+    small = model.small_rings.get(key)
+    if small is None:
+        small = model.small_rings[key] = ring([str(model.R.gens[k]) for k in idx], sp.QQ, sp.polys.orderings.lex)[0]
+    return small
+
+
 def _lift(model: _Model, q, idx: Sequence[int]):
     """A polynomial of a small ring over the generators ``idx`` back into the model's ring."""
     width = len(model.R.gens)
@@ -401,21 +407,9 @@ def _factors(model: _Model, p) -> list:
     used = sorted({k for monom in p.itermonoms() for k, e in enumerate(monom) if e})
     if not used:
         return []
-    small = model.small_rings.get(tuple(used))
-    if small is None:
-        small = ring([str(model.R.gens[k]) for k in used], sp.QQ, sp.polys.orderings.lex)[0]
-        model.small_rings[tuple(used)] = small
+    small = _small_ring(model, used)
     q = small({tuple(monom[k] for k in used): c for monom, c in p.terms()})
-    out = []
-    width = len(model.R.gens)
-    for f, _mult in q.factor_list()[1]:
-        terms = {}
-        for monom, c in f.terms():
-            full = [0] * width
-            for k, e in zip(used, monom):
-                full[k] = e
-            terms[tuple(full)] = c
-        out.append(model.R(terms))
+    out = [_lift(model, f, used) for f, _mult in q.factor_list()[1]]
     model.factor_cache[p] = out
     return out
 
