@@ -47,8 +47,8 @@ class RewardWeights:
     singular: float = 1.0
     limit: float = 1.0
     action: float = 0.01
-    progress: float = 20.0
-    success: float = 10.0
+    progress: float = 200.0  # over the whole segment; at 20 standing still out-scored the expert's return
+    success: float = 20.0
     singular_margin: float = 0.05
     limit_margin: float = 0.02
 

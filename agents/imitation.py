@@ -1,0 +1,304 @@
+"""Imitation of the paper's geometric expert by an SB3 PPO policy: behaviour cloning, DAgger, value warm-up.
+
+The ``imitation`` library cannot be installed beside gymnasium 1.x / SB3 2.9, so these are short loops on
+the SB3 policy itself (``ActorCriticPolicy``):
+
+* **Demonstrations** (:func:`collect_demonstrations`): :class:`~agents.geometric.PlanFollower` drives the
+  env through the expert's plan of each sampled task; the states are the env's observations, the labels the
+  follower's normalized actions in [-1, 1]^4 (other backends: :class:`ExpertLabeler`, below).
+* **DAgger** (:func:`collect_dagger`): the learner drives (with probability ``beta`` per step the expert
+  does), and every visited state is labelled by :class:`ExpertLabeler` (:func:`expert_action`): the next
+  plan point of :meth:`GeometricExpert.target` (never behind the episode's previous one) turned into a
+  joint-velocity action, ``(target - q) / (joint_speeds * dt)``
+  with q1 the short way round, scaled down *uniformly* to [-1, 1] (per-joint clipping would bend the
+  joint-space motion and the tip would leave the line) — the rule PlanFollower itself uses.
+* **Normalisation** (:func:`update_normalizer`): PPO trains on VecNormalize-d observations and rewards, so the
+  demonstrations update the very ``VecNormalize`` PPO will use (observation statistics from the
+  demonstration states; return statistics from their discounted returns, as VecNormalize would) and are then
+  normalised with it. The same statistics keep updating during PPO.
+* **Behaviour cloning** (:func:`behaviour_clone`): minibatch Adam on the actor (its own optimizer, not PPO's);
+  ``loss="nll"``: the negative log-likelihood of the expert action (``policy.evaluate_actions``), which also
+  fits ``log_std``; ``loss="mse"``: squared error of the mean action. Afterwards :func:`clamp_log_std` keeps
+  ``log_std >= log_std_floor`` so PPO still explores.
+* **Value warm-up** (:func:`warmup_value`): the critic is fitted to the Monte-Carlo returns of the
+  (normalised) demonstration rewards, so PPO's first advantages are not noise that tears the cloned actor down.
+
+Units: actions normalized, rewards the env's; nothing here touches joint units except :func:`expert_action`
+(internal: rad, mm).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+from agents.geometric import GeometricExpert, PlanFollower
+
+__all__ = ["Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std", "collect_dagger", "collect_demonstrations",
+           "expert_action", "imitation_loss", "monte_carlo_returns", "update_normalizer", "warmup_value"]
+
+
+@dataclass
+class Demonstrations:
+    """Transitions, in order, episode after episode (raw, unnormalised observations).
+
+    Attributes:
+        obs: (N, obs_dim) float32 observations before each step.
+        actions: (N, 4) float32 expert labels in [-1, 1].
+        rewards: (N,) float64 env rewards of the step taken.
+        dones: (N,) bool, the episode ended with this step (terminated or truncated).
+        terminated: (N,) bool, the episode terminated (success) with this step: no bootstrap after it.
+        episodes: number of episodes; successes: how many of them terminated.
+    """
+
+    obs: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
+    terminated: np.ndarray
+    episodes: int
+    successes: int
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+    @staticmethod
+    def concat(parts: list[Demonstrations]) -> Demonstrations:
+        return Demonstrations(*(np.concatenate([getattr(p, k) for p in parts]) for k in
+                                ("obs", "actions", "rewards", "dones", "terminated")),
+                              episodes=sum(p.episodes for p in parts), successes=sum(p.successes for p in parts))
+
+
+def expert_action(expert: GeometricExpert, q: np.ndarray, step_size: np.ndarray, *, floor: int = 1) -> tuple[np.ndarray, int]:
+    """Normalized action (4,) towards the expert's next plan point from joints ``q`` (4,), internal units.
+
+    The target is plan point ``max(floor, expert.target_index(q))``, moved on while the arm already stands on
+    it; the action is ``(target - q) / step_size`` with q1 wrapped to (-pi, pi], scaled uniformly so the
+    largest |component| is at most 1. ``step_size`` = joint_speeds * control_period (rad, mm).
+
+    Returns ``(action, index)``; pass ``index`` back as ``floor`` on the next step of the same episode
+    (:class:`ExpertLabeler` does): the progress-based index alone can fall back by one where the joint-space
+    move towards a point bends the tip back along the line, and then chatters between two points forever.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    plan_q, n = expert.plan.q, expert.plan.n_div
+    index = max(int(floor), int(expert.target_index(q)))
+    delta = _wrapped(plan_q[index] - q)
+    while index < n and np.all(np.abs(delta / step_size) <= 1e-9):  # standing on it: the next one
+        index += 1
+        delta = _wrapped(plan_q[index] - q)
+    action = delta / step_size
+    peak = float(np.max(np.abs(action)))
+    return (action / peak if peak > 1.0 else action), index
+
+
+class ExpertLabeler:
+    """The geometric expert as a policy for any state of one episode (DAgger labels; MuJoCo's expert).
+
+    ``reset(env)`` plans the env's current task; ``act(q)`` is :func:`expert_action` with the episode's
+    index kept, so the target never moves back along the plan.
+    """
+
+    def reset(self, env: gym.Env) -> None:
+        u = env.unwrapped
+        self.expert = GeometricExpert(u.task.q_initial, u.task.q_goal, u.task_distribution.n_div, spec=u.arm)
+        self.step_size = np.asarray(u.joint_speeds, dtype=np.float64) * u.control_period
+        self.index = 1
+
+    def act(self, q: np.ndarray) -> np.ndarray:
+        action, self.index = expert_action(self.expert, q, self.step_size, floor=self.index)
+        return action
+
+
+def _wrapped(delta: np.ndarray) -> np.ndarray:
+    """A joint difference with q1 taken the short way round, (-pi, pi]."""
+    delta = np.array(delta, dtype=np.float64)
+    delta[0] = (delta[0] + math.pi) % (2 * math.pi) - math.pi
+    return delta
+
+
+def _rollout(env: gym.Env, n_episodes: int, seed: int, choose: Callable, label: Callable,
+             on_reset: Callable) -> Demonstrations:
+    """Generic rollout: ``on_reset(env)`` per episode, ``label(obs, env)`` the stored action,
+    ``choose(obs, env, label)`` the executed one."""
+    obs_l, act_l, rew_l, done_l, term_l = [], [], [], [], []
+    successes = 0
+    for ep in range(n_episodes):
+        obs, _ = env.reset(seed=seed if ep == 0 else None)  # one seed, then the env's RNG stream
+        on_reset(env)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            a_label = np.asarray(label(obs, env), dtype=np.float64)
+            a_exec = choose(obs, env, a_label)
+            obs_l.append(obs)
+            act_l.append(a_label)
+            obs, reward, terminated, truncated, _ = env.step(a_exec)
+            rew_l.append(reward)
+            done_l.append(terminated or truncated)
+            term_l.append(terminated)
+        successes += bool(terminated)
+    return Demonstrations(np.asarray(obs_l, dtype=np.float32), np.asarray(act_l, dtype=np.float32),
+                          np.asarray(rew_l, dtype=np.float64), np.asarray(done_l, dtype=bool),
+                          np.asarray(term_l, dtype=bool), episodes=n_episodes, successes=successes)
+
+
+def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int) -> Demonstrations:
+    """Roll out the expert on ``n_episodes`` tasks sampled by ``env`` (seeded once with ``seed``).
+
+    :class:`PlanFollower` on the analytic backend; :class:`ExpertLabeler` on others (PlanFollower waits for
+    the joints to stand exactly on each plan point, which servos never do).
+    """
+    state = {}
+
+    def on_reset(e):
+        u = e.unwrapped
+        if getattr(u, "backend", "analytic") == "analytic":
+            state["follower"] = PlanFollower(u.task.plan, u.joint_speeds, u.control_period)
+        else:
+            state["follower"] = ExpertLabeler()
+            state["follower"].reset(e)
+
+    def label(obs, e):
+        return state["follower"].act(e.unwrapped.joints)
+
+    return _rollout(env, n_episodes, seed, choose=lambda obs, e, a: a, label=label, on_reset=on_reset)
+
+
+def collect_dagger(env: gym.Env, policy, normalize: Callable[[np.ndarray], np.ndarray], n_episodes: int, seed: int,
+                   beta: float = 0.0, rng: np.random.Generator | None = None) -> Demonstrations:
+    """Roll out the learner (deterministic mean action); label every visited state with :func:`expert_action`.
+
+    With probability ``beta`` per step the expert's action is executed instead (the DAgger mixture).
+    ``normalize`` maps raw observations to the policy's input (the VecNormalize statistics).
+    """
+    rng = rng if rng is not None else np.random.default_rng(seed)
+    labeler = ExpertLabeler()
+
+    def label(obs, e):
+        return labeler.act(e.unwrapped.joints)
+
+    def choose(obs, e, a_expert):
+        if beta > 0.0 and rng.random() < beta:
+            return a_expert
+        action, _ = policy.predict(normalize(obs), deterministic=True)
+        return action
+
+    return _rollout(env, n_episodes, seed, choose=choose, label=label, on_reset=labeler.reset)
+
+
+# ============================================================================= normalisation
+def update_normalizer(vecnorm, demos: Demonstrations) -> None:
+    """Update ``vecnorm``'s statistics from demonstrations, as VecNormalize would while stepping them.
+
+    Observations update ``obs_rms``; the running discounted return (``gamma`` of the VecNormalize, reset at
+    episode ends) updates ``ret_rms``.
+    """
+    if vecnorm.norm_obs:
+        vecnorm.obs_rms.update(demos.obs.astype(np.float64))
+    if vecnorm.norm_reward:
+        returns = np.empty(len(demos))
+        running = 0.0
+        for k in range(len(demos)):
+            running = running * vecnorm.gamma + demos.rewards[k]
+            returns[k] = running
+            if demos.dones[k]:
+                running = 0.0
+        vecnorm.ret_rms.update(returns)
+
+
+def monte_carlo_returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> np.ndarray:
+    """Discounted return-to-go per transition, restarting at episode ends (no bootstrap after truncation)."""
+    out = np.empty(len(rewards))
+    running = 0.0
+    for k in range(len(rewards) - 1, -1, -1):
+        if dones[k]:
+            running = 0.0
+        running = rewards[k] + gamma * running
+        out[k] = running
+    return out
+
+
+# ============================================================================= training loops
+def _actor_parameters(policy) -> list[th.nn.Parameter]:
+    """Every parameter except the critic's (``mlp_extractor.value_net``, ``value_net``)."""
+    return [p for n, p in policy.named_parameters() if "value_net" not in n]
+
+
+def _critic_parameters(policy) -> list[th.nn.Parameter]:
+    return [p for n, p in policy.named_parameters() if "value_net" in n]
+
+
+def _bc_loss(policy, obs: th.Tensor, actions: th.Tensor, loss: str) -> th.Tensor:
+    if loss == "nll":
+        _, log_prob, _ = policy.evaluate_actions(obs, actions)
+        return -log_prob.mean()
+    mean = policy.get_distribution(obs).distribution.mean
+    return th.mean(th.sum((mean - actions) ** 2, dim=-1))
+
+
+def imitation_loss(policy, obs: np.ndarray, actions: np.ndarray, loss: str = "mse") -> float:
+    """The BC loss (``"nll"`` or ``"mse"``) of ``policy`` on normalised observations and labels, no gradient."""
+    with th.no_grad():
+        o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
+        a = th.as_tensor(actions, dtype=th.float32, device=policy.device)
+        return float(_bc_loss(policy, o, a, loss))
+
+
+def behaviour_clone(policy, obs: np.ndarray, actions: np.ndarray, *, epochs: int, batch_size: int,
+                    learning_rate: float, loss: str = "nll", rng: np.random.Generator) -> list[float]:
+    """Fit the actor to (normalised obs, expert action) pairs; returns the mean loss of each epoch."""
+    if loss not in ("nll", "mse"):
+        raise ValueError(f"loss = {loss!r} must be 'nll' or 'mse'")
+    policy.set_training_mode(True)
+    optimizer = th.optim.Adam(_actor_parameters(policy), lr=learning_rate)
+    o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
+    a = th.as_tensor(actions, dtype=th.float32, device=policy.device)
+    history = []
+    for _ in range(epochs):
+        order = rng.permutation(len(o))
+        total = 0.0
+        for start in range(0, len(o), batch_size):
+            idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
+            value = _bc_loss(policy, o[idx], a[idx], loss)
+            optimizer.zero_grad()
+            value.backward()
+            optimizer.step()
+            total += float(value.detach()) * len(idx)
+        history.append(total / len(o))
+    policy.set_training_mode(False)
+    return history
+
+
+def warmup_value(policy, obs: np.ndarray, returns: np.ndarray, *, epochs: int, batch_size: int,
+                 learning_rate: float, rng: np.random.Generator) -> list[float]:
+    """Fit the critic to Monte-Carlo returns (MSE); returns the mean loss of each epoch."""
+    policy.set_training_mode(True)
+    optimizer = th.optim.Adam(_critic_parameters(policy), lr=learning_rate)
+    o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
+    g = th.as_tensor(returns, dtype=th.float32, device=policy.device)
+    history = []
+    for _ in range(epochs):
+        order = rng.permutation(len(o))
+        total = 0.0
+        for start in range(0, len(o), batch_size):
+            idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
+            value = th.mean((policy.predict_values(o[idx]).flatten() - g[idx]) ** 2)
+            optimizer.zero_grad()
+            value.backward()
+            optimizer.step()
+            total += float(value.detach()) * len(idx)
+        history.append(total / len(o))
+    policy.set_training_mode(False)
+    return history
+
+
+def clamp_log_std(policy, floor: float) -> float:
+    """Raise every ``log_std`` entry below ``floor`` to it (in place); returns the smallest entry after."""
+    with th.no_grad():
+        policy.log_std.clamp_(min=floor)
+    return float(policy.log_std.detach().min())

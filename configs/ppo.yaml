@@ -1,0 +1,94 @@
+# PPO on Sph4StraightPath-v0, analytic backend (scripts/train.py). Every key of scripts/train.py's config
+# dataclasses is listed; an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
+
+env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
+  backend: analytic
+  max_episode_steps: 200          # 10 s at the control period
+  control_period: 0.05            # s
+  joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
+  success_tolerance: 2.0          # mm
+  reward_weights:                 # sph4_env.task.RewardWeights
+    deviation: 0.1                # per mm from the segment, per step
+    singular: 1.0
+    limit: 1.0
+    action: 0.01
+    progress: 200.0               # over the whole segment (the env's default 20 makes standing still pay)
+    success: 20.0
+    singular_margin: 0.05
+    limit_margin: 0.02
+  task_distribution:              # sph4_env.task.TaskDistribution
+    lower: null                   # [deg, mm, deg, mm]; null = the arm's limits
+    upper: null
+    min_length_mm: 50.0
+    n_div: 20
+    max_tries: 1000
+
+ppo:                              # stable_baselines3.PPO
+  learning_rate: 3.0e-4
+  n_steps: 128                    # per env: a rollout is n_steps * n_envs = 8192 steps
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: null
+  normalize_advantage: true
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: null
+
+policy:                           # MlpPolicy: separate actor and critic MLPs
+  net_arch: [128, 128]
+  activation: tanh
+  log_std_init: -0.5
+  ortho_init: true
+  fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
+
+normalize:                        # VecNormalize (gamma = ppo.gamma)
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  clip_reward: 10.0
+
+train:
+  total_timesteps: 14000000        # ~11 min at ~21k env-steps/s on 2 cores, final report included
+  n_envs: 64
+  seed: 0
+  device: cpu
+  torch_threads: 1
+  subproc: false                  # MuJoCo only: SubprocVecEnv
+  checkpoint_freq: 1000000        # env steps
+  keep_checkpoints: 2
+  log_interval: 1
+  progress_bar: true
+  verbose: 1
+
+eval:
+  freq: 500000                    # env steps between validations
+  n_tasks: 10                     # validation tasks (sampled once with eval.seed)
+  seed: 7
+  final: true                     # scripts/evaluate.py report into <run>/eval at the end
+  final_n_tasks: 50
+  final_seed: 2024
+  final_baselines: [geometric, clik]
+  final_plots: true
+
+bc:                               # --bc: behaviour cloning of the geometric expert before PPO
+  enabled: false
+  n_episodes: 200
+  seed: 100
+  epochs: 30
+  batch_size: 256
+  learning_rate: 1.0e-3
+  loss: nll
+  log_std_floor: -2.3             # log(0.1)
+  value_epochs: 20
+  value_learning_rate: 1.0e-3
+
+dagger:                           # --dagger: DAgger after BC
+  enabled: false
+  iterations: 4
+  episodes_per_iteration: 50
+  epochs: 10
+  beta: 0.5

@@ -1,0 +1,143 @@
+"""scripts/evaluate.py: the --json schema on the baselines, task files, a saved model with its VecNormalize,
+the report files and plots, determinism, and the metric definitions on known episodes."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def load_script(name: str):
+    key = f"scripts_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, ROOT / "scripts" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[key] = module
+        spec.loader.exec_module(module)
+    return sys.modules[key]
+
+
+evaluate = load_script("evaluate")
+
+THREE_TASKS = [
+    {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]},
+    {"q_initial": [300, 0, 80, 30], "q_goal": [47, 400, -75, 100]},
+    {"q_initial": [45, 200, 20, 100], "q_goal": [90, 100, 30, 250]},
+]
+
+
+@pytest.fixture(scope="module")
+def task_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("tasks") / "tasks.json"
+    path.write_text(json.dumps(THREE_TASKS))
+    return path
+
+
+def test_json_schema_on_the_baselines(task_file, tmp_path, capsys):
+    evaluate.main(["--agents", "geometric", "clik", "--tasks", str(task_file), "--out", str(tmp_path), "--json"])
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["agents"]) == {"geometric", "clik"}
+    assert result["n_tasks"] == 3
+    for name, metrics in result["agents"].items():
+        assert set(metrics) == set(evaluate.METRICS), name
+        assert all(isinstance(v, (int, float)) and math.isfinite(v) for v in metrics.values())
+        assert 0.0 <= metrics["success_rate"] <= 1.0
+        assert metrics["max_deviation_mm"] >= metrics["mean_deviation_mm"] >= 0.0
+        assert 0.0 <= metrics["max_joint_step_ratio"] <= 1.0 + 1e-9
+        assert 1 <= metrics["episode_length"] <= 200
+    # the expert follows its plan to the goal; the paper's cases are plannable
+    assert result["agents"]["geometric"]["success_rate"] == 1.0
+    for name in ("eval.md", "eval.csv", "episodes.csv", "path_3d.png", "deviation.png", "singular_distance.png"):
+        assert (tmp_path / name).is_file(), name
+    assert (tmp_path / "path_3d.png").read_bytes().startswith(PNG_SIGNATURE)
+    table = (tmp_path / "eval.md").read_text()
+    assert "| geometric |" in table and "| clik |" in table
+    assert len((tmp_path / "episodes.csv").read_text().splitlines()) == 1 + 2 * 3
+
+
+def test_deterministic_for_a_seed(tmp_path):
+    kwargs = {"baselines": ["geometric", "clik"], "n_tasks": 2, "seed": 11, "plots": False}
+    a = evaluate.run(out=tmp_path / "a", **kwargs)
+    b = evaluate.run(out=tmp_path / "b", **kwargs)
+    assert a["agents"] == b["agents"]
+    assert a["n_tasks"] == 4  # the paper's two cases + 2 sampled
+
+
+def test_a_saved_model_is_evaluated_with_its_normalisation(tmp_path, task_file):
+    train = load_script("train")
+    cfg = train.config_from_dict({"train": {"n_envs": 2, "verbose": 0}, "ppo": {"n_steps": 8, "batch_size": 16},
+                                  "policy": {"net_arch": [8]}})
+    vecnorm = train.make_train_env(cfg)
+    vecnorm.reset()
+    for _ in range(5):
+        vecnorm.step(np.zeros((2, 4), dtype=np.float32))  # some statistics
+    model = train.build_model(cfg, vecnorm)
+    run = tmp_path / "run"
+    train.save_pair(run, model, vecnorm)
+    train.save_config(cfg, run / "config.yaml")
+    agent = evaluate.ModelAgent(run / "model.zip")
+    assert agent.obs_rms is not None and agent.fine_features_mm == cfg.policy.fine_features_mm
+    np.testing.assert_allclose(agent.obs_rms.mean, vecnorm.obs_rms.mean)
+    result = evaluate.run([run / "model.zip"], ["geometric"], tasks=evaluate.load_tasks(task_file), plots=False)
+    assert set(result["agents"]) == {"model", "geometric"}
+    assert (run / "eval" / "eval.md").is_file()  # default out: beside the model
+    # two models with the same stem get their folder as prefix; the same model twice is an error
+    train.save_pair(tmp_path / "run2", model, vecnorm)
+    with pytest.raises(ValueError, match="fine_features_mm"):  # 30 inputs, and no config.yaml to say why
+        evaluate.ModelAgent(tmp_path / "run2" / "model.zip")
+    train.save_config(cfg, tmp_path / "run2" / "config.yaml")
+    agents = evaluate.build_agents([run / "model.zip", tmp_path / "run2" / "model.zip"], [])
+    assert [a.name for a in agents] == ["run/model", "run2/model"]
+    with pytest.raises(ValueError, match="collide"):
+        evaluate.build_agents([run / "model.zip", run / "model.zip"], [])
+
+
+def test_task_file_errors(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps([{"q_initial": [1, 2, 3], "q_goal": [1, 2, 3, 4]}]))
+    with pytest.raises(ValueError, match="q_initial must be 4 numbers"):
+        evaluate.load_tasks(bad)
+    bad.write_text(json.dumps([{"q_initial": [1, 2, 3, 4]}]))
+    with pytest.raises(ValueError, match="exactly 'q_initial' and 'q_goal'"):
+        evaluate.load_tasks(bad)
+    bad.write_text("{}")
+    with pytest.raises(ValueError, match="non-empty JSON list"):
+        evaluate.load_tasks(bad)
+
+
+def test_metric_definitions_on_a_known_episode():
+    """An agent that only turns q1 at full speed: every step moves q1 by 4.5 degrees and nothing else."""
+
+    class TurnQ1:
+        name = "turn"
+
+        def reset(self, env):
+            pass
+
+        def act(self, obs, env):
+            return np.array([1.0, 0.0, 0.0, 0.0])
+
+    env = evaluate.make_eval_env({"max_episode_steps": 10})
+    record = evaluate.run_episode(env, TurnQ1(), THREE_TASKS[2])
+    assert record.length == 10 and not record.success
+    assert record.max_joint_step == pytest.approx(4.5)  # degrees: 90 deg/s * 0.05 s
+    assert record.max_joint_step_ratio == pytest.approx(1.0)
+    assert record.limit_contacts == 0
+    assert record.tip.shape == (11, 3) and record.deviation.shape == (10,)
+    np.testing.assert_allclose(record.final_error_mm, np.linalg.norm(record.tip[-1] - record.line[1]))
+    summary = evaluate.summarize([record])
+    assert summary["mean_deviation_mm"] == pytest.approx(record.deviation.mean())
+    assert summary["episode_length"] == 10
+    # a slide held on its stop counts a limit contact per step
+    record = evaluate.run_episode(env, type("Down", (TurnQ1,), {"act": lambda s, o, e: np.array([0, -1.0, 0, 0])})(),
+                                  THREE_TASKS[1])  # starts at q2 = 0
+    assert record.limit_contacts == record.length

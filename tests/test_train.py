@@ -1,0 +1,267 @@
+"""scripts/train.py and agents/imitation.py: a short run end to end, resume after Ctrl-C equal to an
+uninterrupted run, config validation, and behaviour cloning / DAgger / value warm-up on the SB3 policy.
+
+Everything runs on the analytic backend with tiny networks and a few thousand steps."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch as th
+import yaml
+
+from agents import imitation as im
+from agents.geometric import GeometricExpert, PlanFollower
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(name: str):
+    """Import ``scripts/<name>.py`` once (registered in sys.modules: its dataclasses need it)."""
+    key = f"scripts_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, ROOT / "scripts" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[key] = module
+        spec.loader.exec_module(module)
+    return sys.modules[key]
+
+
+train = load_script("train")
+
+TINY = {
+    "ppo": {"n_steps": 64, "batch_size": 256, "n_epochs": 2},
+    "policy": {"net_arch": [16, 16]},
+    "train": {"total_timesteps": 2048, "n_envs": 8, "checkpoint_freq": 1024, "progress_bar": False, "verbose": 0},
+    "eval": {"freq": 1024, "n_tasks": 2, "final": False},
+}
+
+
+def tiny_config(**sections) -> train.Config:
+    data = {k: dict(v) for k, v in TINY.items()}
+    for name, values in sections.items():
+        data.setdefault(name, {}).update(values)
+    return train.config_from_dict(data)
+
+
+def policy_vector(model) -> np.ndarray:
+    return th.cat([p.detach().flatten() for p in model.policy.state_dict().values()]).numpy()
+
+
+# ============================================================================= end to end
+def test_short_run_writes_the_run_folder(tmp_path):
+    cfg = tiny_config(eval={"final": True, "final_n_tasks": 1, "final_baselines": ["geometric"], "final_plots": False})
+    summary = train.train(cfg, tmp_path)
+    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "progress.csv", "summary.json", "evaluations.npz",
+                 "best/model.zip", "best/vecnormalize.pkl", "eval/eval.md", "eval/eval.csv"):
+        assert (tmp_path / name).is_file(), name
+    assert summary["num_timesteps"] >= 2048
+    assert summary["env_steps_per_second"] > 0
+    assert set(summary["final_eval"]) == {"model", "geometric"}
+    # the resolved config round-trips
+    assert train.load_config(tmp_path / "config.yaml") == cfg
+    # the latest marker names a complete checkpoint
+    ckpt = train.latest_checkpoint(tmp_path)
+    assert {p.name for p in ckpt.iterdir()} == {"model.zip", "vecnormalize.pkl", "state.pkl"}
+    assert not list(tmp_path.rglob(".*tmp*"))  # no temporary file left behind
+    with open(tmp_path / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert any(r.get("eval/success_rate") not in (None, "") for r in rows)
+    assert any(r.get("eval/mean_deviation_mm") not in (None, "") for r in rows)
+    assert max(int(float(r["time/total_timesteps"])) for r in rows if r.get("time/total_timesteps")) >= 2048
+
+
+class _Interrupt:
+    """An SB3 callback that raises KeyboardInterrupt (as Ctrl-C would) once ``at`` steps have been taken."""
+
+    def __new__(cls, at: int):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class Interrupt(BaseCallback):
+            def _on_step(self) -> bool:
+                if self.model.num_timesteps >= at:
+                    raise KeyboardInterrupt
+                return True
+
+        return Interrupt()
+
+
+def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path):
+    """Ctrl-C in the middle of a rollout, --resume to the same total: bit-identical policy, optimizer and stats."""
+    cfg = tiny_config(train={"total_timesteps": 2048, "checkpoint_freq": 10**9}, normalize={"norm_reward": True})
+    straight = tmp_path / "straight"
+    train.train(cfg, straight)
+
+    interrupted = tmp_path / "interrupted"
+    with pytest.raises(KeyboardInterrupt):
+        train.train(cfg, interrupted, callbacks=[_Interrupt(at=1024 + 200)])  # in the third rollout (512 each)
+    ckpt = train.latest_checkpoint(interrupted)
+    assert int(ckpt.name) == 1024  # the state at the start of the interrupted rollout
+    assert (interrupted / "model.zip").is_file() and (interrupted / "vecnormalize.pkl").is_file()
+
+    summary = train.main(["--resume", str(interrupted)])
+    assert summary["resumed_from"] == 1024 and summary["env_state_restored"] is True
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    a = PPO.load(straight / "model.zip", device="cpu")
+    b = PPO.load(interrupted / "model.zip", device="cpu")
+    assert a.num_timesteps == b.num_timesteps == 2048
+    np.testing.assert_array_equal(policy_vector(a), policy_vector(b))
+    opt_a, opt_b = a.policy.optimizer.state_dict()["state"], b.policy.optimizer.state_dict()["state"]
+    for k in opt_a:
+        for name in ("exp_avg", "exp_avg_sq"):
+            assert th.equal(opt_a[k][name], opt_b[k][name])
+    import pickle
+
+    with open(straight / "vecnormalize.pkl", "rb") as f:
+        va: VecNormalize = pickle.load(f)
+    with open(interrupted / "vecnormalize.pkl", "rb") as f:
+        vb: VecNormalize = pickle.load(f)
+    np.testing.assert_array_equal(va.obs_rms.mean, vb.obs_rms.mean)
+    np.testing.assert_array_equal(va.obs_rms.var, vb.obs_rms.var)
+    np.testing.assert_array_equal(va.ret_rms.var, vb.ret_rms.var)
+    # the CSV log kept the rows from before the interrupt
+    with open(interrupted / "progress.csv") as f:
+        steps = [int(float(r["time/total_timesteps"])) for r in csv.DictReader(f) if r.get("time/total_timesteps")]
+    assert min(steps) <= 1024 and max(steps) >= 2048
+
+
+def test_checkpoints_are_pruned_and_marked(tmp_path):
+    cfg = tiny_config(train={"checkpoint_freq": 512, "keep_checkpoints": 2}, eval={"freq": 0})
+    train.train(cfg, tmp_path)
+    folders = sorted(p.name for p in (tmp_path / "checkpoints").iterdir() if p.is_dir())
+    assert len(folders) == 2
+    assert (tmp_path / "checkpoints" / "latest").read_text().strip() == folders[-1]
+
+
+# ============================================================================= config
+def test_unknown_config_keys_are_errors_naming_them(tmp_path):
+    with pytest.raises(train.ConfigError, match=r"ppo\.lerning_rate"):
+        train.config_from_dict({"ppo": {"lerning_rate": 1e-3}})
+    with pytest.raises(train.ConfigError, match="optimiser"):
+        train.config_from_dict({"optimiser": {}})
+    with pytest.raises(train.ConfigError, match=r"env\.reward_weights\.progres"):
+        train.config_from_dict({"env": {"reward_weights": {"progres": 1.0}}})
+    with pytest.raises(train.ConfigError, match=r"train\.n_envs"):
+        train.config_from_dict({"train": {"n_envs": "many"}})
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("train:\n  total_timestep: 10\n")
+    with pytest.raises(train.ConfigError, match=r"bad\.yaml.*train\.total_timestep"):
+        train.load_config(bad)
+    with pytest.raises(train.ConfigError, match=r"bc\.epoch"):
+        train.main(["--config", str(ROOT / "configs" / "ppo.yaml"), "--set", "bc.epoch=3", "--out", str(tmp_path)])
+
+
+def test_config_values_are_coerced():
+    cfg = train.config_from_dict({"train": {"total_timesteps": "1e6", "n_envs": 8.0},
+                                  "ppo": {"learning_rate": 1, "target_kl": None}})
+    assert cfg.train.total_timesteps == 1_000_000 and isinstance(cfg.train.total_timesteps, int)
+    assert cfg.train.n_envs == 8 and cfg.ppo.learning_rate == 1.0 and cfg.ppo.target_kl is None
+
+
+@pytest.mark.parametrize("name", ["ppo.yaml", "ppo_mujoco.yaml"])
+def test_shipped_configs_list_every_key(name):
+    with open(ROOT / "configs" / name) as f:
+        data = yaml.safe_load(f)
+    defaults = asdict(train.Config())
+    assert set(data) == set(defaults)
+    for section, values in defaults.items():
+        assert set(data[section]) == set(values), section
+    train.load_config(ROOT / "configs" / name)  # validates
+
+
+def test_default_yaml_equals_the_dataclass_defaults():
+    assert train.load_config() == train.Config()
+
+
+# ============================================================================= imitation
+@pytest.fixture(scope="module")
+def tiny_model():
+    cfg = tiny_config()
+    vecnorm = train.make_train_env(cfg)
+    model = train.build_model(cfg, vecnorm)
+    env = train.make_single_env(cfg)
+    yield cfg, model, vecnorm, env
+    env.close()
+
+
+def test_expert_action_matches_the_plan_follower_on_its_plan():
+    import gymnasium as gym
+
+    import sph4_env  # noqa: F401
+
+    env = gym.make("Sph4StraightPath-v0")
+    env.reset(seed=0, options={"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]})
+    u = env.unwrapped
+    follower = PlanFollower(u.task.plan, u.joint_speeds, u.control_period)
+    expert = GeometricExpert(u.task.q_initial, u.task.q_goal, u.task_distribution.n_div)
+    step = np.asarray(u.joint_speeds) * u.control_period
+    agree = []
+    for _ in range(40):
+        q = u.joints
+        a = follower.act(q)
+        b, _ = im.expert_action(expert, q, step)
+        assert np.all(np.abs(b) <= 1 + 1e-12)
+        agree.append(np.allclose(a, b, atol=1e-9))
+        _, _, term, _, _ = env.step(a)
+        if term:
+            break
+    assert np.mean(agree) > 0.5  # the same rule; they differ only where the progress skips a plan point
+
+
+def test_behaviour_cloning_lowers_the_imitation_loss(tiny_model):
+    _cfg, model, vecnorm, env = tiny_model
+    demos = im.collect_demonstrations(env, 6, seed=3)
+    assert demos.successes == 6 and len(demos) == len(demos.actions) == len(demos.rewards)
+    assert np.all(np.abs(demos.actions) <= 1.0 + 1e-6)
+    count_before = vecnorm.obs_rms.count
+    im.update_normalizer(vecnorm, demos)
+    assert vecnorm.obs_rms.count == pytest.approx(count_before + len(demos))
+    obs = vecnorm.normalize_obs(demos.obs)
+    rng = np.random.default_rng(0)
+    for loss in ("mse", "nll"):
+        before = im.imitation_loss(model.policy, obs, demos.actions, loss)
+        history = im.behaviour_clone(model.policy, obs, demos.actions, epochs=15, batch_size=128,
+                                     learning_rate=3e-3, loss=loss, rng=rng)
+        after = im.imitation_loss(model.policy, obs, demos.actions, loss)
+        assert after < before - 0.1 * abs(before), (loss, before, after)
+        assert history[-1] < history[0]
+    assert im.clamp_log_std(model.policy, -1.0) >= -1.0
+    # value warm-up fits the Monte-Carlo returns
+    returns = im.monte_carlo_returns(vecnorm.normalize_reward(demos.rewards).astype(float), demos.dones, 0.99)
+    v = im.warmup_value(model.policy, obs, returns, epochs=20, batch_size=128, learning_rate=3e-3, rng=rng)
+    assert v[-1] < v[0]
+
+
+def test_monte_carlo_returns_restart_at_episode_ends():
+    r = np.array([1.0, 1.0, 1.0, 2.0, 2.0])
+    d = np.array([False, False, True, False, True])
+    np.testing.assert_allclose(im.monte_carlo_returns(r, d, 0.5), [1.75, 1.5, 1.0, 3.0, 2.0])
+
+
+def test_dagger_labels_learner_states(tiny_model):
+    _cfg, model, vecnorm, env = tiny_model
+    data = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 2, seed=5, beta=0.5)
+    assert data.episodes == 2 and len(data) > 0
+    assert np.all(np.abs(data.actions) <= 1.0 + 1e-6)
+    again = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 2, seed=5, beta=0.5)
+    np.testing.assert_array_equal(data.obs, again.obs)  # deterministic for a seed
+
+
+def test_train_with_bc_and_dagger_flags(tmp_path):
+    cfg = train.load_config(overrides={**TINY, "train": {**TINY["train"], "total_timesteps": 512},
+                                       "bc": {"enabled": True, "n_episodes": 4, "epochs": 2, "value_epochs": 2},
+                                       "dagger": {"enabled": True, "iterations": 1, "episodes_per_iteration": 2,
+                                                  "epochs": 1}})
+    summary = train.train(cfg, tmp_path)
+    stats = summary["imitation"]
+    assert stats["bc/loss_after"] < stats["bc/loss_before"]
+    assert "dagger/iter0_loss" in stats and stats["bc/log_std_min"] >= cfg.bc.log_std_floor - 1e-6
