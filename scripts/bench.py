@@ -47,6 +47,7 @@ Configurations are drawn uniformly inside the arm's joint box from a seeded nump
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import itertools
 import json
@@ -854,7 +855,11 @@ def main(argv: Sequence[str] | None = None) -> dict:
     figures = bench_reference(ctx)
     ctx.numpy_call_us = figures[0].value
     for name in selected:
-        figures += PARTS[name](ctx)
+        part = PARTS[name](ctx)
+        taken = {f.name for f in figures}
+        # A reference timed by two parts (Reacher-v5 in env and mujoco) keeps its plain key for the first;
+        # the second part's own measurement is kept too, under "<key>_<part>".
+        figures += [dataclasses.replace(f, key=f"{f.key}_{name}") if f.name in taken else f for f in part]
     names = {f.name for f in figures}
     values = {f.key: f.value for f in figures if f.sub is None}
     grouped: dict[str, dict[str, float | None]] = {}
