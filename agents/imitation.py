@@ -249,52 +249,46 @@ def imitation_loss(policy, obs: np.ndarray, actions: np.ndarray, loss: str = "ms
         return float(_bc_loss(policy, o, a, loss))
 
 
+def _minibatch_fit(policy, parameters, batch_loss, n: int, *, epochs: int, batch_size: int, learning_rate: float,
+                   rng: np.random.Generator) -> list[float]:
+    """Adam over shuffled minibatches of ``n`` samples; ``batch_loss(idx)`` -> scalar tensor. Mean loss per epoch."""
+    policy.set_training_mode(True)
+    optimizer = th.optim.Adam(parameters, lr=learning_rate)
+    history = []
+    for _ in range(epochs):
+        order = rng.permutation(n)
+        total = 0.0
+        for start in range(0, n, batch_size):
+            idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
+            value = batch_loss(idx)
+            optimizer.zero_grad()
+            value.backward()
+            optimizer.step()
+            total += float(value.detach()) * len(idx)
+        history.append(total / n)
+    policy.set_training_mode(False)
+    return history
+
+
 def behaviour_clone(policy, obs: np.ndarray, actions: np.ndarray, *, epochs: int, batch_size: int,
                     learning_rate: float, loss: str = "nll", rng: np.random.Generator) -> list[float]:
     """Fit the actor to (normalised obs, expert action) pairs; returns the mean loss of each epoch."""
     if loss not in ("nll", "mse"):
         raise ValueError(f"loss = {loss!r} must be 'nll' or 'mse'")
-    policy.set_training_mode(True)
-    optimizer = th.optim.Adam(_actor_parameters(policy), lr=learning_rate)
     o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
     a = th.as_tensor(actions, dtype=th.float32, device=policy.device)
-    history = []
-    for _ in range(epochs):
-        order = rng.permutation(len(o))
-        total = 0.0
-        for start in range(0, len(o), batch_size):
-            idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
-            value = _bc_loss(policy, o[idx], a[idx], loss)
-            optimizer.zero_grad()
-            value.backward()
-            optimizer.step()
-            total += float(value.detach()) * len(idx)
-        history.append(total / len(o))
-    policy.set_training_mode(False)
-    return history
+    return _minibatch_fit(policy, _actor_parameters(policy), lambda idx: _bc_loss(policy, o[idx], a[idx], loss),
+                          len(o), epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, rng=rng)
 
 
 def warmup_value(policy, obs: np.ndarray, returns: np.ndarray, *, epochs: int, batch_size: int,
                  learning_rate: float, rng: np.random.Generator) -> list[float]:
     """Fit the critic to Monte-Carlo returns (MSE); returns the mean loss of each epoch."""
-    policy.set_training_mode(True)
-    optimizer = th.optim.Adam(_critic_parameters(policy), lr=learning_rate)
     o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
     g = th.as_tensor(returns, dtype=th.float32, device=policy.device)
-    history = []
-    for _ in range(epochs):
-        order = rng.permutation(len(o))
-        total = 0.0
-        for start in range(0, len(o), batch_size):
-            idx = th.as_tensor(order[start:start + batch_size], device=policy.device)
-            value = th.mean((policy.predict_values(o[idx]).flatten() - g[idx]) ** 2)
-            optimizer.zero_grad()
-            value.backward()
-            optimizer.step()
-            total += float(value.detach()) * len(idx)
-        history.append(total / len(o))
-    policy.set_training_mode(False)
-    return history
+    return _minibatch_fit(policy, _critic_parameters(policy),
+                          lambda idx: th.mean((policy.predict_values(o[idx]).flatten() - g[idx]) ** 2),
+                          len(o), epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, rng=rng)
 
 
 def clamp_log_std(policy, floor: float) -> float:
