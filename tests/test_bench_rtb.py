@@ -7,14 +7,13 @@ raises ImportError; everything else (a broken install included) fails as usual."
 
 from __future__ import annotations
 
-import functools
-import importlib.util
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _scripts import load_script
 
 from sph4_env import kinematics
 from sph4_env.arm import PAPER_ARM, ArmSpec
@@ -27,15 +26,9 @@ OTHER_ARM = ArmSpec.from_paper_units(d1=52.5, d4=17.0, lower=(-90.0, 10.0, -60.0
 BENCH_ARGS = ["--only", "generator", "--json", "--repeat", "1", "--batch", "4", "--min-time", "0.001"]
 
 
-@functools.cache
 def load_bench():
-    """Import ``scripts/bench.py`` once (registered in sys.modules, which its dataclasses need)."""
-    name = "scripts_bench_for_rtb_tests"
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / "bench.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    """``scripts/bench.py`` as a module (imported once)."""
+    return load_script("bench")
 
 
 def require_rtb():

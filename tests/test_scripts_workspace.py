@@ -3,11 +3,12 @@ what they promise (a real PNG; one JSON object with the documented keys). Timing
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
+
+from _scripts import load_script
 
 from sph4_env.singular import catalogue
 
@@ -16,12 +17,6 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 MIN_PNG_BYTES = 5_000  # an empty figure of this size is already larger; a blank/truncated file is not
 
 
-def load_script(name: str):
-    """Import ``scripts/<name>.py`` as a module (the scripts folder is not a package)."""
-    spec = importlib.util.spec_from_file_location(f"scripts_{name}", SCRIPTS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_plot_workspace_writes_a_png(tmp_path):

@@ -6,32 +6,16 @@ Everything runs on the analytic backend with tiny networks and a few thousand st
 from __future__ import annotations
 
 import csv
-import importlib.util
-import sys
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch as th
 import yaml
+from _scripts import ROOT, load_script
 
 from agents import imitation as im
 from agents.geometric import GeometricExpert, PlanFollower
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def load_script(name: str):
-    """Import ``scripts/<name>.py`` once (registered in sys.modules: its dataclasses need it)."""
-    key = f"scripts_{name}"
-    if key not in sys.modules:
-        spec = importlib.util.spec_from_file_location(key, ROOT / "scripts" / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[key] = module
-        spec.loader.exec_module(module)
-    return sys.modules[key]
-
 
 train = load_script("train")
 
