@@ -742,7 +742,7 @@ def bench_mujoco(ctx: Context) -> list[Figure]:
     """The MuJoCo backend's env step against Reacher-v5, timed alike (interleaved rounds, resets included).
 
     Both through ``gymnasium.make``; the same loop as :func:`bench_env`. Note what a step is: here one
-    0.05 s control period = 25 physics steps of 2 ms; Reacher-v5's is 0.02 s = 2 steps of 10 ms.
+    0.05 s control period = 5 physics steps of 10 ms; Reacher-v5's is 0.02 s = 2 steps of 10 ms.
     ``mujoco_step_per_sim_s_over_reacher`` compares the cost per *simulated second* as well.
     """
     import statistics

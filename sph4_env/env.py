@@ -85,11 +85,13 @@ class Sph4StraightPathEnv(gym.Env):
     * ``"mujoco"``: the arm as a rigid-body model built from the ArmSpec with ``mujoco.MjSpec``
       (:mod:`sph4_env.backends.mujoco`): masses, joint damping and armature, gravity, and one
       integrated-velocity servo per joint whose target moves exactly as the analytic backend's joints do.
-      Physics timestep 2 ms, frame skip 25 (one 0.05 s control period per step). Where it differs: the
-      joints **lag** their targets by the servo time constant (10 ms: about 2 mm at 200 mm/s, 0.9° at
-      90°/s); the slides **sag** under gravity (about 0.2 mm); joint limits are **soft** constraints (a
-      joint pushed into a stop passes it by up to about 0.25 mm / 0.002°; the normalized joints in the
-      observation are clamped to [−1, 1]). ``info["ee_position_mm"]`` is the tip site's position;
+      Physics timestep 10 ms (Reacher-v5's), frame skip 5 (one 0.05 s control period per step). Where
+      it differs: the joints **lag** their targets by the servo time constant (25 ms: about 5 mm at
+      200 mm/s, 2.25° at 90°/s); the slides **sag** under gravity (q2 about 1.5 mm); joint limits are
+      **soft** constraints (a joint driven into a stop passes it by up to about 1.5 mm / 0.07°; the
+      normalized joints in the observation are clamped to [−1, 1]). ``mujoco_options`` (a dict:
+      ``timestep`` and the fields of :class:`~sph4_env.backends.mujoco.MujocoParams`) changes the model,
+      e.g. ``{"timestep": 0.002, "servo_lag": 0.01}``: 2.5× lower lag, 0.2 mm sag, ~2.5× slower steps. ``info["ee_position_mm"]`` is the tip site's position;
       :attr:`commanded_joints` are the servo targets (what an open-loop plan drives). Rendering uses
       ``mujoco.Renderer`` (headless with ``MUJOCO_GL=egl``).
 
@@ -98,7 +100,8 @@ class Sph4StraightPathEnv(gym.Env):
     ``reward_weights`` (RewardWeights or a dict of its fields), ``control_period`` (s),
     ``joint_speeds`` (4 values, rad/s and mm/s), ``success_tolerance`` (mm), ``task_distribution``
     (TaskDistribution or dict), ``observation_mode`` ("vector" | "goal"), ``render_mode``
-    ("rgb_array" | "human"). An unknown keyword is a ``TypeError`` listing the valid ones.
+    ("rgb_array" | "human"), ``mujoco_options`` (dict, backend="mujoco" only; see Backends). An unknown
+    keyword is a ``TypeError`` listing the valid ones.
 
     ## Version History
     * v0: initial version.
@@ -118,9 +121,13 @@ class Sph4StraightPathEnv(gym.Env):
         task_distribution: TaskDistribution | dict | None = None,
         observation_mode: str = "vector",
         render_mode: str | None = None,
+        mujoco_options: dict | None = None,
     ):
         if backend not in BACKENDS:
             raise ValueError(f"backend = {backend!r} is not one of {list(BACKENDS)}")
+        if mujoco_options and backend != "mujoco":
+            raise ValueError(f"mujoco_options = {mujoco_options!r} given with backend = {backend!r}; they need "
+                             "backend='mujoco'")
         if observation_mode not in OBSERVATION_MODES:
             raise ValueError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -146,9 +153,16 @@ class Sph4StraightPathEnv(gym.Env):
         self.catalogue = catalogue(arm)
         self._backend = None  # None: the analytic backend, integrated inline in step()
         if backend == "mujoco":
-            from .backends.mujoco import MujocoBackend  # MuJoCo only when asked for
+            from .backends.mujoco import DEFAULT_TIMESTEP, MujocoBackend, MujocoParams  # MuJoCo only when asked for
 
-            self._backend = MujocoBackend(arm, control_period=self.control_period, joint_speeds=tuple(speeds))
+            options = dict(mujoco_options or {})
+            timestep = options.pop("timestep", DEFAULT_TIMESTEP)
+            valid = ["timestep", *MujocoParams.__dataclass_fields__]
+            unknown = sorted(set(options) - set(valid))
+            if unknown:
+                raise ValueError(f"unknown mujoco_options {unknown}; valid: {valid}")
+            self._backend = MujocoBackend(arm, control_period=self.control_period, joint_speeds=tuple(speeds),
+                                          timestep=float(timestep), params=MujocoParams(**options))
 
         self.action_space = spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float32)
         vector = spaces.Box(-1.0, 1.0, (OBS_SIZE,), np.float32)
@@ -336,7 +350,7 @@ class Sph4StraightPathEnv(gym.Env):
         self._line_start = tuple(self._a)  # immutable: safe to hand out in every info
 
     def _normalized_joints(self, q) -> tuple[float, float, float]:
-        """q2, q3, q4 mapped from their ranges to [−1, 1] (MuJoCo's soft limits may pass a stop by ~0.25 mm:
+        """q2, q3, q4 mapped from their ranges to [−1, 1] (MuJoCo's soft limits may pass a stop by ~1.5 mm:
         clamped there, so the observation stays in its Box)."""
         lo, rng = self._lo, self._range
         values = (2.0 * (q[1] - lo[1]) / rng[1] - 1.0, 2.0 * (q[2] - lo[2]) / rng[2] - 1.0,

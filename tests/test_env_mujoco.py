@@ -8,6 +8,7 @@ import warnings
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sph4_env  # noqa: F401 - registers the env
@@ -92,3 +93,21 @@ def test_make_vec_with_mujoco():
         obs, reward, _term, _trunc, _info = venv.step(np.zeros((2, 4), dtype=np.float32))
         assert obs.shape == (2, 24) and reward.shape == (2,)
         venv.close()
+
+
+def test_mujoco_options_change_the_model_and_bad_ones_are_errors():
+    fine = gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"timestep": 0.002, "servo_lag": 0.01})
+    backend = fine.unwrapped._backend
+    assert (backend.timestep, backend.frame_skip, backend.params.servo_lag) == (0.002, 25, 0.01)
+    default = gym.make("Sph4StraightPath-v0", backend="mujoco").unwrapped._backend
+    assert (default.timestep, default.frame_skip) == (0.01, 5)
+    # the stiffer servo lags less: a full-speed q4 ramp (200 mm/s) leaves a (servo_lag - timestep) * v gap
+    for b, gap_mm in ((backend, (0.01 - 0.002) * 200.0), (default, (0.025 - 0.01) * 200.0)):
+        b.reset(np.array([0.0, 100.0, 0.0, 100.0]))
+        for _ in range(6):
+            b.step(np.array([1.0, 0.0, 0.0, 1.0]))
+        assert (b.targets(wrap=False) - b.joints(wrap=False))[3] == pytest.approx(gap_mm, rel=0.05)
+    with pytest.raises(ValueError, match=r"unknown mujoco_options \['stiffness'\]"):
+        gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"stiffness": 1.0})
+    with pytest.raises(ValueError, match="need backend='mujoco'"):
+        gym.make("Sph4StraightPath-v0", mujoco_options={"timestep": 0.002})

@@ -16,6 +16,7 @@ import pytest
 from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.backends.mujoco import (
     DEFAULT_JOINT_SPEEDS,
+    DEFAULT_PARAMS,
     MujocoBackend,
     MujocoParams,
     MujocoRenderer,
@@ -31,10 +32,15 @@ OTHER_ARM = ArmSpec(
     lower=(-math.pi, 10.0, -math.pi / 3, 5.0),
     upper=(math.pi, 250.0, 2 * math.pi / 3, 150.0),
 )
-# Limit tolerances, measured with the default parameters (see test_limits_hold_*): slides overshoot or sag
-# into a stop by at most ~0.25 mm, the elevation by ~0.002°.
-SLIDE_TOL_MM = 0.5
-REVOLUTE_TOL = math.radians(0.02)
+# Limit tolerances, measured with the default parameters (10 ms timestep, see test_limits_hold_*): a slide
+# driven into a stop at full speed passes it by at most ~1.55 mm (q2 with the carriage's weight on it), the
+# elevation by ~0.07°; the 2 ms / 10 ms-lag variant by ~0.25 mm and ~0.002°.
+SLIDE_TOL_MM = 2.0
+REVOLUTE_TOL = math.radians(0.1)
+#: The stiffer variant the docs name (2 ms steps, 10 ms servo lag) and its tolerances (mm, rad).
+FINE = {"timestep": 0.002, "params": MujocoParams(servo_lag=0.01)}
+FINE_TOL = (0.5, math.radians(0.02))
+VARIANTS = {"default": ({}, (SLIDE_TOL_MM, REVOLUTE_TOL)), "fine": (FINE, FINE_TOL)}
 
 
 def random_joints(rng: np.random.Generator, spec: ArmSpec, n: int) -> np.ndarray:
@@ -103,9 +109,9 @@ def test_default_speeds_are_the_envs():
 
 # ---------------------------------------------------------------------------------------------- backend
 def test_frame_skip_and_control_period():
-    assert MujocoBackend().frame_skip == 25
+    assert MujocoBackend().frame_skip == 5  # 0.05 s control period at the 10 ms timestep
     assert MujocoBackend(control_period=0.02, timestep=0.001).frame_skip == 20
-    with pytest.raises(ValueError, match=r"control_period = 0.051 s must be a whole multiple .* timestep = 0.002"):
+    with pytest.raises(ValueError, match=r"control_period = 0.051 s must be a whole multiple .* timestep = 0.01"):
         MujocoBackend(control_period=0.051)
     with pytest.raises(ValueError, match="control_period"):
         MujocoBackend(control_period=0.001, timestep=0.002)
@@ -182,10 +188,12 @@ def test_deterministic():
         ((0.0, 200.0, math.radians(-70.0), 300.0), (0, 0, -1, 0), 2, "lower"),
     ],
 )
-def test_limits_hold_while_pushing_into_them(q0, action, joint, bound):
-    b = MujocoBackend()
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_limits_hold_while_pushing_into_them(q0, action, joint, bound, variant):
+    kwargs, (slide_tol, revolute_tol) = VARIANTS[variant]
+    b = MujocoBackend(**kwargs)
     b.reset(np.array(q0))
-    tol = REVOLUTE_TOL if joint == 2 else SLIDE_TOL_MM
+    tol = revolute_tol if joint == 2 else slide_tol
     lo, hi = PAPER_ARM.lower[joint], PAPER_ARM.upper[joint]
     worst = -math.inf
     for _ in range(60):  # 3 s at full command into the stop
@@ -222,7 +230,7 @@ def test_bang_bang_commands_stay_within_the_force_limits():
         for _ in range(b.frame_skip):
             mujoco.mj_step(m, d)
             worst = np.maximum(worst, np.abs(d.actuator_force) / m.actuator_forcerange[:, 1])
-    assert worst.max() < 0.95  # measured ≈ 0.7-0.8: the servos never saturate on env commands
+    assert worst.max() < 0.95  # measured ≈ 0.65-0.83: the servos never saturate on env commands
     assert worst.min() > 0.2  # ... and the limits are not absurdly loose
 
 
@@ -237,7 +245,7 @@ def test_servo_tracks_a_ramp_with_the_designed_lag():
     expected = (tau - b.timestep) * np.asarray(DEFAULT_JOINT_SPEEDS)
     assert lag[0] == pytest.approx(expected[0], rel=0.05)
     assert lag[3] == pytest.approx(expected[3], rel=0.05)
-    assert lag[3] < 2.5 and math.degrees(lag[0]) < 1.0  # mm, degrees
+    assert lag[3] < 3.5 and math.degrees(lag[0]) < 1.5  # mm, degrees (25 ms servo, 10 ms steps)
 
 
 def test_servo_settles_on_its_target_with_a_small_gravity_sag():
@@ -249,13 +257,15 @@ def test_servo_settles_on_its_target_with_a_small_gravity_sag():
         b.step(np.zeros(4))
     err = b.targets(wrap=False) - b.joints(wrap=False)
     assert abs(err[0]) < 1e-9  # no gravity load about the vertical q1 axis
-    # q2 carries carriage, arm and rod (1.8 kg): it sags below its target by load / kp
-    assert 0.05 < err[1] < 1.0  # mm
+    # q2 carries carriage, arm and rod (1.8 kg): it sags below its target by load / kp (hand computed)
+    load = 9.81 * (DEFAULT_PARAMS.carriage_mass + DEFAULT_PARAMS.arm_mass + DEFAULT_PARAMS.rod_mass)  # N
+    assert err[1] == pytest.approx(load / b.model.actuator_gainprm[1, 0] * 1e3, rel=0.02)  # mm
+    assert 0.05 < err[1] < 2.0
     # q3 horizontal with the rod out: a measurable droop, far below a degree
     assert math.radians(0.005) < err[2] < math.radians(0.2)
     assert abs(err[3]) < 0.01  # q4 horizontal: no gravity along it
     sag = forward(b.targets()) - b.tip()
-    assert 0.1 < sag[2] < 2.0  # the tip hangs below where the targets put it, mm
+    assert 0.1 < sag[2] < 4.0  # the tip hangs below where the targets put it, mm (measured 2.16)
     np.testing.assert_allclose(b.joint_velocities(), 0.0, atol=1e-6)
 
 
@@ -281,6 +291,8 @@ def test_bad_arguments_are_value_errors():
         MujocoParams(rod_mass=0.0)
     with pytest.raises(ValueError, match="servo_lag"):
         build_model(params=MujocoParams(servo_lag=1.0, prismatic_damping=50.0))
+    with pytest.raises(ValueError, match=r"servo_lag = 0.015 s must be >= 2 x timestep = 0.02 s"):
+        build_model(params=MujocoParams(servo_lag=0.015))  # too stiff for the 10 ms step
     b = MujocoBackend()
     with pytest.raises(ValueError, match="q4"):
         b.reset(np.array([0.0, 100.0, 0.0, 500.0]))

@@ -53,17 +53,27 @@ Gains (computed per spec by :func:`build_spec`, see :class:`MujocoParams`): with
 and ``I_j`` the largest joint-space inertia of joint j over the workspace (diagonal of the mass
 matrix incl. armature, from a grid of configurations), ``kp_j = 4 I_j / τ²`` and ``kv_j = τ kp_j − b_j``
 (``b_j`` the joint damping). Every joint then has the same ramp lag ``(kv + b)/kp = τ`` (default
-10 ms: 2 mm at 200 mm/s, 0.9° at 90°/s, *the same time delay on all joints*, so a coordinated motion
+25 ms: 5 mm at 200 mm/s, 2.25° at 90°/s, *the same time delay on all joints*, so a coordinated motion
 lags along its path rather than off it; read after a physics step, target − joint is ``(τ − dt)·v``
 because the target has already made that step), critical damping at the worst-case inertia and
 overdamping elsewhere. Gravity sag is ``load/kp``; for a slide carrying only its own load it is ``g τ²/4`` scaled
-by ``m/(m + armature)`` (≈ 0.2 mm by default): small, but visible in the tests. Force limits:
+by ``m/(m + armature)`` (≈ 1.45 mm on q2 by default). Force limits:
 ``forcerange_j = force_margin · (G_j + I_j a_j)`` with ``G_j`` the largest gravity load over the grid and
 ``a_j = 2 v_j ω / e`` (``ω = 2/τ``) the peak acceleration a continuous-time critically damped servo needs
-when a full-speed command reverses. At ``ω·dt = 0.4`` (dt = 2 ms) the discrete servo's peak force is
-larger — measured up to 1.76× that estimate on q1–q3 and 2.06× on q4 (pushed by q2's and q3's
-reactions) under random ±1 commands — so ``force_margin = 2.5`` keeps every env command, bang-bang
-included, clear of the limit; only harder demands (e.g. a slide started against a load) saturate.
+when a full-speed command reverses. At ``ω·dt = 0.8`` (dt = 10 ms) the discrete servo's peak force is
+larger — measured up to 2.49× that estimate on q1, 1.94× on q2 and 2.2× on q3, q4 under random ±1
+commands — so ``force_margin = 3.0`` keeps every env command, bang-bang included, clear of the limit;
+only harder demands (e.g. a slide started against a load) saturate.
+
+Timestep: 10 ms (Reacher-v5's), 5 physics steps per 0.05 s control period. The servo bandwidth is what
+bounds the timestep: the position gain is integrated explicitly, so ``ω·dt`` must stay well below 2
+(``servo_lag ≥ 2·timestep`` is enforced). Against a 0.5 ms reference with the same parameters the 10 ms
+model differs by a time shift of about ``0.8·dt`` (≈ 1.8 mm at 200 mm/s, 0.8° at 90°/s under random
+commands), 2 ms by 0.3 mm / 0.14°. ``build_model(timestep=0.002, params=MujocoParams(servo_lag=0.01))``
+(the env's ``mujoco_options={"timestep": 0.002, "servo_lag": 0.01}``) is the stiffer, 2.5× slower
+variant: lag 2 mm / 0.9°, sag 0.2 mm, stops passed by ≤ 0.25 mm. Soft stops: at the default a joint
+driven into a stop at full speed passes it by up to ~1.5 mm (q2 with the carriage's weight on it) or
+0.07° (q3) before the constraint pushes it back (the constraint's time constant is clamped to 2·dt).
 
 Rendering: :class:`MujocoRenderer` makes the OpenGL context only when it is constructed (importing this
 module touches no GL). Headless, set ``MUJOCO_GL=egl`` (or ``osmesa``) *before* ``mujoco`` is first
@@ -93,7 +103,7 @@ __all__ = [
     "build_spec",
 ]
 
-DEFAULT_TIMESTEP = 0.002  # s
+DEFAULT_TIMESTEP = 0.01  # s
 DEFAULT_CONTROL_PERIOD = 0.05  # s
 
 #: Internal unit -> MuJoCo unit, per joint (rad -> rad, mm -> m).
@@ -134,8 +144,9 @@ class MujocoParams:
         revolute_damping: Viscous friction of q1 and q3, N m s/rad.
         prismatic_damping: Viscous friction of q2 and q4, N s/m.
         servo_lag: τ, s: the ramp lag ``(kv + b)/kp`` of every servo; sets the gains (module docstring).
+            Must be at least twice the physics timestep.
         force_margin: Factor on the continuous-time force estimate of a full-speed reversal, giving
-            ``forcerange`` (the discrete servo needs up to ~2.1x the estimate: module docstring).
+            ``forcerange`` (the discrete servo needs up to ~2.5x the estimate: module docstring).
         width_fraction: Cosmetic: thickness of the parts relative to the arm's overall size
             ``d1 + d4 + (q2 range) + (q4 range)`` (only looks, and the inertias through the shapes).
 
@@ -152,8 +163,8 @@ class MujocoParams:
     prismatic_armature: float = 0.1
     revolute_damping: float = 0.05
     prismatic_damping: float = 2.0
-    servo_lag: float = 0.01
-    force_margin: float = 2.5
+    servo_lag: float = 0.025
+    force_margin: float = 3.0
     width_fraction: float = 0.04
 
     def __post_init__(self) -> None:
@@ -230,6 +241,9 @@ def build_spec(
     """
     speeds = np.asarray(joint_speeds, dtype=np.float64)
     _check_buildable(arm, timestep, speeds)
+    if params.servo_lag < 2.0 * timestep:
+        raise ValueError(f"servo_lag = {params.servo_lag!r} s must be >= 2 x timestep = {2.0 * timestep!r} s: the "
+                         "servo's position gain is integrated explicitly and loses accuracy, then stability, beyond that")
     si_speeds = speeds * _TO_SI
     lo_si = np.asarray(arm.lower) * _TO_SI
     hi_si = np.asarray(arm.upper) * _TO_SI
