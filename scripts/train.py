@@ -13,8 +13,10 @@ callbacks, the imitation warm start and :func:`train`.
 Config. A YAML mapping of sections (``env``, ``ppo``, ``policy``, ``normalize``, ``train``, ``eval``, ``bc``,
 ``dagger``); keys left out take the defaults; an unknown key is an error naming it. CLI flags override the
 file (``--total-timesteps``, ``--seed``, ``--backend``, ``--n-envs``, ``--device``, ``--bc``, ``--dagger``, and
-``--set SECTION.KEY=VALUE`` for any key, VALUE parsed as YAML). The fully resolved config is written to
-``<run>/config.yaml``.
+``--set SECTION.KEY=VALUE`` for any key, VALUE parsed as YAML; ``--set env.reward_weights.deviation=0.5``
+sets one field of a mapping key, whose other fields keep their values — in a YAML file too, a partial
+``reward_weights`` or ``task_distribution`` is merged into the defaults). The fully resolved config is
+written to ``<run>/config.yaml``.
 
 Envs. Analytic backend: the native batched env (``SB3VecEnv.create``); MuJoCo: SB3's ``DummyVecEnv`` (or
 ``SubprocVecEnv`` with ``train.subproc``) over ``gymnasium.make`` envs. Both under the fine goal features
@@ -289,7 +291,10 @@ def config_from_dict(data: dict | None, base: Config | None = None) -> Config:
         for key, value in values.items():
             if key not in valid:
                 raise ConfigError(f"unknown config key {name}.{key} (valid keys of {name}: {valid})")
-            setattr(section, key, _coerce(value, hints[key], f"{name}.{key}"))
+            value = _coerce(value, hints[key], f"{name}.{key}")
+            if isinstance(value, dict):  # a mapping key is merged: the fields left out keep their values
+                value = {**getattr(section, key), **value}
+            setattr(section, key, value)
     _check(cfg)
     return cfg
 
@@ -829,7 +834,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bc", action="store_true", help="behaviour-clone the expert before PPO (bc.enabled)")
     p.add_argument("--dagger", action="store_true", help="DAgger after BC (dagger.enabled; implies --bc)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override any config key (VALUE parsed as YAML); repeatable")
+                   help="override any config key (VALUE parsed as YAML; SECTION.KEY.FIELD=VALUE for one field of "
+                        "env.reward_weights or env.task_distribution); repeatable")
     return p
 
 
@@ -842,9 +848,13 @@ def _overrides(args) -> dict:
     for item in args.set:
         name, sep, value = item.partition("=")
         section, dot, key = name.partition(".")
-        if not sep or not dot:
-            raise ConfigError(f"--set {item!r} must look like SECTION.KEY=VALUE")
-        put(section, key, yaml.safe_load(value))
+        if not sep or not dot or not key:
+            raise ConfigError(f"--set {item!r} must look like SECTION.KEY=VALUE (or SECTION.KEY.FIELD=VALUE)")
+        key, _, sub = key.partition(".")
+        if sub:  # one field of a mapping key (env.reward_weights.deviation=0.5): merged by config_from_dict
+            o.setdefault(section, {}).setdefault(key, {})[sub] = yaml.safe_load(value)
+        else:
+            put(section, key, yaml.safe_load(value))
     if args.total_timesteps is not None:
         put("train", "total_timesteps", args.total_timesteps)
     if args.seed is not None:

@@ -144,6 +144,17 @@ def test_unknown_config_keys_are_errors_naming_them(tmp_path):
         train.main(["--config", str(ROOT / "configs" / "ppo.yaml"), "--set", "bc.epoch=3", "--out", str(tmp_path)])
 
 
+def test_set_one_field_of_a_mapping_key_keeps_the_others():
+    args = train.build_parser().parse_args(["--set", "env.reward_weights.deviation=0.5",
+                                            "--set", "env.task_distribution.n_div=10"])
+    cfg = train.config_from_dict(train._overrides(args))
+    defaults = train.Config().env
+    assert cfg.env.reward_weights == {**defaults.reward_weights, "deviation": 0.5}
+    assert cfg.env.task_distribution == {**defaults.task_distribution, "n_div": 10}
+    with pytest.raises(train.ConfigError, match=r"env\.reward_weights\.deviaton"):
+        train.config_from_dict(train._overrides(train.build_parser().parse_args(["--set", "env.reward_weights.deviaton=1"])))
+
+
 def test_config_values_are_coerced():
     cfg = train.config_from_dict({"train": {"total_timesteps": "1e6", "n_envs": 8.0},
                                   "ppo": {"learning_rate": 1, "target_kl": None}})
