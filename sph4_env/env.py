@@ -251,9 +251,8 @@ class Sph4StraightPathEnv(gym.Env):
             self._q = new_q
             tip = self._tip()
         else:  # MuJoCo: the action moves the servo targets; the joints are what the physics made of them
-            self._backend.step(np.array(a))
-            self._q = new_q = self._backend.joints().tolist()
-            tip = tuple(self._backend.tip().tolist())
+            new_q, tip = self._backend.advance(a)  # a: checked and clipped above
+            self._q = new_q
         dev, _, _, progress, goal_dist = self._line_state(tip)
         sing = self.catalogue.distance_single(new_q, check=False)  # new_q is finite: the action was checked
         w = self.weights

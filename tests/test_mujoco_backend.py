@@ -139,6 +139,19 @@ def test_state_accessors_return_copies():
     assert b.joints()[1] == pytest.approx(100.0) and b.tip()[2] != 0.0
 
 
+def test_advance_is_step_with_plain_floats():
+    # the env's per-step call: the same physics as step(), the state as joints()/tip() give it, bit for bit
+    a, b = MujocoBackend(), MujocoBackend()
+    for backend in (a, b):
+        backend.reset(np.array([3.0, 100.0, 0.2, 100.0]))
+    for action in ([1.0, 0.5, -0.3, 1.0], [1.0, -1.0, 0.7, -0.2]):  # q1 passes 2*pi: wrapped alike
+        q, tip = a.advance(action)
+        b.step(np.array(action))
+        assert q == b.joints().tolist() and list(tip) == b.tip().tolist()
+        assert all(type(v) is float for v in (*q, *tip))
+    assert a.data.qpos.tobytes() == b.data.qpos.tobytes()
+
+
 def test_targets_integrate_the_velocity_commands():
     b = MujocoBackend()
     q0 = np.array([6.0, 200.0, 0.3, 200.0])

@@ -447,6 +447,9 @@ class MujocoBackend:
         self.model = build_model(arm, timestep=timestep, joint_speeds=self.joint_speeds, params=params)
         self.data = mujoco.MjData(self.model)
         self._ctrl_scale = self.joint_speeds * _TO_SI  # action -> ctrl (rad/s, m/s)
+        self._ctrl_scale_list = self._ctrl_scale.tolist()
+        self._from_si_list = _FROM_SI.tolist()
+        self._lo_list = [float(v) for v in arm.lower]
         self._site = self.model.site(TIP_SITE).id
         self._lo = np.asarray(arm.lower)
         self._hi = np.asarray(arm.upper)
@@ -491,13 +494,36 @@ class MujocoBackend:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (N_JOINTS,) or not np.isfinite(a).all():
             raise ValueError(f"action must be {N_JOINTS} finite values in [-1, 1], got {action!r}")
+        self.advance(a.tolist())
+
+    def advance(self, action: list[float]) -> tuple[list[float], tuple[float, float, float]]:
+        """:meth:`step` for a caller that has already checked the action (the env's per-step call).
+
+        Args:
+            action: 4 finite plain floats, fractions of ``joint_speeds`` (not checked here).
+
+        Returns:
+            ``(q, tip)``: the joints after the step as a list [rad, mm, rad, mm] (q1 wrapped, as
+            :meth:`joints`) and the tip as a tuple (mm, as :meth:`tip`), plain floats — new objects.
+
+        Raises:
+            RuntimeError: if MuJoCo reports a diverged simulation (bad accelerations).
+        """
+        # Plain floats in and out: each numpy call on a 4-vector costs ~0.5-2 µs, a third of the
+        # non-physics cost of an env step (scripts/bench.py --only mujoco).
         m, d = self.model, self.data
-        np.multiply(a, self._ctrl_scale, out=d.ctrl)
+        d.ctrl[:] = [a * c for a, c in zip(action, self._ctrl_scale_list)]
         mujoco.mj_step(m, d, self.frame_skip)
         # mj_step leaves positions derived (site_xpos, xpos) one substep behind qpos: bring them to the state.
         mujoco.mj_kinematics(m, d)
         if d.warning[self._badqacc].number:
             raise RuntimeError(f"MuJoCo simulation diverged (bad qacc at t = {d.time:.4f} s); call reset()")
+        q = [v * f for v, f in zip(d.qpos.tolist(), self._from_si_list)]
+        for i in self._wrap:
+            lo = self._lo_list[i]
+            q[i] = lo + (q[i] - lo) % (2.0 * math.pi)
+        x, y, z = d.site_xpos[self._site].tolist()
+        return q, (x * 1e3, y * 1e3, z * 1e3)
 
     # ------------------------------------------------------------------ state
     def joints(self, wrap: bool = True) -> np.ndarray:
