@@ -783,6 +783,67 @@ def bench_mujoco(ctx: Context) -> list[Figure]:
         figures.append(Figure("reacher_step_us", None, "us/call", f"not measured: {why_r}"))
     for loop in loops.values():
         loop.env.close()
+    return figures + _bench_mujoco_batch(ctx, env.unwrapped._backend)
+
+
+def _bench_mujoco_batch(ctx: Context, backend, n_sims: int = 256) -> list[Figure]:
+    """Physics only: ``n_sims`` copies stepped by ``mujoco.batch.Batch`` vs a Python loop over MjData.
+
+    What a batched MuJoCo vector env could gain at most (both do ctrl write, ``frame_skip`` substeps,
+    positions at the new state, qpos read back; the results are checked bit-identical).
+    """
+    import mujoco
+
+    try:
+        import mujoco.batch as mjbatch
+    except ImportError as e:
+        return [Figure("mujoco_batch_speedup", None, "", f"not measured: {e}")]
+    m, fs = backend.model, backend.frame_skip
+    q0 = backend.data.qpos.copy()
+    ctrl = ctx.rng.uniform(-0.3, 0.3, (n_sims, m.nu)) * backend._ctrl_scale
+    datas = [mujoco.MjData(m) for _ in range(n_sims)]
+    for d in datas:
+        d.qpos[:] = q0
+        d.act[:] = q0
+
+    def loop_round():
+        for d, c in zip(datas, ctrl):
+            d.ctrl[:] = c
+            mujoco.mj_step(m, d, fs)
+            mujoco.mj_kinematics(m, d)
+        return np.array([d.qpos for d in datas])
+
+    figures, results = [], {"loop": loop_round}
+    for nthread in (1, os.cpu_count() or 1):
+        batch = mjbatch.Batch(m, n_sims, nthread=nthread, persistent=True)
+        qpos, act, bctrl = batch.bind("qpos"), batch.bind("act"), batch.bind("ctrl")
+        qpos[:] = q0
+        act[:] = q0
+        batch.forward()
+
+        def batch_round(batch=batch, qpos=qpos, bctrl=bctrl):
+            bctrl[:] = ctrl
+            batch.step(nstep=fs, stage=mujoco.mjtStage.mjSTAGE_POS)
+            return qpos.copy()
+
+        results[f"batch{nthread}"] = batch_round
+    finals = {}
+    times = {key: [] for key in results}
+    for _ in range(ctx.args.repeat):
+        for key, fn in results.items():
+            t0 = time.perf_counter()
+            for _ in range(4):
+                finals[key] = fn()
+            times[key].append((time.perf_counter() - t0) / (4 * n_sims) * 1e6)
+    same = all(np.array_equal(finals["loop"], v) for v in finals.values())
+    loop_us = min(times["loop"])
+    figures.append(Figure("mujoco_loop_physics_us", loop_us, "us/env-step",
+                          f"physics of one env step ({fs} substeps) in a Python loop over {n_sims} MjData"))
+    for key, batch_times in times.items():
+        if key != "loop":
+            figures.append(Figure("mujoco_batch_speedup", loop_us / min(batch_times), "",
+                                  f"loop / mujoco.batch.Batch with nthread={key[5:]}, {n_sims} sims "
+                                  f"(bit-identical: {same})", sub=key[5:]))
     return figures
 
 

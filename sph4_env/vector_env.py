@@ -330,8 +330,9 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **k
     """Vector entry point for ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``.
 
     The analytic backend gets the native :class:`Sph4StraightPathVectorEnv`. ``backend="mujoco"`` gets a
-    ``SyncVectorEnv`` of single MuJoCo envs (``mujoco.batch`` stepped 256 copies only ~1.2x faster than a
-    loop on 2 cores — the physics dominates — so a batched MuJoCo path is not worth its complexity here).
+    ``SyncVectorEnv`` of single MuJoCo envs: ``mujoco.batch.Batch`` steps 256 copies' physics only ~1.04x
+    (1 thread) to ~1.2x (2 threads) faster than a Python loop over MjData (``scripts/bench.py --only mujoco``,
+    ``mujoco_batch_speedup``), so a batched MuJoCo path is not worth its complexity on these machines.
     """
     import inspect
 

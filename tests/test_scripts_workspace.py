@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from _scripts import load_script
 
 from sph4_env.singular import catalogue
@@ -63,3 +64,17 @@ def test_bench_env_and_vector_json():
         assert all(v > 0 for v in result[key].values()), key
     assert "fk_single_us" not in result
     assert "vector_steps_per_s[4096]" not in proc.stderr and "vector_steps_per_s[128]" in proc.stderr
+
+
+def test_bench_mujoco_json():
+    """The MuJoCo part: its step and Reacher-v5's (the issue's keys), the ratio, the mujoco.batch figures."""
+    cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "mujoco", "--json", "--repeat", "1",
+           "--round-time", "0.005"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True)
+    result = json.loads(proc.stdout)
+    for key in ("mujoco_step_us", "reacher_step_us", "mujoco_over_reacher", "mujoco_loop_physics_us"):
+        assert result[key] > 0, key
+    assert result["mujoco_over_reacher"] == pytest.approx(result["mujoco_step_us"] / result["reacher_step_us"],
+                                                          rel=1e-9)  # one round: the median is that round's
+    assert set(result["mujoco_batch_speedup"]) >= {"1"} and all(v > 0 for v in result["mujoco_batch_speedup"].values())
+    assert "(bit-identical: True)" in proc.stderr
