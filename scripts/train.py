@@ -670,6 +670,7 @@ def pretrain(model, vecnorm, cfg: Config, logger) -> dict:
                              batch_size=cfg.bc.batch_size, learning_rate=cfg.bc.value_learning_rate, rng=rng)
         stats["bc/value_loss"] = vh[-1]
     stats["bc/log_std_min"] = im.clamp_log_std(policy, cfg.bc.log_std_floor)
+    stats["imitation/env_steps"] = len(data)  # demonstrations + DAgger rollouts: env steps spent before PPO
     stats["bc/seconds"] = time.time() - t0
     env.close()
     for k, v in stats.items():
