@@ -37,6 +37,7 @@ ppo:                              # stable_baselines3.PPO
   vf_coef: 0.5
   max_grad_norm: 0.5
   target_kl: null
+  learning_rate_final: null        # linear decay of learning_rate to this value; null = constant
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]

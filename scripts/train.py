@@ -128,6 +128,8 @@ class PPOConfig:
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     target_kl: float | None = None
+    # Not a PPO argument: with a value, learning_rate decays linearly to it over the run (SB3 LinearSchedule).
+    learning_rate_final: float | None = None
 
 
 @dataclass
@@ -733,8 +735,14 @@ def build_model(cfg: Config, vecnorm):
     activation = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}[cfg.policy.activation]
     policy_kwargs = {"net_arch": list(cfg.policy.net_arch), "activation_fn": activation,
                      "log_std_init": cfg.policy.log_std_init, "ortho_init": cfg.policy.ortho_init}
+    from stable_baselines3.common.utils import LinearSchedule
+
+    ppo_kwargs = asdict(cfg.ppo)
+    final = ppo_kwargs.pop("learning_rate_final")
+    if final is not None:  # progress_remaining 1 -> 0 over total_timesteps (resumed runs keep the schedule)
+        ppo_kwargs["learning_rate"] = LinearSchedule(cfg.ppo.learning_rate, final, 1.0)
     return PPO("MlpPolicy", vecnorm, seed=cfg.train.seed, device=cfg.train.device, verbose=0,
-               policy_kwargs=policy_kwargs, **asdict(cfg.ppo))
+               policy_kwargs=policy_kwargs, **ppo_kwargs)
 
 
 def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, callbacks: Sequence = ()) -> dict:

@@ -155,6 +155,14 @@ def test_set_one_field_of_a_mapping_key_keeps_the_others():
         train.config_from_dict(train._overrides(train.build_parser().parse_args(["--set", "env.reward_weights.deviaton=1"])))
 
 
+def test_learning_rate_final_decays_linearly():
+    cfg = tiny_config(ppo={"learning_rate": 4e-4, "learning_rate_final": 1e-4})
+    model = train.build_model(cfg, train.make_train_env(cfg))
+    assert [model.lr_schedule(p) for p in (1.0, 0.5, 0.0)] == pytest.approx([4e-4, 2.5e-4, 1e-4])
+    constant = train.build_model(tiny_config(), train.make_train_env(tiny_config()))
+    assert constant.lr_schedule(0.0) == constant.lr_schedule(1.0) == train.Config().ppo.learning_rate
+
+
 def test_config_values_are_coerced():
     cfg = train.config_from_dict({"train": {"total_timesteps": "1e6", "n_envs": 8.0},
                                   "ppo": {"learning_rate": 1, "target_kl": None}})
