@@ -18,8 +18,9 @@ sets one field of a mapping key, whose other fields keep their values — in a Y
 ``reward_weights`` or ``task_distribution`` is merged into the defaults). The fully resolved config is
 written to ``<run>/config.yaml``.
 
-Envs. Analytic backend: the native batched env (``SB3VecEnv.create``); MuJoCo: SB3's ``DummyVecEnv`` (or
-``SubprocVecEnv`` with ``train.subproc``) over ``gymnasium.make`` envs. Both under the fine goal features
+Envs. The native batched env through its SB3 adapter (``SB3VecEnv.create``) on both backends (MuJoCo: one
+``mujoco.batch.Batch`` for all sub-envs); with ``train.subproc`` MuJoCo runs in SB3's ``SubprocVecEnv`` of
+``gymnasium.make`` envs instead. Both under the fine goal features
 (``policy.fine_features_mm``, agents/sb3_adapter.py: the deviation and goal vectors again at a 20 mm scale,
 which lets the deterministic policy resolve the 2 mm success ball), ``VecMonitor`` and ``VecNormalize``
 (observations; rewards with ``normalize.norm_reward``). The default reward weights raise ``progress`` and
@@ -162,7 +163,7 @@ class TrainSection:
     seed: int = 0
     device: str = "cpu"
     torch_threads: int = 1  # torch.set_num_threads; 0 leaves torch's default
-    subproc: bool = False  # MuJoCo backend: SubprocVecEnv instead of DummyVecEnv
+    subproc: bool = False  # MuJoCo backend: SubprocVecEnv of single envs instead of the native batched env
     checkpoint_freq: int = 1_000_000  # env steps between checkpoints (at rollout boundaries)
     keep_checkpoints: int = 2
     log_interval: int = 1  # rollouts between log dumps
@@ -377,19 +378,17 @@ def make_single_env(cfg: Config) -> gym.Env:
 
 def make_train_env(cfg: Config):
     """``VecNormalize(VecMonitor([FineFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor, VecNormalize
 
     kw = env_kwargs(cfg)
     n, seed = cfg.train.n_envs, cfg.train.seed
-    if cfg.env.backend == "analytic":
+    if cfg.train.subproc and cfg.env.backend == "mujoco":
+        venv = SubprocVecEnv([lambda: _single_env(kw) for _ in range(n)])
+        venv.seed(seed)
+    else:  # the native batched env (MuJoCo: one mujoco.batch.Batch for all sub-envs)
         from sph4_env.vector_env import SB3VecEnv
 
-        kw.pop("backend")
         venv = SB3VecEnv.create(n, seed=seed, **kw)
-    else:
-        cls = SubprocVecEnv if cfg.train.subproc else DummyVecEnv
-        venv = cls([lambda: _single_env(kw) for _ in range(n)])
-        venv.seed(seed)
     if cfg.policy.fine_features_mm > 0:
         venv = FineFeaturesVecEnv(venv, cfg.policy.fine_features_mm)
     return VecNormalize(VecMonitor(venv), norm_obs=cfg.normalize.norm_obs, norm_reward=cfg.normalize.norm_reward,

@@ -1,8 +1,10 @@
-"""A native batched ``Sph4StraightPath-v0`` for the analytic backend, and an SB3 ``VecEnv`` adapter.
+"""A native batched ``Sph4StraightPath-v0`` (both backends), and an SB3 ``VecEnv`` adapter.
 
 ``gymnasium.make_vec("Sph4StraightPath-v0", num_envs=N)`` builds :class:`Sph4StraightPathVectorEnv`:
 N arms stepped together with numpy (one FK, one line projection, one catalogue distance per step for the
-whole batch), in the style of Gymnasium's ``CartPoleVectorEnv``. Its dynamics, observation and reward are
+whole batch), in the style of Gymnasium's ``CartPoleVectorEnv``. With ``backend="mujoco"`` the joints come
+from N MuJoCo simulations stepped in one ``mujoco.batch.Batch`` call (:class:`~sph4_env.backends.mujoco.
+MujocoBatch`, on all CPUs) instead of the exact integration; everything after the joints is shared. Its dynamics, observation and reward are
 the single env's (:class:`~sph4_env.env.Sph4StraightPathEnv`) term for term; it truncates itself at
 ``max_episode_steps`` and resets finished sub-envs on the next step (``AutoresetMode.NEXT_STEP``, the
 Gymnasium default) or in the same step (``SAME_STEP``, with the last observation in
@@ -39,15 +41,19 @@ TERMS = ("deviation", "singular", "limit", "action", "progress", "success")
 
 
 class Sph4StraightPathVectorEnv(VectorEnv):
-    """N independent straight-path tasks on the analytic backend, stepped as arrays.
+    """N independent straight-path tasks, stepped as arrays.
 
     Args:
         num_envs: N.
         max_episode_steps: truncation length (the vector env truncates itself; no TimeLimit wrapper).
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``AutoresetMode.SAME_STEP``.
         The remaining keywords are the single env's (``arm``, ``reward_weights``, ``control_period``,
-        ``joint_speeds``, ``success_tolerance``, ``task_distribution``); ``observation_mode`` must be
-        ``"vector"`` and ``backend`` ``"analytic"``.
+        ``joint_speeds``, ``success_tolerance``, ``task_distribution``, ``backend``, ``mujoco_options``);
+        ``observation_mode`` must be ``"vector"``.
+
+    MuJoCo backend: the physics is bit-identical to N single MuJoCo envs given the same actions; the tip
+    is the closed-form FK of the simulated joints (equal to the tip site within 1e-12 mm, tested in
+    test_mujoco_backend.py), so observations and rewards agree with the single env's to round-off.
 
     ``reset(options={"q_initial": Q, "q_goal": Q})`` pins tasks: ``Q`` of shape (4,) (the same task for
     every sub-env) or (N, 4), paper units.
@@ -70,12 +76,10 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         task_distribution: TaskDistribution | dict | None = None,
         observation_mode: str = "vector",
         render_mode: str | None = None,
+        mujoco_options: dict | None = None,
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
-        if backend != "analytic":
-            raise ValueError(f"the native vector env runs backend='analytic' only, got {backend!r}; "
-                             "use vectorization_mode='sync' or 'async' for other backends")
         if observation_mode != "vector":
             raise ValueError(f"the native vector env supports observation_mode='vector' only, got {observation_mode!r}")
         if render_mode is not None:
@@ -90,7 +94,9 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         # The single env validates every shared keyword and holds the derived constants.
         self._proto = Sph4StraightPathEnv(arm=arm, reward_weights=reward_weights, control_period=control_period,
                                           joint_speeds=joint_speeds, success_tolerance=success_tolerance,
-                                          task_distribution=task_distribution)
+                                          task_distribution=task_distribution, backend=backend,
+                                          mujoco_options=mujoco_options)
+        self.backend = backend
         self.arm = arm
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
@@ -120,6 +126,11 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._task_refs: list = [None] * n  # per sub-env: a Task, or (TaskBatch, index) built on demand
+        self._mujoco = None
+        if backend == "mujoco":
+            from .backends.mujoco import MujocoBatch
+
+            self._mujoco = MujocoBatch(self._proto._backend, n)
 
     # ================================================================== API
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
@@ -161,13 +172,17 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         stepping = ~self._autoreset  # NEXT_STEP: sub-envs that finished last step reset instead
         everyone = bool(stepping.all())  # the common case: skip the masking
         q = self._q
-        for j in range(N_JOINTS):
-            x = q[j] + a[j] * self._step_size[j]
-            if self._limited[j]:  # mechanical stop
-                np.clip(x, self._lo[j], self._hi[j], out=x)
-            else:
-                x = self._lo[j] + np.mod(x - self._lo[j], 2 * math.pi)
-            q[j] = x if everyone else np.where(stepping, x, q[j])
+        if self._mujoco is not None:  # the servo targets integrate the actions; the joints are the physics'
+            self._mujoco.step(a, None if everyone else np.flatnonzero(stepping))
+            q[:] = self._mujoco.joints()
+        else:
+            for j in range(N_JOINTS):
+                x = q[j] + a[j] * self._step_size[j]
+                if self._limited[j]:  # mechanical stop
+                    np.clip(x, self._lo[j], self._hi[j], out=x)
+                else:
+                    x = self._lo[j] + np.mod(x - self._lo[j], 2 * math.pi)
+                q[j] = x if everyone else np.where(stepping, x, q[j])
         sing = self.singular_distance()
         dev, prog, goal_dist = self._line()
         w = self.weights
@@ -222,6 +237,34 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         return obs, reward, terminated, truncated, info
 
     # ================================================================== state views
+    #: Arrays that make the env's state between steps (the line caches are recomputed by every step).
+    _STATE_ARRAYS = ("_q", "_start", "_end", "_dir", "_length", "_progress", "_prev_action", "_steps", "_autoreset")
+
+    def get_state(self) -> dict:
+        """Everything the next steps depend on, as copies (picklable): arrays, tasks, RNG, MuJoCo state.
+
+        :meth:`set_state` on an env made with the same arguments continues bit for bit (what a resumed
+        training run needs).
+        """
+        state = {name: getattr(self, name).copy() for name in self._STATE_ARRAYS}
+        state["task_refs"] = list(self._task_refs)
+        state["rng"] = self.np_random.bit_generator.state
+        state["mujoco"] = self._mujoco.get_state() if self._mujoco is not None else None
+        return state
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state` (``ValueError`` if it is another backend's or another size's)."""
+        if (state["mujoco"] is None) != (self._mujoco is None) or state["_q"].shape != self._q.shape:
+            raise ValueError(f"state of a {'mujoco' if state['mujoco'] is not None else 'analytic'} vector env "
+                             f"with {state['_q'].shape[1]} sub-envs cannot be set on this {self.backend} one "
+                             f"with {self.num_envs}")
+        for name in self._STATE_ARRAYS:
+            setattr(self, name, state[name].copy())
+        self._task_refs = list(state["task_refs"])
+        self.np_random.bit_generator.state = state["rng"]
+        if self._mujoco is not None:
+            self._mujoco.set_state(state["mujoco"])
+
     @property
     def q(self) -> np.ndarray:
         """Joints of every sub-env, (N, 4) internal units (a copy)."""
@@ -264,6 +307,9 @@ class Sph4StraightPathVectorEnv(VectorEnv):
             for k, t in zip(idx, chosen):
                 self._task_refs[k] = t
         self._q[:, idx] = q0.T
+        if self._mujoco is not None:
+            self._mujoco.reset(idx, q0.T)
+            self._q[:, idx] = self._mujoco.joints()[:, idx]
         self._start[:, idx] = start.T
         self._end[:, idx] = end.T
         axis = self._end[:, idx] - self._start[:, idx]
@@ -303,6 +349,8 @@ class Sph4StraightPathVectorEnv(VectorEnv):
         rows[1] = np.cos(q[0])
         for j in (1, 2, 3):
             rows[1 + j] = 2.0 * (q[j] - self._lo[j]) / self._range[j] - 1.0
+        if self._mujoco is not None:  # soft limits: a joint may pass a stop slightly (as the single env)
+            np.clip(rows[2:5], -1.0, 1.0, out=rows[2:5])
         for i in range(3):
             rows[5 + i] = self._tip[i] / r
             rows[8 + i] = self._dv[i] / two_r
@@ -329,10 +377,10 @@ class Sph4StraightPathVectorEnv(VectorEnv):
 def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **kwargs):
     """Vector entry point for ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``.
 
-    The analytic backend gets the native :class:`Sph4StraightPathVectorEnv`. ``backend="mujoco"`` gets a
-    ``SyncVectorEnv`` of single MuJoCo envs: ``mujoco.batch.Batch`` steps 256 copies' physics only ~1.04x
-    (1 thread) to ~1.2x (2 threads) faster than a Python loop over MjData (``scripts/bench.py --only mujoco``,
-    ``mujoco_batch_speedup``), so a batched MuJoCo path is not worth its complexity on these machines.
+    Both backends get the native :class:`Sph4StraightPathVectorEnv` (MuJoCo: one ``mujoco.batch.Batch`` for
+    all sub-envs, whose physics runs ~2x faster on 2 threads than a loop over MjData: ``scripts/bench.py
+    --only mujoco``, ``mujoco_batch_speedup``). ``vectorization_mode="sync"``/``"async"`` still give
+    Gymnasium's vector envs of single envs.
     """
     import inspect
 
@@ -340,13 +388,6 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **k
     unknown = sorted(set(kwargs) - set(valid))
     if unknown:
         raise TypeError(f"Sph4StraightPath-v0 (vector) got unknown keyword(s) {unknown}; valid keywords: {valid}")
-    if kwargs.get("backend", "analytic") == "mujoco":
-        from . import ENV_ID
-
-        steps = 200 if max_episode_steps is None else max_episode_steps
-        single = {k: v for k, v in kwargs.items() if k != "autoreset_mode"}
-        return gym.vector.SyncVectorEnv([lambda: gym.make(ENV_ID, max_episode_steps=steps, **single)
-                                         for _ in range(num_envs)])
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = max_episode_steps
     return Sph4StraightPathVectorEnv(num_envs, **kwargs)

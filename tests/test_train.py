@@ -76,9 +76,13 @@ class _Interrupt:
         return Interrupt()
 
 
-def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path):
-    """Ctrl-C in the middle of a rollout, --resume to the same total: bit-identical policy, optimizer and stats."""
-    cfg = tiny_config(train={"total_timesteps": 2048, "checkpoint_freq": 10**9}, normalize={"norm_reward": True})
+@pytest.mark.parametrize("backend", ["analytic", "mujoco"])
+def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path, backend):
+    """Ctrl-C in the middle of a rollout, --resume to the same total: bit-identical policy, optimizer and stats.
+
+    MuJoCo included: the native vector env's get_state/set_state carries the simulations' state."""
+    cfg = tiny_config(train={"total_timesteps": 2048, "checkpoint_freq": 10**9}, normalize={"norm_reward": True},
+                      env={"backend": backend})
     straight = tmp_path / "straight"
     train.train(cfg, straight)
 

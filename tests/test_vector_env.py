@@ -24,14 +24,15 @@ def test_make_vec_builds_the_native_env():
     assert info["ee_position_mm"].shape == (8, 3)
 
 
-def test_sub_env_reproduces_the_single_env():
+@pytest.mark.parametrize("backend", ["analytic", "mujoco"])
+def test_sub_env_reproduces_the_single_env(backend):
     """Sub-env i, given the same task and actions as a single env, follows the same trajectory."""
     n, steps = 4, 120
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.2, 1.2, (steps, n, 4))
-    venv = Sph4StraightPathVectorEnv(n, max_episode_steps=1000)
+    venv = Sph4StraightPathVectorEnv(n, max_episode_steps=1000, backend=backend)
     v_obs, _ = venv.reset(seed=1, options=PAPER_CASE)
-    singles = [gym.make("Sph4StraightPath-v0", max_episode_steps=1000) for _ in range(n)]
+    singles = [gym.make("Sph4StraightPath-v0", max_episode_steps=1000, backend=backend) for _ in range(n)]
     s_obs = [env.reset(seed=1, options=PAPER_CASE)[0] for env in singles]
     np.testing.assert_allclose(v_obs, np.stack(s_obs), atol=1e-6)
     alive = np.ones(n, dtype=bool)
@@ -50,8 +51,9 @@ def test_sub_env_reproduces_the_single_env():
                 alive[i] = False
 
 
-def test_next_step_autoreset_and_self_truncation():
-    venv = Sph4StraightPathVectorEnv(3, max_episode_steps=5)
+@pytest.mark.parametrize("backend", ["analytic", "mujoco"])
+def test_next_step_autoreset_and_self_truncation(backend):
+    venv = Sph4StraightPathVectorEnv(3, max_episode_steps=5, backend=backend)
     venv.reset(seed=2)
     zeros = np.zeros((3, 4))
     for _ in range(4):
@@ -76,9 +78,10 @@ def test_same_step_autoreset_reports_final_obs():
     np.testing.assert_allclose(obs[:, 20:24], 0.0)
 
 
-def test_seeding_reproduces():
+@pytest.mark.parametrize("backend", ["analytic", "mujoco"])
+def test_seeding_reproduces(backend):
     def run(seed):
-        venv = Sph4StraightPathVectorEnv(5, max_episode_steps=20)
+        venv = Sph4StraightPathVectorEnv(5, max_episode_steps=20, backend=backend)
         out = [venv.reset(seed=seed)[0]]
         rng = np.random.default_rng(9)
         for _ in range(60):
@@ -86,6 +89,20 @@ def test_seeding_reproduces():
         return np.stack(out)
 
     assert run(4).tobytes() == run(4).tobytes()
+
+
+def test_mujoco_sub_envs_restart_at_rest_at_their_new_task():
+    """After an autoreset a MuJoCo sub-env's simulation starts afresh: joints at the new q_initial, at rest."""
+    venv = Sph4StraightPathVectorEnv(3, max_episode_steps=4, backend="mujoco")
+    venv.reset(seed=5)
+    for _ in range(4):
+        venv.step(np.ones((3, 4)))
+    venv.step(np.ones((3, 4)))  # NEXT_STEP: this step resets all three
+    q_new = np.array([venv.task(k).q_initial for k in range(3)])
+    np.testing.assert_allclose(venv.q, q_new, atol=1e-9)
+    for k in range(3):
+        data = venv._mujoco.data(k)
+        assert data.time == 0.0 and not data.qvel.any()
 
 
 def test_bad_actions():
@@ -113,3 +130,25 @@ def test_sb3_adapter_infos():
         assert info["TimeLimit.truncated"] is True and "is_success" in info
         assert info["terminal_observation"].shape == (24,)
     assert not np.allclose(infos[0]["terminal_observation"], obs[0])
+
+
+@pytest.mark.parametrize("backend", ["analytic", "mujoco"])
+def test_get_state_set_state_continues_bit_for_bit(backend):
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-1, 1, (40, 4, 4))
+    venv = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend)  # autoresets inside the run
+    venv.reset(seed=8)
+    for a in actions[:20]:
+        venv.step(a)
+    state = venv.get_state()
+    ref = [venv.step(a) for a in actions[20:]]
+    other = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend)
+    other.reset(seed=99)  # a different stream: set_state must replace all of it
+    other.set_state(state)
+    got = [other.step(a) for a in actions[20:]]
+    for (o1, r1, t1, u1, _), (o2, r2, t2, u2, _) in zip(ref, got):
+        assert o1.tobytes() == o2.tobytes() and r1.tobytes() == r2.tobytes()
+        assert (t1 == t2).all() and (u1 == u2).all()
+    wrong = Sph4StraightPathVectorEnv(4, backend="analytic" if backend == "mujoco" else "mujoco")
+    with pytest.raises(ValueError, match="cannot be set"):
+        wrong.set_state(state)

@@ -96,6 +96,7 @@ __all__ = [
     "DEFAULT_JOINT_SPEEDS",
     "DEFAULT_PARAMS",
     "MujocoBackend",
+    "MujocoBatch",
     "MujocoParams",
     "MujocoRenderer",
     "RenderingUnavailableError",
@@ -563,6 +564,92 @@ class MujocoBackend:
     def time(self) -> float:
         """Simulated time since the last reset, s."""
         return float(self.data.time)
+
+
+class MujocoBatch:
+    """N copies of a :class:`MujocoBackend`'s model stepped together by ``mujoco.batch.Batch`` (MuJoCo 4).
+
+    The native vector env's MuJoCo path: one call steps every simulation (on ``nthread`` threads), and
+    state goes in and out as (joint, N) arrays. Same model, same servo semantics and bit-identical physics
+    as N single backends driven alike (tested).
+
+    Args:
+        backend: A :class:`MujocoBackend` whose model, frame skip and joint speeds are used (its own
+            MjData is not touched).
+        num_envs: N.
+        nthread: Threads of the batch (0: all CPUs). About 2x faster physics on 2 cores than one thread
+            (``scripts/bench.py --only mujoco``, ``mujoco_batch_speedup``).
+
+    Raises:
+        ImportError: if this MuJoCo has no ``mujoco.batch`` (before MuJoCo 4).
+    """
+
+    def __init__(self, backend: MujocoBackend, num_envs: int, nthread: int = 0):
+        import mujoco.batch as mjbatch  # MuJoCo >= 4
+
+        self.model = backend.model
+        self.num_envs = int(num_envs)
+        self.frame_skip = backend.frame_skip
+        self._batch = mjbatch.Batch(self.model, self.num_envs, nthread=nthread, persistent=True)
+        self._qpos = self._batch.bind("qpos")  # (N, 4) live views of the simulations' rows
+        self._act = self._batch.bind("act")
+        self._ctrl = self._batch.bind("ctrl")
+        self._ctrl_scale = backend._ctrl_scale[:, None]  # (4, 1): action fraction -> ctrl (rad/s, m/s)
+        self._lo = np.asarray(backend.arm.lower)[:, None]
+        self._hi = np.asarray(backend.arm.upper)[:, None]
+        self._limited = np.array([not c for c in backend.arm.continuous])
+        self._wrap = [i for i in range(N_JOINTS) if backend.arm.continuous[i]]
+
+    def reset(self, idx: np.ndarray, q: np.ndarray) -> None:
+        """Put simulations ``idx`` (k,) at rest at ``q`` (4, k) [rad, mm, rad, mm], servo targets at ``q``.
+
+        As :meth:`MujocoBackend.reset` (time, warm starts and activations cleared) but not re-validated: the
+        caller gives configurations inside the limits (round-off is clipped).
+        """
+        idx = np.asarray(idx, dtype=np.int64)
+        q = np.where(self._limited[:, None], np.clip(q, self._lo, self._hi), q)
+        self._batch.reset(ids=idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        si = (q * _TO_SI[:, None]).T
+        self._qpos[idx] = si
+        self._act[idx] = si
+        self._batch.forward(ids=idx)
+
+    def step(self, action: np.ndarray, idx: np.ndarray | None = None) -> None:
+        """One control period for simulations ``idx`` (all if None) under ``action`` (4, N) fractions of the speeds.
+
+        Raises:
+            RuntimeError: if a simulation diverged (MuJoCo's message for the first one).
+        """
+        self._ctrl[:] = (action * self._ctrl_scale).T
+        self._batch.step(ids=idx, nstep=self.frame_skip, stage=mujoco.mjtStage.mjSTAGE_POS)
+        status = self._batch.status
+        if status.any():
+            k = int(np.flatnonzero(status)[0])
+            raise RuntimeError(f"MuJoCo simulation {k} failed: {self._batch.error(k) or 'status ' + str(status[k])}")
+
+    def joints(self) -> np.ndarray:
+        """Joints (4, N) [rad, mm, rad, mm], q1 wrapped as :meth:`MujocoBackend.joints`; a new array."""
+        q = self._qpos.T * _FROM_SI[:, None]
+        for i in self._wrap:
+            q[i] = self._lo[i, 0] + np.mod(q[i] - self._lo[i, 0], 2.0 * math.pi)
+        return q
+
+    def data(self, k: int) -> mujoco.MjData:
+        """Simulation ``k``'s whole MjData (a copy: for rendering or inspection)."""
+        return self._batch.get_data(k)
+
+    #: The MjData state fields a step depends on (the rest is derived from them).
+    STATE_FIELDS = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Copies of every simulation's state, ``{field: (N, ...)}`` (:attr:`STATE_FIELDS`)."""
+        return {name: np.array(self._batch.bind(name)) for name in self.STATE_FIELDS}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`get_state`; the derived quantities are recomputed (``mj_forward``)."""
+        for name in self.STATE_FIELDS:
+            self._batch.bind(name)[:] = state[name]
+        self._batch.forward()
 
 
 # ============================================================================================== rendering
