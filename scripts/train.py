@@ -140,6 +140,9 @@ class PolicyConfig:
     net_arch: list[int] = field(default_factory=lambda: [128, 128])
     activation: str = "tanh"  # tanh | relu
     log_std_init: float = -0.5
+    # With a value, a ceiling on the policy's log_std that falls linearly from log_std_init to it over the
+    # run (applied at every rollout start): the exploration noise PPO trains under goes down with it.
+    log_std_final: float | None = None
     ortho_init: bool = True
     # Fine goal features (agents/sb3_adapter.py): the deviation and goal vectors again, clip(v / scale, -1, 1),
     # appended to the observation so the policy resolves the last millimetres. 0: off (plain 24 values).
@@ -627,7 +630,22 @@ def _callbacks():
                 self._episode_devs, self._dev_sum, self._dev_n = [], 0.0, 0.0
             return super()._on_step()
 
-    return CheckpointCallback, SaveBest, ValidationCallback
+    class LogStdCeiling(BaseCallback):
+        """At every rollout start: ``log_std <= init + (final - init) * num_timesteps / total_timesteps``."""
+
+        def __init__(self, init: float, final: float, total: int):
+            super().__init__()
+            self.init, self.final, self.total = init, final, total
+
+        def _on_rollout_start(self) -> None:
+            frac = min(self.model.num_timesteps / self.total, 1.0)
+            with th.no_grad():
+                self.model.policy.log_std.clamp_(max=self.init + (self.final - self.init) * frac)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return CheckpointCallback, SaveBest, ValidationCallback, LogStdCeiling
 
 
 # ============================================================================= imitation warm start
@@ -779,9 +797,11 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, callback
     if not resume and (cfg.bc.enabled or cfg.dagger.enabled):
         summary["imitation"] = pretrain(model, vecnorm, cfg, logger)
 
-    CheckpointCallback, SaveBest, ValidationCallback = _callbacks()
+    CheckpointCallback, SaveBest, ValidationCallback, LogStdCeiling = _callbacks()
     ckpt_cb = CheckpointCallback(run, vecnorm, cfg.train.checkpoint_freq, cfg.train.keep_checkpoints)
     cbs = [ckpt_cb]
+    if cfg.policy.log_std_final is not None:
+        cbs.insert(0, LogStdCeiling(cfg.policy.log_std_init, cfg.policy.log_std_final, cfg.train.total_timesteps))
     if cfg.eval.freq > 0 and cfg.eval.n_tasks > 0:
         eval_env, cycle = make_validation_env(cfg)
         cbs.append(ValidationCallback(eval_env, cycle=cycle, n_eval_episodes=cfg.eval.n_tasks,

@@ -167,6 +167,16 @@ def test_learning_rate_final_decays_linearly():
     assert constant.lr_schedule(0.0) == constant.lr_schedule(1.0) == train.Config().ppo.learning_rate
 
 
+def test_log_std_final_lowers_the_exploration_noise(tmp_path):
+    cfg = tiny_config(policy={"log_std_init": -0.5, "log_std_final": -3.0}, eval={"freq": 0})
+    train.train(cfg, tmp_path)
+    from stable_baselines3 import PPO
+
+    log_std = PPO.load(tmp_path / "model.zip", device="cpu").policy.log_std.detach().numpy()
+    # ceiling at the last rollout start (1536 of 2048 steps): -0.5 - 2.5 * 0.75; one update may move it a little
+    assert np.all(log_std < -2.3)
+
+
 def test_config_values_are_coerced():
     cfg = train.config_from_dict({"train": {"total_timesteps": "1e6", "n_envs": 8.0},
                                   "ppo": {"learning_rate": 1, "target_kl": None}})
