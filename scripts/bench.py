@@ -572,16 +572,16 @@ def _vector_rounds(venv, actions: list[np.ndarray], calls: int, repeat: int) -> 
     return min(_timed(run) for _ in range(repeat))
 
 
-def _vector_env(n: int, mode: str):
+def _vector_env(n: int, mode: str, **env_kwargs):
     import gymnasium as gym
 
     import sph4_env  # noqa: F401 - registers Sph4StraightPath-v0
 
-    return gym.make_vec(ENV_ID, num_envs=n, vectorization_mode=mode)
+    return gym.make_vec(ENV_ID, num_envs=n, vectorization_mode=mode, **env_kwargs)
 
 
-def _throughput(ctx: Context, n: int, mode: str, period: int) -> tuple[float, str]:
-    """Env-steps/s of ``make_vec(ENV_ID, n, mode)`` and a description of the window timed.
+def _throughput(ctx: Context, n: int, mode: str, period: int, **env_kwargs) -> tuple[float, str]:
+    """Env-steps/s of ``make_vec(ENV_ID, n, mode, **env_kwargs)`` and a description of the window timed.
 
     Full protocol: rounds of a multiple of ``period`` calls (an episode plus its NEXT_STEP reset call), at
     least two periods and ``--round-time``, so that every round holds the auto-resets at their steady rate
@@ -589,7 +589,7 @@ def _throughput(ctx: Context, n: int, mode: str, period: int) -> tuple[float, st
     more than :data:`SYNC_FULL_MAX` sub-envs): rounds of :data:`SYNC_SHORT_CALLS` calls, all inside the first
     episode, so no reset is timed.
     """
-    venv = _vector_env(n, mode)
+    venv = _vector_env(n, mode, **env_kwargs)
     try:
         venv.reset(seed=ctx.args.seed)
         actions = _box_actions(venv.action_space, VECTOR_ACTION_POOL, ctx.rng)
@@ -737,6 +737,9 @@ def bench_vector(ctx: Context) -> list[Figure]:
     return figures
 
 
+#: Sub-envs of the MuJoCo vector-env figures.
+MUJOCO_VECTOR_N = 64
+
 #: The selectable parts, in the order they run. Keys are the names ``--only`` accepts.
 def bench_mujoco(ctx: Context) -> list[Figure]:
     """The MuJoCo backend's env step against Reacher-v5, timed alike (interleaved rounds, resets included).
@@ -783,7 +786,21 @@ def bench_mujoco(ctx: Context) -> list[Figure]:
         figures.append(Figure("reacher_step_us", None, "us/call", f"not measured: {why_r}"))
     for loop in loops.values():
         loop.env.close()
-    return figures + _bench_mujoco_batch(ctx, env.unwrapped._backend)
+    figures += _bench_mujoco_batch(ctx, env.unwrapped._backend)
+    # The vector envs, with the env part's protocol (whole episodes, auto-resets included), at N = 64.
+    import gymnasium as gym
+
+    n, period = min(MUJOCO_VECTOR_N, ctx.args.batch), gym.spec(ENV_ID).max_episode_steps + 1
+    rates = {}
+    for mode in ("vector_entry_point", "sync"):
+        rates[mode], text = _throughput(ctx, n, mode, period, backend="mujoco")
+        figures.append(Figure("mujoco_vector_steps_per_s" if mode != "sync" else "mujoco_sync_vector_steps_per_s",
+                              rates[mode], "steps/s",
+                              f"{'native vector env (mujoco.batch)' if mode != 'sync' else 'SyncVectorEnv'}, "
+                              f"backend='mujoco', N={n}: {text}"))
+    figures.append(Figure("mujoco_vector_over_sync", rates["vector_entry_point"] / rates["sync"], "",
+                          f"env-steps/s, backend='mujoco', N={n}: native / SyncVectorEnv"))
+    return figures
 
 
 def _bench_mujoco_batch(ctx: Context, backend, n_sims: int = 256) -> list[Figure]:

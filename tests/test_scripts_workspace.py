@@ -69,10 +69,11 @@ def test_bench_env_and_vector_json():
 def test_bench_mujoco_json():
     """The MuJoCo part: its step and Reacher-v5's (the issue's keys), the ratio, the mujoco.batch figures."""
     cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "mujoco", "--json", "--repeat", "1",
-           "--round-time", "0.005"]
+           "--round-time", "0.005", "--batch", "8"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True)
     result = json.loads(proc.stdout)
-    for key in ("mujoco_step_us", "reacher_step_us", "mujoco_over_reacher", "mujoco_loop_physics_us"):
+    for key in ("mujoco_step_us", "reacher_step_us", "mujoco_over_reacher", "mujoco_loop_physics_us",
+                "mujoco_vector_steps_per_s", "mujoco_sync_vector_steps_per_s", "mujoco_vector_over_sync"):
         assert result[key] > 0, key
     assert result["mujoco_over_reacher"] == pytest.approx(result["mujoco_step_us"] / result["reacher_step_us"],
                                                           rel=1e-9)  # one round: the median is that round's
