@@ -8,12 +8,12 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm
   reward_weights:                 # sph4_env.task.RewardWeights
-    deviation: 0.1                # per mm from the segment, per step
+    deviation: 1.0                # per mm from the segment, per step (at 0.1 PPO traded accuracy for speed: ~6 mm)
     singular: 1.0
     limit: 1.0
     action: 0.01
     progress: 200.0               # over the whole segment (the env's default 20 makes standing still pay)
-    success: 20.0
+    success: 100.0                # at 20 the policy hovered a few mm short of the goal more often
     singular_margin: 0.05
     limit_margin: 0.02
   task_distribution:              # sph4_env.task.TaskDistribution
@@ -36,14 +36,14 @@ ppo:                              # stable_baselines3.PPO
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  target_kl: null
-  learning_rate_final: null        # linear decay of learning_rate to this value; null = constant
+  target_kl: 0.03                 # stops an update's epochs early (KL reached 0.05-0.15 once the std was small)
+  learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
   activation: tanh
   log_std_init: -0.5
-  log_std_final: null             # a falling ceiling on log_std, reaching this at the end; null = none
+  log_std_final: -4.0             # a falling ceiling on log_std, reaching this at the end; null = none
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
 

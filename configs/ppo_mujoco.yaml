@@ -1,7 +1,8 @@
 # PPO on Sph4StraightPath-v0, MuJoCo backend (scripts/train.py --config configs/ppo_mujoco.yaml).
-# The same task and hyperparameters as ppo.yaml; fewer, slower envs (~150 us per MuJoCo step, stepped in
-# one process by SB3's DummyVecEnv), so fewer steps in a comparable wall time. Every key of scripts/train.py's config
-# dataclasses is listed; an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
+# The same task and hyperparameters as ppo.yaml; the native vector env steps the 64 simulations in one
+# mujoco.batch.Batch call, so a MuJoCo run costs about what an analytic one does. Every key of
+# scripts/train.py's config dataclasses is listed; an unknown key is an error. Units: s, mm, rad (env
+# keywords are the env's own).
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: mujoco
@@ -10,12 +11,12 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm
   reward_weights:                 # sph4_env.task.RewardWeights
-    deviation: 0.1                # per mm from the segment, per step
+    deviation: 1.0                # per mm from the segment, per step (at 0.1 PPO traded accuracy for speed: ~6 mm)
     singular: 1.0
     limit: 1.0
     action: 0.01
     progress: 200.0               # over the whole segment (the env's default 20 makes standing still pay)
-    success: 20.0
+    success: 100.0                # at 20 the policy hovered a few mm short of the goal more often
     singular_margin: 0.05
     limit_margin: 0.02
   task_distribution:              # sph4_env.task.TaskDistribution
@@ -27,7 +28,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 3.0e-4
-  n_steps: 512                    # per env: a rollout is n_steps * n_envs = 8192 steps
+  n_steps: 128                    # per env: a rollout is n_steps * n_envs = 8192 steps
   batch_size: 1024
   n_epochs: 5
   gamma: 0.99
@@ -38,14 +39,14 @@ ppo:                              # stable_baselines3.PPO
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  target_kl: null
-  learning_rate_final: null        # linear decay of learning_rate to this value; null = constant
+  target_kl: 0.03                 # stops an update's epochs early (KL reached 0.05-0.15 once the std was small)
+  learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
   activation: tanh
   log_std_init: -0.5
-  log_std_final: null             # a falling ceiling on log_std, reaching this at the end; null = none
+  log_std_final: -4.0             # a falling ceiling on log_std, reaching this at the end; null = none
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
 
@@ -56,20 +57,20 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 3000000         # ~6k env-steps/s measured (16 envs, 2 cores): ~9 min
-  n_envs: 16
+  total_timesteps: 12000000        # ~12 min at ~17k env-steps/s on 2 cores (measured: closing note), report included
+  n_envs: 64
   seed: 0
   device: cpu
   torch_threads: 1
   subproc: false                  # MuJoCo only: SubprocVecEnv
-  checkpoint_freq: 500000         # env steps
+  checkpoint_freq: 1000000        # env steps
   keep_checkpoints: 2
   log_interval: 1
   progress_bar: true
   verbose: 1
 
 eval:
-  freq: 250000                    # env steps between validations
+  freq: 500000                    # env steps between validations
   n_tasks: 10                     # validation tasks (sampled once with eval.seed)
   seed: 7
   final: true                     # scripts/evaluate.py report into <run>/eval at the end

@@ -23,8 +23,11 @@ Envs. The native batched env through its SB3 adapter (``SB3VecEnv.create``) on b
 ``gymnasium.make`` envs instead. Both under the fine goal features
 (``policy.fine_features_mm``, agents/sb3_adapter.py: the deviation and goal vectors again at a 20 mm scale,
 which lets the deterministic policy resolve the 2 mm success ball), ``VecMonitor`` and ``VecNormalize``
-(observations; rewards with ``normalize.norm_reward``). The default reward weights raise ``progress`` and
-``success`` above the env's defaults, under which the expert's own return is below standing still. Validation during training
+(observations; rewards with ``normalize.norm_reward``). The default reward weights differ from the env's
+(``EnvConfig.reward_weights`` says why), and three stabilisers are on by default: ``ppo.target_kl``,
+``ppo.learning_rate_final`` (linear decay) and ``policy.log_std_final`` (a falling ceiling on the
+exploration noise); together they took the default run from 0.85 success / 6.0 mm mean deviation to
+about 0.90 / 1.7 mm (closing note of issue 6). Validation during training
 (``EvalCallback``): ``eval.n_tasks`` tasks sampled once with ``eval.seed`` and pinned through
 ``reset(options=...)``, cycled in the same order at every evaluation, deterministic actions;
 ``best/`` keeps the model with the best mean validation reward (with its VecNormalize statistics).
@@ -103,10 +106,11 @@ class EnvConfig:
     control_period: float = 0.05  # s
     joint_speeds: list[float] = field(default_factory=lambda: [math.radians(90.0), 200.0, math.radians(90.0), 200.0])
     success_tolerance: float = 2.0  # mm
-    # Fields of sph4_env.task.RewardWeights. progress and success are raised from the env's 20 and 10: with
-    # those, the expert's own return (about -40 over the default suite) is below standing still (about 0).
+    # Fields of sph4_env.task.RewardWeights, changed from the env's defaults for training: progress 20 -> 200
+    # (with 20 the expert's own return was below standing still's), deviation 0.1 -> 1.0 (at 0.1 PPO traded
+    # accuracy for speed: ~6 mm mean deviation), success 20 -> 100 (fewer episodes hovering short of the goal).
     reward_weights: dict = field(default_factory=lambda: {
-        "deviation": 0.1, "singular": 1.0, "limit": 1.0, "action": 0.01, "progress": 200.0, "success": 20.0,
+        "deviation": 1.0, "singular": 1.0, "limit": 1.0, "action": 0.01, "progress": 200.0, "success": 100.0,
         "singular_margin": 0.05, "limit_margin": 0.02})
     task_distribution: dict = field(default_factory=lambda: {  # fields of sph4_env.task.TaskDistribution
         "lower": None, "upper": None, "min_length_mm": 50.0, "n_div": 20, "max_tries": 1000})
@@ -128,9 +132,9 @@ class PPOConfig:
     ent_coef: float = 0.0
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
-    target_kl: float | None = None
+    target_kl: float | None = 0.03  # the updates' KL reached 0.05-0.15 once the std was small
     # Not a PPO argument: with a value, learning_rate decays linearly to it over the run (SB3 LinearSchedule).
-    learning_rate_final: float | None = None
+    learning_rate_final: float | None = 3e-5
 
 
 @dataclass
@@ -142,7 +146,7 @@ class PolicyConfig:
     log_std_init: float = -0.5
     # With a value, a ceiling on the policy's log_std that falls linearly from log_std_init to it over the
     # run (applied at every rollout start): the exploration noise PPO trains under goes down with it.
-    log_std_final: float | None = None
+    log_std_final: float | None = -4.0
     ortho_init: bool = True
     # Fine goal features (agents/sb3_adapter.py): the deviation and goal vectors again, clip(v / scale, -1, 1),
     # appended to the observation so the policy resolves the last millimetres. 0: off (plain 24 values).

@@ -163,7 +163,8 @@ def test_learning_rate_final_decays_linearly():
     cfg = tiny_config(ppo={"learning_rate": 4e-4, "learning_rate_final": 1e-4})
     model = train.build_model(cfg, train.make_train_env(cfg))
     assert [model.lr_schedule(p) for p in (1.0, 0.5, 0.0)] == pytest.approx([4e-4, 2.5e-4, 1e-4])
-    constant = train.build_model(tiny_config(), train.make_train_env(tiny_config()))
+    flat = tiny_config(ppo={"learning_rate_final": None})
+    constant = train.build_model(flat, train.make_train_env(flat))
     assert constant.lr_schedule(0.0) == constant.lr_schedule(1.0) == train.Config().ppo.learning_rate
 
 
