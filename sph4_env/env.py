@@ -91,9 +91,10 @@ class Sph4StraightPathEnv(gym.Env):
       **soft** constraints (a joint driven into a stop passes it by up to about 1.5 mm / 0.07°; the
       normalized joints in the observation are clamped to [−1, 1]). ``mujoco_options`` (a dict:
       ``timestep`` and the fields of :class:`~sph4_env.backends.mujoco.MujocoParams`) changes the model,
-      e.g. ``{"timestep": 0.002, "servo_lag": 0.01}``: 2.5× lower lag, 0.2 mm sag, ~2.5× slower steps. ``info["ee_position_mm"]`` is the tip site's position;
-      :attr:`commanded_joints` are the servo targets (what an open-loop plan drives). Rendering uses
-      ``mujoco.Renderer`` (headless with ``MUJOCO_GL=egl``).
+      e.g. ``{"timestep": 0.002, "servo_lag": 0.01}``: 2.5× lower lag, 0.2 mm sag, ~2.5× slower steps.
+      ``info["ee_position_mm"]`` is the tip site's position; :attr:`commanded_joints` are the servo
+      targets (what an open-loop plan drives). Rendering uses ``mujoco.Renderer`` (headless with
+      ``MUJOCO_GL=egl``).
 
     ## Arguments
     ``backend`` ("analytic" | "mujoco"), ``arm`` (an ArmSpec),

@@ -3,12 +3,12 @@
 ``gymnasium.make_vec("Sph4StraightPath-v0", num_envs=N)`` builds :class:`Sph4StraightPathVectorEnv`:
 N arms stepped together with numpy (one FK, one line projection, one catalogue distance per step for the
 whole batch), in the style of Gymnasium's ``CartPoleVectorEnv``. With ``backend="mujoco"`` the joints come
-from N MuJoCo simulations stepped in one ``mujoco.batch.Batch`` call (:class:`~sph4_env.backends.mujoco.
-MujocoBatch`, on all CPUs) instead of the exact integration; everything after the joints is shared. Its dynamics, observation and reward are
-the single env's (:class:`~sph4_env.env.Sph4StraightPathEnv`) term for term; it truncates itself at
-``max_episode_steps`` and resets finished sub-envs on the next step (``AutoresetMode.NEXT_STEP``, the
-Gymnasium default) or in the same step (``SAME_STEP``, with the last observation in
-``info["final_obs"]``, which is what the SB3 adapter uses).
+from N MuJoCo simulations stepped in one ``mujoco.batch.Batch`` call (``backends.mujoco.MujocoBatch``, on
+all CPUs) instead of the exact integration; everything after the joints is shared. Its dynamics,
+observation and reward are the single env's (:class:`~sph4_env.env.Sph4StraightPathEnv`) term for term;
+it truncates itself at ``max_episode_steps`` and resets finished sub-envs on the next step
+(``AutoresetMode.NEXT_STEP``, the Gymnasium default) or in the same step (``SAME_STEP``, with the last
+observation in ``info["final_obs"]``, which is what the SB3 adapter uses).
 
 :class:`SB3VecEnv` adapts it to stable-baselines3's ``VecEnv`` (SB3 refuses a Gymnasium ``VectorEnv``):
 ``terminal_observation``, ``TimeLimit.truncated`` and ``is_success`` in the per-env infos.
