@@ -1,0 +1,94 @@
+env:
+  backend: analytic
+  max_episode_steps: 200
+  control_period: 0.05
+  joint_speeds:
+  - 1.5707963267948966
+  - 200.0
+  - 1.5707963267948966
+  - 200.0
+  success_tolerance: 2.0
+  reward_weights:
+    deviation: 1.0
+    singular: 1.0
+    limit: 1.0
+    action: 0.01
+    progress: 200.0
+    success: 100.0
+    singular_margin: 0.05
+    limit_margin: 0.02
+  task_distribution:
+    lower: null
+    upper: null
+    min_length_mm: 50.0
+    n_div: 20
+    max_tries: 1000
+ppo:
+  learning_rate: 0.0003
+  n_steps: 128
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: null
+  normalize_advantage: true
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03
+  learning_rate_final: 3.0e-05
+policy:
+  net_arch:
+  - 128
+  - 128
+  activation: tanh
+  log_std_init: -0.5
+  log_std_final: -4.0
+  ortho_init: true
+  fine_features_mm: 20.0
+normalize:
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  clip_reward: 10.0
+train:
+  total_timesteps: 14000000
+  n_envs: 64
+  seed: 0
+  device: cpu
+  torch_threads: 1
+  subproc: false
+  checkpoint_freq: 1000000
+  keep_checkpoints: 2
+  log_interval: 1
+  progress_bar: true
+  verbose: 1
+eval:
+  freq: 500000
+  n_tasks: 10
+  seed: 7
+  final: true
+  final_n_tasks: 50
+  final_seed: 2024
+  final_baselines:
+  - geometric
+  - clik
+  final_plots: true
+bc:
+  enabled: false
+  n_episodes: 200
+  seed: 100
+  epochs: 30
+  batch_size: 256
+  learning_rate: 0.001
+  loss: nll
+  log_std_floor: -2.3
+  value_epochs: 20
+  value_learning_rate: 0.001
+dagger:
+  enabled: false
+  iterations: 4
+  episodes_per_iteration: 50
+  epochs: 10
+  beta: 0.5

@@ -1,0 +1,42 @@
+"""The trained model shipped under models/: scripts/evaluate.py --model works on it right after install, and
+it reproduces the default run's own evaluation (models/ppo_analytic/eval/episodes.csv) on the paper's cases."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+from _scripts import ROOT, load_script
+
+evaluate = load_script("evaluate")
+SHIPPED = ROOT / "models" / "ppo_analytic"
+MODEL = SHIPPED / "ppo_analytic.zip"
+
+
+def test_the_shipped_folder_is_complete():
+    for name in ("ppo_analytic.zip", "vecnormalize.pkl", "config.yaml", "README.md", "eval/eval.md",
+                 "eval/episodes.csv", "summary.json"):
+        assert (SHIPPED / name).is_file(), name
+    assert MODEL.stat().st_size < 2_000_000  # a small zip
+
+
+def test_evaluate_the_shipped_model_reproduces_its_recorded_episodes(tmp_path, capsys):
+    tasks = tmp_path / "paper.json"
+    tasks.write_text(json.dumps([dict(c) for c in evaluate.PAPER_CASES]))
+    evaluate.main(["--model", str(MODEL), "--tasks", str(tasks), "--agents", "--out", str(tmp_path / "eval"),
+                   "--no-plots", "--json"])
+    result = json.loads(capsys.readouterr().out)
+    metrics = result["agents"]["ppo_analytic"]  # a model is named by its file's stem
+    assert set(metrics) >= {"success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm",
+                            "min_singular_distance", "limit_contacts", "max_joint_step", "episode_length"}
+    with open(SHIPPED / "eval" / "episodes.csv", newline="") as f:  # the paper's cases are tasks 0 and 1
+        recorded = [r for r in csv.DictReader(f) if r["agent"] == "model" and int(r["task"]) < 2]
+    with open(tmp_path / "eval" / "episodes.csv", newline="") as f:
+        now = [r for r in csv.DictReader(f) if r["agent"] == "ppo_analytic"]
+    assert len(recorded) == len(now) == 2
+    for old, new in zip(recorded, now):
+        assert old["success"] == new["success"] and old["length"] == new["length"]
+        for key in ("mean_deviation_mm", "max_deviation_mm", "final_error_mm"):
+            # deterministic: equal on this machine; the tolerance covers float differences of other CPUs' kernels
+            assert float(new[key]) == pytest.approx(float(old[key]), rel=1e-3, abs=1e-6), key
