@@ -89,7 +89,7 @@ def test_rendering_through_mujoco_is_not_blank():
 def test_make_vec_with_mujoco():
     from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
-    for mode in ("sync", "vector_entry_point"):
+    for mode in ("sync", "async", "vector_entry_point"):
         venv = gym.make_vec("Sph4StraightPath-v0", num_envs=2, vectorization_mode=mode, backend="mujoco")
         assert isinstance(venv, Sph4StraightPathVectorEnv) == (mode == "vector_entry_point")
         obs, _ = venv.reset(seed=0)
