@@ -54,7 +54,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 14000000        # ~11 min at ~21k env-steps/s on 2 cores, final report included
+  total_timesteps: 14000000        # ~10 min at ~23k env-steps/s on 2 cores, final report included
   n_envs: 64
   seed: 0
   device: cpu
