@@ -46,7 +46,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
   activation: tanh
   log_std_init: -0.5
-  log_std_final: -4.0             # a falling ceiling on log_std, reaching this at the end; null = none
+  log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none (seeds 1, 2 suffered)
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
 

@@ -24,10 +24,10 @@ Envs. The native batched env through its SB3 adapter (``SB3VecEnv.create``) on b
 (``policy.fine_features_mm``, agents/sb3_adapter.py: the deviation and goal vectors again at a 20 mm scale,
 which lets the deterministic policy resolve the 2 mm success ball), ``VecMonitor`` and ``VecNormalize``
 (observations; rewards with ``normalize.norm_reward``). The default reward weights differ from the env's
-(``EnvConfig.reward_weights`` says why), and three stabilisers are on by default: ``ppo.target_kl``,
-``ppo.learning_rate_final`` (linear decay) and ``policy.log_std_final`` (a falling ceiling on the
-exploration noise); together they took the default run from 0.85 success / 6.0 mm mean deviation to
-about 0.90 / 1.7 mm (closing note of issue 6). Validation during training
+(``EnvConfig.reward_weights`` says why), and two stabilisers are on by default: ``ppo.target_kl`` and
+``ppo.learning_rate_final`` (linear decay); ``policy.log_std_final`` (a falling ceiling on the exploration
+noise) is available but off. Over seeds 0-2 the default recipe gives about 0.90 success and 1.5 mm mean
+deviation, against 0.85 / 6.0 mm for the previous default (closing note of issue 6). Validation during training
 (``EvalCallback``): ``eval.n_tasks`` tasks sampled once with ``eval.seed`` and pinned through
 ``reset(options=...)``, cycled in the same order at every evaluation, deterministic actions;
 ``best/`` keeps the model with the best mean validation reward (with its VecNormalize statistics).
@@ -146,7 +146,7 @@ class PolicyConfig:
     log_std_init: float = -0.5
     # With a value, a ceiling on the policy's log_std that falls linearly from log_std_init to it over the
     # run (applied at every rollout start): the exploration noise PPO trains under goes down with it.
-    log_std_final: float | None = -4.0
+    log_std_final: float | None = None  # -4.0 helped seed 0 and hurt seeds 1, 2 (issue 6's note)
     ortho_init: bool = True
     # Fine goal features (agents/sb3_adapter.py): the deviation and goal vectors again, clip(v / scale, -1, 1),
     # appended to the observation so the policy resolves the last millimetres. 0: off (plain 24 values).
