@@ -44,7 +44,7 @@ policy:
   - 128
   activation: tanh
   log_std_init: -0.5
-  log_std_final: -4.0
+  log_std_final: null
   ortho_init: true
   fine_features_mm: 20.0
 normalize:
