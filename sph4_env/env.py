@@ -234,21 +234,22 @@ class Sph4StraightPathEnv(gym.Env):
         for j in range(N_JOINTS):
             if not math.isfinite(a[j]):
                 raise ValueError(f"action[{j}] = {a[j]!r} is not finite (allowed range [-1, 1]); state unchanged")
-        q = self._q
-        new_q = [0.0] * N_JOINTS
         act_sq = 0.0
         for j in range(N_JOINTS):
             v = a[j]
             v = -1.0 if v < -1.0 else (min(v, 1.0))  # clipped like Gymnasium's Box actions
             a[j] = v
             act_sq += v * v
-            x = q[j] + v * self._step[j]
-            if self._limited[j]:  # mechanical stop
-                x = self._lo[j] if x < self._lo[j] else (min(x, self._hi[j]))
-            else:
-                x = self._lo[j] + (x - self._lo[j]) % (2.0 * math.pi)
-            new_q[j] = x
-        if self._backend is None:
+        if self._backend is None:  # analytic: the joints integrate the commanded velocities exactly
+            q = self._q
+            new_q = [0.0] * N_JOINTS
+            for j in range(N_JOINTS):
+                x = q[j] + a[j] * self._step[j]
+                if self._limited[j]:  # mechanical stop
+                    x = self._lo[j] if x < self._lo[j] else (min(x, self._hi[j]))
+                else:
+                    x = self._lo[j] + (x - self._lo[j]) % (2.0 * math.pi)
+                new_q[j] = x
             self._q = new_q
             tip = self._tip()
         else:  # MuJoCo: the action moves the servo targets; the joints are what the physics made of them
