@@ -70,10 +70,18 @@ Saturation (the controller's own; user input is never clipped, it is validated):
    would cross). With a joint locked there is no null space left, and u₀ is dropped for that step.
    q1 is continuous and never locked; :func:`track` wraps it into the spec's range.
 
-Reference. The desired tip moves along the segment with a trapezoidal speed profile (cruise speed
-``cartesian_speed`` mm/s, acceleration ``cartesian_accel`` mm/s²; triangular if the segment is too short to
-reach the cruise speed) over a duration T, then rests at the goal. It runs on the clock (``t = k dt``); where
-the rates saturate, the tip falls behind along the line and catches up afterwards.
+Reference. ``reference="clock"`` (the default): the desired tip moves along the segment with a trapezoidal
+speed profile (cruise speed ``cartesian_speed`` mm/s, acceleration ``cartesian_accel`` mm/s²; triangular if the
+segment is too short to reach the cruise speed) over a duration T, then rests at the goal. It runs on the clock
+(``t = k dt``); where the rates saturate, the tip falls behind along the line and catches up afterwards.
+
+``reference="projection"``: no clock. The desired point is the tip's own projection onto the segment,
+``x_d = x_start + s û`` with ``s = clip((x − x_start)·û, 0, L)``, and the desired speed along the line depends only
+on the distance left, ``ṡ_d = min(cartesian_speed, sqrt(2 · cartesian_accel · (L − s)), gain · (L − s))`` (brake so
+as to stop at the goal; the last term makes the approach proportional). The feedback ``K e`` then acts across the
+line only (and towards the goal once the tip is past an end). The action is a function of the joints and the
+segment alone — the same state gets the same action at any time — which is what an expert for imitation
+(DAgger labels of states the learner visits) needs: everything it uses is in the env's observation.
 
 The arm near ``q3 = 90°``. The tip's distance from the z-axis is ``ρ = r |cos q3|`` with ``r ≥ d4 > 0``, so the
 type-1 singular set is exactly the set of configurations with the tip *on the z-axis*: no null-space motion can
@@ -107,6 +115,7 @@ from sph4_env.singular import catalogue
 __all__ = [
     "DEFAULT_MAX_JOINT_SPEED",
     "METHODS",
+    "REFERENCES",
     "ClikConfig",
     "ClikController",
     "ClikResult",
@@ -120,6 +129,8 @@ __all__ = [
 
 #: The tracking laws, see the module docstring.
 METHODS: tuple[str, ...] = ("pinv", "transpose", "dls")
+#: How the desired tip point is chosen, see "Reference" in the module docstring.
+REFERENCES: tuple[str, ...] = ("clock", "projection")
 #: Default joint speed limits ``(q1 rad/s, q2 mm/s, q3 rad/s, q4 mm/s)``.
 DEFAULT_MAX_JOINT_SPEED = DEFAULT_JOINT_SPEEDS  # the env's limits: CLIK and the env move the arm alike
 #: Start and goal tips closer than this (mm) do not define a segment.
@@ -168,6 +179,8 @@ class ClikConfig:
         pinv_rcond: ``"pinv"`` treats singular values below ``pinv_rcond · σ_max`` as zero (> 0): the
             truncation of ``numpy.linalg.pinv``, only there to avoid dividing by zero.
         goal_tolerance: The tip counts as arrived within this distance of the goal, mm (> 0).
+        reference: ``"clock"`` (trapezoidal profile in time) or ``"projection"`` (desired point = the tip's
+            projection onto the segment, speed from the distance left: a time-invariant feedback law).
 
     Raises:
         ValueError: naming the field, its value and the allowed range.
@@ -186,10 +199,13 @@ class ClikConfig:
     limit_weight: float = 1.0
     pinv_rcond: float = 1e-9
     goal_tolerance: float = 1.0
+    reference: Literal["clock", "projection"] = "clock"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"method = {self.method!r} is not one of {list(METHODS)}")
+        if self.reference not in REFERENCES:
+            raise ValueError(f"reference = {self.reference!r} is not one of {list(REFERENCES)}")
         for name, unit in (("gain", "1/s"), ("dt", "s"), ("cartesian_speed", "mm/s"),
                            ("cartesian_accel", "mm/s²"), ("damping", "mm/s"), ("damping_threshold", "mm/s"),
                            ("pinv_rcond", ""), ("goal_tolerance", "mm")):
@@ -428,7 +444,10 @@ class ClikController:
         if not np.isfinite(q).all():
             self.spec.validate_joints(q, check_limits=False)  # raises, naming the joint and its value
         t = self._t
-        x_d, v_d = ref.at(t)
+        if self.config.reference == "projection":
+            x_d, v_d = self._projected_reference(kin.forward(q, spec=self.spec))
+        else:
+            x_d, v_d = ref.at(t)
         qdot, step = self._command(q, t, x_d, v_d)
         self.last_step = step
         self._k += 1
@@ -438,6 +457,14 @@ class ClikController:
     def act_normalized(self, q: ArrayLike) -> np.ndarray:
         """:meth:`act` divided by ``max_joint_speed``: the normalized action in ``[−1, 1]⁴``."""
         return self.act(q) / self._w
+
+    def _projected_reference(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``reference="projection"``: desired point (3,) mm and velocity (3,) mm/s for the tip at ``x`` (3,)."""
+        ref, cfg = self.reference, self.config
+        s = min(max(float((x - ref.x_start) @ ref.direction), 0.0), ref.length)
+        left = ref.length - s
+        speed = min(cfg.cartesian_speed, math.sqrt(2.0 * cfg.cartesian_accel * left), cfg.gain * left)
+        return ref.x_start + s * ref.direction, speed * ref.direction
 
     # ------------------------------------------------------------------ the law
     def _command(self, q: np.ndarray, t: float, x_d: np.ndarray, v_d: np.ndarray) -> tuple[np.ndarray, ClikStep]:
@@ -596,7 +623,7 @@ class ClikResult:
         t: Times (n,), s.
         q: Joints (n, 4) [rad, mm, rad, mm], q1 wrapped into the spec's range.
         x: Tip positions (n, 3), mm.
-        x_desired: Reference positions (n, 3), mm.
+        x_desired: Reference positions (n, 3), mm (``reference="projection"``: each tip's projection).
         deviation: Distance of the tip from the closed segment (n,), mm.
         error: Distance of the tip from the reference (n,), mm.
         joint_rates: Commanded rates (n−1, 4) [rad/s, mm/s, rad/s, mm/s]; ``q[k+1] = wrap(q[k] + dt · rates[k])``.
@@ -653,8 +680,9 @@ def track(
     """Track the segment ``FK(q_initial) → FK(q_goal)`` with a :class:`ClikController`.
 
     The joints are integrated with explicit Euler at ``config.dt`` (``q ← wrap(q + q̇ dt)``, the plain kinematic
-    model). The run stops at the first sample with ``t ≥ T`` and the tip within ``goal_tolerance`` of the goal
-    (success), or after ``max_steps`` steps (success only if the last sample is within tolerance).
+    model). The run stops at the first sample with ``t ≥ T`` (any time, with ``reference="projection"``) and the
+    tip within ``goal_tolerance`` of the goal (success), or after ``max_steps`` steps (success only if the last
+    sample is within tolerance).
 
     Args:
         q_initial, q_goal: Joints (4,) [rad, mm, rad, mm] inside the limits; only ``FK(q_goal)`` is the goal.
@@ -677,11 +705,13 @@ def track(
     elif isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ValueError(f"max_steps = {max_steps!r} must be an integer in [1, inf)")
     x_goal = reference.x_goal
+    projected = cfg.reference == "projection"
     qs, xs, rates = [q], [kin.forward(q, spec=spec)], []
     tol2 = cfg.goal_tolerance**2
     for k in range(max_steps):
         gap = xs[-1] - x_goal
-        if k * cfg.dt >= reference.duration and float(gap @ gap) <= tol2:
+        on_time = projected or k * cfg.dt >= reference.duration  # a projection reference has no clock to wait for
+        if on_time and float(gap @ gap) <= tol2:
             break
         qdot = controller.act(q)
         q = spec.wrap(q + qdot * cfg.dt)
@@ -690,7 +720,10 @@ def track(
         xs.append(kin.forward(q, spec=spec))
     q_arr, x_arr = np.array(qs), np.array(xs)
     t = np.arange(len(qs)) * cfg.dt
-    x_d, _ = reference.sample(t)
+    if projected:
+        x_d = np.array([controller._projected_reference(x)[0] for x in x_arr])
+    else:
+        x_d, _ = reference.sample(t)
     return ClikResult(
         t=t,
         q=q_arr,

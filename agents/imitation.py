@@ -1,17 +1,30 @@
-"""Imitation of the paper's geometric expert by an SB3 PPO policy: behaviour cloning, DAgger, value warm-up.
+"""Imitation of an expert by an SB3 PPO policy: behaviour cloning, DAgger, value warm-up.
 
 The ``imitation`` library cannot be installed beside gymnasium 1.x / SB3 2.9, so these are short loops on
-the SB3 policy itself (``ActorCriticPolicy``):
+the SB3 policy itself (``ActorCriticPolicy``).
 
-* **Demonstrations** (:func:`collect_demonstrations`): :class:`~agents.geometric.PlanFollower` drives the
-  env through the expert's plan of each sampled task; the states are the env's observations, the labels the
-  follower's normalized actions in [-1, 1]^4 (other backends: :class:`ExpertLabeler`, below).
+Experts (:data:`EXPERTS`, the ``expert`` argument):
+
+``"geometric"`` (default)
+    The paper's generator. Demonstrations: :class:`~agents.geometric.PlanFollower` drives the env through
+    the plan of each sampled task (other backends: :class:`ExpertLabeler`). DAgger labels:
+    :class:`ExpertLabeler` (:func:`expert_action`): the next plan point of :meth:`GeometricExpert.target`
+    (never behind the episode's previous one) turned into a joint-velocity action,
+    ``(target - q) / (joint_speeds * dt)`` with q1 the short way round, scaled down *uniformly* to [-1, 1]
+    (per-joint clipping would bend the joint-space motion and the tip would leave the line) — the rule
+    PlanFollower itself uses. Its labels depend on the plan's joint waypoints (q2 runs linearly from
+    q2_initial to q2_goal, eq. 24), which the observation does not contain: a cloned policy can only
+    average over them.
+``"clik"``
+    :class:`ClikExpert`: damped-least-squares CLIK with the *projection* reference of
+    :mod:`agents.clik` (desired point = the tip's projection onto the segment, speed from the distance
+    left). It is a time-invariant feedback law of the joints and the segment — all in the observation —
+    so a policy can represent it exactly, and it labels any state DAgger visits consistently.
+
+* **Demonstrations** (:func:`collect_demonstrations`): the expert drives; the states are the env's
+  observations, the labels its normalized actions in [-1, 1]^4.
 * **DAgger** (:func:`collect_dagger`): the learner drives (with probability ``beta`` per step the expert
-  does), and every visited state is labelled by :class:`ExpertLabeler` (:func:`expert_action`): the next
-  plan point of :meth:`GeometricExpert.target` (never behind the episode's previous one) turned into a
-  joint-velocity action, ``(target - q) / (joint_speeds * dt)``
-  with q1 the short way round, scaled down *uniformly* to [-1, 1] (per-joint clipping would bend the
-  joint-space motion and the tip would leave the line) — the rule PlanFollower itself uses.
+  does), and the expert labels every visited state.
 * **Normalisation** (:func:`update_normalizer`): PPO trains on VecNormalize-d observations and rewards, so the
   demonstrations update the very ``VecNormalize`` PPO will use (observation statistics from the
   demonstration states; return statistics from their discounted returns, as VecNormalize would) and are then
@@ -37,10 +50,15 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 
+from agents.clik import ClikConfig, ClikController
 from agents.geometric import GeometricExpert, PlanFollower
 
-__all__ = ["Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std", "collect_dagger", "collect_demonstrations",
-           "expert_action", "imitation_loss", "monte_carlo_returns", "update_normalizer", "warmup_value"]
+__all__ = ["EXPERTS", "ClikExpert", "Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std",
+           "collect_dagger", "collect_demonstrations", "expert_action", "imitation_loss", "make_labeler",
+           "monte_carlo_returns", "update_normalizer", "warmup_value"]
+
+#: The experts imitation can learn from (see the module docstring).
+EXPERTS: tuple[str, ...] = ("geometric", "clik")
 
 
 @dataclass
@@ -115,6 +133,31 @@ class ExpertLabeler:
         return action
 
 
+class ClikExpert:
+    """The CLIK expert for any state of one episode: DLS with the projection reference (:mod:`agents.clik`).
+
+    ``reset(env)`` sets up the env's current segment with the env's control period and joint speeds;
+    ``act(q)`` returns the normalized action in [-1, 1]^4 for joints ``q`` (4,), internal units.
+    """
+
+    def reset(self, env: gym.Env) -> None:
+        u = env.unwrapped
+        config = ClikConfig(method="dls", reference="projection", dt=u.control_period,
+                            max_joint_speed=tuple(float(v) for v in u.joint_speeds))
+        self.controller = ClikController(config, u.arm)
+        self.controller.reset(u.task.q_initial, u.task.q_goal)
+
+    def act(self, q: np.ndarray) -> np.ndarray:
+        return self.controller.act_normalized(q)
+
+
+def make_labeler(expert: str) -> ExpertLabeler | ClikExpert:
+    """The expert that labels arbitrary states (DAgger): ``"geometric"`` or ``"clik"``."""
+    if expert not in EXPERTS:
+        raise ValueError(f"expert = {expert!r} is not one of {list(EXPERTS)}")
+    return ExpertLabeler() if expert == "geometric" else ClikExpert()
+
+
 def _wrapped(delta: np.ndarray) -> np.ndarray:
     """A joint difference with q1 taken the short way round, (-pi, pi]."""
     delta = np.array(delta, dtype=np.float64)
@@ -147,20 +190,22 @@ def _rollout(env: gym.Env, n_episodes: int, seed: int, choose: Callable, label: 
                           np.asarray(term_l, dtype=bool), episodes=n_episodes, successes=successes)
 
 
-def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int) -> Demonstrations:
+def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int, expert: str = "geometric") -> Demonstrations:
     """Roll out the expert on ``n_episodes`` tasks sampled by ``env`` (seeded once with ``seed``).
 
-    :class:`PlanFollower` on the analytic backend; :class:`ExpertLabeler` on others (PlanFollower waits for
-    the joints to stand exactly on each plan point, which servos never do).
+    ``expert="geometric"``: :class:`PlanFollower` on the analytic backend, :class:`ExpertLabeler` on others
+    (PlanFollower waits for the joints to stand exactly on each plan point, which servos never do).
+    ``expert="clik"``: :class:`ClikExpert`.
     """
     state = {}
+    make_labeler(expert)  # validates the name before any episode runs
 
     def on_reset(e):
         u = e.unwrapped
-        if getattr(u, "backend", "analytic") == "analytic":
+        if expert == "geometric" and getattr(u, "backend", "analytic") == "analytic":
             state["follower"] = PlanFollower(u.task.plan, u.joint_speeds, u.control_period)
         else:
-            state["follower"] = ExpertLabeler()
+            state["follower"] = make_labeler(expert)
             state["follower"].reset(e)
 
     def label(obs, e):
@@ -170,14 +215,14 @@ def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int) -> Demonstr
 
 
 def collect_dagger(env: gym.Env, policy, normalize: Callable[[np.ndarray], np.ndarray], n_episodes: int, seed: int,
-                   beta: float = 0.0, rng: np.random.Generator | None = None) -> Demonstrations:
-    """Roll out the learner (deterministic mean action); label every visited state with :func:`expert_action`.
+                   beta: float = 0.0, rng: np.random.Generator | None = None, expert: str = "geometric") -> Demonstrations:
+    """Roll out the learner (deterministic mean action); the expert (:func:`make_labeler`) labels every state.
 
     With probability ``beta`` per step the expert's action is executed instead (the DAgger mixture).
     ``normalize`` maps raw observations to the policy's input (the VecNormalize statistics).
     """
     rng = rng if rng is not None else np.random.default_rng(seed)
-    labeler = ExpertLabeler()
+    labeler = make_labeler(expert)
 
     def label(obs, e):
         return labeler.act(e.unwrapped.joints)

@@ -76,8 +76,9 @@ eval:
   final_baselines: [geometric, clik]
   final_plots: true
 
-bc:                               # --bc: behaviour cloning of the geometric expert before PPO
+bc:                               # --bc: behaviour cloning of an expert before PPO
   enabled: false
+  expert: geometric               # geometric (the paper's plan) | clik (projection-reference DLS, labels DAgger too)
   n_episodes: 200
   seed: 100
   epochs: 30

@@ -192,10 +192,11 @@ class EvalSection:
 
 @dataclass
 class BCSection:
-    """Behaviour cloning of the actor from geometric-expert demonstrations (agents/imitation.py)."""
+    """Behaviour cloning of the actor from expert demonstrations (agents/imitation.py)."""
 
     enabled: bool = False
-    n_episodes: int = 200  # expert episodes (PlanFollower on sampled tasks)
+    expert: str = "geometric"  # geometric (the paper's plan) | clik (projection-reference DLS; DAgger labels too)
+    n_episodes: int = 200  # expert episodes on sampled tasks
     seed: int = 100  # task seed of the demonstrations
     epochs: int = 30
     batch_size: int = 256
@@ -315,6 +316,8 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key env.backend = {cfg.env.backend!r} must be 'analytic' or 'mujoco'")
     if cfg.policy.activation not in ("tanh", "relu"):
         raise ConfigError(f"config key policy.activation = {cfg.policy.activation!r} must be 'tanh' or 'relu'")
+    if cfg.bc.expert not in ("geometric", "clik"):
+        raise ConfigError(f"config key bc.expert = {cfg.bc.expert!r} must be 'geometric' or 'clik'")
     if cfg.bc.loss not in ("nll", "mse"):
         raise ConfigError(f"config key bc.loss = {cfg.bc.loss!r} must be 'nll' or 'mse'")
     for key in ("total_timesteps", "n_envs", "checkpoint_freq", "log_interval"):
@@ -660,7 +663,7 @@ def pretrain(model, vecnorm, cfg: Config, logger) -> dict:
     policy, rng = model.policy, np.random.default_rng(cfg.bc.seed)
     env = make_single_env(cfg)
     t0 = time.time()
-    demos = im.collect_demonstrations(env, cfg.bc.n_episodes, seed=cfg.bc.seed)
+    demos = im.collect_demonstrations(env, cfg.bc.n_episodes, seed=cfg.bc.seed, expert=cfg.bc.expert)
     im.update_normalizer(vecnorm, demos)
 
     def norm(obs):
@@ -677,7 +680,7 @@ def pretrain(model, vecnorm, cfg: Config, logger) -> dict:
         for i in range(cfg.dagger.iterations):
             beta = cfg.dagger.beta * (1.0 - i / max(cfg.dagger.iterations, 1))
             new = im.collect_dagger(env, policy, norm, cfg.dagger.episodes_per_iteration,
-                                    seed=cfg.bc.seed + 1000 * (i + 1), beta=beta, rng=rng)
+                                    seed=cfg.bc.seed + 1000 * (i + 1), beta=beta, rng=rng, expert=cfg.bc.expert)
             stats[f"dagger/iter{i}_learner_success_rate"] = new.successes / max(new.episodes, 1)
             im.update_normalizer(vecnorm, new)
             data = im.Demonstrations.concat([data, new])

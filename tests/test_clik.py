@@ -407,6 +407,45 @@ def test_controller_drives_like_track_and_normalized_action():
     assert ctrl.time == pytest.approx(len(r.joint_rates) * ctrl.config.dt)
 
 
+# ---------------------------------------------------------------------------------------------- projection reference
+def test_projection_reference_tracks_the_random_lines(lines):
+    """The clock-free reference tracks the same lines at least as well as the clock's (figures of dls)."""
+    runs = [track(a, b, ClikConfig(method="dls", reference="projection")) for a, b in lines]
+    summaries = [r.summary for r in runs]
+    assert sum(s.success for s in summaries) == N_LINES, [s for s in summaries if not s.success]
+    assert max(s.max_deviation for s in summaries) < MAX_DEVIATION["dls"]
+    assert np.mean([s.mean_deviation for s in summaries]) < MEAN_DEVIATION["dls"]
+    for r in runs:  # its desired point is the tip's projection: the error is the deviation inside the segment
+        np.testing.assert_allclose(r.error, r.deviation, atol=1e-9)
+
+
+def test_projection_reference_is_a_function_of_the_joints_only(lines):
+    """Same joints, same action, whatever the clock says (what DAgger labels need); the clock's differs."""
+    a, b = lines[1]
+    q = track(a, b, ClikConfig(method="dls", reference="projection")).q[5]
+    for reference, same in (("projection", True), ("clock", False)):
+        ctrl = ClikController(ClikConfig(method="dls", reference=reference))
+        ctrl.reset(a, b)
+        first = ctrl.act(q)
+        for _ in range(7):
+            later = ctrl.act(q)
+        assert np.array_equal(first, later) is same, reference
+
+
+def test_projection_reference_speed_brakes_to_the_goal():
+    """Desired speed min(v, sqrt(2 a left), K left) along the line, at the tip's projection (hand values)."""
+    a, b = paper(0, 100, 0, 100), paper(0, 100, 0, 300)  # along +x at the height of the pivot: a 200 mm segment
+    ctrl = ClikController(ClikConfig(method="dls", reference="projection", cartesian_speed=100.0,
+                                     cartesian_accel=200.0, gain=10.0))
+    ref = ctrl.reset(a, b)
+    for s, off, speed in ((0.0, 3.0, 100.0), (150.0, -2.0, 100.0), (195.0, 1.0, math.sqrt(2 * 200 * 5.0)),
+                          (199.0, 0.0, 10.0), (230.0, 0.0, 0.0)):
+        x = ref.x_start + s * ref.direction + np.array([0.0, off, 0.0])
+        x_d, v_d = ctrl._projected_reference(x)
+        np.testing.assert_allclose(x_d, ref.x_start + min(s, ref.length) * ref.direction, atol=1e-12)
+        np.testing.assert_allclose(v_d, speed * ref.direction, atol=1e-12)
+
+
 def test_determinism(lines):
     a, b = lines[0]
     for method in METHODS:
@@ -459,6 +498,7 @@ def test_bad_configurations_raise(q_initial, q_goal, message):
         ({"null_gain": -0.1}, r"null_gain = -0.1 is outside the allowed range \[0, inf\)"),
         ({"cartesian_speed": 0.0}, r"cartesian_speed = 0.0 mm/s"),
         ({"goal_tolerance": float("inf")}, r"goal_tolerance = inf mm"),
+        ({"reference": "time"}, r"reference = 'time' is not one of \['clock', 'projection'\]"),
     ],
 )
 def test_bad_config_raises(kwargs, message):

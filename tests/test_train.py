@@ -274,6 +274,30 @@ def test_dagger_labels_learner_states(tiny_model):
     np.testing.assert_array_equal(data.obs, again.obs)  # deterministic for a seed
 
 
+def test_clik_expert_demonstrations_and_labels(tiny_model):
+    """The CLIK expert drives its demonstrations to the goal, and labels DAgger states exactly as a projection-
+    reference DLS controller would from those joints (a function of the state, not of the clock)."""
+    from agents.clik import ClikConfig, ClikController
+
+    _cfg, model, vecnorm, env = tiny_model
+    demos = im.collect_demonstrations(env, 4, seed=3, expert="clik")
+    assert demos.successes == 4 and np.all(np.abs(demos.actions) <= 1.0 + 1e-9)
+    data = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 1, seed=5, beta=0.0, expert="clik")
+    u = env.unwrapped  # still at the DAgger episode's task: relabel its states from their joints alone
+    ctrl = ClikController(ClikConfig(method="dls", reference="projection", dt=u.control_period,
+                                     max_joint_speed=tuple(u.joint_speeds)), u.arm)
+    ctrl.reset(u.task.q_initial, u.task.q_goal)
+    obs, _ = env.reset(seed=5)
+    for k in range(min(len(data), 20)):
+        np.testing.assert_allclose(data.actions[k], ctrl.act_normalized(u.joints), atol=1e-6)
+        action, _ = model.policy.predict(vecnorm.normalize_obs(obs), deterministic=True)
+        obs, *_ = env.step(action)
+    with pytest.raises(ValueError, match=r"expert = 'plan' is not one of \['geometric', 'clik'\]"):
+        im.collect_demonstrations(env, 1, seed=3, expert="plan")
+    with pytest.raises(train.ConfigError, match="bc.expert = 'plan'"):
+        train.load_config(overrides={"bc": {"expert": "plan"}})
+
+
 def test_train_with_bc_and_dagger_flags(tmp_path):
     cfg = train.load_config(overrides={**TINY, "train": {**TINY["train"], "total_timesteps": 512},
                                        "bc": {"enabled": True, "n_episodes": 4, "epochs": 2, "value_epochs": 2},
