@@ -31,8 +31,9 @@ Experts (:data:`EXPERTS`, the ``expert`` argument):
   normalised with it. The same statistics keep updating during PPO.
 * **Behaviour cloning** (:func:`behaviour_clone`): minibatch Adam on the actor (its own optimizer, not PPO's);
   ``loss="nll"``: the negative log-likelihood of the expert action (``policy.evaluate_actions``), which also
-  fits ``log_std``; ``loss="mse"``: squared error of the mean action. Afterwards :func:`clamp_log_std` keeps
-  ``log_std >= log_std_floor`` so PPO still explores.
+  fits ``log_std``; ``loss="mse"``: squared error of the mean action, after which :func:`fit_log_std` sets
+  ``log_std`` to the clone's own RMS error. Then :func:`clamp_log_std` keeps ``log_std >= log_std_floor`` so
+  PPO still explores.
 * **Value warm-up** (:func:`warmup_value`): the critic is fitted to the Monte-Carlo returns of the
   (normalised) demonstration rewards, so PPO's first advantages are not noise that tears the cloned actor down.
 
@@ -54,7 +55,7 @@ from agents.clik import ClikConfig, ClikController
 from agents.geometric import GeometricExpert, PlanFollower
 
 __all__ = ["EXPERTS", "ClikExpert", "Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std",
-           "collect_dagger", "collect_demonstrations", "expert_action", "imitation_loss", "make_labeler",
+           "collect_dagger", "collect_demonstrations", "expert_action", "fit_log_std", "imitation_loss", "make_labeler",
            "monte_carlo_returns", "update_normalizer", "warmup_value"]
 
 #: The experts imitation can learn from (see the module docstring).
@@ -334,6 +335,23 @@ def warmup_value(policy, obs: np.ndarray, returns: np.ndarray, *, epochs: int, b
     return _minibatch_fit(policy, _critic_parameters(policy),
                           lambda idx: th.mean((policy.predict_values(o[idx]).flatten() - g[idx]) ** 2),
                           len(o), epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, rng=rng)
+
+
+def fit_log_std(policy, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """Set ``log_std`` to the log of the mean action's RMS error per action dimension on the data (in place).
+
+    That is the maximum-likelihood std for the fitted mean — what ``loss="nll"`` learns along with it. After
+    ``loss="mse"``, which leaves ``log_std`` at its initial value (``policy.log_std_init``, std 0.6 by default),
+    PPO would otherwise start by exploring with noise several times the clone's own error and undo the clone.
+    Returns the new ``log_std`` (4,).
+    """
+    with th.no_grad():
+        o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
+        a = th.as_tensor(actions, dtype=th.float32, device=policy.device)
+        mean = th.cat([policy.get_distribution(o[i:i + 65536]).distribution.mean for i in range(0, len(o), 65536)])
+        rms = th.sqrt(th.mean((mean - a) ** 2, dim=0)).clamp_min(1e-6)
+        policy.log_std.copy_(th.log(rms))
+    return policy.log_std.detach().cpu().numpy().copy()
 
 
 def clamp_log_std(policy, floor: float) -> float:

@@ -79,19 +79,19 @@ eval:
 bc:                               # --bc: behaviour cloning of an expert before PPO
   enabled: false
   expert: geometric               # geometric (the paper's plan) | clik (projection-reference DLS, labels DAgger too)
-  n_episodes: 200
+  n_episodes: 800                 # expert episodes (~55 k transitions)
   seed: 100
   epochs: 30
   batch_size: 256
   learning_rate: 1.0e-3
-  loss: nll
+  loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
   log_std_floor: -2.3             # log(0.1)
   value_epochs: 20
   value_learning_rate: 1.0e-3
 
 dagger:                           # --dagger: DAgger after BC
   enabled: false
-  iterations: 4
-  episodes_per_iteration: 50
-  epochs: 10
-  beta: 0.5
+  iterations: 10
+  episodes_per_iteration: 200
+  epochs: 20                      # BC epochs on the aggregate after each iteration
+  beta: 0.3                       # probability of the expert's action, decaying linearly to 0

@@ -12,11 +12,11 @@ callbacks, the imitation warm start and :func:`train`.
 
 Config. A YAML mapping of sections (``env``, ``ppo``, ``policy``, ``normalize``, ``train``, ``eval``, ``bc``,
 ``dagger``); keys left out take the defaults; an unknown key is an error naming it. CLI flags override the
-file (``--total-timesteps``, ``--seed``, ``--backend``, ``--n-envs``, ``--device``, ``--bc``, ``--dagger``, and
-``--set SECTION.KEY=VALUE`` for any key, VALUE parsed as YAML; ``--set env.reward_weights.deviation=0.5``
-sets one field of a mapping key, whose other fields keep their values — in a YAML file too, a partial
-``reward_weights`` or ``task_distribution`` is merged into the defaults). The fully resolved config is
-written to ``<run>/config.yaml``.
+file (``--total-timesteps``, ``--seed``, ``--backend``, ``--n-envs``, ``--device``, ``--bc``, ``--dagger``,
+``--expert``, and ``--set SECTION.KEY=VALUE`` for any key, VALUE parsed as YAML;
+``--set env.reward_weights.deviation=0.5`` sets one field of a mapping key, whose other fields keep their
+values — in a YAML file too, a partial ``reward_weights`` or ``task_distribution`` is merged into the
+defaults). The fully resolved config is written to ``<run>/config.yaml``.
 
 Envs. The native batched env through its SB3 adapter (``SB3VecEnv.create``) on both backends (MuJoCo: one
 ``mujoco.batch.Batch`` for all sub-envs); with ``train.subproc`` MuJoCo runs in SB3's ``SubprocVecEnv`` of
@@ -54,8 +54,9 @@ Resume (``--resume DIR``): the config comes from ``DIR/config.yaml`` (only ``--t
 ``--device`` and the other keys of :data:`RESUME_MUTABLE`, none of which changes the trajectory, may be
 overridden); the last complete checkpoint is loaded (model, optimizer, VecNormalize statistics, the
 vector env's state and the torch / numpy / random RNG states) and training continues to the same
-``total_timesteps`` (``reset_num_timesteps=False``). On the analytic backend a resumed run equals an
-uninterrupted one bit for bit (CPU); with the MuJoCo backend the episodes restart at the resume point.
+``total_timesteps`` (``reset_num_timesteps=False``). A resumed run equals an uninterrupted one bit for bit
+(CPU) on both backends (on MuJoCo every simulation's state is in the checkpoint); with ``train.subproc``
+the episodes restart at the resume point.
 
 SECURITY: ``--resume`` unpickles the files of DIR (SB3 zip, VecNormalize pickle, state.pkl): only resume
 runs you trust.
@@ -196,12 +197,12 @@ class BCSection:
 
     enabled: bool = False
     expert: str = "geometric"  # geometric (the paper's plan) | clik (projection-reference DLS; DAgger labels too)
-    n_episodes: int = 200  # expert episodes on sampled tasks
+    n_episodes: int = 800  # expert episodes on sampled tasks
     seed: int = 100  # task seed of the demonstrations
     epochs: int = 30
     batch_size: int = 256
     learning_rate: float = 1e-3
-    loss: str = "nll"  # nll (log-likelihood, fits log_std too) | mse (mean action)
+    loss: str = "mse"  # mse (mean action) | nll (log-likelihood, fits log_std too)
     log_std_floor: float = -2.3  # log(0.1): log_std is raised to at least this after imitation
     value_epochs: int = 20  # critic warm-up on Monte-Carlo returns (0: none)
     value_learning_rate: float = 1e-3
@@ -212,10 +213,10 @@ class DaggerSection:
     """DAgger after BC: the learner drives, the expert labels (implies bc.enabled)."""
 
     enabled: bool = False
-    iterations: int = 4
-    episodes_per_iteration: int = 50
-    epochs: int = 10  # BC epochs on the aggregate after each iteration
-    beta: float = 0.5  # probability of executing the expert's action, decaying linearly to 0
+    iterations: int = 10
+    episodes_per_iteration: int = 200
+    epochs: int = 20  # BC epochs on the aggregate after each iteration
+    beta: float = 0.3  # probability of executing the expert's action, decaying linearly to 0
 
 
 @dataclass
@@ -695,6 +696,9 @@ def pretrain(model, vecnorm, cfg: Config, logger) -> dict:
         vh = im.warmup_value(policy, norm(demos.obs), returns, epochs=cfg.bc.value_epochs,
                              batch_size=cfg.bc.batch_size, learning_rate=cfg.bc.value_learning_rate, rng=rng)
         stats["bc/value_loss"] = vh[-1]
+    if cfg.bc.loss == "mse":  # the mean was fitted, log_std was not: give it the clone's own error
+        fitted = im.fit_log_std(policy, norm(data.obs), data.actions)
+        stats["bc/log_std_fitted_mean"] = float(np.mean(fitted))
     stats["bc/log_std_min"] = im.clamp_log_std(policy, cfg.bc.log_std_floor)
     stats["imitation/env_steps"] = len(data)  # demonstrations + DAgger rollouts: env steps spent before PPO
     stats["bc/seconds"] = time.time() - t0
@@ -868,6 +872,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--bc", action="store_true", help="behaviour-clone the expert before PPO (bc.enabled)")
     p.add_argument("--dagger", action="store_true", help="DAgger after BC (dagger.enabled; implies --bc)")
+    p.add_argument("--expert", choices=("geometric", "clik"), default=None,
+                   help="the expert BC and DAgger imitate (bc.expert; default geometric)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override any config key (VALUE parsed as YAML; SECTION.KEY.FIELD=VALUE for one field of "
                         "env.reward_weights or env.task_distribution); repeatable")
@@ -904,6 +910,8 @@ def _overrides(args) -> dict:
         put("bc", "enabled", True)
     if args.dagger:
         put("dagger", "enabled", True)
+    if args.expert is not None:
+        put("bc", "expert", args.expert)
     return o
 
 

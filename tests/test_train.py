@@ -259,6 +259,25 @@ def test_behaviour_cloning_lowers_the_imitation_loss(tiny_model):
     assert v[-1] < v[0]
 
 
+def test_fit_log_std_is_the_maximum_likelihood_std_of_the_clone(tiny_model):
+    """After an MSE clone, log_std = log RMS error of the mean per dimension: the NLL is lowest there."""
+    _cfg, model, vecnorm, env = tiny_model
+    demos = im.collect_demonstrations(env, 3, seed=11)
+    obs = vecnorm.normalize_obs(demos.obs)
+    im.behaviour_clone(model.policy, obs, demos.actions, epochs=5, batch_size=128, learning_rate=3e-3, loss="mse",
+                       rng=np.random.default_rng(0))
+    fitted = im.fit_log_std(model.policy, obs, demos.actions)
+    with th.no_grad():
+        mean = model.policy.get_distribution(th.as_tensor(obs)).distribution.mean.numpy()
+    np.testing.assert_allclose(fitted, np.log(np.sqrt(np.mean((mean - demos.actions) ** 2, axis=0))), rtol=1e-5)
+    np.testing.assert_allclose(model.policy.log_std.detach().numpy(), fitted)
+    best = im.imitation_loss(model.policy, obs, demos.actions, "nll")
+    for shift in (-0.3, 0.3):
+        with th.no_grad():
+            model.policy.log_std.copy_(th.as_tensor(fitted + shift))
+        assert im.imitation_loss(model.policy, obs, demos.actions, "nll") > best
+
+
 def test_monte_carlo_returns_restart_at_episode_ends():
     r = np.array([1.0, 1.0, 1.0, 2.0, 2.0])
     d = np.array([False, False, True, False, True])
@@ -296,6 +315,9 @@ def test_clik_expert_demonstrations_and_labels(tiny_model):
         im.collect_demonstrations(env, 1, seed=3, expert="plan")
     with pytest.raises(train.ConfigError, match="bc.expert = 'plan'"):
         train.load_config(overrides={"bc": {"expert": "plan"}})
+    args = train.build_parser().parse_args(["--dagger", "--expert", "clik"])
+    cfg = train.config_from_dict(train._overrides(args))
+    assert (cfg.bc.enabled, cfg.dagger.enabled, cfg.bc.expert) == (True, True, "clik")
 
 
 def test_train_with_bc_and_dagger_flags(tmp_path):
