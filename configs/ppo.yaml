@@ -1,5 +1,7 @@
-# PPO on Sph4StraightPath-v0, analytic backend (scripts/train.py). Every key of scripts/train.py's config
-# dataclasses is listed; an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
+# The default run (python scripts/train.py): PPO on Sph4StraightPath-v0, analytic backend, warm-started by
+# behaviour cloning and DAgger of the CLIK expert (bc, dagger below). ppo_scratch.yaml is the same without
+# the warm start. Every key of scripts/train.py's config dataclasses is listed; an unknown key is an error.
+# Units: s, mm, rad (env keywords are the env's own).
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: analytic
@@ -24,7 +26,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     max_tries: 1000
 
 ppo:                              # stable_baselines3.PPO
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-4           # fine-tuning a clone (3e-4 unlearned more of it first: 0.81 vs 0.90 success)
   n_steps: 128                    # per env: a rollout is n_steps * n_envs = 8192 steps
   batch_size: 1024
   n_epochs: 5
@@ -54,7 +56,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 14000000        # ~10 min at ~23k env-steps/s on 2 cores, final report included
+  total_timesteps: 12000000        # incl. the ~0.25 M of imitation; ~12 min on 2 cores with the report
   n_envs: 64
   seed: 0
   device: cpu
@@ -76,9 +78,9 @@ eval:
   final_baselines: [geometric, clik]
   final_plots: true
 
-bc:                               # --bc: behaviour cloning of an expert before PPO
-  enabled: false
-  expert: geometric               # geometric (the paper's plan) | clik (projection-reference DLS, labels DAgger too)
+bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
+  enabled: true
+  expert: clik                    # clik (projection-reference DLS, a function of the state) | geometric (the paper's plan)
   n_episodes: 800                 # expert episodes (~55 k transitions)
   seed: 100
   epochs: 30
@@ -89,8 +91,8 @@ bc:                               # --bc: behaviour cloning of an expert before 
   value_epochs: 20
   value_learning_rate: 1.0e-3
 
-dagger:                           # --dagger: DAgger after BC
-  enabled: false
+dagger:                           # DAgger after BC (--no-imitation: off)
+  enabled: true
   iterations: 10
   episodes_per_iteration: 200
   epochs: 20                      # BC epochs on the aggregate after each iteration

@@ -1,5 +1,5 @@
 # PPO on Sph4StraightPath-v0, MuJoCo backend (scripts/train.py --config configs/ppo_mujoco.yaml).
-# The same task and hyperparameters as ppo.yaml; the native vector env steps the 64 simulations in one
+# The same task and hyperparameters as ppo_scratch.yaml (from scratch); the native vector env steps the 64 simulations in one
 # mujoco.batch.Batch call, so a MuJoCo run costs about what an analytic one does. Every key of
 # scripts/train.py's config dataclasses is listed; an unknown key is an error. Units: s, mm, rad (env
 # keywords are the env's own).

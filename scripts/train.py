@@ -1,9 +1,10 @@
-"""Train PPO (stable-baselines3) on ``Sph4StraightPath-v0``, optionally warm-started by imitating the expert.
+"""Train PPO (stable-baselines3) on ``Sph4StraightPath-v0``, warm-started by imitating an expert (or not).
 
-    python scripts/train.py                                   # configs/ppo.yaml, analytic backend
-    python scripts/train.py --config configs/ppo_mujoco.yaml  # the MuJoCo backend
-    python scripts/train.py --bc --total-timesteps 2e6 --seed 1 --out runs/bc-1
-    python scripts/train.py --set ppo.learning_rate=1e-4 --set train.n_envs=32
+    python scripts/train.py                                   # configs/ppo.yaml: DAgger of CLIK, then PPO
+    python scripts/train.py --config configs/ppo_scratch.yaml # PPO from scratch (or --no-imitation)
+    python scripts/train.py --config configs/ppo_mujoco.yaml  # the MuJoCo backend (from scratch)
+    python scripts/train.py --dagger --expert geometric --total-timesteps 4.67e6 --out runs/dagger-geo
+    python scripts/train.py --set ppo.learning_rate=3e-4 --set train.n_envs=32
     python scripts/train.py --resume runs/ppo-0               # continue from the last checkpoint
 
 Reads top to bottom like a CleanRL script: every hyperparameter is a field of the dataclasses below (their
@@ -26,8 +27,16 @@ which lets the deterministic policy resolve the 2 mm success ball), ``VecMonitor
 (observations; rewards with ``normalize.norm_reward``). The default reward weights differ from the env's
 (``EnvConfig.reward_weights`` says why), and two stabilisers are on by default: ``ppo.target_kl`` and
 ``ppo.learning_rate_final`` (linear decay); ``policy.log_std_final`` (a falling ceiling on the exploration
-noise) is available but off. Over seeds 0-2 the default recipe gives about 0.90 success and 1.5 mm mean
-deviation, against 0.85 / 6.0 mm for the previous default (closing note of issue 6). Validation during training
+noise) is available but off.
+
+Warm start (``bc``, ``dagger``; :func:`pretrain`, agents/imitation.py), on by default: behaviour cloning of
+the expert's demonstrations, DAgger rounds in which the learner drives and the expert labels, a critic
+fitted to the demonstrations' returns, log_std set to the clone's error (floored); then PPO fine-tunes at
+``ppo.learning_rate`` 1e-4. The default expert is CLIK with the projection reference (a function of the
+state the observation shows); ``--expert geometric`` imitates the paper's plan instead, whose labels
+follow joint waypoints the observation does not show. The figures of each recipe are in the README.
+
+Validation during training
 (``EvalCallback``): ``eval.n_tasks`` tasks sampled once with ``eval.seed`` and pinned through
 ``reset(options=...)``, cycled in the same order at every evaluation, deterministic actions;
 ``best/`` keeps the model with the best mean validation reward (with its VecNormalize statistics).
@@ -121,7 +130,7 @@ class EnvConfig:
 class PPOConfig:
     """Arguments of ``stable_baselines3.PPO`` (n_steps per env; one rollout = n_steps * n_envs steps)."""
 
-    learning_rate: float = 3e-4
+    learning_rate: float = 1e-4  # fine-tuning the DAgger clone; from scratch 3e-4 (configs/ppo_scratch.yaml)
     n_steps: int = 128
     batch_size: int = 1024
     n_epochs: int = 5
@@ -166,7 +175,7 @@ class NormalizeConfig:
 
 @dataclass
 class TrainSection:
-    total_timesteps: int = 14_000_000  # ~11 min at ~21k env-steps/s on 2 cores (configs/ppo.yaml)
+    total_timesteps: int = 12_000_000  # imitation's env steps included; ~12 min on 2 cores with the report
     n_envs: int = 64
     seed: int = 0
     device: str = "cpu"
@@ -195,8 +204,8 @@ class EvalSection:
 class BCSection:
     """Behaviour cloning of the actor from expert demonstrations (agents/imitation.py)."""
 
-    enabled: bool = False
-    expert: str = "geometric"  # geometric (the paper's plan) | clik (projection-reference DLS; DAgger labels too)
+    enabled: bool = True
+    expert: str = "clik"  # clik (projection-reference DLS; DAgger labels too) | geometric (the paper's plan)
     n_episodes: int = 800  # expert episodes on sampled tasks
     seed: int = 100  # task seed of the demonstrations
     epochs: int = 30
@@ -212,7 +221,7 @@ class BCSection:
 class DaggerSection:
     """DAgger after BC: the learner drives, the expert labels (implies bc.enabled)."""
 
-    enabled: bool = False
+    enabled: bool = True
     iterations: int = 10
     episodes_per_iteration: int = 200
     epochs: int = 20  # BC epochs on the aggregate after each iteration
@@ -870,10 +879,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default=None, help="torch device (default: the config's, cpu)")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<config stem>-<seed>)")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run in DIR")
-    p.add_argument("--bc", action="store_true", help="behaviour-clone the expert before PPO (bc.enabled)")
+    p.add_argument("--bc", action="store_true", help="behaviour cloning only before PPO (bc.enabled, no DAgger)")
     p.add_argument("--dagger", action="store_true", help="DAgger after BC (dagger.enabled; implies --bc)")
     p.add_argument("--expert", choices=("geometric", "clik"), default=None,
-                   help="the expert BC and DAgger imitate (bc.expert; default geometric)")
+                   help="the expert BC and DAgger imitate (bc.expert)")
+    p.add_argument("--no-imitation", action="store_true",
+                   help="PPO from scratch: no BC, no DAgger (bc.enabled = dagger.enabled = false)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override any config key (VALUE parsed as YAML; SECTION.KEY.FIELD=VALUE for one field of "
                         "env.reward_weights or env.task_distribution); repeatable")
@@ -908,10 +919,14 @@ def _overrides(args) -> dict:
         put("env", "backend", args.backend)
     if args.bc or args.dagger:
         put("bc", "enabled", True)
-    if args.dagger:
-        put("dagger", "enabled", True)
+        put("dagger", "enabled", bool(args.dagger))  # --bc alone: behaviour cloning only
     if args.expert is not None:
         put("bc", "expert", args.expert)
+    if args.no_imitation:
+        if args.bc or args.dagger:
+            raise ConfigError("--no-imitation contradicts --bc / --dagger")
+        put("bc", "enabled", False)
+        put("dagger", "enabled", False)
     return o
 
 

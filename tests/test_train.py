@@ -24,6 +24,8 @@ TINY = {
     "policy": {"net_arch": [16, 16]},
     "train": {"total_timesteps": 2048, "n_envs": 8, "checkpoint_freq": 1024, "progress_bar": False, "verbose": 0},
     "eval": {"freq": 1024, "n_tasks": 2, "final": False},
+    "bc": {"enabled": False},  # the default warm start costs minutes; its own tests switch it on, small
+    "dagger": {"enabled": False},
 }
 
 
@@ -185,7 +187,7 @@ def test_config_values_are_coerced():
     assert cfg.train.n_envs == 8 and cfg.ppo.learning_rate == 1.0 and cfg.ppo.target_kl is None
 
 
-@pytest.mark.parametrize("name", ["ppo.yaml", "ppo_mujoco.yaml"])
+@pytest.mark.parametrize("name", ["ppo.yaml", "ppo_scratch.yaml", "ppo_mujoco.yaml"])
 def test_shipped_configs_list_every_key(name):
     with open(ROOT / "configs" / name) as f:
         data = yaml.safe_load(f)
@@ -315,9 +317,13 @@ def test_clik_expert_demonstrations_and_labels(tiny_model):
         im.collect_demonstrations(env, 1, seed=3, expert="plan")
     with pytest.raises(train.ConfigError, match="bc.expert = 'plan'"):
         train.load_config(overrides={"bc": {"expert": "plan"}})
-    args = train.build_parser().parse_args(["--dagger", "--expert", "clik"])
-    cfg = train.config_from_dict(train._overrides(args))
-    assert (cfg.bc.enabled, cfg.dagger.enabled, cfg.bc.expert) == (True, True, "clik")
+    for flags, expected in ((["--dagger", "--expert", "geometric"], (True, True, "geometric")),
+                            (["--bc"], (True, False, "clik")), (["--no-imitation"], (False, False, "clik")),
+                            ([], (True, True, "clik"))):
+        cfg = train.config_from_dict(train._overrides(train.build_parser().parse_args(flags)))
+        assert (cfg.bc.enabled, cfg.dagger.enabled, cfg.bc.expert) == expected, flags
+    with pytest.raises(train.ConfigError, match="--no-imitation contradicts"):
+        train._overrides(train.build_parser().parse_args(["--no-imitation", "--dagger"]))
 
 
 def test_train_with_bc_and_dagger_flags(tmp_path):

@@ -1,0 +1,99 @@
+# PPO from scratch on Sph4StraightPath-v0, analytic backend: the reference run of the imitation comparison
+# (python scripts/train.py --config configs/ppo_scratch.yaml). The same task, reward and PPO settings as
+# ppo.yaml, without the DAgger warm start and with learning_rate 3e-4 over 14 M steps. Every key of
+# scripts/train.py's config dataclasses is listed; an unknown key is an error. Units: s, mm, rad.
+
+env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
+  backend: analytic
+  max_episode_steps: 200          # 10 s at the control period
+  control_period: 0.05            # s
+  joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
+  success_tolerance: 2.0          # mm
+  reward_weights:                 # sph4_env.task.RewardWeights
+    deviation: 1.0                # per mm from the segment, per step (at 0.1 PPO traded accuracy for speed: ~6 mm)
+    singular: 1.0
+    limit: 1.0
+    action: 0.01
+    progress: 200.0               # over the whole segment (the env's default 20 makes standing still pay)
+    success: 100.0                # at 20 the policy hovered a few mm short of the goal more often
+    singular_margin: 0.05
+    limit_margin: 0.02
+  task_distribution:              # sph4_env.task.TaskDistribution
+    lower: null                   # [deg, mm, deg, mm]; null = the arm's limits
+    upper: null
+    min_length_mm: 50.0
+    n_div: 20
+    max_tries: 1000
+
+ppo:                              # stable_baselines3.PPO
+  learning_rate: 3.0e-4           # from scratch (ppo.yaml: 1e-4 after the warm start)
+  n_steps: 128                    # per env: a rollout is n_steps * n_envs = 8192 steps
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: null
+  normalize_advantage: true
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03                 # stops an update's epochs early (KL reached 0.05-0.15 once the std was small)
+  learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
+
+policy:                           # MlpPolicy: separate actor and critic MLPs
+  net_arch: [128, 128]
+  activation: tanh
+  log_std_init: -0.5
+  log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none (seeds 1, 2 suffered)
+  ortho_init: true
+  fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
+
+normalize:                        # VecNormalize (gamma = ppo.gamma)
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  clip_reward: 10.0
+
+train:
+  total_timesteps: 14000000        # ~10 min at ~23k env-steps/s on 2 cores, final report included
+  n_envs: 64
+  seed: 0
+  device: cpu
+  torch_threads: 1
+  subproc: false                  # MuJoCo only: SubprocVecEnv
+  checkpoint_freq: 1000000        # env steps
+  keep_checkpoints: 2
+  log_interval: 1
+  progress_bar: true
+  verbose: 1
+
+eval:
+  freq: 500000                    # env steps between validations
+  n_tasks: 10                     # validation tasks (sampled once with eval.seed)
+  seed: 7
+  final: true                     # scripts/evaluate.py report into <run>/eval at the end
+  final_n_tasks: 50
+  final_seed: 2024
+  final_baselines: [geometric, clik]
+  final_plots: true
+
+bc:                               # --bc: behaviour cloning of an expert before PPO
+  enabled: false
+  expert: geometric               # geometric (the paper's plan) | clik (projection-reference DLS, labels DAgger too)
+  n_episodes: 800                 # expert episodes (~55 k transitions)
+  seed: 100
+  epochs: 30
+  batch_size: 256
+  learning_rate: 1.0e-3
+  loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
+  log_std_floor: -2.3             # log(0.1)
+  value_epochs: 20
+  value_learning_rate: 1.0e-3
+
+dagger:                           # --dagger: DAgger after BC
+  enabled: false
+  iterations: 10
+  episodes_per_iteration: 200
+  epochs: 20                      # BC epochs on the aggregate after each iteration
+  beta: 0.3                       # probability of the expert's action, decaying linearly to 0
