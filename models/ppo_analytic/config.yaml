@@ -24,7 +24,7 @@ env:
     n_div: 20
     max_tries: 1000
 ppo:
-  learning_rate: 0.0003
+  learning_rate: 0.0001
   n_steps: 128
   batch_size: 1024
   n_epochs: 5
@@ -53,7 +53,7 @@ normalize:
   clip_obs: 10.0
   clip_reward: 10.0
 train:
-  total_timesteps: 14000000
+  total_timesteps: 12000000
   n_envs: 64
   seed: 0
   device: cpu
@@ -76,19 +76,20 @@ eval:
   - clik
   final_plots: true
 bc:
-  enabled: false
-  n_episodes: 200
+  enabled: true
+  expert: clik
+  n_episodes: 800
   seed: 100
   epochs: 30
   batch_size: 256
   learning_rate: 0.001
-  loss: nll
+  loss: mse
   log_std_floor: -2.3
   value_epochs: 20
   value_learning_rate: 0.001
 dagger:
-  enabled: false
-  iterations: 4
-  episodes_per_iteration: 50
-  epochs: 10
-  beta: 0.5
+  enabled: true
+  iterations: 10
+  episodes_per_iteration: 200
+  epochs: 20
+  beta: 0.3
