@@ -56,7 +56,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 12000000        # incl. the ~0.25 M of imitation; ~12 min on 2 cores with the report
+  total_timesteps: 12000000        # PPO's (after 0.25 M of imitation); measured 13 min 47 s with the report (2 shared cores)
   n_envs: 64
   seed: 0
   device: cpu
