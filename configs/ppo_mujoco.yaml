@@ -1,8 +1,7 @@
-# PPO on Sph4StraightPath-v0, MuJoCo backend (scripts/train.py --config configs/ppo_mujoco.yaml).
-# The same task and hyperparameters as ppo_scratch.yaml (from scratch); the native vector env steps the 64 simulations in one
-# mujoco.batch.Batch call, so a MuJoCo run costs about what an analytic one does. Every key of
-# scripts/train.py's config dataclasses is listed; an unknown key is an error. Units: s, mm, rad (env
-# keywords are the env's own).
+# The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): the recipe of ppo.yaml —
+# DAgger of the CLIK expert, then PPO at 1e-4 — on backend mujoco. The native vector env steps the 64
+# simulations in one mujoco.batch.Batch call. Every key of scripts/train.py's config dataclasses is listed;
+# an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: mujoco
@@ -27,7 +26,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     max_tries: 1000
 
 ppo:                              # stable_baselines3.PPO
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-4           # fine-tuning the clone, as in ppo.yaml
   n_steps: 128                    # per env: a rollout is n_steps * n_envs = 8192 steps
   batch_size: 1024
   n_epochs: 5
@@ -57,7 +56,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 12000000        # ~12 min at ~17k env-steps/s on 2 cores (measured: closing note), report included
+  total_timesteps: 12000000        # PPO's, after 0.25 M of imitation; 18 min with two other runs on the 2 cores
   n_envs: 64
   seed: 0
   device: cpu
@@ -79,9 +78,9 @@ eval:
   final_baselines: [geometric, clik]
   final_plots: true
 
-bc:                               # --bc: behaviour cloning of an expert before PPO
-  enabled: false
-  expert: geometric               # geometric (the paper's plan) | clik (projection-reference DLS, labels DAgger too)
+bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
+  enabled: true
+  expert: clik                    # clik (projection-reference DLS, a function of the state) | geometric (the paper's plan)
   n_episodes: 800                 # expert episodes (~55 k transitions)
   seed: 100
   epochs: 30
@@ -92,8 +91,8 @@ bc:                               # --bc: behaviour cloning of an expert before 
   value_epochs: 20
   value_learning_rate: 1.0e-3
 
-dagger:                           # --dagger: DAgger after BC
-  enabled: false
+dagger:                           # DAgger after BC (--no-imitation: off)
+  enabled: true
   iterations: 10
   episodes_per_iteration: 200
   epochs: 20                      # BC epochs on the aggregate after each iteration

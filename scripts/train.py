@@ -2,7 +2,7 @@
 
     python scripts/train.py                                   # configs/ppo.yaml: DAgger of CLIK, then PPO
     python scripts/train.py --config configs/ppo_scratch.yaml # PPO from scratch (or --no-imitation)
-    python scripts/train.py --config configs/ppo_mujoco.yaml  # the MuJoCo backend (from scratch)
+    python scripts/train.py --config configs/ppo_mujoco.yaml  # the same on the MuJoCo backend
     python scripts/train.py --dagger --expert geometric --total-timesteps 4.67e6 --out runs/dagger-geo
     python scripts/train.py --set ppo.learning_rate=3e-4 --set train.n_envs=32
     python scripts/train.py --resume runs/ppo-0               # continue from the last checkpoint
