@@ -219,7 +219,7 @@ class BCSection:
 
 @dataclass
 class DaggerSection:
-    """DAgger after BC: the learner drives, the expert labels (implies bc.enabled)."""
+    """DAgger after BC: the learner drives, the expert labels (needs bc.enabled)."""
 
     enabled: bool = True
     iterations: int = 10
@@ -328,6 +328,9 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key policy.activation = {cfg.policy.activation!r} must be 'tanh' or 'relu'")
     if cfg.bc.expert not in ("geometric", "clik"):
         raise ConfigError(f"config key bc.expert = {cfg.bc.expert!r} must be 'geometric' or 'clik'")
+    if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
+        raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
+                          "clone); to train from scratch set both false (--no-imitation)")
     if cfg.bc.loss not in ("nll", "mse"):
         raise ConfigError(f"config key bc.loss = {cfg.bc.loss!r} must be 'nll' or 'mse'")
     for key in ("total_timesteps", "n_envs", "checkpoint_freq", "log_interval"):
@@ -814,7 +817,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, callback
     logger = _logger(run, cfg, resume)
     model.set_logger(logger)
     summary: dict[str, Any] = {"resumed_from": model.num_timesteps if resume else None}
-    if not resume and (cfg.bc.enabled or cfg.dagger.enabled):
+    if not resume and cfg.bc.enabled:  # (dagger.enabled needs bc.enabled: _check)
         summary["imitation"] = pretrain(model, vecnorm, cfg, logger)
 
     CheckpointCallback, SaveBest, ValidationCallback, LogStdCeiling = _callbacks()
@@ -880,7 +883,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<config stem>-<seed>)")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--bc", action="store_true", help="behaviour cloning only before PPO (bc.enabled, no DAgger)")
-    p.add_argument("--dagger", action="store_true", help="DAgger after BC (dagger.enabled; implies --bc)")
+    p.add_argument("--dagger", action="store_true", help="BC, then DAgger (bc.enabled, dagger.enabled)")
     p.add_argument("--expert", choices=("geometric", "clik"), default=None,
                    help="the expert BC and DAgger imitate (bc.expert)")
     p.add_argument("--no-imitation", action="store_true",

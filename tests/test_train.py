@@ -322,6 +322,8 @@ def test_clik_expert_demonstrations_and_labels(tiny_model):
                             ([], (True, True, "clik"))):
         cfg = train.config_from_dict(train._overrides(train.build_parser().parse_args(flags)))
         assert (cfg.bc.enabled, cfg.dagger.enabled, cfg.bc.expert) == expected, flags
+    with pytest.raises(train.ConfigError, match="dagger.enabled = true needs bc.enabled = true"):
+        train.load_config(overrides={"bc": {"enabled": False}})  # the default has DAgger on: say so, not ignore
     with pytest.raises(train.ConfigError, match="--no-imitation contradicts"):
         train._overrides(train.build_parser().parse_args(["--no-imitation", "--dagger"]))
 
