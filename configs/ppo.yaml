@@ -56,7 +56,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 8000000         # PPO's, after 0.25 M of imitation (255 s): ~12 min with the report on 2 cores
+  total_timesteps: 8000000         # PPO's, after 0.25 M of imitation: 14 min 22 s measured (2 cores, shared; see README)
   n_envs: 64
   seed: 0
   device: cpu

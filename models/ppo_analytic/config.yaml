@@ -53,7 +53,7 @@ normalize:
   clip_obs: 10.0
   clip_reward: 10.0
 train:
-  total_timesteps: 12000000
+  total_timesteps: 8000000
   n_envs: 64
   seed: 0
   device: cpu
