@@ -99,6 +99,7 @@ import torch as th
 import yaml
 
 import sph4_env  # noqa: F401 - registers the env
+from agents.imitation import EXPERTS
 from agents.sb3_adapter import FineFeatures, FineFeaturesVecEnv
 from sph4_env.task import RewardWeights, TaskDistribution, sample_tasks
 
@@ -326,8 +327,8 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key env.backend = {cfg.env.backend!r} must be 'analytic' or 'mujoco'")
     if cfg.policy.activation not in ("tanh", "relu"):
         raise ConfigError(f"config key policy.activation = {cfg.policy.activation!r} must be 'tanh' or 'relu'")
-    if cfg.bc.expert not in ("geometric", "clik"):
-        raise ConfigError(f"config key bc.expert = {cfg.bc.expert!r} must be 'geometric' or 'clik'")
+    if cfg.bc.expert not in EXPERTS:
+        raise ConfigError(f"config key bc.expert = {cfg.bc.expert!r} must be one of {list(EXPERTS)}")
     if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
         raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
                           "clone); to train from scratch set both false (--no-imitation)")
@@ -884,7 +885,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--bc", action="store_true", help="behaviour cloning only before PPO (bc.enabled, no DAgger)")
     p.add_argument("--dagger", action="store_true", help="BC, then DAgger (bc.enabled, dagger.enabled)")
-    p.add_argument("--expert", choices=("geometric", "clik"), default=None,
+    p.add_argument("--expert", choices=EXPERTS, default=None,
                    help="the expert BC and DAgger imitate (bc.expert)")
     p.add_argument("--no-imitation", action="store_true",
                    help="PPO from scratch: no BC, no DAgger (bc.enabled = dagger.enabled = false)")
