@@ -1,19 +1,36 @@
-"""Fine-resolution goal features for the PPO policy, as a Gymnasium and an SB3 VecEnv observation wrapper.
+"""Extra policy inputs computed from the env's observation, as a Gymnasium and an SB3 VecEnv wrapper.
 
-The env's observation scales the deviation vector (idx 8-10) and the goal vector (idx 11-13) by 1/(2R),
-R = d1 + d4 + q2_max + q4_max (860 mm for the paper's arm), so that every entry stays in [-1, 1] over the
-whole workspace. Near the goal that leaves the policy almost blind: the 2 mm success ball is 0.0012 in
-those entries (about 0.01 after VecNormalize), and a trained policy's deterministic mean settles a few mm
-short of the goal where only exploration noise ever hits the ball. Appending the same six values at a
-fine scale, ``clip(v_mm / scale_mm, -1, 1)`` (default 20 mm), gives the network a resolution of a few
-hundredths per mm inside ±scale_mm and costs nothing elsewhere.
+Two groups, both pure functions of the 24-value observation (no env state), so the same
+:class:`PolicyFeatures` is applied in training (:func:`PolicyFeaturesVecEnv`, under VecNormalize), in the
+single envs of validation, imitation and evaluation (:class:`PolicyFeaturesWrapper`), and by
+``scripts/evaluate.py`` on raw observations.
 
-The features are a pure function of the observation (no env state), so the same :func:`augment` is
-applied in training (:class:`FineFeaturesVecEnv`, under VecNormalize), in the single envs of validation,
-imitation and evaluation (:class:`FineFeatures`), and by ``scripts/evaluate.py`` on raw observations.
+**Fine goal features** (``fine_mm > 0``, 6 values). The env's observation scales the deviation vector
+(idx 8-10) and the goal vector (idx 11-13) by 1/(2R), R = d1 + d4 + q2_max + q4_max (860 mm for the paper's
+arm), so that every entry stays in [-1, 1] over the whole workspace. Near the goal that leaves the policy
+almost blind: the 2 mm success ball is 0.0012 in those entries (about 0.01 after VecNormalize), and a
+trained policy's deterministic mean settles a few mm short of the goal where only exploration noise ever
+hits the ball. Appending the same six values at a fine scale, ``clip(v_mm / fine_mm, -1, 1)`` (default
+20 mm), gives the network a resolution of a few hundredths per mm inside ±fine_mm.
+
+**Joint-space features** (``joint_step`` given, 8 values): the goal vector and the way back to the line
+mapped into actions, ``u = J̃⁺ e`` with ``J̃ = J · diag(joint_step)`` (mm of tip motion per unit of action in
+one control period) and ``e`` = goal − tip, resp. closest point − tip (mm). Each ``u`` is the action that
+would remove its error in one step to first order, scaled down uniformly where it exceeds [-1, 1] (its
+direction kept). Why: an MLP on Cartesian errors must learn the arm's configuration-dependent gain itself,
+and the trained policy's near-goal failures were exactly gain errors: a q1 limit cycle at 390 mm reach
+(the tip moves 6.8 mm per 0.1 of q1 action there, 1.6 mm at 90 mm reach) and a creeping approach stalled
+just outside the success ball. Near singular sets ``J̃⁺`` is damped least squares (λ = ``JOINT_DAMPING_MM``,
+the tip motion below which a direction counts as lost), and a limited joint standing on its stop with its
+share pushing outwards is dropped and the error re-solved on the others (what the arm can actually do: on
+the q3 = 180° stop only q2, q4 and q1 move the tip). This is the linearization a CLIK controller uses; the
+policy is free to use it or not.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -21,61 +38,162 @@ from gymnasium import spaces
 
 from sph4_env.arm import PAPER_ARM, ArmSpec
 
-__all__ = ["FINE_SOURCE", "FineFeatures", "FineFeaturesVecEnv", "augment", "augmented_space"]
+__all__ = ["FINE_SOURCE", "JOINT_DAMPING_MM", "PolicyFeatures", "PolicyFeaturesVecEnv", "PolicyFeaturesWrapper"]
 
 #: Observation entries the fine features repeat: deviation vector (8-10) and goal - tip (11-13), each / 2R.
 FINE_SOURCE = slice(8, 14)
+N_FINE = FINE_SOURCE.stop - FINE_SOURCE.start
+N_JOINT = 8
+#: Damping of the joint-space features' least squares, mm of tip motion per step at full action.
+JOINT_DAMPING_MM = 0.5
+#: A normalized joint within this of ±1 stands on its stop (the analytic backend stops exactly there).
+AT_LIMIT = 1e-6
 
 
 def _two_r(spec: ArmSpec) -> float:
     return 2.0 * (spec.d1 + spec.d4 + spec.upper[1] + spec.upper[3])
 
 
-def augment(obs: np.ndarray, scale_mm: float, spec: ArmSpec = PAPER_ARM) -> np.ndarray:
-    """``obs`` (..., 24) with six fine features appended: (..., 30) float32."""
-    obs = np.asarray(obs, dtype=np.float32)
-    fine = np.clip(obs[..., FINE_SOURCE] * (_two_r(spec) / scale_mm), -1.0, 1.0).astype(np.float32)
-    return np.concatenate([obs, fine], axis=-1)
+@dataclass(frozen=True)
+class PolicyFeatures:
+    """What to append to the env's observation (..., 24): fine goal features, joint-space features.
+
+    Attributes:
+        fine_mm: scale of the fine goal features, mm; 0 = none.
+        joint_step: joint motion per unit of action in one control period, ``joint_speeds · control_period``
+            (4,) [rad, mm, rad, mm]; ``None`` = no joint-space features.
+        spec: the arm (joint ranges and d1, d4 to undo the observation's scaling).
+    """
+
+    fine_mm: float = 0.0
+    joint_step: tuple[float, float, float, float] | None = None
+    spec: ArmSpec = field(default=PAPER_ARM, repr=False)
+
+    def __post_init__(self) -> None:
+        if not (self.fine_mm >= 0 and np.isfinite(self.fine_mm)):
+            raise ValueError(f"fine_mm = {self.fine_mm!r} must be finite and >= 0 (0 = off)")
+        if self.joint_step is not None:
+            step = np.asarray(self.joint_step, dtype=np.float64)
+            if step.shape != (4,) or not (np.isfinite(step).all() and (step > 0).all()):
+                raise ValueError(f"joint_step = {self.joint_step!r} must be 4 finite values > 0 "
+                                 "(joint_speeds · control_period: rad, mm, rad, mm)")
+            object.__setattr__(self, "joint_step", tuple(float(v) for v in step))
+
+    @classmethod
+    def from_env(cls, fine_mm: float, joint: bool, joint_speeds: Sequence[float], control_period: float,
+                 spec: ArmSpec = PAPER_ARM) -> PolicyFeatures:
+        """The features for an env with these joint speeds (rad/s, mm/s) and control period (s)."""
+        step = tuple(float(v) * float(control_period) for v in joint_speeds) if joint else None
+        return cls(fine_mm=float(fine_mm), joint_step=step, spec=spec)
+
+    @property
+    def enabled(self) -> bool:
+        return self.fine_mm > 0 or self.joint_step is not None
+
+    def size(self, n_obs: int) -> int:
+        """Length of the policy's input for an observation of ``n_obs`` values."""
+        return n_obs + (N_FINE if self.fine_mm > 0 else 0) + (N_JOINT if self.joint_step is not None else 0)
+
+    def space(self, space: spaces.Box) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (self.size(space.shape[0]),), np.float32)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """``obs`` (..., 24) with the enabled features appended: (..., :meth:`size`) float32."""
+        obs = np.asarray(obs, dtype=np.float32)
+        parts = [obs]
+        two_r = _two_r(self.spec)
+        if self.fine_mm > 0:
+            parts.append(np.clip(obs[..., FINE_SOURCE] * (two_r / self.fine_mm), -1.0, 1.0).astype(np.float32))
+        if self.joint_step is not None:
+            parts.append(self.joint_features(obs).astype(np.float32))
+        return np.concatenate(parts, axis=-1) if len(parts) > 1 else obs
+
+    def joint_features(self, obs: np.ndarray) -> np.ndarray:
+        """(..., 8): the actions ``u_goal`` (4) and ``u_line`` (4) of the module docstring, each in [-1, 1]."""
+        obs = np.asarray(obs, dtype=np.float64)
+        spec, two_r = self.spec, _two_r(self.spec)
+        lo, rng = spec.lower_array, spec.range_array
+        norm = obs[..., 2:5]  # q2, q3, q4 mapped to [-1, 1]
+        q = lo[1:] + 0.5 * (norm + 1.0) * rng[1:]
+        r = q[..., 2] + spec.d4
+        s1, c1 = obs[..., 0], obs[..., 1]
+        s3, c3 = np.sin(q[..., 1]), np.cos(q[..., 1])
+        # Position Jacobian (sph4_env.kinematics.jacobian) from sin/cos q1 directly, times the step per action.
+        J = np.zeros(obs.shape[:-1] + (3, 4))
+        J[..., 0, 0], J[..., 1, 0] = -r * c3 * s1, r * c3 * c1
+        J[..., 2, 1] = 1.0
+        J[..., 0, 2], J[..., 1, 2], J[..., 2, 2] = -r * s3 * c1, -r * s3 * s1, r * c3
+        J[..., 0, 3], J[..., 1, 3], J[..., 2, 3] = c1 * c3, s1 * c3, s3
+        J = J * np.asarray(self.joint_step)
+        # Which stops the joints stand on (q1 is continuous): +1 upper, -1 lower, 0 free.
+        side = np.zeros(obs.shape[:-1] + (4,))
+        side[..., 1:] = np.where(norm >= 1.0 - AT_LIMIT, 1.0, np.where(norm <= -1.0 + AT_LIMIT, -1.0, 0.0))
+        errors = np.stack([obs[..., 11:14], -obs[..., 8:11]], axis=-2) * two_r  # (..., 2, 3) mm: goal, line
+        u = _locked_dls(J[..., None, :, :], errors, side[..., None, :])  # both at once: half the numpy calls
+        return u.reshape(obs.shape[:-1] + (N_JOINT,))
 
 
-def augmented_space(space: spaces.Box) -> spaces.Box:
-    n = space.shape[0] + (FINE_SOURCE.stop - FINE_SOURCE.start)
-    return spaces.Box(-1.0, 1.0, (n,), np.float32)
+def _dls(J: np.ndarray, e: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """``Jfᵀ (Jf Jfᵀ + λ² I)⁻¹ e`` with ``Jf`` = J's free columns (others zeroed): (..., 4).
+
+    The symmetric positive-definite 3×3 system is solved by its adjugate, written out: ``np.linalg.solve``
+    on a batch of 64 such systems costs ~10× more (this runs at every vector-env step).
+    """
+    Jf = J * free[..., None, :]
+    A = np.einsum("...ik,...jk->...ij", Jf, Jf)
+    a, b, c = A[..., 0, 0] + JOINT_DAMPING_MM**2, A[..., 0, 1], A[..., 0, 2]
+    d, f, g = A[..., 1, 1] + JOINT_DAMPING_MM**2, A[..., 1, 2], A[..., 2, 2] + JOINT_DAMPING_MM**2
+    c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d
+    c11, c12, c22 = a * g - c * c, b * c - a * f, a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    e0, e1, e2 = e[..., 0], e[..., 1], e[..., 2]
+    y = np.stack([c00 * e0 + c01 * e1 + c02 * e2, c01 * e0 + c11 * e1 + c12 * e2,
+                  c02 * e0 + c12 * e1 + c22 * e2], axis=-1) / det[..., None]
+    return np.einsum("...ji,...j->...i", Jf, y)
 
 
-class FineFeatures(gym.ObservationWrapper):
-    """Single-env wrapper: :func:`augment` on every observation."""
+def _locked_dls(J: np.ndarray, e: np.ndarray, side: np.ndarray) -> np.ndarray:
+    """Damped least squares of ``e`` (..., 3) mm; a joint on a stop whose share pushes into it is dropped
+    and ``e`` re-solved once on the rest. Scaled uniformly into [-1, 1]: (..., 4)."""
+    free = np.ones(side.shape)
+    u = _dls(J, e, free)
+    blocked = side * u > 0.0
+    if blocked.any():
+        free = np.where(blocked, 0.0, 1.0)
+        u = np.where(blocked.any(axis=-1, keepdims=True), _dls(J, e, free), u)
+    peak = np.max(np.abs(u), axis=-1, keepdims=True)
+    return u / np.maximum(peak, 1.0)
 
-    def __init__(self, env: gym.Env, scale_mm: float):
+
+class PolicyFeaturesWrapper(gym.ObservationWrapper):
+    """Single-env wrapper: ``features(obs)`` on every observation."""
+
+    def __init__(self, env: gym.Env, features: PolicyFeatures):
         super().__init__(env)
-        if not scale_mm > 0:
-            raise ValueError(f"scale_mm = {scale_mm!r} must be > 0")
-        self.scale_mm = float(scale_mm)
-        self.observation_space = augmented_space(env.observation_space)
+        self.features = features
+        self.observation_space = features.space(env.observation_space)
 
     def observation(self, observation):
-        return augment(observation, self.scale_mm, self.env.unwrapped.arm)
+        return self.features(observation)
 
 
-def FineFeaturesVecEnv(venv, scale_mm: float, spec: ArmSpec = PAPER_ARM):
-    """SB3 ``VecEnvWrapper``: :func:`augment` on observations and on ``terminal_observation`` infos."""
+def PolicyFeaturesVecEnv(venv, features: PolicyFeatures):
+    """SB3 ``VecEnvWrapper``: ``features(obs)`` on observations and on ``terminal_observation`` infos."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    class _Fine(VecEnvWrapper):
+    class _Features(VecEnvWrapper):
         def __init__(self):
-            super().__init__(venv, observation_space=augmented_space(venv.observation_space))
-            self.scale_mm = float(scale_mm)
+            super().__init__(venv, observation_space=features.space(venv.observation_space))
+            self.features = features
 
         def reset(self):
-            return augment(self.venv.reset(), self.scale_mm, spec)
+            return features(self.venv.reset())
 
         def step_wait(self):
             obs, rewards, dones, infos = self.venv.step_wait()
             for info in infos:
                 if "terminal_observation" in info:
-                    info["terminal_observation"] = augment(info["terminal_observation"], self.scale_mm, spec)
-            return augment(obs, self.scale_mm, spec), rewards, dones, infos
+                    info["terminal_observation"] = features(info["terminal_observation"])
+            return features(obs), rewards, dones, infos
 
-    if not scale_mm > 0:
-        raise ValueError(f"scale_mm = {scale_mm!r} must be > 0")
-    return _Fine()
+    return _Features()

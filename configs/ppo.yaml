@@ -48,6 +48,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none (seeds 1, 2 suffered)
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
+  joint_features: false           # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true

@@ -11,8 +11,8 @@ Agents:
     ``--model PATH`` (repeatable): an SB3 PPO zip; ``vecnormalize.pkl`` beside it (if present) normalises its
     observations, ``config.yaml`` beside the first model (if present) gives the env settings for every agent
     (joint speeds, control period, reward weights, episode length), so all agents run under the same
-    conditions; ``policy.fine_features_mm`` there adds the fine goal features the policy was trained with
-    (agents/sb3_adapter.py). Deterministic actions (the policy's mean). Named by the file's stem (``model``;
+    conditions; ``policy.fine_features_mm`` and ``policy.joint_features`` there add the inputs the policy was
+    trained with (agents/sb3_adapter.py). Deterministic actions (the policy's mean). Named by the file's stem (``model``;
     the parent folder is prefixed when two stems collide).
     ``geometric``: the paper's generator, :class:`agents.geometric.PlanFollower` on the task's plan.
     ``clik``: :class:`agents.clik.ClikController` with the damped-least-squares law, ``act_normalized``.
@@ -65,14 +65,13 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.spaces import Box
 
 import sph4_env  # noqa: F401 - registers the env
 from agents.clik import ClikConfig, ClikController
 from agents.geometric import PlanFollower
-from agents.sb3_adapter import augment, augmented_space
+from agents.sb3_adapter import PolicyFeatures
 from sph4_env.arm import ArmSpec
-from sph4_env.env import OBS_SIZE
+from sph4_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_JOINT_SPEEDS, OBS_SIZE
 
 # ----------------------------------------------------------------------------- defaults (paper units)
 DEFAULT_SEED = 2024
@@ -187,22 +186,26 @@ class ModelAgent:
                 self.obs_rms, self._clip, self._eps = vecnorm.obs_rms, vecnorm.clip_obs, vecnorm.epsilon
         else:
             warnings.warn(f"{stats} not found: {path} is evaluated on raw observations", stacklevel=2)
-        # Fine goal features (agents/sb3_adapter.py) when the policy was trained with them (its config says how).
-        self.fine_features_mm = 0.0
+        # The extra inputs (agents/sb3_adapter.py) the policy was trained with: its config says which.
+        self.features = PolicyFeatures()
         n_obs = self.model.observation_space.shape[0]
         if n_obs != OBS_SIZE:
-            run_cfg = _read_run_config(path)
-            self.fine_features_mm = float(((run_cfg or {}).get("policy") or {}).get("fine_features_mm") or 0.0)
-            if augmented_space(Box(-1, 1, (OBS_SIZE,))).shape[0] != n_obs or not self.fine_features_mm:
+            run_cfg = _read_run_config(path) or {}
+            policy, env = run_cfg.get("policy") or {}, run_cfg.get("env") or {}
+            self.features = PolicyFeatures.from_env(
+                float(policy.get("fine_features_mm") or 0.0), bool(policy.get("joint_features", False)),
+                env.get("joint_speeds", DEFAULT_JOINT_SPEEDS), float(env.get("control_period", DEFAULT_CONTROL_PERIOD)))
+            if self.features.size(OBS_SIZE) != n_obs:
                 raise ValueError(f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
-                                 f"{path.parent / 'config.yaml'} names no policy.fine_features_mm to add the rest")
+                                 f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features "
+                                 f"add {self.features.size(OBS_SIZE) - OBS_SIZE}")
 
     def reset(self, env: gym.Env) -> None:
         pass
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
-        if self.fine_features_mm:
-            obs = augment(obs, self.fine_features_mm)
+        if self.features.enabled:
+            obs = self.features(obs)
         if self.obs_rms is None:
             return obs
         out = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self._eps)

@@ -100,7 +100,7 @@ import yaml
 
 import sph4_env  # noqa: F401 - registers the env
 from agents.imitation import EXPERTS
-from agents.sb3_adapter import FineFeatures, FineFeaturesVecEnv
+from agents.sb3_adapter import PolicyFeatures, PolicyFeaturesVecEnv, PolicyFeaturesWrapper
 from sph4_env.task import RewardWeights, TaskDistribution, sample_tasks
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -162,6 +162,10 @@ class PolicyConfig:
     # Fine goal features (agents/sb3_adapter.py): the deviation and goal vectors again, clip(v / scale, -1, 1),
     # appended to the observation so the policy resolves the last millimetres. 0: off (plain 24 values).
     fine_features_mm: float = 20.0
+    # Joint-space features (agents/sb3_adapter.py): goal and way back to the line mapped to actions through
+    # the arm's Jacobian (damped, limit-aware), 8 values; the policy no longer has to learn the
+    # configuration-dependent gain that caused its near-goal stalls.
+    joint_features: bool = False
 
 
 @dataclass
@@ -387,21 +391,27 @@ class TaskCycle(gym.Wrapper):
         return self.env.reset(seed=seed, options=task)
 
 
-def _single_env(kwargs: dict, fine_features_mm: float = 0.0) -> gym.Env:
-    """One ``gymnasium.make`` env from the env section (with the fine goal features when > 0)."""
+def policy_features(cfg: Config) -> PolicyFeatures:
+    """The inputs appended to the observation for this config's policy (agents/sb3_adapter.py)."""
+    return PolicyFeatures.from_env(cfg.policy.fine_features_mm, cfg.policy.joint_features, cfg.env.joint_speeds,
+                                   cfg.env.control_period)
+
+
+def _single_env(kwargs: dict, features: PolicyFeatures | None = None) -> gym.Env:
+    """One ``gymnasium.make`` env from the env section (with the policy's extra inputs when given)."""
     kwargs = dict(kwargs)
     steps = kwargs.pop("max_episode_steps")
     env = gym.make("Sph4StraightPath-v0", max_episode_steps=steps, **kwargs)
-    return FineFeatures(env, fine_features_mm) if fine_features_mm > 0 else env
+    return PolicyFeaturesWrapper(env, features) if features is not None and features.enabled else env
 
 
 def make_single_env(cfg: Config) -> gym.Env:
-    """A single env as the policy sees it (validation, imitation): the env section, fine features included."""
-    return _single_env(env_kwargs(cfg), cfg.policy.fine_features_mm)
+    """A single env as the policy sees it (validation, imitation): the env section, extra inputs included."""
+    return _single_env(env_kwargs(cfg), policy_features(cfg))
 
 
 def make_train_env(cfg: Config):
-    """``VecNormalize(VecMonitor([FineFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
+    """``VecNormalize(VecMonitor([PolicyFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor, VecNormalize
 
     kw = env_kwargs(cfg)
@@ -413,8 +423,9 @@ def make_train_env(cfg: Config):
         from sph4_env.vector_env import SB3VecEnv
 
         venv = SB3VecEnv.create(n, seed=seed, **kw)
-    if cfg.policy.fine_features_mm > 0:
-        venv = FineFeaturesVecEnv(venv, cfg.policy.fine_features_mm)
+    features = policy_features(cfg)
+    if features.enabled:
+        venv = PolicyFeaturesVecEnv(venv, features)
     return VecNormalize(VecMonitor(venv), norm_obs=cfg.normalize.norm_obs, norm_reward=cfg.normalize.norm_reward,
                         clip_obs=cfg.normalize.clip_obs, clip_reward=cfg.normalize.clip_reward, gamma=cfg.ppo.gamma)
 
@@ -431,8 +442,9 @@ def make_validation_env(cfg: Config):
 
     cycle = TaskCycle(_single_env(env_kwargs(cfg)), validation_tasks(cfg))
     venv = DummyVecEnv([lambda: cycle])
-    if cfg.policy.fine_features_mm > 0:
-        venv = FineFeaturesVecEnv(venv, cfg.policy.fine_features_mm)
+    features = policy_features(cfg)
+    if features.enabled:
+        venv = PolicyFeaturesVecEnv(venv, features)
     venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
     vecnorm = VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
                            clip_obs=cfg.normalize.clip_obs, gamma=cfg.ppo.gamma)

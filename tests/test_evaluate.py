@@ -74,7 +74,7 @@ def test_a_saved_model_is_evaluated_with_its_normalisation(tmp_path, task_file):
     train.save_pair(run, model, vecnorm)
     train.save_config(cfg, run / "config.yaml")
     agent = evaluate.ModelAgent(run / "model.zip")
-    assert agent.obs_rms is not None and agent.fine_features_mm == cfg.policy.fine_features_mm
+    assert agent.obs_rms is not None and agent.features.fine_mm == cfg.policy.fine_features_mm
     np.testing.assert_allclose(agent.obs_rms.mean, vecnorm.obs_rms.mean)
     result = evaluate.run([run / "model.zip"], ["geometric"], tasks=evaluate.load_tasks(task_file), plots=False)
     assert set(result["agents"]) == {"model", "geometric"}
