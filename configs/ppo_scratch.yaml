@@ -24,6 +24,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     min_length_mm: 50.0
     n_div: 20
     max_tries: 1000
+    trackable_only: false         # true: no task whose segment leaves the start branch's reach (~3 % of draws)
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 3.0e-4           # from scratch (ppo.yaml: 1e-4 after the warm start)

@@ -60,7 +60,7 @@ import pickle
 import sys
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -95,11 +95,17 @@ __all__ = ["BASELINES", "METRICS", "PAPER_CASES", "ClikAgent", "EpisodeRecord", 
 
 # ============================================================================= tasks
 def default_tasks(seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS, env_kwargs: dict | None = None) -> list[dict]:
-    """The paper's two cases, then ``n_tasks`` tasks of :func:`sample_tasks` drawn with ``seed`` (paper units)."""
+    """The paper's two cases, then ``n_tasks`` tasks of :func:`sample_tasks` drawn with ``seed`` (paper units).
+
+    ``env_kwargs["task_distribution"]`` gives the box; its ``trackable_only`` is ignored (see below).
+    """
     from sph4_env.task import TaskDistribution, sample_tasks
 
     dist = (env_kwargs or {}).get("task_distribution") or {}
     dist = dist if isinstance(dist, TaskDistribution) else TaskDistribution(**dist)
+    # The suite is every plannable task of the box, also the untrackable ones a run may train without:
+    # a training choice must not change the benchmark it is scored on.
+    dist = replace(dist, trackable_only=False)
     sampled = sample_tasks(np.random.default_rng(seed), n_tasks, distribution=dist) if n_tasks else []
     return [dict(c) for c in PAPER_CASES] + [t.to_paper() for t in sampled]
 

@@ -21,9 +21,10 @@ defaults). The fully resolved config is written to ``<run>/config.yaml``.
 
 Envs. The native batched env through its SB3 adapter (``SB3VecEnv.create``) on both backends (MuJoCo: one
 ``mujoco.batch.Batch`` for all sub-envs); with ``train.subproc`` MuJoCo runs in SB3's ``SubprocVecEnv`` of
-``gymnasium.make`` envs instead. Both under the fine goal features
-(``policy.fine_features_mm``, agents/sb3_adapter.py: the deviation and goal vectors again at a 20 mm scale,
-which lets the deterministic policy resolve the 2 mm success ball), ``VecMonitor`` and ``VecNormalize``
+``gymnasium.make`` envs instead. Both under the policy's extra inputs (agents/sb3_adapter.py): the fine
+goal features (``policy.fine_features_mm``: the deviation and goal vectors again at a 20 mm scale, which lets
+the deterministic policy resolve the 2 mm success ball) and, with ``policy.joint_features``, the goal and
+line errors mapped to actions through the arm's damped, limit-aware Jacobian; then ``VecMonitor`` and ``VecNormalize``
 (observations; rewards with ``normalize.norm_reward``). The default reward weights differ from the env's
 (``EnvConfig.reward_weights`` says why), and two stabilisers are on by default: ``ppo.target_kl`` and
 ``ppo.learning_rate_final`` (linear decay); ``policy.log_std_final`` (a falling ceiling on the exploration
@@ -124,7 +125,8 @@ class EnvConfig:
         "deviation": 1.0, "singular": 1.0, "limit": 1.0, "action": 0.01, "progress": 200.0, "success": 100.0,
         "singular_margin": 0.05, "limit_margin": 0.02})
     task_distribution: dict = field(default_factory=lambda: {  # fields of sph4_env.task.TaskDistribution
-        "lower": None, "upper": None, "min_length_mm": 50.0, "n_div": 20, "max_tries": 1000})
+        "lower": None, "upper": None, "min_length_mm": 50.0, "n_div": 20, "max_tries": 1000,
+        "trackable_only": False})
 
 
 @dataclass
@@ -431,7 +433,9 @@ def make_train_env(cfg: Config):
 
 
 def validation_tasks(cfg: Config) -> list[dict]:
-    dist = TaskDistribution(**cfg.env.task_distribution)
+    """``eval.n_tasks`` tasks drawn with ``eval.seed`` from the task box, untrackable ones included (as in
+    the evaluation suite): every recipe is validated on the same tasks, whatever it trains on."""
+    dist = TaskDistribution(**{**cfg.env.task_distribution, "trackable_only": False})
     return [t.to_paper() for t in sample_tasks(np.random.default_rng(cfg.eval.seed), cfg.eval.n_tasks,
                                                distribution=dist)]
 

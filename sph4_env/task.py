@@ -22,8 +22,8 @@ from .arm import PAPER_ARM, ArmSpec
 from .geometric import BatchPlan, Plan, plan, plan_batch
 from .kinematics import forward
 
-__all__ = ["RewardWeights", "Task", "TaskBatch", "TaskDistribution", "pinned_task", "sample_task", "sample_task_batch",
-           "sample_tasks"]
+__all__ = ["RewardWeights", "Task", "TaskBatch", "TaskDistribution", "pinned_task", "reachable_on_branch", "sample_task",
+           "sample_task_batch", "sample_tasks", "trackable"]
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,9 @@ class TaskDistribution:
         min_length_mm: shortest segment accepted (shorter draws are rejected).
         n_div: resolution of the expert plan (plan points per task minus one).
         max_tries: rejection-sampling budget before giving up with an error.
+        trackable_only: also reject tasks whose segment cannot be followed without leaving it: a point of
+            the segment the tip cannot reach on the branch it starts on (:func:`trackable`). About 3 % of
+            the default draws; the paper's plan reaches their goals by leaving the line. Off by default.
     """
 
     lower: tuple[float, float, float, float] | None = None
@@ -77,6 +80,7 @@ class TaskDistribution:
     min_length_mm: float = 50.0
     n_div: int = 20
     max_tries: int = 1000
+    trackable_only: bool = False
 
     def box(self, spec: ArmSpec) -> tuple[np.ndarray, np.ndarray]:
         """The sampling box in internal units, checked against the arm's limits."""
@@ -204,12 +208,59 @@ def sample_task_batch(rng: np.random.Generator, count: int, *, spec: ArmSpec = P
         keep = np.linalg.norm(ends[draws:] - ends[:draws], axis=-1) >= max(distribution.min_length_mm, 1e-6)
         if not keep.any():
             continue
+        if distribution.trackable_only:
+            keep[keep] = trackable(q_i[keep], ends[:draws][keep], ends[draws:][keep], spec=spec)
+            if not keep.any():
+                continue
         b = plan_batch(q_i[keep], q_g[keep], distribution.n_div, spec=spec)
         idx = np.flatnonzero(b.feasible)[:need]
         if len(idx):
             found.append(_take(b, idx))
             have += len(idx)
     return TaskBatch(_concat(found))
+
+
+#: Points of the segment tested by :func:`trackable` (a gap shorter than 1/64 of the segment can be missed).
+TRACK_POINTS = 65
+
+
+def reachable_on_branch(points: np.ndarray, back: np.ndarray, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:
+    """Whether the tip can be at ``points`` (..., 3) mm with cos q3 of the sign ``back`` (...) gives (bool).
+
+    The front branch is q3 in [q3_min, 90°], the back branch [90°, q3_max] (tip behind the column as seen
+    from q1). In the vertical half-plane of the point, at distance ρ from the z-axis and height ``h = z − d1 − q2``
+    above the q3 pivot, the tip needs ``r = √(ρ² + h²)`` in [d4 + q4_min, d4 + q4_max] and the angle
+    ``atan2(h, ±ρ)`` in the branch's q3 range; q2 slides h over ``[z − d1 − q2_max, z − d1 − q2_min]``. Solved
+    per point in closed form: the annulus gives ``|h|`` in [a, b], the angle limit a lower bound on h
+    (``h ≥ ρ tan q3_min`` in front; ``h ≥ ρ tan(180° − q3_max)`` behind), and the point is reachable if one of
+    the two h intervals meets the slide's. Valid for q3 limits within [−90°, 180°] (the paper's arm's).
+    """
+    lo, hi = spec.lower_array, spec.upper_array
+    p = np.asarray(points, dtype=np.float64)
+    rho = np.hypot(p[..., 0], p[..., 1])
+    r_min, r_max = spec.d4 + lo[3], spec.d4 + hi[3]
+    a = np.sqrt(np.maximum(r_min**2 - rho**2, 0.0))
+    b = np.sqrt(np.maximum(r_max**2 - rho**2, 0.0))
+    h_angle = np.where(back, rho * math.tan(math.pi - hi[2]) if hi[2] < math.pi else 0.0, rho * math.tan(lo[2]))
+    h_lo = p[..., 2] - spec.d1 - hi[1]
+    h_hi = p[..., 2] - spec.d1 - lo[1]
+    floor = np.maximum(h_lo, h_angle)
+    upper_half = np.maximum(floor, a) <= np.minimum(h_hi, b)
+    lower_half = np.maximum(floor, -b) <= np.minimum(h_hi, -a)
+    return (rho <= r_max) & (upper_half | lower_half)
+
+
+def trackable(q_initial: np.ndarray, start: np.ndarray, end: np.ndarray, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:
+    """Whether the segments from ``start`` to ``end`` (K, 3) mm can be followed from ``q_initial`` (K, 4): (K,) bool.
+
+    The sign of cos q3 changes only where the tip is on the z-axis (type-1 singular set, ρ = r |cos q3| with
+    r ≥ d4 > 0), which a sampled segment almost never meets; so every point of the segment must be reachable on
+    the branch q_initial is on (:func:`reachable_on_branch`, at :data:`TRACK_POINTS` points).
+    """
+    back = np.cos(np.asarray(q_initial, dtype=np.float64)[:, 2]) < 0.0
+    t = np.linspace(0.0, 1.0, TRACK_POINTS)[None, :, None]
+    points = start[:, None, :] + t * (end - start)[:, None, :]
+    return reachable_on_branch(points, back[:, None], spec=spec).all(axis=1)
 
 
 def _take(b: BatchPlan, idx: np.ndarray) -> BatchPlan:
