@@ -24,7 +24,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     min_length_mm: 50.0
     n_div: 20
     max_tries: 1000
-    trackable_only: false         # true: no task whose segment leaves the start branch's reach (~3 % of draws)
+    trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 1.0e-4           # fine-tuning a clone (3e-4 unlearned more of it first: 0.81 vs 0.90 success)
@@ -49,7 +49,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none (seeds 1, 2 suffered)
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
-  joint_features: false           # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
+  joint_features: true            # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true

@@ -126,7 +126,7 @@ class EnvConfig:
         "singular_margin": 0.05, "limit_margin": 0.02})
     task_distribution: dict = field(default_factory=lambda: {  # fields of sph4_env.task.TaskDistribution
         "lower": None, "upper": None, "min_length_mm": 50.0, "n_div": 20, "max_tries": 1000,
-        "trackable_only": False})
+        "trackable_only": True})  # ~3 % of draws cannot be followed along the line at all: not trained on
 
 
 @dataclass
@@ -167,7 +167,7 @@ class PolicyConfig:
     # Joint-space features (agents/sb3_adapter.py): goal and way back to the line mapped to actions through
     # the arm's Jacobian (damped, limit-aware), 8 values; the policy no longer has to learn the
     # configuration-dependent gain that caused its near-goal stalls.
-    joint_features: bool = False
+    joint_features: bool = True  # with trackable_only: 0.962 / 0.981 success (seeds 0, 1) vs 0.923 / 0.942
 
 
 @dataclass
