@@ -71,7 +71,10 @@ class Sph4StraightPathEnv(gym.Env):
 
     ## Starting State
     A task sampled from the env's RNG among configuration pairs the paper's geometric generator can plan
-    (:class:`~sph4_env.task.TaskDistribution`); if the plan was re-planned, its start is the episode's.
+    (:class:`~sph4_env.task.TaskDistribution`); if the plan was re-planned, its start is the episode's. About
+    3 % of them cannot be followed along the segment at all (a point of it is out of reach on the branch the
+    arm starts on, and the branch changes only on the z-axis); ``task_distribution={"trackable_only": True}``
+    leaves those out (:func:`~sph4_env.task.trackable`).
     ``reset(options={"q_initial": [q1°, q2 mm, q3°, q4 mm], "q_goal": [...]})`` pins a task (paper units),
     so the paper's cases are episodes; a task that cannot be planned is a ``ValueError`` saying why.
 
