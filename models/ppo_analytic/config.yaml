@@ -23,6 +23,7 @@ env:
     min_length_mm: 50.0
     n_div: 20
     max_tries: 1000
+    trackable_only: true
 ppo:
   learning_rate: 0.0001
   n_steps: 128
@@ -47,6 +48,7 @@ policy:
   log_std_final: null
   ortho_init: true
   fine_features_mm: 20.0
+  joint_features: true
 normalize:
   norm_obs: true
   norm_reward: true
