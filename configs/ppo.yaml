@@ -58,7 +58,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 8000000         # PPO's, after 0.25 M of imitation: 14 min 22 s measured (2 cores, shared; see README)
+  total_timesteps: 8000000         # PPO's, after 0.22 M of imitation: 12 min 57 s measured (2 cores, shared; see README)
   n_envs: 64
   seed: 0
   device: cpu
@@ -83,7 +83,7 @@ eval:
 bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
   enabled: true
   expert: clik                    # clik (projection-reference DLS, a function of the state) | geometric (the paper's plan)
-  n_episodes: 800                 # expert episodes (~55 k transitions)
+  n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100
   epochs: 30
   batch_size: 256

@@ -1,5 +1,6 @@
-# The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): the recipe of ppo.yaml —
-# DAgger of the CLIK expert, then PPO at 1e-4 — on backend mujoco. The native vector env steps the 64
+# The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): DAgger of the CLIK expert,
+# then PPO at 1e-4, on backend mujoco — ppo.yaml's recipe before its joint features and trackable-only tasks
+# (this config was measured without them: README, MuJoCo table). The native vector env steps the 64
 # simulations in one mujoco.batch.Batch call. Every key of scripts/train.py's config dataclasses is listed;
 # an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
 

@@ -83,7 +83,7 @@ eval:
 bc:                               # --bc: behaviour cloning of an expert before PPO
   enabled: false
   expert: geometric               # geometric (the paper's plan) | clik (projection-reference DLS, labels DAgger too)
-  n_episodes: 800                 # expert episodes (~55 k transitions)
+  n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100
   epochs: 30
   batch_size: 256
