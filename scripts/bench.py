@@ -723,6 +723,7 @@ def bench_vector(ctx: Context) -> list[Figure]:
         figures.append(Figure("vector_over_sync", native[n] / sync[n], "",
                               f"env-steps/s, N={n}: native / SyncVectorEnv"
                               + (" (sync timed without resets: an underestimate)" if short else ""), sub=str(n)))
+    figures += _policy_features_figures(ctx, native)
     n = sizes[-1]
     figures.append(Figure(f"vector_peak_memory_mb_{n}", _traced_peak_mb(ctx, n), "MB",
                           f"native, N={n}: tracemalloc peak over reset() + {MEMORY_STEPS} steps"))
@@ -735,6 +736,32 @@ def bench_vector(ctx: Context) -> list[Figure]:
     figures.append(Figure(f"vector_rss_delta_mb_{n}", rss, "MB",
                           f"native, N={n}: peak-RSS growth over reset() + {MEMORY_STEPS} steps, fresh process ({how})"))
     return figures
+
+
+def _policy_features_figures(ctx: Context, native: dict[int, float]) -> list[Figure]:
+    """What the training pipeline adds per vector step: ``agents.sb3_adapter.PolicyFeatures`` (fine goal and
+    joint-space features, the default config's) on the N observations of one call, against that call.
+
+    Observations: a reset of the native env, so some joints stand on their stops and the limit-aware
+    re-solve runs as in training. N = 64 (``configs/ppo.yaml``'s n_envs) or the largest size timed.
+    """
+    import gymnasium as gym
+
+    from agents.sb3_adapter import PolicyFeatures
+    from sph4_env.arm import DEFAULT_JOINT_SPEEDS
+    from sph4_env.env import DEFAULT_CONTROL_PERIOD
+
+    n = 64 if 64 in native else max(native)
+    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    obs, _ = venv.reset(seed=0)
+    venv.close()
+    features = PolicyFeatures.from_env(20.0, True, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD)
+    us = time_us(ctx, lambda: features(obs))
+    step_us = n / native[n] * 1e6
+    return [Figure("policy_features_us", us, "us/call", f"PolicyFeatures (fine + joint) on N={n} observations",
+                   sub=str(n)),
+            Figure("policy_features_over_vector_step", us / step_us, "",
+                   f"N={n}: PolicyFeatures / one native vector-env step call", sub=str(n))]
 
 
 #: Sub-envs of the MuJoCo vector-env figures.

@@ -62,6 +62,7 @@ def test_bench_env_and_vector_json():
     for key in ("vector_steps_per_s", "sync_vector_steps_per_s", "vector_over_sync"):
         assert sorted(result[key], key=int) == sizes, key
         assert all(v > 0 for v in result[key].values()), key
+    assert result["policy_features_us"]["64"] > 0 and result["policy_features_over_vector_step"]["64"] > 0
     assert "fk_single_us" not in result
     assert "vector_steps_per_s[4096]" not in proc.stderr and "vector_steps_per_s[128]" in proc.stderr
 
