@@ -1,6 +1,6 @@
-# The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): DAgger of the CLIK expert,
-# then PPO at 1e-4, on backend mujoco — ppo.yaml's recipe before its joint features and trackable-only tasks
-# (this config was measured without them: README, MuJoCo table). The native vector env steps the 64
+# The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): the recipe of ppo.yaml —
+# DAgger of the CLIK expert, then PPO at 1e-4, joint features, trackable tasks — on backend mujoco, 12 M
+# PPO steps. The native vector env steps the 64
 # simulations in one mujoco.batch.Batch call. Every key of scripts/train.py's config dataclasses is listed;
 # an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
 
@@ -25,7 +25,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     min_length_mm: 50.0
     n_div: 20
     max_tries: 1000
-    trackable_only: false         # true: no task whose segment leaves the start branch's reach (~3 % of draws)
+    trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 1.0e-4           # fine-tuning the clone, as in ppo.yaml
@@ -50,7 +50,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none (seeds 1, 2 suffered)
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
-  joint_features: false           # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
+  joint_features: true            # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true
@@ -59,7 +59,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 12000000        # PPO's, after 0.25 M of imitation; 18 min with two other runs on the 2 cores
+  total_timesteps: 12000000        # PPO's, after 0.22 M of imitation; 25 min with one other run on the 2 cores
   n_envs: 64
   seed: 0
   device: cpu
@@ -84,7 +84,7 @@ eval:
 bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
   enabled: true
   expert: clik                    # clik (projection-reference DLS, a function of the state) | geometric (the paper's plan)
-  n_episodes: 800                 # expert episodes (~55 k transitions)
+  n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100
   epochs: 30
   batch_size: 256
