@@ -37,6 +37,11 @@ fitted to the demonstrations' returns, log_std set to the clone's error (floored
 state the observation shows); ``--expert geometric`` imitates the paper's plan instead, whose labels
 follow joint waypoints the observation does not show. The figures of each recipe are in the README.
 
+Tasks. Training (PPO and imitation) draws from ``env.task_distribution``; the default config sets its
+``trackable_only``, leaving out the ~3 % of tasks no path along the segment can finish
+(:func:`sph4_env.task.trackable`). Validation and the final report draw without that filter, so every recipe
+is scored on the same tasks.
+
 Validation during training
 (``EvalCallback``): ``eval.n_tasks`` tasks sampled once with ``eval.seed`` and pinned through
 ``reset(options=...)``, cycled in the same order at every evaluation, deterministic actions;
