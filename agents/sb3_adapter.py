@@ -134,22 +134,10 @@ class PolicyFeatures:
 
 
 def _dls(J: np.ndarray, e: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """``Jfᵀ (Jf Jfᵀ + λ² I)⁻¹ e`` with ``Jf`` = J's free columns (others zeroed): (..., 4).
-
-    The symmetric positive-definite 3×3 system is solved by its adjugate, written out: ``np.linalg.solve``
-    on a batch of 64 such systems costs ~10× more (this runs at every vector-env step).
-    """
+    """``Jfᵀ (Jf Jfᵀ + λ² I)⁻¹ e`` with ``Jf`` = J's free columns (others zeroed): (..., 4)."""
     Jf = J * free[..., None, :]
-    A = np.einsum("...ik,...jk->...ij", Jf, Jf)
-    a, b, c = A[..., 0, 0] + JOINT_DAMPING_MM**2, A[..., 0, 1], A[..., 0, 2]
-    d, f, g = A[..., 1, 1] + JOINT_DAMPING_MM**2, A[..., 1, 2], A[..., 2, 2] + JOINT_DAMPING_MM**2
-    c00, c01, c02 = d * g - f * f, c * f - b * g, b * f - c * d
-    c11, c12, c22 = a * g - c * c, b * c - a * f, a * d - b * b
-    det = a * c00 + b * c01 + c * c02
-    e0, e1, e2 = e[..., 0], e[..., 1], e[..., 2]
-    y = np.stack([c00 * e0 + c01 * e1 + c02 * e2, c01 * e0 + c11 * e1 + c12 * e2,
-                  c02 * e0 + c12 * e1 + c22 * e2], axis=-1) / det[..., None]
-    return np.einsum("...ji,...j->...i", Jf, y)
+    A = Jf @ np.swapaxes(Jf, -1, -2) + JOINT_DAMPING_MM**2 * np.eye(3)
+    return np.einsum("...ji,...j->...i", Jf, np.linalg.solve(A, e[..., None])[..., 0])
 
 
 def _locked_dls(J: np.ndarray, e: np.ndarray, side: np.ndarray) -> np.ndarray:

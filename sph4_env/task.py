@@ -233,9 +233,13 @@ def reachable_on_branch(points: np.ndarray, back: np.ndarray, *, spec: ArmSpec =
     ``atan2(h, ±ρ)`` in the branch's q3 range; q2 slides h over ``[z − d1 − q2_max, z − d1 − q2_min]``. Solved
     per point in closed form: the annulus gives ``|h|`` in [a, b], the angle limit a lower bound on h
     (``h ≥ ρ tan q3_min`` in front; ``h ≥ ρ tan(180° − q3_max)`` behind), and the point is reachable if one of
-    the two h intervals meets the slide's. Valid for q3 limits within [−90°, 180°] (the paper's arm's).
+    the two h intervals meets the slide's. Needs q3_min > −90° and 90° ≤ q3_max ≤ 180° (the paper's arm:
+    −75°, 180°); another spec is a ``ValueError``.
     """
     lo, hi = spec.lower_array, spec.upper_array
+    if not (-math.pi / 2 < lo[2] and math.pi / 2 <= hi[2] <= math.pi):
+        raise ValueError(f"reachable_on_branch needs q3 limits with q3_min > -90 deg and 90 <= q3_max <= 180 deg, "
+                         f"got [{math.degrees(lo[2]):g}, {math.degrees(hi[2]):g}] deg")
     p = np.asarray(points, dtype=np.float64)
     rho = np.hypot(p[..., 0], p[..., 1])
     r_min, r_max = spec.d4 + lo[3], spec.d4 + hi[3]

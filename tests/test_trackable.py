@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sph4_env.arm import PAPER_ARM
+from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.kinematics import forward
 from sph4_env.task import TaskDistribution, pinned_task, reachable_on_branch, sample_task_batch, trackable
 from tests._scripts import load_script
@@ -62,3 +62,9 @@ def test_a_segment_that_dives_below_the_pivot_from_the_back_branch_is_untrackabl
     q = np.radians([0.0, 0.0, q3, 0.0]) + np.array([0, 100.0, 0, 200.0])
     below = forward(q) + np.array([0.0, 0.0, -400.0])  # far under the lowest pivot: front branch only
     assert not trackable(q[None], forward(q)[None], below[None]).any()
+
+
+def test_a_spec_outside_the_closed_form_is_refused():
+    spec = ArmSpec.from_paper_units(d1=30.0, d4=30.0, lower=(0, 0, -75, 0), upper=(360, 400, 80, 400))
+    with pytest.raises(ValueError, match=r"q3_max <= 180 deg, got \[-75, 80\] deg"):
+        reachable_on_branch(np.zeros((1, 3)), np.zeros(1, dtype=bool), spec=spec)
