@@ -37,6 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sph4_env.arm import PAPER_ARM, ArmSpec
+from sph4_env.kinematics import jacobian
 
 __all__ = ["FINE_SOURCE", "JOINT_DAMPING_MM", "PolicyFeatures", "PolicyFeaturesVecEnv", "PolicyFeaturesWrapper"]
 
@@ -114,17 +115,9 @@ class PolicyFeatures:
         spec, two_r = self.spec, _two_r(self.spec)
         lo, rng = spec.lower_array, spec.range_array
         norm = obs[..., 2:5]  # q2, q3, q4 mapped to [-1, 1]
-        q = lo[1:] + 0.5 * (norm + 1.0) * rng[1:]
-        r = q[..., 2] + spec.d4
-        s1, c1 = obs[..., 0], obs[..., 1]
-        s3, c3 = np.sin(q[..., 1]), np.cos(q[..., 1])
-        # Position Jacobian (sph4_env.kinematics.jacobian) from sin/cos q1 directly, times the step per action.
-        J = np.zeros(obs.shape[:-1] + (3, 4))
-        J[..., 0, 0], J[..., 1, 0] = -r * c3 * s1, r * c3 * c1
-        J[..., 2, 1] = 1.0
-        J[..., 0, 2], J[..., 1, 2], J[..., 2, 2] = -r * s3 * c1, -r * s3 * s1, r * c3
-        J[..., 0, 3], J[..., 1, 3], J[..., 2, 3] = c1 * c3, s1 * c3, s3
-        J = J * np.asarray(self.joint_step)
+        q1 = np.arctan2(obs[..., 0], obs[..., 1])[..., None]  # from sin q1, cos q1
+        q = np.concatenate([q1, lo[1:] + 0.5 * (norm + 1.0) * rng[1:]], axis=-1)
+        J = jacobian(q, spec=spec) * np.asarray(self.joint_step)  # mm of tip motion per unit action and step
         # Which stops the joints stand on (q1 is continuous): +1 upper, -1 lower, 0 free.
         side = np.zeros(obs.shape[:-1] + (4,))
         side[..., 1:] = np.where(norm >= 1.0 - AT_LIMIT, 1.0, np.where(norm <= -1.0 + AT_LIMIT, -1.0, 0.0))

@@ -187,7 +187,7 @@ class NormalizeConfig:
 
 @dataclass
 class TrainSection:
-    total_timesteps: int = 8_000_000  # PPO's, after the imitation's 0.25 M; ~12 min on 2 cores with the report
+    total_timesteps: int = 8_000_000  # PPO's, after the imitation's 0.22 M; ~13 min on 2 cores with the report
     n_envs: int = 64
     seed: int = 0
     device: str = "cpu"

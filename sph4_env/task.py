@@ -208,12 +208,11 @@ def sample_task_batch(rng: np.random.Generator, count: int, *, spec: ArmSpec = P
         keep = np.linalg.norm(ends[draws:] - ends[:draws], axis=-1) >= max(distribution.min_length_mm, 1e-6)
         if not keep.any():
             continue
-        if distribution.trackable_only:
-            keep[keep] = trackable(q_i[keep], ends[:draws][keep], ends[draws:][keep], spec=spec)
-            if not keep.any():
-                continue
         b = plan_batch(q_i[keep], q_g[keep], distribution.n_div, spec=spec)
-        idx = np.flatnonzero(b.feasible)[:need]
+        ok = b.feasible.copy()
+        if distribution.trackable_only:  # on the plan's start: a re-planned start may be on the other branch
+            ok[ok] = trackable(b.q_initial[ok], b.points[ok, 0], b.points[ok, -1], spec=spec)
+        idx = np.flatnonzero(ok)[:need]
         if len(idx):
             found.append(_take(b, idx))
             have += len(idx)

@@ -48,7 +48,8 @@ def test_the_suites_untrackable_task_is_found_and_trackable_only_rejects_such_dr
     assert np.flatnonzero(~ok).tolist() == [32]
     plain = sample_task_batch(np.random.default_rng(5), 2000)
     assert 0.01 < 1 - trackable(plain.q_initial, plain.start, plain.end).mean() < 0.06
-    only = sample_task_batch(np.random.default_rng(5), 500, distribution=TaskDistribution(trackable_only=True))
+    # 3000 draws hold re-planned tasks whose new start is on the other branch: checked on the start used
+    only = sample_task_batch(np.random.default_rng(5), 3000, distribution=TaskDistribution(trackable_only=True))
     assert trackable(only.q_initial, only.start, only.end).all()
     # the suite ignores the flag: a training choice does not change the benchmark
     same = evaluate.default_tasks(env_kwargs={"task_distribution": {"trackable_only": True}})
