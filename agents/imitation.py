@@ -139,12 +139,17 @@ class ClikExpert:
 
     ``reset(env)`` sets up the env's current segment with the env's control period and joint speeds;
     ``act(q)`` returns the normalized action in [-1, 1]^4 for joints ``q`` (4,), internal units.
+    ``options``: further :class:`~agents.clik.ClikConfig` fields (e.g. ``null_gain``, ``limit_weight``).
     """
+
+    def __init__(self, options: dict | None = None):
+        self.options = dict(options or {})
+        ClikConfig(method="dls", reference="projection", **self.options)  # validates the options now
 
     def reset(self, env: gym.Env) -> None:
         u = env.unwrapped
         config = ClikConfig(method="dls", reference="projection", dt=u.control_period,
-                            max_joint_speed=tuple(float(v) for v in u.joint_speeds))
+                            max_joint_speed=tuple(float(v) for v in u.joint_speeds), **self.options)
         self.controller = ClikController(config, u.arm)
         self.controller.reset(u.task.q_initial, u.task.q_goal)
 
@@ -152,11 +157,12 @@ class ClikExpert:
         return self.controller.act_normalized(q)
 
 
-def make_labeler(expert: str) -> ExpertLabeler | ClikExpert:
-    """The expert that labels arbitrary states (DAgger): ``"geometric"`` or ``"clik"``."""
+def make_labeler(expert: str, clik_options: dict | None = None) -> ExpertLabeler | ClikExpert:
+    """The expert that labels arbitrary states (DAgger): ``"geometric"`` or ``"clik"`` (with ``clik_options``,
+    :class:`ClikExpert`'s)."""
     if expert not in EXPERTS:
         raise ValueError(f"expert = {expert!r} is not one of {list(EXPERTS)}")
-    return ExpertLabeler() if expert == "geometric" else ClikExpert()
+    return ExpertLabeler() if expert == "geometric" else ClikExpert(clik_options)
 
 
 def _wrapped(delta: np.ndarray) -> np.ndarray:
@@ -191,22 +197,23 @@ def _rollout(env: gym.Env, n_episodes: int, seed: int, choose: Callable, label: 
                           np.asarray(term_l, dtype=bool), episodes=n_episodes, successes=successes)
 
 
-def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int, expert: str = "geometric") -> Demonstrations:
+def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int, expert: str = "geometric",
+                           clik_options: dict | None = None) -> Demonstrations:
     """Roll out the expert on ``n_episodes`` tasks sampled by ``env`` (seeded once with ``seed``).
 
     ``expert="geometric"``: :class:`PlanFollower` on the analytic backend, :class:`ExpertLabeler` on others
     (PlanFollower waits for the joints to stand exactly on each plan point, which servos never do).
-    ``expert="clik"``: :class:`ClikExpert`.
+    ``expert="clik"``: :class:`ClikExpert` with ``clik_options``.
     """
     state = {}
-    make_labeler(expert)  # validates the name before any episode runs
+    make_labeler(expert, clik_options)  # validates the name and options before any episode runs
 
     def on_reset(e):
         u = e.unwrapped
         if expert == "geometric" and getattr(u, "backend", "analytic") == "analytic":
             state["follower"] = PlanFollower(u.task.plan, u.joint_speeds, u.control_period)
         else:
-            state["follower"] = make_labeler(expert)
+            state["follower"] = make_labeler(expert, clik_options)
             state["follower"].reset(e)
 
     def label(obs, e):
@@ -216,14 +223,15 @@ def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int, expert: str
 
 
 def collect_dagger(env: gym.Env, policy, normalize: Callable[[np.ndarray], np.ndarray], n_episodes: int, seed: int,
-                   beta: float = 0.0, rng: np.random.Generator | None = None, expert: str = "geometric") -> Demonstrations:
+                   beta: float = 0.0, rng: np.random.Generator | None = None, expert: str = "geometric",
+                   clik_options: dict | None = None) -> Demonstrations:
     """Roll out the learner (deterministic mean action); the expert (:func:`make_labeler`) labels every state.
 
     With probability ``beta`` per step the expert's action is executed instead (the DAgger mixture).
     ``normalize`` maps raw observations to the policy's input (the VecNormalize statistics).
     """
     rng = rng if rng is not None else np.random.default_rng(seed)
-    labeler = make_labeler(expert)
+    labeler = make_labeler(expert, clik_options)
 
     def label(obs, e):
         return labeler.act(e.unwrapped.joints)

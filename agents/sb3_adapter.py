@@ -25,6 +25,17 @@ the tip motion below which a direction counts as lost), and a limited joint stan
 share pushing outwards is dropped and the error re-solved on the others (what the arm can actually do: on
 the q3 = 180° stop only q2, q4 and q1 move the tip). This is the linearization a CLIK controller uses; the
 policy is free to use it or not.
+
+**Null-space feature** (``null_space``, 4 values): the self-motion that centres the limited joints, the
+action ``â · clip(s / 2, -1, 1)`` with ``â = m̃ / max|m̃|``, ``m̃ = W⁻¹ m`` the null direction of J
+(:func:`agents.clik.null_direction`, ``m = (0, −r, cos q3, r sin q3)``) in action units, and ``s`` the slope of the
+centring objective ``c = −Σ n_j²`` (``n_j`` = q2, q3, q4 mapped to [-1, 1]) along the unit null direction in
+n-coordinates (``|s| = 2`` for one joint on its stop with the null motion along it alone). The tip does not move
+to first order; the features above carry no hint of it. Why: with one redundant joint the greedy solutions
+drive q2 or q4 onto a stop where the goal can then only be reached by moving away from it first (task 26 of
+the suite: q2 = 400 mm and q4 = 0 on their stops 7.9 mm from a goal that needs q2 ≤ 368 mm); the CLIK expert
+that imitation copies (``bc.clik_limit_weight``) uses exactly this motion to stay clear, and with the feature
+the policy can represent it as a linear term instead of learning the arm's null space.
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from agents.clik import null_direction
 from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.kinematics import jacobian
 
@@ -45,6 +57,7 @@ __all__ = ["FINE_SOURCE", "JOINT_DAMPING_MM", "PolicyFeatures", "PolicyFeaturesV
 FINE_SOURCE = slice(8, 14)
 N_FINE = FINE_SOURCE.stop - FINE_SOURCE.start
 N_JOINT = 8
+N_NULL = 4
 #: Damping of the joint-space features' least squares, mm of tip motion per step at full action.
 JOINT_DAMPING_MM = 0.5
 #: A normalized joint within this of ±1 stands on its stop (the analytic backend stops exactly there).
@@ -63,11 +76,13 @@ class PolicyFeatures:
         fine_mm: scale of the fine goal features, mm; 0 = none.
         joint_step: joint motion per unit of action in one control period, ``joint_speeds · control_period``
             (4,) [rad, mm, rad, mm]; ``None`` = no joint-space features.
+        null_space: append the null-space feature (needs ``joint_step``).
         spec: the arm (joint ranges and d1, d4 to undo the observation's scaling).
     """
 
     fine_mm: float = 0.0
     joint_step: tuple[float, float, float, float] | None = None
+    null_space: bool = False
     spec: ArmSpec = field(default=PAPER_ARM, repr=False)
 
     def __post_init__(self) -> None:
@@ -79,13 +94,17 @@ class PolicyFeatures:
                 raise ValueError(f"joint_step = {self.joint_step!r} must be 4 finite values > 0 "
                                  "(joint_speeds · control_period: rad, mm, rad, mm)")
             object.__setattr__(self, "joint_step", tuple(float(v) for v in step))
+        elif self.null_space:
+            raise ValueError("null_space needs joint_step (joint_speeds · control_period): the feature is in action units")
 
     @classmethod
     def from_env(cls, fine_mm: float, joint: bool, joint_speeds: Sequence[float], control_period: float,
-                 spec: ArmSpec = PAPER_ARM) -> PolicyFeatures:
+                 spec: ArmSpec = PAPER_ARM, null_space: bool = False) -> PolicyFeatures:
         """The features for an env with these joint speeds (rad/s, mm/s) and control period (s)."""
-        step = tuple(float(v) * float(control_period) for v in joint_speeds) if joint else None
-        return cls(fine_mm=float(fine_mm), joint_step=step, spec=spec)
+        step = tuple(float(v) * float(control_period) for v in joint_speeds) if (joint or null_space) else None
+        if step is not None and not joint:
+            raise ValueError("the null-space feature needs the joint-space features (policy.joint_features: true)")
+        return cls(fine_mm=float(fine_mm), joint_step=step, null_space=bool(null_space), spec=spec)
 
     @property
     def enabled(self) -> bool:
@@ -93,7 +112,8 @@ class PolicyFeatures:
 
     def size(self, n_obs: int) -> int:
         """Length of the policy's input for an observation of ``n_obs`` values."""
-        return n_obs + (N_FINE if self.fine_mm > 0 else 0) + (N_JOINT if self.joint_step is not None else 0)
+        return (n_obs + (N_FINE if self.fine_mm > 0 else 0) + (N_JOINT if self.joint_step is not None else 0)
+                + (N_NULL if self.null_space else 0))
 
     def space(self, space: spaces.Box) -> spaces.Box:
         return spaces.Box(-1.0, 1.0, (self.size(space.shape[0]),), np.float32)
@@ -107,16 +127,15 @@ class PolicyFeatures:
             parts.append(np.clip(obs[..., FINE_SOURCE] * (two_r / self.fine_mm), -1.0, 1.0).astype(np.float32))
         if self.joint_step is not None:
             parts.append(self.joint_features(obs).astype(np.float32))
+        if self.null_space:
+            parts.append(self.null_features(obs).astype(np.float32))
         return np.concatenate(parts, axis=-1) if len(parts) > 1 else obs
 
     def joint_features(self, obs: np.ndarray) -> np.ndarray:
         """(..., 8): the actions ``u_goal`` (4) and ``u_line`` (4) of the module docstring, each in [-1, 1]."""
         obs = np.asarray(obs, dtype=np.float64)
         spec, two_r = self.spec, _two_r(self.spec)
-        lo, rng = spec.lower_array, spec.range_array
-        norm = obs[..., 2:5]  # q2, q3, q4 mapped to [-1, 1]
-        q1 = np.arctan2(obs[..., 0], obs[..., 1])[..., None]  # from sin q1, cos q1
-        q = np.concatenate([q1, lo[1:] + 0.5 * (norm + 1.0) * rng[1:]], axis=-1)
+        norm, q = self._joints(obs)
         J = jacobian(q, spec=spec) * np.asarray(self.joint_step)  # mm of tip motion per unit action and step
         # Which stops the joints stand on (q1 is continuous): +1 upper, -1 lower, 0 free.
         side = np.zeros(obs.shape[:-1] + (4,))
@@ -124,6 +143,23 @@ class PolicyFeatures:
         errors = np.stack([obs[..., 11:14], -obs[..., 8:11]], axis=-2) * two_r  # (..., 2, 3) mm: goal, line
         u = _locked_dls(J[..., None, :, :], errors, side[..., None, :])  # both at once: half the numpy calls
         return u.reshape(obs.shape[:-1] + (N_JOINT,))
+
+    def null_features(self, obs: np.ndarray) -> np.ndarray:
+        """(..., 4): the joint-centring self-motion of the module docstring, in [-1, 1]."""
+        norm, q = self._joints(np.asarray(obs, dtype=np.float64))
+        m = null_direction(q, spec=self.spec)  # joint units; q1 component 0
+        m_norm = m[..., 1:] / (0.5 * self.spec.range_array[1:])  # the same motion in n-coordinates
+        slope = np.einsum("...j,...j->...", m_norm, -2.0 * norm) / np.linalg.norm(m_norm, axis=-1)
+        m_action = m / np.asarray(self.joint_step)
+        direction = m_action / np.max(np.abs(m_action), axis=-1, keepdims=True)  # |m| >= d4 > 0: no division by 0
+        return direction * np.clip(0.5 * slope, -1.0, 1.0)[..., None]
+
+    def _joints(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Observation (..., 24) float64 -> (q2, q3, q4 in [-1, 1] (..., 3), joints (..., 4) rad, mm)."""
+        lo, rng = self.spec.lower_array, self.spec.range_array
+        norm = obs[..., 2:5]  # q2, q3, q4 mapped to [-1, 1]
+        q1 = np.arctan2(obs[..., 0], obs[..., 1])[..., None]  # from sin q1, cos q1
+        return norm, np.concatenate([q1, lo[1:] + 0.5 * (norm + 1.0) * rng[1:]], axis=-1)
 
 
 def _dls(J: np.ndarray, e: np.ndarray, free: np.ndarray) -> np.ndarray:

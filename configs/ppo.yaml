@@ -8,7 +8,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   max_episode_steps: 200          # 10 s at the control period
   control_period: 0.05            # s
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
-  success_tolerance: 2.0          # mm
+  success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
   reward_weights:                 # sph4_env.task.RewardWeights
     deviation: 1.0                # per mm from the segment, per step (at 0.1 PPO traded accuracy for speed: ~6 mm)
     singular: 1.0
@@ -46,10 +46,11 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
   activation: tanh
   log_std_init: -0.5
-  log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none (seeds 1, 2 suffered)
+  log_std_final: -3.5             # ceiling on log_std, falling linearly from log_std_init to this (std 0.03); null = none
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
   joint_features: true            # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
+  null_features: true             # null-space feature (agents/sb3_adapter.py): the self-motion that centres q2-q4
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true
@@ -64,6 +65,7 @@ train:
   device: cpu
   torch_threads: 1
   subproc: false                  # MuJoCo only: SubprocVecEnv
+  success_tolerance: 1.5          # mm, the training envs' success ball: a 0.5 mm margin for the 2 mm benchmark (null = env's)
   checkpoint_freq: 1000000        # env steps
   keep_checkpoints: 2
   log_interval: 1
@@ -90,6 +92,8 @@ bc:                               # behaviour cloning of an expert before PPO (-
   learning_rate: 1.0e-3
   loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
   log_std_floor: -2.3             # log(0.1)
+  clik_null_gain: 2.0             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/clik.py;
+  clik_limit_weight: 5.0          # its defaults 0.5 and 1): keeps q2 and q4 off their stops
   value_epochs: 20
   value_learning_rate: 1.0e-3
 

@@ -739,8 +739,8 @@ def bench_vector(ctx: Context) -> list[Figure]:
 
 
 def _policy_features_figures(ctx: Context, native: dict[int, float]) -> list[Figure]:
-    """What the training pipeline adds per vector step: ``agents.sb3_adapter.PolicyFeatures`` (fine goal and
-    joint-space features, the default config's) on the N observations of one call, against that call.
+    """What the training pipeline adds per vector step: ``agents.sb3_adapter.PolicyFeatures`` (fine goal,
+    joint-space and null-space features, the default config's) on the N observations of one call, against that call.
 
     Observations: a reset of the native env, so some joints stand on their stops and the limit-aware
     re-solve runs as in training. N = 64 (``configs/ppo.yaml``'s n_envs) or the largest size timed.
@@ -755,10 +755,10 @@ def _policy_features_figures(ctx: Context, native: dict[int, float]) -> list[Fig
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
     obs, _ = venv.reset(seed=0)
     venv.close()
-    features = PolicyFeatures.from_env(20.0, True, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD)
+    features = PolicyFeatures.from_env(20.0, True, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD, null_space=True)
     us = time_us(ctx, lambda: features(obs))
     step_us = n / native[n] * 1e6
-    return [Figure("policy_features_us", us, "us/call", f"PolicyFeatures (fine + joint) on N={n} observations",
+    return [Figure("policy_features_us", us, "us/call", f"PolicyFeatures (fine + joint + null) on N={n} observations",
                    sub=str(n)),
             Figure("policy_features_over_vector_step", us / step_us, "",
                    f"N={n}: PolicyFeatures / one native vector-env step call", sub=str(n))]

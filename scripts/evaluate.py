@@ -200,10 +200,11 @@ class ModelAgent:
             policy, env = run_cfg.get("policy") or {}, run_cfg.get("env") or {}
             self.features = PolicyFeatures.from_env(
                 float(policy.get("fine_features_mm") or 0.0), bool(policy.get("joint_features", False)),
-                env.get("joint_speeds", DEFAULT_JOINT_SPEEDS), float(env.get("control_period", DEFAULT_CONTROL_PERIOD)))
+                env.get("joint_speeds", DEFAULT_JOINT_SPEEDS), float(env.get("control_period", DEFAULT_CONTROL_PERIOD)),
+                null_space=bool(policy.get("null_features", False)))
             if self.features.size(OBS_SIZE) != n_obs:
                 raise ValueError(f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
-                                 f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features "
+                                 f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features / policy.null_features "
                                  f"add {self.features.size(OBS_SIZE) - OBS_SIZE}")
 
     def reset(self, env: gym.Env) -> None:

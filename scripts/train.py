@@ -164,7 +164,10 @@ class PolicyConfig:
     log_std_init: float = -0.5
     # With a value, a ceiling on the policy's log_std that falls linearly from log_std_init to it over the
     # run (applied at every rollout start): the exploration noise PPO trains under goes down with it.
-    log_std_final: float | None = None  # -4.0 helped seed 0 and hurt seeds 1, 2 (issue 6's note)
+    # -3.5 (std 0.03): in the default run it binds over the last ~20 %, where PPO's own std was 0.05-0.06, so the
+    # deterministic mean that is evaluated must reach the goal itself (that noise walked into the success ball
+    # from the mean's stalls and 2-cycles 2-4 mm short of it).
+    log_std_final: float | None = -3.5
     ortho_init: bool = True
     # Fine goal features (agents/sb3_adapter.py): the deviation and goal vectors again, clip(v / scale, -1, 1),
     # appended to the observation so the policy resolves the last millimetres. 0: off (plain 24 values).
@@ -173,6 +176,8 @@ class PolicyConfig:
     # the arm's Jacobian (damped, limit-aware), 8 values; the policy no longer has to learn the
     # configuration-dependent gain that caused its near-goal stalls.
     joint_features: bool = True  # with trackable_only: 0.962 / 0.981 success (seeds 0, 1) vs 0.923 / 0.942
+    # Null-space feature (agents/sb3_adapter.py, needs joint_features): the self-motion that centres q2-q4, 4 values.
+    null_features: bool = True
 
 
 @dataclass
@@ -193,6 +198,9 @@ class TrainSection:
     device: str = "cpu"
     torch_threads: int = 1  # torch.set_num_threads; 0 leaves torch's default
     subproc: bool = False  # MuJoCo backend: SubprocVecEnv of single envs instead of the native batched env
+    # The success ball (mm) of the envs PPO and imitation run; null = env.success_tolerance. Validation and the
+    # final report always use env.success_tolerance (the benchmark's), so a smaller value here is a margin.
+    success_tolerance: float | None = 1.5
     checkpoint_freq: int = 1_000_000  # env steps between checkpoints (at rollout boundaries)
     keep_checkpoints: int = 2
     log_interval: int = 1  # rollouts between log dumps
@@ -225,6 +233,11 @@ class BCSection:
     learning_rate: float = 1e-3
     loss: str = "mse"  # mse (mean action) | nll (log-likelihood, fits log_std too)
     log_std_floor: float = -2.3  # log(0.1): log_std is raised to at least this after imitation
+    # The CLIK expert's redundancy resolution (agents/clik.py ClikConfig): null-space gain k0 (s) and the weight
+    # of its joint-centring term. 2 and 5 (ClikConfig's defaults: 0.5, 1) keep q2 and q4 off their stops, which
+    # task 26 of the suite needs (the stronger expert alone: 0.981 success vs 0.962).
+    clik_null_gain: float = 2.0
+    clik_limit_weight: float = 5.0
     value_epochs: int = 20  # critic warm-up on Monte-Carlo returns (0: none)
     value_learning_rate: float = 1e-3
 
@@ -345,6 +358,15 @@ def _check(cfg: Config) -> None:
                           "clone); to train from scratch set both false (--no-imitation)")
     if cfg.bc.loss not in ("nll", "mse"):
         raise ConfigError(f"config key bc.loss = {cfg.bc.loss!r} must be 'nll' or 'mse'")
+    if cfg.policy.null_features and not cfg.policy.joint_features:
+        raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
+    for key in ("clik_null_gain", "clik_limit_weight"):
+        value = getattr(cfg.bc, key)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ConfigError(f"config key bc.{key} = {value!r} must be a finite number >= 0")
+    tol = cfg.train.success_tolerance
+    if tol is not None and not (math.isfinite(tol) and tol > 0):
+        raise ConfigError(f"config key train.success_tolerance = {tol!r} must be a finite number > 0 mm (or null)")
     for key in ("total_timesteps", "n_envs", "checkpoint_freq", "log_interval"):
         if getattr(cfg.train, key) < 1:
             raise ConfigError(f"config key train.{key} = {getattr(cfg.train, key)!r} must be >= 1")
@@ -373,10 +395,13 @@ def save_config(cfg: Config, path: str | os.PathLike) -> None:
     _atomic_write_bytes(Path(path), yaml.safe_dump(asdict(cfg), sort_keys=False).encode())
 
 
-def env_kwargs(cfg: Config) -> dict:
-    """The env section as keyword arguments of the single / vector env (``max_episode_steps`` included)."""
+def env_kwargs(cfg: Config, *, training: bool = False) -> dict:
+    """The env section as keyword arguments of the single / vector env (``max_episode_steps`` included);
+    ``training``: with ``train.success_tolerance`` in place of the env's (the envs PPO and imitation run)."""
     kw = asdict(cfg.env)
     kw["joint_speeds"] = tuple(kw["joint_speeds"])
+    if training and cfg.train.success_tolerance is not None:
+        kw["success_tolerance"] = cfg.train.success_tolerance
     return kw
 
 
@@ -401,7 +426,7 @@ class TaskCycle(gym.Wrapper):
 def policy_features(cfg: Config) -> PolicyFeatures:
     """The inputs appended to the observation for this config's policy (agents/sb3_adapter.py)."""
     return PolicyFeatures.from_env(cfg.policy.fine_features_mm, cfg.policy.joint_features, cfg.env.joint_speeds,
-                                   cfg.env.control_period)
+                                   cfg.env.control_period, null_space=cfg.policy.null_features)
 
 
 def _single_env(kwargs: dict, features: PolicyFeatures | None = None) -> gym.Env:
@@ -413,15 +438,15 @@ def _single_env(kwargs: dict, features: PolicyFeatures | None = None) -> gym.Env
 
 
 def make_single_env(cfg: Config) -> gym.Env:
-    """A single env as the policy sees it (validation, imitation): the env section, extra inputs included."""
-    return _single_env(env_kwargs(cfg), policy_features(cfg))
+    """A single training env as the policy sees it (imitation): extra inputs and training tolerance included."""
+    return _single_env(env_kwargs(cfg, training=True), policy_features(cfg))
 
 
 def make_train_env(cfg: Config):
     """``VecNormalize(VecMonitor([PolicyFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor, VecNormalize
 
-    kw = env_kwargs(cfg)
+    kw = env_kwargs(cfg, training=True)
     n, seed = cfg.train.n_envs, cfg.train.seed
     if cfg.train.subproc and cfg.env.backend == "mujoco":
         venv = SubprocVecEnv([lambda: _single_env(kw) for _ in range(n)])
@@ -698,7 +723,9 @@ def pretrain(model, vecnorm, cfg: Config, logger) -> dict:
     policy, rng = model.policy, np.random.default_rng(cfg.bc.seed)
     env = make_single_env(cfg)
     t0 = time.time()
-    demos = im.collect_demonstrations(env, cfg.bc.n_episodes, seed=cfg.bc.seed, expert=cfg.bc.expert)
+    clik_options = {"null_gain": cfg.bc.clik_null_gain, "limit_weight": cfg.bc.clik_limit_weight}
+    demos = im.collect_demonstrations(env, cfg.bc.n_episodes, seed=cfg.bc.seed, expert=cfg.bc.expert,
+                                      clik_options=clik_options)
     im.update_normalizer(vecnorm, demos)
 
     def norm(obs):
@@ -715,7 +742,8 @@ def pretrain(model, vecnorm, cfg: Config, logger) -> dict:
         for i in range(cfg.dagger.iterations):
             beta = cfg.dagger.beta * (1.0 - i / max(cfg.dagger.iterations, 1))
             new = im.collect_dagger(env, policy, norm, cfg.dagger.episodes_per_iteration,
-                                    seed=cfg.bc.seed + 1000 * (i + 1), beta=beta, rng=rng, expert=cfg.bc.expert)
+                                    seed=cfg.bc.seed + 1000 * (i + 1), beta=beta, rng=rng, expert=cfg.bc.expert,
+                                    clik_options=clik_options)
             stats[f"dagger/iter{i}_learner_success_rate"] = new.successes / max(new.episodes, 1)
             im.update_normalizer(vecnorm, new)
             data = im.Demonstrations.concat([data, new])

@@ -106,3 +106,61 @@ def test_batched_equals_single_and_bad_arguments():
         PolicyFeatures(joint_step=(0.1, -1.0, 0.1, 1.0))
     with pytest.raises(ValueError, match="fine_mm"):
         PolicyFeatures(fine_mm=-1.0)
+
+
+NULL_FEATURES = PolicyFeatures.from_env(20.0, True, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD, null_space=True)
+U_NULL = slice(OBS_SIZE + 14, OBS_SIZE + 18)
+
+
+def _centring(q):
+    """The objective the null feature ascends, -sum of (q2, q3, q4 mapped to [-1, 1])^2, by hand."""
+    lo, hi = PAPER_ARM.lower_array[1:], PAPER_ARM.upper_array[1:]
+    n = (np.asarray(q)[1:] - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+    return -float(n @ n)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_null_action_keeps_the_tip_and_centres_the_joints(seed):
+    """A small step along ``u_null`` moves the tip only to second order and raises the centring objective
+    (the env's own step and FK; the objective by hand)."""
+    rng = np.random.default_rng(100 + seed)
+    q = rng.uniform([0, 30, -60, 30.0], [360, 370, 170, 370.0])
+    if 80 < q[2] < 100:
+        q[2] += 25
+    env = PolicyFeaturesWrapper(gym.make("Sph4StraightPath-v0"), NULL_FEATURES)
+    obs, info = env.reset(options={"q_initial": q.tolist(), "q_goal": (q + [20, 30, 10, 30]).tolist()})
+    assert obs.shape == (OBS_SIZE + 18,) == env.observation_space.shape
+    u_null = obs[U_NULL]
+    assert 0.0 < np.max(np.abs(u_null)) <= 1.0 + 1e-6 and u_null[0] == 0.0  # q1 never takes part
+    tip0, c0 = np.asarray(info["ee_position_mm"]), _centring(env.unwrapped.joints)
+    scale = 0.05  # of a full step: joint motion <= 0.5 mm / 0.22 deg
+    _, _, _, _, info = env.step((scale * u_null).astype(np.float32))
+    joint_motion = env.unwrapped.joints - q
+    first_order = np.linalg.norm(jacobian(q) @ joint_motion)  # the tip motion a non-null step would give
+    assert np.linalg.norm(np.asarray(info["ee_position_mm"]) - tip0) < 0.02, first_order
+    assert _centring(env.unwrapped.joints) > c0
+
+
+def test_null_action_on_the_stops_of_task_26():
+    """The suite's task 26 stall (q2 = 400 mm and q4 = 0 on their stops, r = d4): the feature says q2 down and
+    q3 up towards mid-range (the self-motion there also shortens q4 by 0.4 mm per mm of q2, into its stop: the
+    corner is a trap for the null motion too, which is why the expert must not enter it); at the centre of the
+    ranges it is zero."""
+    spec = PAPER_ARM
+    stuck = np.array([np.radians(226.6), 400.0, np.radians(-25.0), 0.0])
+    centre = np.concatenate([[1.0], 0.5 * (spec.lower_array[1:] + spec.upper_array[1:])])
+    env = gym.make("Sph4StraightPath-v0")
+    obs = []
+    for q in (stuck, centre):
+        env.reset(options={"q_initial": ArmSpec.to_paper_units(q).tolist(), "q_goal": [46.0, 293.6, 101.6, 69.0]})
+        obs.append(env.unwrapped._observe(env.unwrapped._tip(), {}, False)[0])
+    u_stuck, u_centre = NULL_FEATURES(np.stack(obs))[:, U_NULL]
+    assert u_stuck[1] < -0.1 and u_stuck[2] > 0.5 and u_stuck[3] < 0.0, u_stuck
+    m = np.array([0.0, -30.0, np.cos(stuck[2]), 30.0 * np.sin(stuck[2])])  # the null direction by hand, r = 30 mm
+    m_action = m / (np.asarray(DEFAULT_JOINT_SPEEDS) * DEFAULT_CONTROL_PERIOD)
+    np.testing.assert_allclose(u_stuck / np.max(np.abs(u_stuck)), m_action / np.max(np.abs(m_action)), atol=1e-5)
+    np.testing.assert_allclose(u_centre, 0.0, atol=1e-6)
+    with pytest.raises(ValueError, match="null_space needs joint_step"):
+        PolicyFeatures(null_space=True)
+    with pytest.raises(ValueError, match="joint_features"):
+        PolicyFeatures.from_env(0.0, False, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD, null_space=True)

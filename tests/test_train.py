@@ -161,6 +161,21 @@ def test_set_one_field_of_a_mapping_key_keeps_the_others():
         train.config_from_dict(train._overrides(train.build_parser().parse_args(["--set", "env.reward_weights.deviaton=1"])))
 
 
+def test_training_success_tolerance_is_only_for_training():
+    """train.success_tolerance shrinks the success ball of the envs PPO and imitation run; validation and the
+    final report keep env.success_tolerance (the benchmark's)."""
+    cfg = tiny_config(train={"success_tolerance": 1.25})
+    venv = train.make_train_env(cfg)
+    assert venv.get_attr("success_tolerance") == [1.25] * cfg.train.n_envs
+    assert train.make_single_env(cfg).unwrapped.success_tolerance == 1.25
+    validation, _cycle = train.make_validation_env(cfg)
+    assert validation.get_attr("success_tolerance") == [cfg.env.success_tolerance] == [2.0]
+    assert train.env_kwargs(cfg)["success_tolerance"] == 2.0  # what the final report is given
+    assert train.make_train_env(tiny_config(train={"success_tolerance": None})).get_attr("success_tolerance")[0] == 2.0
+    with pytest.raises(train.ConfigError, match="train.success_tolerance = -1"):
+        tiny_config(train={"success_tolerance": -1.0})
+
+
 def test_learning_rate_final_decays_linearly():
     cfg = tiny_config(ppo={"learning_rate": 4e-4, "learning_rate_final": 1e-4})
     model = train.build_model(cfg, train.make_train_env(cfg))
@@ -313,6 +328,25 @@ def test_clik_expert_demonstrations_and_labels(tiny_model):
         np.testing.assert_allclose(data.actions[k], ctrl.act_normalized(u.joints), atol=1e-6)
         action, _ = model.policy.predict(vecnorm.normalize_obs(obs), deterministic=True)
         obs, *_ = env.step(action)
+    # The expert's redundancy options (bc.clik_null_gain, bc.clik_limit_weight) reach its controller.
+    options = {"null_gain": 2.0, "limit_weight": 5.0}
+    strong = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 1, seed=5, beta=0.0, expert="clik",
+                               clik_options=options)
+    ctrl = ClikController(ClikConfig(method="dls", reference="projection", dt=u.control_period,
+                                     max_joint_speed=tuple(u.joint_speeds), **options), u.arm)
+    ctrl.reset(u.task.q_initial, u.task.q_goal)
+    obs, _ = env.reset(seed=5)
+    for k in range(min(len(strong), 20)):
+        np.testing.assert_allclose(strong.actions[k], ctrl.act_normalized(u.joints), atol=1e-6)
+        action, _ = model.policy.predict(vecnorm.normalize_obs(obs), deterministic=True)
+        obs, *_ = env.step(action)
+    assert not np.allclose(strong.actions[:20], data.actions[:20])  # the options change the labels
+    with pytest.raises(ValueError, match="null_gain"):
+        im.make_labeler("clik", {"null_gain": -1.0})
+    with pytest.raises(train.ConfigError, match="bc.clik_limit_weight = -1"):
+        train.load_config(overrides={"bc": {"clik_limit_weight": -1.0}})
+    with pytest.raises(train.ConfigError, match="policy.null_features = true needs policy.joint_features = true"):
+        train.load_config(overrides={"policy": {"null_features": True, "joint_features": False}})
     with pytest.raises(ValueError, match=r"expert = 'plan' is not one of \['geometric', 'clik'\]"):
         im.collect_demonstrations(env, 1, seed=3, expert="plan")
     with pytest.raises(train.ConfigError, match="bc.expert = 'plan'"):
