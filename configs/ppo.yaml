@@ -59,7 +59,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 8000000         # PPO's, after 0.22 M of imitation: 13 to 14.5 min measured (2 cores, shared; see README)
+  total_timesteps: 6500000         # PPO's, after 0.22 M of imitation (8 M: the same success, but 15.7 min on a slow day)
   n_envs: 64
   seed: 0
   device: cpu

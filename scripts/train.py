@@ -23,18 +23,22 @@ Envs. The native batched env through its SB3 adapter (``SB3VecEnv.create``) on b
 ``mujoco.batch.Batch`` for all sub-envs); with ``train.subproc`` MuJoCo runs in SB3's ``SubprocVecEnv`` of
 ``gymnasium.make`` envs instead. Both under the policy's extra inputs (agents/sb3_adapter.py): the fine
 goal features (``policy.fine_features_mm``: the deviation and goal vectors again at a 20 mm scale, which lets
-the deterministic policy resolve the 2 mm success ball) and, with ``policy.joint_features``, the goal and
-line errors mapped to actions through the arm's damped, limit-aware Jacobian; then ``VecMonitor`` and ``VecNormalize``
-(observations; rewards with ``normalize.norm_reward``). The default reward weights differ from the env's
-(``EnvConfig.reward_weights`` says why), and two stabilisers are on by default: ``ppo.target_kl`` and
-``ppo.learning_rate_final`` (linear decay); ``policy.log_std_final`` (a falling ceiling on the exploration
-noise) is available but off.
+the deterministic policy resolve the 2 mm success ball), with ``policy.joint_features`` the goal and
+line errors mapped to actions through the arm's damped, limit-aware Jacobian, and with ``policy.null_features``
+the self-motion that centres q2-q4; then ``VecMonitor`` and ``VecNormalize`` (observations; rewards with
+``normalize.norm_reward``). The default reward weights differ from the env's (``EnvConfig.reward_weights``
+says why), and three stabilisers are on by default: ``ppo.target_kl``, ``ppo.learning_rate_final`` (linear
+decay) and ``policy.log_std_final`` (a falling ceiling on the exploration noise). The training envs end an
+episode at ``train.success_tolerance`` (1.5 mm), inside the benchmark's ``env.success_tolerance`` (2 mm) that
+validation and the report use: together with the noise ceiling, it makes the deterministic mean reach the
+ball itself instead of relying on exploration noise to walk into it.
 
 Warm start (``bc``, ``dagger``; :func:`pretrain`, agents/imitation.py), on by default: behaviour cloning of
 the expert's demonstrations, DAgger rounds in which the learner drives and the expert labels, a critic
 fitted to the demonstrations' returns, log_std set to the clone's error (floored); then PPO fine-tunes at
 ``ppo.learning_rate`` 1e-4. The default expert is CLIK with the projection reference (a function of the
-state the observation shows); ``--expert geometric`` imitates the paper's plan instead, whose labels
+state the observation shows) and a strong joint-centring null-space motion (``bc.clik_null_gain``,
+``bc.clik_limit_weight``); ``--expert geometric`` imitates the paper's plan instead, whose labels
 follow joint waypoints the observation does not show. The figures of each recipe are in the README.
 
 Tasks. Training (PPO and imitation) draws from ``env.task_distribution``; the default config sets its
@@ -192,7 +196,7 @@ class NormalizeConfig:
 
 @dataclass
 class TrainSection:
-    total_timesteps: int = 8_000_000  # PPO's, after the imitation's 0.22 M; ~13 min on 2 cores with the report
+    total_timesteps: int = 6_500_000  # PPO's, after 0.22 M of imitation; 8 M: same success, 15.7 min on a slow day
     n_envs: int = 64
     seed: int = 0
     device: str = "cpu"
