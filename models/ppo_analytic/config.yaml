@@ -45,22 +45,24 @@ policy:
   - 128
   activation: tanh
   log_std_init: -0.5
-  log_std_final: null
+  log_std_final: -3.5
   ortho_init: true
   fine_features_mm: 20.0
   joint_features: true
+  null_features: true
 normalize:
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
   clip_reward: 10.0
 train:
-  total_timesteps: 8000000
+  total_timesteps: 6500000
   n_envs: 64
   seed: 0
   device: cpu
   torch_threads: 1
   subproc: false
+  success_tolerance: 1.5
   checkpoint_freq: 1000000
   keep_checkpoints: 2
   log_interval: 1
@@ -87,6 +89,8 @@ bc:
   learning_rate: 0.001
   loss: mse
   log_std_floor: -2.3
+  clik_null_gain: 2.0
+  clik_limit_weight: 5.0
   value_epochs: 20
   value_learning_rate: 0.001
 dagger:
