@@ -310,36 +310,34 @@ def test_dagger_labels_learner_states(tiny_model):
     np.testing.assert_array_equal(data.obs, again.obs)  # deterministic for a seed
 
 
-def test_clik_expert_demonstrations_and_labels(tiny_model):
-    """The CLIK expert drives its demonstrations to the goal, and labels DAgger states exactly as a projection-
-    reference DLS controller would from those joints (a function of the state, not of the clock)."""
+def _relabelled_dagger_episode(model, vecnorm, env, options):
+    """One CLIK-labelled DAgger episode (seed 5); its first 20 labels are checked against a projection-reference
+    DLS controller with ``options`` fed the same joints (replayed from the learner's actions)."""
     from agents.clik import ClikConfig, ClikController
 
-    _cfg, model, vecnorm, env = tiny_model
-    demos = im.collect_demonstrations(env, 4, seed=3, expert="clik")
-    assert demos.successes == 4 and np.all(np.abs(demos.actions) <= 1.0 + 1e-9)
-    data = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 1, seed=5, beta=0.0, expert="clik")
+    data = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 1, seed=5, beta=0.0, expert="clik",
+                             clik_options=options)
     u = env.unwrapped  # still at the DAgger episode's task: relabel its states from their joints alone
     ctrl = ClikController(ClikConfig(method="dls", reference="projection", dt=u.control_period,
-                                     max_joint_speed=tuple(u.joint_speeds)), u.arm)
+                                     max_joint_speed=tuple(u.joint_speeds), **options), u.arm)
     ctrl.reset(u.task.q_initial, u.task.q_goal)
     obs, _ = env.reset(seed=5)
     for k in range(min(len(data), 20)):
         np.testing.assert_allclose(data.actions[k], ctrl.act_normalized(u.joints), atol=1e-6)
         action, _ = model.policy.predict(vecnorm.normalize_obs(obs), deterministic=True)
         obs, *_ = env.step(action)
+    return data
+
+
+def test_clik_expert_demonstrations_and_labels(tiny_model):
+    """The CLIK expert drives its demonstrations to the goal, and labels DAgger states exactly as a projection-
+    reference DLS controller would from those joints (a function of the state, not of the clock)."""
+    _cfg, model, vecnorm, env = tiny_model
+    demos = im.collect_demonstrations(env, 4, seed=3, expert="clik")
+    assert demos.successes == 4 and np.all(np.abs(demos.actions) <= 1.0 + 1e-9)
+    data = _relabelled_dagger_episode(model, vecnorm, env, {})
     # The expert's redundancy options (bc.clik_null_gain, bc.clik_limit_weight) reach its controller.
-    options = {"null_gain": 2.0, "limit_weight": 5.0}
-    strong = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 1, seed=5, beta=0.0, expert="clik",
-                               clik_options=options)
-    ctrl = ClikController(ClikConfig(method="dls", reference="projection", dt=u.control_period,
-                                     max_joint_speed=tuple(u.joint_speeds), **options), u.arm)
-    ctrl.reset(u.task.q_initial, u.task.q_goal)
-    obs, _ = env.reset(seed=5)
-    for k in range(min(len(strong), 20)):
-        np.testing.assert_allclose(strong.actions[k], ctrl.act_normalized(u.joints), atol=1e-6)
-        action, _ = model.policy.predict(vecnorm.normalize_obs(obs), deterministic=True)
-        obs, *_ = env.step(action)
+    strong = _relabelled_dagger_episode(model, vecnorm, env, {"null_gain": 2.0, "limit_weight": 5.0})
     assert not np.allclose(strong.actions[:20], data.actions[:20])  # the options change the labels
     with pytest.raises(ValueError, match="null_gain"):
         im.make_labeler("clik", {"null_gain": -1.0})
