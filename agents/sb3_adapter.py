@@ -126,16 +126,24 @@ class PolicyFeatures:
         if self.fine_mm > 0:
             parts.append(np.clip(obs[..., FINE_SOURCE] * (two_r / self.fine_mm), -1.0, 1.0).astype(np.float32))
         if self.joint_step is not None:
-            parts.append(self.joint_features(obs).astype(np.float32))
-        if self.null_space:
-            parts.append(self.null_features(obs).astype(np.float32))
+            obs64 = obs.astype(np.float64)
+            joints = self._joints(obs64)  # decoded once for both groups
+            parts.append(self._joint_features(obs64, *joints).astype(np.float32))
+            if self.null_space:
+                parts.append(self._null_features(*joints).astype(np.float32))
         return np.concatenate(parts, axis=-1) if len(parts) > 1 else obs
 
     def joint_features(self, obs: np.ndarray) -> np.ndarray:
         """(..., 8): the actions ``u_goal`` (4) and ``u_line`` (4) of the module docstring, each in [-1, 1]."""
         obs = np.asarray(obs, dtype=np.float64)
+        return self._joint_features(obs, *self._joints(obs))
+
+    def null_features(self, obs: np.ndarray) -> np.ndarray:
+        """(..., 4): the joint-centring self-motion of the module docstring, in [-1, 1]."""
+        return self._null_features(*self._joints(np.asarray(obs, dtype=np.float64)))
+
+    def _joint_features(self, obs: np.ndarray, norm: np.ndarray, q: np.ndarray) -> np.ndarray:
         spec, two_r = self.spec, _two_r(self.spec)
-        norm, q = self._joints(obs)
         J = jacobian(q, spec=spec) * np.asarray(self.joint_step)  # mm of tip motion per unit action and step
         # Which stops the joints stand on (q1 is continuous): +1 upper, -1 lower, 0 free.
         side = np.zeros(obs.shape[:-1] + (4,))
@@ -144,9 +152,7 @@ class PolicyFeatures:
         u = _locked_dls(J[..., None, :, :], errors, side[..., None, :])  # both at once: half the numpy calls
         return u.reshape(obs.shape[:-1] + (N_JOINT,))
 
-    def null_features(self, obs: np.ndarray) -> np.ndarray:
-        """(..., 4): the joint-centring self-motion of the module docstring, in [-1, 1]."""
-        norm, q = self._joints(np.asarray(obs, dtype=np.float64))
+    def _null_features(self, norm: np.ndarray, q: np.ndarray) -> np.ndarray:
         m = null_direction(q, spec=self.spec)  # joint units; q1 component 0
         m_norm = m[..., 1:] / (0.5 * self.spec.range_array[1:])  # the same motion in n-coordinates
         slope = np.einsum("...j,...j->...", m_norm, -2.0 * norm) / np.linalg.norm(m_norm, axis=-1)

@@ -109,6 +109,7 @@ import torch as th
 import yaml
 
 import sph4_env  # noqa: F401 - registers the env
+from agents.clik import ClikConfig
 from agents.imitation import EXPERTS
 from agents.sb3_adapter import PolicyFeatures, PolicyFeaturesVecEnv, PolicyFeaturesWrapper
 from sph4_env.task import RewardWeights, TaskDistribution, sample_tasks
@@ -364,10 +365,10 @@ def _check(cfg: Config) -> None:
         raise ConfigError(f"config key bc.loss = {cfg.bc.loss!r} must be 'nll' or 'mse'")
     if cfg.policy.null_features and not cfg.policy.joint_features:
         raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
-    for key in ("clik_null_gain", "clik_limit_weight"):
-        value = getattr(cfg.bc, key)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise ConfigError(f"config key bc.{key} = {value!r} must be a finite number >= 0")
+    try:  # the expert's own validation, reported under the config keys
+        ClikConfig(null_gain=cfg.bc.clik_null_gain, limit_weight=cfg.bc.clik_limit_weight)
+    except ValueError as err:
+        raise ConfigError(f"config key bc.clik_{err}") from None
     tol = cfg.train.success_tolerance
     if tol is not None and not (math.isfinite(tol) and tol > 0):
         raise ConfigError(f"config key train.success_tolerance = {tol!r} must be a finite number > 0 mm (or null)")
