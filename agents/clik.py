@@ -109,7 +109,7 @@ from numpy.typing import ArrayLike
 
 from sph4_env import kinematics as kin
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, JOINT_NAMES, N_JOINTS, PAPER_ARM, ArmSpec
-from sph4_env.env import DEFAULT_CONTROL_PERIOD
+from sph4_env.params import DEFAULT_CONTROL_PERIOD, EnvParams
 from sph4_env.singular import catalogue
 
 __all__ = [
@@ -122,6 +122,7 @@ __all__ = [
     "ClikStep",
     "ClikSummary",
     "SegmentReference",
+    "controller_for_task",
     "null_direction",
     "segment_deviation",
     "track",
@@ -568,6 +569,21 @@ class ClikController:
                 minus[j] -= h
                 grad[j] += cfg.singular_weight * (distance(plus) - distance(minus)) / (2.0 * h)
         return grad
+
+
+def controller_for_task(params: EnvParams, q_initial: ArrayLike, q_goal: ArrayLike, **config) -> ClikController:
+    """A :class:`ClikController` for one env task, already :meth:`~ClikController.reset` on it.
+
+    Args:
+        params: The env's parameters: its control period is the controller's ``dt``, its joint speeds the
+            rate limits (so the normalized action is the env's action), its arm the controller's.
+        q_initial, q_goal: The task's configurations (4,) [rad, mm, rad, mm].
+        **config: Further :class:`ClikConfig` fields (``method``, ``reference``, ``null_gain``, ...).
+    """
+    cfg = ClikConfig(dt=params.control_period, max_joint_speed=params.joint_speeds, **config)
+    controller = ClikController(cfg, params.arm)
+    controller.reset(q_initial, q_goal)
+    return controller
 
 
 def _headroom(a: np.ndarray, b: np.ndarray) -> float:

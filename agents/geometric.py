@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sph4_env.arm import PAPER_ARM, ArmSpec
+from sph4_env.arm import PAPER_ARM, ArmSpec, short_way
 from sph4_env.geometric import Plan, plan
 from sph4_env.kinematics import forward
 
@@ -87,7 +87,7 @@ class PlanFollower:
         if self.index > n:
             return np.zeros(4, dtype=np.float32)
         delta = self.plan.q[self.index] - q
-        delta[0] = (delta[0] + np.pi) % (2 * np.pi) - np.pi  # q1 turns the short way
+        delta[0] = short_way(delta[0])  # q1 turns the short way
         action = delta / self.step_size
         peak = np.max(np.abs(action))
         if peak > 1.0:

@@ -43,7 +43,6 @@ Units: actions normalized, rewards the env's; nothing here touches joint units e
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -51,7 +50,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 
-from agents.clik import ClikConfig, ClikController
+from agents.clik import ClikConfig, controller_for_task
 from agents.geometric import GeometricExpert, PlanFollower
 
 __all__ = ["EXPERTS", "ClikExpert", "Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std",
@@ -107,10 +106,10 @@ def expert_action(expert: GeometricExpert, q: np.ndarray, step_size: np.ndarray,
     q = np.asarray(q, dtype=np.float64)
     plan_q, n = expert.plan.q, expert.plan.n_div
     index = max(int(floor), int(expert.target_index(q)))
-    delta = _wrapped(plan_q[index] - q)
+    delta = expert.spec.joint_difference(plan_q[index], q)
     while index < n and np.all(np.abs(delta / step_size) <= 1e-9):  # standing on it: the next one
         index += 1
-        delta = _wrapped(plan_q[index] - q)
+        delta = expert.spec.joint_difference(plan_q[index], q)
     action = delta / step_size
     peak = float(np.max(np.abs(action)))
     return (action / peak if peak > 1.0 else action), index
@@ -148,10 +147,8 @@ class ClikExpert:
 
     def reset(self, env: gym.Env) -> None:
         u = env.unwrapped
-        config = ClikConfig(method="dls", reference="projection", dt=u.control_period,
-                            max_joint_speed=tuple(float(v) for v in u.joint_speeds), **self.options)
-        self.controller = ClikController(config, u.arm)
-        self.controller.reset(u.task.q_initial, u.task.q_goal)
+        self.controller = controller_for_task(u.params, u.task.q_initial, u.task.q_goal, method="dls",
+                                              reference="projection", **self.options)
 
     def act(self, q: np.ndarray) -> np.ndarray:
         return self.controller.act_normalized(q)
@@ -163,13 +160,6 @@ def make_labeler(expert: str, clik_options: dict | None = None) -> ExpertLabeler
     if expert not in EXPERTS:
         raise ValueError(f"expert = {expert!r} is not one of {list(EXPERTS)}")
     return ExpertLabeler() if expert == "geometric" else ClikExpert(clik_options)
-
-
-def _wrapped(delta: np.ndarray) -> np.ndarray:
-    """A joint difference with q1 taken the short way round, (-pi, pi]."""
-    delta = np.array(delta, dtype=np.float64)
-    delta[0] = (delta[0] + math.pi) % (2 * math.pi) - math.pi
-    return delta
 
 
 def _rollout(env: gym.Env, n_episodes: int, seed: int, choose: Callable, label: Callable,

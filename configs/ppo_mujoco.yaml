@@ -1,7 +1,7 @@
 # The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): the recipe of ppo.yaml —
 # DAgger of the CLIK expert, then PPO at 1e-4, joint features, trackable tasks — on backend mujoco, 12 M
 # PPO steps. The native vector env steps the 64
-# simulations in one mujoco.batch.Batch call. Every key of scripts/train.py's config dataclasses is listed;
+# simulations in one mujoco.batch.Batch call. Every key of agents/training/config.py's dataclasses is listed;
 # an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
@@ -11,12 +11,12 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
   reward_weights:                 # sph4_env.task.RewardWeights
-    deviation: 1.0                # per mm from the segment, per step (at 0.1 PPO traded accuracy for speed: ~6 mm)
+    deviation: 1.0                # per mm from the segment, per step (why these weights: docs/experiments.md)
     singular: 1.0
     limit: 1.0
     action: 0.01
-    progress: 200.0               # over the whole segment (the env's default 20 makes standing still pay)
-    success: 100.0                # at 20 the policy hovered a few mm short of the goal more often
+    progress: 200.0               # over the whole segment
+    success: 100.0
     singular_margin: 0.05
     limit_margin: 0.02
   task_distribution:              # sph4_env.task.TaskDistribution
@@ -40,18 +40,18 @@ ppo:                              # stable_baselines3.PPO
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  target_kl: 0.03                 # stops an update's epochs early (KL reached 0.05-0.15 once the std was small)
+  target_kl: 0.03                 # stops an update's epochs early
   learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
   activation: tanh
   log_std_init: -0.5
-  log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none (seeds 1, 2 suffered)
+  log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none
   ortho_init: true
-  fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
-  joint_features: true            # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
-  null_features: false            # null-space feature (agents/sb3_adapter.py): the self-motion that centres q2-q4
+  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
+  null_features: false            # null-space feature (agents/features.py): the self-motion that centres q2-q4
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true
@@ -60,7 +60,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 12000000        # PPO's, after 0.22 M of imitation; 25 min with one other run on the 2 cores
+  total_timesteps: 12000000        # PPO's env steps, after 0.22 M of imitation
   n_envs: 64
   seed: 0
   device: cpu
@@ -77,7 +77,7 @@ eval:
   freq: 500000                    # env steps between validations
   n_tasks: 10                     # validation tasks (sampled once with eval.seed)
   seed: 7
-  final: true                     # scripts/evaluate.py report into <run>/eval at the end
+  final: true                     # the evaluation report into <run>/eval at the end
   final_n_tasks: 50
   final_seed: 2024
   final_baselines: [geometric, clik]

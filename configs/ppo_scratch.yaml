@@ -1,7 +1,7 @@
 # PPO from scratch on Sph4StraightPath-v0, analytic backend: the reference run of the imitation comparison
 # (python scripts/train.py --config configs/ppo_scratch.yaml). The same task, reward and PPO settings as
 # ppo.yaml, without the DAgger warm start and with learning_rate 3e-4 over 14 M steps. Every key of
-# scripts/train.py's config dataclasses is listed; an unknown key is an error. Units: s, mm, rad.
+# agents/training/config.py's dataclasses is listed; an unknown key is an error. Units: s, mm, rad.
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: analytic
@@ -10,12 +10,12 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
   reward_weights:                 # sph4_env.task.RewardWeights
-    deviation: 1.0                # per mm from the segment, per step (at 0.1 PPO traded accuracy for speed: ~6 mm)
+    deviation: 1.0                # per mm from the segment, per step (why these weights: docs/experiments.md)
     singular: 1.0
     limit: 1.0
     action: 0.01
-    progress: 200.0               # over the whole segment (the env's default 20 makes standing still pay)
-    success: 100.0                # at 20 the policy hovered a few mm short of the goal more often
+    progress: 200.0               # over the whole segment
+    success: 100.0
     singular_margin: 0.05
     limit_margin: 0.02
   task_distribution:              # sph4_env.task.TaskDistribution
@@ -39,7 +39,7 @@ ppo:                              # stable_baselines3.PPO
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  target_kl: 0.03                 # stops an update's epochs early (KL reached 0.05-0.15 once the std was small)
+  target_kl: 0.03                 # stops an update's epochs early
   learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
@@ -48,9 +48,9 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_init: -0.5
   log_std_final: -3.5             # ceiling on log_std, falling linearly from log_std_init to this (std 0.03); null = none
   ortho_init: true
-  fine_features_mm: 20.0          # fine goal features (agents/sb3_adapter.py): clip(v / 20 mm); 0 = off
-  joint_features: true            # joint-space features (agents/sb3_adapter.py): goal and line errors through the Jacobian
-  null_features: true             # null-space feature (agents/sb3_adapter.py): the self-motion that centres q2-q4
+  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
+  null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true
@@ -59,13 +59,13 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 14000000        # ~10 min at ~23k env-steps/s on 2 cores, final report included
+  total_timesteps: 14000000        # PPO's env steps
   n_envs: 64
   seed: 0
   device: cpu
   torch_threads: 1
   subproc: false                  # MuJoCo only: SubprocVecEnv
-  success_tolerance: 1.5          # mm, the training envs' success ball: a 0.5 mm margin for the 2 mm benchmark (null = env's)
+  success_tolerance: 1.5          # mm, the training envs' success ball: a margin inside the 2 mm benchmark (null = env's)
   checkpoint_freq: 1000000        # env steps
   keep_checkpoints: 2
   log_interval: 1
@@ -76,7 +76,7 @@ eval:
   freq: 500000                    # env steps between validations
   n_tasks: 10                     # validation tasks (sampled once with eval.seed)
   seed: 7
-  final: true                     # scripts/evaluate.py report into <run>/eval at the end
+  final: true                     # the evaluation report into <run>/eval at the end
   final_n_tasks: 50
   final_seed: 2024
   final_baselines: [geometric, clik]

@@ -63,7 +63,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from sph4_env import kinematics
-from sph4_env.arm import PAPER_ARM, REVOLUTE, ArmSpec
+from sph4_env.arm import PAPER_ARM, ArmSpec
+from sph4_env.robotics_toolbox import (
+    M_PER_MM,
+    RTB_POSITION_MASK,
+    RTB_TIP_TOL_MM,
+    rtb_fkine_mm,
+    rtb_joint_scale,
+    rtb_model,
+)
 from sph4_env.singular import catalogue
 
 
@@ -195,64 +203,10 @@ GENERATOR_N_DIV = 10
 GENERATOR_TASKS = 10_000
 #: Feasible tasks whose path points the Robotics Toolbox solves one by one; ``--batch`` caps it.
 RTB_SEGMENTS = 20
-#: Tip tolerance asked of RTB's LM solvers, mm. Their ``tol`` bounds the residual ``E = ½ eᵀ W e`` with ``e``
-#: in metres, so ``tol = ½ (RTB_TIP_TOL_MM · 1e-3)²`` (RTB's default 1e-6 would accept 1.4 mm).
-RTB_TIP_TOL_MM = 1e-6
 #: RTB's ``fkine`` must reproduce :func:`~sph4_env.kinematics.forward` to this, mm.
 RTB_FKINE_TOL_MM = 1e-9
 #: Configurations of the fkine check.
 RTB_FKINE_SAMPLES = 1000
-#: Position-only IK: RTB's Cartesian weights (x, y, z, rx, ry, rz); the 4-DOF arm cannot hold an orientation.
-RTB_POSITION_MASK = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
-#: Metres per millimetre. The RTB model is built in SI units: its LM solvers are tuned for them (in mm
-#: the same warm-started solves took some 70x more iterations, with random restarts, and some failed).
-_M_PER_MM = 1e-3
-
-
-def rtb_joint_scale() -> np.ndarray:
-    """Factors (4,) taking the package's joint vectors [rad, mm, rad, mm] to RTB's [rad, m, rad, m]."""
-    return np.where(REVOLUTE, 1.0, _M_PER_MM)
-
-
-def rtb_model(spec: ArmSpec = PAPER_ARM):
-    """The arm as a ``roboticstoolbox.DHRobot`` (metres and radians), built from ``spec``.
-
-    Every constant comes from :func:`~sph4_env.kinematics.dh_parameters` evaluated at ``q = 0``, so the model
-    is the package's standard-DH table (module docstring of :mod:`sph4_env.kinematics`) by construction:
-    at ``q = 0`` the joint's own parameter is its offset. RTB's conventions: a ``RevoluteDH`` has θ as its
-    variable, ``θ = q + offset`` (link 3: offset +90°); a ``PrismaticDH`` has d as its variable with θ fixed,
-    ``d = q + offset`` (link 4: offset d4). RTB joint vectors are ``q * rtb_joint_scale()``.
-
-    Joint limits are the spec's, except that a continuous joint (q1) gets its range widened by 2π on either
-    side: RTB knows no continuous joint, and its solvers reject a solution outside ``qlim`` and restart
-    from a random configuration, which a base angle stepping across 0° would trigger. Wrap the result
-    with :meth:`ArmSpec.wrap`.
-
-    Raises:
-        ImportError: if roboticstoolbox-python is not installed (the ``bench`` extra).
-    """
-    import roboticstoolbox as rtb
-
-    scale = rtb_joint_scale()
-    widen = np.where(spec.continuous, 2 * math.pi, 0.0)
-    lower, upper = (spec.lower_array - widen) * scale, (spec.upper_array + widen) * scale
-    theta, d, a, alpha = (np.asarray(v, dtype=np.float64) for v in kinematics.dh_parameters(np.zeros(4), spec=spec))
-    links = []
-    for i, revolute in enumerate(REVOLUTE):
-        qlim = [float(lower[i]), float(upper[i])]
-        if revolute:
-            links.append(rtb.RevoluteDH(d=d[i] * _M_PER_MM, a=a[i] * _M_PER_MM, alpha=alpha[i], offset=theta[i],
-                                        qlim=qlim))
-        else:
-            links.append(rtb.PrismaticDH(theta=theta[i], a=a[i] * _M_PER_MM, alpha=alpha[i],
-                                         offset=d[i] * _M_PER_MM, qlim=qlim))
-    return rtb.DHRobot(links, name="sph4 (from ArmSpec)")
-
-
-def rtb_fkine_mm(robot, q: np.ndarray) -> np.ndarray:
-    """Tip positions (n, 3) in mm from RTB's ``fkine`` on package joint vectors ``q`` (n, 4)."""
-    poses = robot.fkine(np.asarray(q, dtype=np.float64).reshape(-1, 4) * rtb_joint_scale())
-    return np.asarray(poses.A).reshape(-1, 4, 4)[:, :3, 3] / _M_PER_MM
 
 
 def _import_rtb() -> tuple[str, str] | None:
@@ -367,10 +321,10 @@ def bench_generator(ctx: Context) -> list[Figure]:
 
     targets = x[:n_seg]  # (S, n_points, 3) mm: the generator's own points
     poses = np.broadcast_to(np.eye(4), targets.shape[:2] + (4, 4)).copy()
-    poses[..., :3, 3] = targets * _M_PER_MM
+    poses[..., :3, 3] = targets * M_PER_MM
     starts = q_start[:n_seg] * scale
     mask = np.array(RTB_POSITION_MASK)
-    tol = 0.5 * (RTB_TIP_TOL_MM * _M_PER_MM) ** 2
+    tol = 0.5 * (RTB_TIP_TOL_MM * M_PER_MM) ** 2
     ets = robot.ets()
     seed = ctx.args.seed
     solve = {
@@ -739,7 +693,7 @@ def bench_vector(ctx: Context) -> list[Figure]:
 
 
 def _policy_features_figures(ctx: Context, native: dict[int, float]) -> list[Figure]:
-    """What the training pipeline adds per vector step: ``agents.sb3_adapter.PolicyFeatures`` (fine goal,
+    """What the training pipeline adds per vector step: ``agents.features.PolicyFeatures`` (fine goal,
     joint-space and null-space features, the default config's) on the N observations of one call, against that call.
 
     Observations: a reset of the native env, so some joints stand on their stops and the limit-aware
@@ -747,15 +701,13 @@ def _policy_features_figures(ctx: Context, native: dict[int, float]) -> list[Fig
     """
     import gymnasium as gym
 
-    from agents.sb3_adapter import PolicyFeatures
-    from sph4_env.arm import DEFAULT_JOINT_SPEEDS
-    from sph4_env.env import DEFAULT_CONTROL_PERIOD
+    from agents.features import PolicyFeatures
 
     n = 64 if 64 in native else max(native)
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
     obs, _ = venv.reset(seed=0)
     venv.close()
-    features = PolicyFeatures.from_env(20.0, True, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD, null_space=True)
+    features = PolicyFeatures(fine_mm=20.0, joint=True, null_space=True, params=venv.params)
     us = time_us(ctx, lambda: features(obs))
     step_us = n / native[n] * 1e6
     return [Figure("policy_features_us", us, "us/call", f"PolicyFeatures (fine + joint + null) on N={n} observations",
@@ -795,8 +747,8 @@ def bench_mujoco(ctx: Context) -> list[Figure]:
             rounds[stem].append(_timed(lambda loop=loop, n=counts[stem]: loop.run(n)) * 1e6 / counts[stem])
     step_s = {"mujoco": env.unwrapped.control_period}
     figures = [Figure("mujoco_step_us", min(rounds["mujoco"]), "us/call",
-                      f"{ENV_ID} backend='mujoco' step (frame_skip {env.unwrapped._backend.frame_skip}, "
-                      f"timestep {env.unwrapped._backend.timestep * 1e3:g} ms), resets included")]
+                      f"{ENV_ID} backend='mujoco' step (frame_skip {env.unwrapped.simulation.frame_skip}, "
+                      f"timestep {env.unwrapped.simulation.timestep * 1e3:g} ms), resets included")]
     if "reacher" in loops:
         step_s["reacher"] = reacher.unwrapped.dt
         per_round = [a / b for a, b in zip(rounds["mujoco"], rounds["reacher"])]
@@ -813,7 +765,7 @@ def bench_mujoco(ctx: Context) -> list[Figure]:
         figures.append(Figure("reacher_step_us", None, "us/call", f"not measured: {why_r}"))
     for loop in loops.values():
         loop.env.close()
-    figures += _bench_mujoco_batch(ctx, env.unwrapped._backend)
+    figures += _bench_mujoco_batch(ctx, env.unwrapped.simulation)
     # The vector envs, with the env part's protocol (whole episodes, auto-resets included), at N = 64.
     import gymnasium as gym
 
@@ -844,7 +796,7 @@ def _bench_mujoco_batch(ctx: Context, backend, n_sims: int = 256) -> list[Figure
         return [Figure("mujoco_batch_speedup", None, "", f"not measured: {e}")]
     m, fs = backend.model, backend.frame_skip
     q0 = backend.data.qpos.copy()
-    ctrl = ctx.rng.uniform(-0.3, 0.3, (n_sims, m.nu)) * backend._ctrl_scale
+    ctrl = ctx.rng.uniform(-0.3, 0.3, (n_sims, m.nu)) * backend.ctrl_scale
     datas = [mujoco.MjData(m) for _ in range(n_sims)]
     for d in datas:
         d.qpos[:] = q0

@@ -160,6 +160,13 @@ class ArmSpec:
         q[..., 2] = np.radians(q[..., 2])
         return q
 
+    def joint_difference(self, q_to: np.ndarray, q_from: np.ndarray) -> np.ndarray:
+        """``q_to - q_from`` (..., 4) with continuous joints (q1) taken the short way round, in [-π, π)."""
+        delta = np.asarray(q_to, dtype=np.float64) - np.asarray(q_from, dtype=np.float64)
+        for i in np.flatnonzero(self.continuous):
+            delta[..., i] = short_way(delta[..., i])
+        return delta
+
     # ------------------------------------------------------------------ checks
     def wrap(self, q: np.ndarray) -> np.ndarray:
         """Return a copy of ``q`` (..., 4) with continuous joints wrapped into ``[lower, lower + 2π)``."""
@@ -205,6 +212,15 @@ class ArmSpec:
         """The allowed range of ``joint`` (0-based) in the paper's units, e.g. ``'[-75°, 180°]'``."""
         text = f"[{_fmt(joint, self.lower[joint])}, {_fmt(joint, self.upper[joint])}]"
         return text + (" (continuous)" if self.continuous[joint] else "")
+
+
+def short_way(angle_difference):
+    """An angle difference (rad; a float or an array) wrapped into [-π, π): the short way round.
+
+    The one definition of the idiom: ``(d + π) mod 2π − π`` (Python's ``%`` and ``np.remainder`` give the
+    same bits for floats).
+    """
+    return np.remainder(angle_difference + math.pi, 2.0 * math.pi) - math.pi
 
 
 def _fmt(joint: int, value: float) -> str:

@@ -12,20 +12,42 @@ import numpy as np
 from gymnasium import spaces
 
 from .arm import DEFAULT_JOINT_SPEEDS, N_JOINTS, PAPER_ARM, ArmSpec
+from .backends import make_backend
+from .kinematics import forward_single
+from .params import (
+    BACKENDS,
+    DEFAULT_CONTROL_PERIOD,
+    DEFAULT_SUCCESS_TOLERANCE,
+    OBS,
+    OBS_SIZE,
+    EnvParams,
+    EnvParamsView,
+    action_space,
+    observation_space,
+    observe_single,
+)
 from .singular import catalogue
-from .task import RewardWeights, Task, TaskBatch, TaskDistribution, pinned_task, sample_task_batch
+from .task import (
+    REWARD_TERMS,
+    RewardWeights,
+    Task,
+    TaskBatch,
+    TaskDistribution,
+    pinned_options,
+    pinned_task,
+    reward_terms_single,
+    sample_task_batch,
+    segment_state_single,
+)
 
-__all__ = ["DEFAULT_JOINT_SPEEDS", "OBS_SIZE", "Sph4StraightPathEnv", "Sph4StraightPathGoalEnv", "make_env"]
+__all__ = ["BACKENDS", "DEFAULT_CONTROL_PERIOD", "DEFAULT_JOINT_SPEEDS", "DEFAULT_SUCCESS_TOLERANCE", "OBS",
+           "OBS_SIZE", "Sph4StraightPathEnv", "Sph4StraightPathGoalEnv", "make_env"]
 
-DEFAULT_CONTROL_PERIOD = 0.05  # s
-DEFAULT_SUCCESS_TOLERANCE = 2.0  # mm
-OBS_SIZE = 24
 TASK_BUFFER = 64  # tasks sampled (and planned) at once for the coming resets
-BACKENDS = ("analytic", "mujoco")
 OBSERVATION_MODES = ("vector", "goal")
 
 
-class Sph4StraightPathEnv(gym.Env):
+class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     """Move the tip of the spherical arm along a straight segment and arrive at its end.
 
     The arm is the 4-DOF spherical manipulator of Ehsan's paper (q1 base rotation, q2 vertical slide,
@@ -55,6 +77,9 @@ class Sph4StraightPathEnv(gym.Env):
     | 18 | distance to the goal | / (2√3 R) |
     | 19 | singular distance (normalized, see :mod:`sph4_env.singular`) | capped at 1 |
     | 20–23 | previous action | — |
+
+    The slices have names in :data:`sph4_env.params.OBS` (``OBS.deviation``, ``OBS.goal``, ...); the scales
+    are :class:`~sph4_env.params.EnvParams`' (``env.unwrapped.params.reach`` is R).
 
     With ``observation_mode="goal"`` the space is a ``Dict`` with ``observation`` (the 24 values),
     ``achieved_goal`` (tip / R) and ``desired_goal`` (goal / R), and :meth:`compute_reward` recomputes the
@@ -127,67 +152,32 @@ class Sph4StraightPathEnv(gym.Env):
         render_mode: str | None = None,
         mujoco_options: dict | None = None,
     ):
-        if backend not in BACKENDS:
-            raise ValueError(f"backend = {backend!r} is not one of {list(BACKENDS)}")
-        if mujoco_options and backend != "mujoco":
-            raise ValueError(f"mujoco_options = {mujoco_options!r} given with backend = {backend!r}; they need "
-                             "backend='mujoco'")
         if observation_mode not in OBSERVATION_MODES:
             raise ValueError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r} is not one of {self.metadata['render_modes']} or None")
-        if not (math.isfinite(control_period) and control_period > 0):
-            raise ValueError(f"control_period = {control_period!r} s must be finite and > 0")
-        speeds = np.asarray(joint_speeds, dtype=np.float64)
-        if speeds.shape != (N_JOINTS,) or not np.all(np.isfinite(speeds) & (speeds > 0)):
-            raise ValueError(f"joint_speeds = {joint_speeds!r} must be 4 finite values > 0 (rad/s, mm/s, rad/s, mm/s)")
-        if not (math.isfinite(success_tolerance) and success_tolerance > 0):
-            raise ValueError(f"success_tolerance = {success_tolerance!r} mm must be finite and > 0")
-        self.arm = arm
-        self.backend = backend
-        self.weights = reward_weights if isinstance(reward_weights, RewardWeights) else RewardWeights(**(reward_weights or {}))
-        self.task_distribution = (task_distribution if isinstance(task_distribution, TaskDistribution)
-                                  else TaskDistribution(**(task_distribution or {})))
-        self.task_distribution.box(arm)  # validate now, not at the first reset
-        self.control_period = float(control_period)
-        self.joint_speeds = speeds
-        self.success_tolerance = float(success_tolerance)
+        #: The validated parameters every part of the step reads (:class:`~sph4_env.params.EnvParams`).
+        self.params = EnvParams(backend=backend, arm=arm, reward_weights=reward_weights,
+                                control_period=control_period, joint_speeds=joint_speeds,
+                                success_tolerance=success_tolerance, task_distribution=task_distribution,
+                                mujoco_options=mujoco_options)
         self.observation_mode = observation_mode
         self.render_mode = render_mode
         self.catalogue = catalogue(arm)
-        self._backend = None  # None: the analytic backend, integrated inline in step()
-        if backend == "mujoco":
-            from .backends.mujoco import DEFAULT_TIMESTEP, MujocoBackend, MujocoParams  # MuJoCo only when asked for
+        #: The simulation backend (:mod:`sph4_env.backends`): the analytic integrator or a MuJoCo model.
+        self.simulation = make_backend(self.params)
 
-            options = dict(mujoco_options or {})
-            timestep = options.pop("timestep", DEFAULT_TIMESTEP)
-            valid = ["timestep", *MujocoParams.__dataclass_fields__]
-            unknown = sorted(set(options) - set(valid))
-            if unknown:
-                raise ValueError(f"unknown mujoco_options {unknown}; valid: {valid}")
-            self._backend = MujocoBackend(arm, control_period=self.control_period, joint_speeds=tuple(speeds),
-                                          timestep=float(timestep), params=MujocoParams(**options))
-
-        self.action_space = spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float32)
-        vector = spaces.Box(-1.0, 1.0, (OBS_SIZE,), np.float32)
+        self.action_space = action_space()
+        vector = observation_space()
         if observation_mode == "vector":
             self.observation_space = vector
         else:
             goal = spaces.Box(-1.0, 1.0, (3,), np.float32)
             self.observation_space = spaces.Dict({"observation": vector, "achieved_goal": goal, "desired_goal": goal})
 
-        # Plain-float constants for the step (numpy calls on scalars cost ~1 µs each).
-        self._step = [float(v) * self.control_period for v in speeds]
-        self._lo = list(arm.lower)
-        self._hi = list(arm.upper)
-        self._range = [h - lo for lo, h in zip(self._lo, self._hi)]
-        self._limited = [not c for c in arm.continuous]
-        self._reach = arm.d1 + arm.d4 + arm.upper[1] + arm.upper[3]
-        self._two_r = 2.0 * self._reach
-        self._dist_scale = 2.0 * math.sqrt(3.0) * self._reach
-
         self.task: Task | None = None
-        self._q: list[float] = [0.0] * N_JOINTS
+        self._q: list[float] = self.simulation.joints().tolist()
+        self._tip_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._trace: list[tuple[float, float, float]] = []
         self._renderer = None
         self._framed: Task | None = None
@@ -198,28 +188,20 @@ class Sph4StraightPathEnv(gym.Env):
     # ================================================================== gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        pinned = {k: options.pop(k) for k in ("q_initial", "q_goal") if k in options}
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; valid: ['q_initial', 'q_goal']")
-        if pinned:
-            if set(pinned) != {"q_initial", "q_goal"}:
-                raise ValueError("reset options must give both 'q_initial' and 'q_goal' (paper units)")
-            self.task = pinned_task(pinned["q_initial"], pinned["q_goal"], spec=self.arm,
-                                    n_div=self.task_distribution.n_div)
+        pinned = pinned_options(options)
+        if pinned is not None:
+            self.task = pinned_task(*pinned, spec=self.arm, n_div=self.task_distribution.n_div)
         else:
             self.task = self._next_sampled_task(reseeded=seed is not None)
         self._set_line(self.task)
-        self._q = [float(v) for v in self.task.q_initial]
-        if self._backend is not None:
-            self._backend.reset(self.task.q_initial)
-            self._q = self._backend.joints().tolist()
+        self.simulation.reset(self.task.q_initial)
+        self._q = self.simulation.joints().tolist()
         self._prev_action = [0.0] * N_JOINTS
-        tip = self._tip()
-        self._progress = self._line_state(tip)[3]
+        tip = forward_single(self._q, self.arm)
+        dev, dv, self._progress, g, goal_dist = segment_state_single(tip, self._a, self._u, self._b, self._length)
         self._trace = [tip]
-        obs, info = self._observe(tip, {"deviation": 0.0, "singular": 0.0, "limit": 0.0, "action": 0.0,
-                                        "progress": 0.0, "success": 0.0}, success=False)
+        zero = {term: 0.0 for term in REWARD_TERMS}
+        obs, info = self._observe(tip, dev, dv, g, goal_dist, self.catalogue.distance_single(self._q), zero, False)
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -235,57 +217,26 @@ class Sph4StraightPathEnv(gym.Env):
                 raise ValueError(f"action must have shape ({N_JOINTS},), got {np.shape(action)}")
             a = arr.reshape(-1).tolist()
         for j in range(N_JOINTS):
-            if not math.isfinite(a[j]):
-                raise ValueError(f"action[{j}] = {a[j]!r} is not finite (allowed range [-1, 1]); state unchanged")
-        act_sq = 0.0
-        for j in range(N_JOINTS):
             v = a[j]
-            v = -1.0 if v < -1.0 else (min(v, 1.0))  # clipped like Gymnasium's Box actions
-            a[j] = v
-            act_sq += v * v
-        if self._backend is None:  # analytic: the joints integrate the commanded velocities exactly
-            q = self._q
-            new_q = [0.0] * N_JOINTS
-            for j in range(N_JOINTS):
-                x = q[j] + a[j] * self._step[j]
-                if self._limited[j]:  # mechanical stop
-                    x = self._lo[j] if x < self._lo[j] else (min(x, self._hi[j]))
-                else:
-                    x = self._lo[j] + (x - self._lo[j]) % (2.0 * math.pi)
-                new_q[j] = x
-            self._q = new_q
-            tip = self._tip()
-        else:  # MuJoCo: the action moves the servo targets; the joints are what the physics made of them
-            new_q, tip = self._backend.advance(a)  # a: checked and clipped above
-            self._q = new_q
-        dev, _, _, progress, goal_dist = self._line_state(tip)
-        sing = self.catalogue.distance_single(new_q, check=False)  # new_q is finite: the action was checked
-        w = self.weights
-        sing_pen = max(0.0, 1.0 - sing / w.singular_margin) ** 2
-        lim_pen = 0.0
-        for j in range(N_JOINTS):
-            if self._limited[j]:
-                m = min(new_q[j] - self._lo[j], self._hi[j] - new_q[j]) / self._range[j]
-                if m < w.limit_margin:
-                    lim_pen += (1.0 - m / w.limit_margin) ** 2
-        success = goal_dist <= self.success_tolerance
-        terms = {
-            "deviation": -w.deviation * dev,
-            "singular": -w.singular * sing_pen,
-            "limit": -w.limit * lim_pen,
-            "action": -w.action * act_sq / N_JOINTS,
-            "progress": w.progress * (progress - self._progress),
-            "success": w.success if success else 0.0,
-        }
+            if not math.isfinite(v):
+                raise ValueError(f"action[{j}] = {v!r} is not finite (allowed range [-1, 1]); state unchanged")
+            a[j] = -1.0 if v < -1.0 else (min(v, 1.0))  # clipped like Gymnasium's Box actions
+        q, tip = self.simulation.advance(a)  # the analytic integrator, or the servo targets under MuJoCo
+        self._q = q
+        dev, dv, progress, g, goal_dist = segment_state_single(tip, self._a, self._u, self._b, self._length)
+        sing = self.catalogue.distance_single(q, check=False)  # q is finite: the action was checked
+        p = self.params
+        success = goal_dist <= p.success_tolerance
+        terms = reward_terms_single(p, q, a, dev, sing, progress - self._progress, success)
         self._progress = progress
         self._prev_action = a
         self._trace.append(tip)
-        obs, info = self._observe(tip, terms, success, dev=dev, sing=sing)
+        obs, info = self._observe(tip, dev, dv, g, goal_dist, sing, terms, success)
         if self.observation_mode == "goal":
             reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))  # GoalEnv only
-        else:
-            reward = (terms["deviation"] + terms["singular"] + terms["limit"] + terms["action"]
-                      + terms["progress"] + terms["success"])
+        else:  # the terms in REWARD_TERMS order (a plain sum: this runs every step)
+            reward = (terms["deviation"] + terms["singular"] + terms["limit"] + terms["action"] + terms["progress"]
+                      + terms["success"])
         if self.render_mode == "human":
             self.render()
         return obs, reward, bool(success), False, info
@@ -295,24 +246,14 @@ class Sph4StraightPathEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
         if self._renderer is None:
-            if self._backend is None:
-                from .render import ArmRenderer  # drawing code only when rendering
-
-                self._renderer = ArmRenderer(self.arm)
-            else:
-                from .backends.mujoco import MujocoRenderer
-
-                self._renderer = MujocoRenderer(self._backend.model)
+            self._renderer = self.simulation.make_renderer()
         if self._framed is not self.task:  # frame each task once: column, segment, the plan's arm poses
             plan_q = self.task.plan.q
             pivots = np.stack([np.zeros(len(plan_q)), np.zeros(len(plan_q)), self.arm.d1 + plan_q[:, 1]], axis=1)
             self._renderer.frame_points(np.concatenate([[[0.0, 0.0, 0.0]], pivots, self.task.plan.tip,
                                                         [self.task.start, self.task.end]]))
             self._framed = self.task
-        if self._backend is None:
-            frame = self._renderer.draw(np.array(self._q), self.task.start, self.task.end, np.array(self._trace))
-        else:
-            frame = self._renderer.draw(self._backend.data, self.task.start, self.task.end, np.array(self._trace))
+        frame = self.simulation.draw(self._renderer, self.task.start, self.task.end, np.array(self._trace))
         if self.render_mode == "human":
             if self._window is None:
                 from .render import HumanWindow
@@ -329,6 +270,23 @@ class Sph4StraightPathEnv(gym.Env):
         if self._window is not None:
             self._window.close()
             self._window = None
+
+    # ================================================================== state
+    @property
+    def joints(self) -> np.ndarray:
+        """Current joints (4,), internal units (a copy): measured on the MuJoCo backend."""
+        return np.array(self._q)
+
+    @property
+    def commanded_joints(self) -> np.ndarray:
+        """Where the actions so far have commanded the joints (4,): the servo targets on MuJoCo, the
+        joints themselves on the analytic backend. Feeding a plan open loop drives these, not ``joints``."""
+        return self.simulation.targets()
+
+    @property
+    def tip(self) -> np.ndarray:
+        """The tip (3,) mm after the last reset or step (a copy; the same as ``info["ee_position_mm"]``)."""
+        return np.array(self._tip_mm)
 
     # ================================================================== internals
     def _next_sampled_task(self, reseeded: bool) -> Task:
@@ -353,56 +311,10 @@ class Sph4StraightPathEnv(gym.Env):
         self._u = [c / self._length for c in d]
         self._line_start = tuple(self._a)  # immutable: safe to hand out in every info
 
-    def _normalized_joints(self, q) -> tuple[float, float, float]:
-        """q2, q3, q4 mapped from their ranges to [−1, 1] (MuJoCo's soft limits may pass a stop by ~1.5 mm:
-        clamped there, so the observation stays in its Box)."""
-        lo, rng = self._lo, self._range
-        values = (2.0 * (q[1] - lo[1]) / rng[1] - 1.0, 2.0 * (q[2] - lo[2]) / rng[2] - 1.0,
-                  2.0 * (q[3] - lo[3]) / rng[3] - 1.0)
-        if self._backend is None:
-            return values  # the analytic backend never leaves the box
-        return tuple(-1.0 if v < -1.0 else (min(v, 1.0)) for v in values)
-
-    def _tip(self) -> tuple[float, float, float]:
-        q1, q2, q3, q4 = self._q
-        r = q4 + self.arm.d4
-        c3 = math.cos(q3)
-        return (r * math.cos(q1) * c3, r * math.sin(q1) * c3, r * math.sin(q3) + q2 + self.arm.d1)
-
-    def _line_state(self, tip):
-        """(deviation mm, deviation vector, closest point, progress t, distance to goal mm)."""
-        a, u, b = self._a, self._u, self._b
-        rel = (tip[0] - a[0], tip[1] - a[1], tip[2] - a[2])
-        s = rel[0] * u[0] + rel[1] * u[1] + rel[2] * u[2]
-        s = 0.0 if s < 0.0 else (min(s, self._length))
-        closest = (a[0] + s * u[0], a[1] + s * u[1], a[2] + s * u[2])
-        dv = (tip[0] - closest[0], tip[1] - closest[1], tip[2] - closest[2])
-        dev = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-        g = (b[0] - tip[0], b[1] - tip[1], b[2] - tip[2])
-        goal_dist = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-        self._dv, self._g = dv, g
-        return dev, dv, closest, s / self._length, goal_dist
-
-    def _observe(self, tip, terms: dict, success: bool, *, dev: float | None = None, sing: float | None = None):
-        if dev is None:
-            dev, _, _, _, _ = self._line_state(tip)
-        if sing is None:
-            sing = self.catalogue.distance_single(self._q)
-        q = self._q
-        r, two_r = self._reach, self._two_r
-        dv, g = self._dv, self._g
-        goal_dist = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-        vec = [
-            math.sin(q[0]), math.cos(q[0]),
-            *self._normalized_joints(q),
-            tip[0] / r, tip[1] / r, tip[2] / r,
-            dv[0] / two_r, dv[1] / two_r, dv[2] / two_r,
-            g[0] / two_r, g[1] / two_r, g[2] / two_r,
-            self._u[0], self._u[1], self._u[2],
-            self._progress, goal_dist / self._dist_scale, min(1.0, sing),
-            *self._prev_action,
-        ]
-        obs = np.array(vec, dtype=np.float32)  # every entry is within [-1, 1] by construction (see the table)
+    def _observe(self, tip, dev: float, dv, g, goal_dist: float, sing: float, terms: dict, success: bool):
+        self._tip_mm = tip
+        obs = observe_single(self.params, self._q, tip, dv, g, self._u, self._progress, goal_dist, sing,
+                             self._prev_action)
         info = {
             "reward_terms": terms,
             "deviation_mm": dev,
@@ -413,21 +325,11 @@ class Sph4StraightPathEnv(gym.Env):
             "line_start": self._line_start,
         }
         if self.observation_mode == "goal":
+            r = self.params.reach
             obs = {"observation": obs,
                    "achieved_goal": np.array([tip[0] / r, tip[1] / r, tip[2] / r], dtype=np.float32),
                    "desired_goal": np.array([self._b[0] / r, self._b[1] / r, self._b[2] / r], dtype=np.float32)}
         return obs, info
-
-    @property
-    def joints(self) -> np.ndarray:
-        """Current joints (4,), internal units (a copy): measured on the MuJoCo backend."""
-        return np.array(self._q)
-
-    @property
-    def commanded_joints(self) -> np.ndarray:
-        """Where the actions so far have commanded the joints (4,): the servo targets on MuJoCo, the
-        joints themselves on the analytic backend. Feeding a plan open loop drives these, not ``joints``."""
-        return np.array(self._q) if self._backend is None else self._backend.targets()
 
 
 class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
@@ -456,8 +358,9 @@ class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
         Returns:
             (...) float64 rewards.
         """
-        achieved = np.asarray(achieved_goal, dtype=np.float64) * self._reach
-        desired = np.asarray(desired_goal, dtype=np.float64) * self._reach
+        reach = self.params.reach
+        achieved = np.asarray(achieved_goal, dtype=np.float64) * reach
+        desired = np.asarray(desired_goal, dtype=np.float64) * reach
         if isinstance(info, dict):
             start = np.asarray(info["line_start"], dtype=np.float64)
         else:

@@ -65,7 +65,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .arm import JOINT_NAMES, LIMIT_TOLERANCE, PAPER_ARM, REVOLUTE, ArmSpec
+from .arm import JOINT_NAMES, LIMIT_TOLERANCE, PAPER_ARM, REVOLUTE, ArmSpec, short_way
 from .kinematics import forward
 
 __all__ = ["BatchPlan", "Plan", "plan", "plan_batch", "plan_report"]
@@ -365,7 +365,7 @@ def plan_report(p: Plan, *, spec: ArmSpec = PAPER_ARM, substeps: int = 50) -> di
 
     q = p.q
     steps = np.diff(q, axis=0)
-    steps[:, 0] = np.remainder(steps[:, 0] + math.pi, _TWO_PI) - math.pi
+    steps[:, 0] = short_way(steps[:, 0])
     abs_steps = np.abs(steps)
     step_paper = ArmSpec.to_paper_units(abs_steps)
     dq2_sign = np.sign(p.q_goal[1] - p.q_initial[1])
@@ -393,7 +393,7 @@ def plan_report(p: Plan, *, spec: ArmSpec = PAPER_ARM, substeps: int = 50) -> di
         for j, v in st.fixed.items():
             off = valid[:, j] - v
             if spec.continuous[j]:
-                off = np.remainder(off + math.pi, _TWO_PI) - math.pi
+                off = short_way(off)
             d += (off / spec.range_array[j]) ** 2
         per_set[f"#{i} {name}"] = float(np.sqrt(d.min())) if len(d) else None
     return {

@@ -34,6 +34,7 @@ Reconstructed from the paper (its OCR copy is garbled in places):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -50,6 +51,8 @@ __all__ = [
     "dh_table",
     "forward",
     "forward_pose",
+    "forward_rows",
+    "forward_single",
     "inverse_pose",
     "inverse_position",
     "jacobian",
@@ -240,6 +243,31 @@ def forward(q: ArrayLike, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:
     out[..., 1] = rc3 * np.sin(q[..., 0])
     out[..., 2] = r * np.sin(q[..., 2]) + q[..., 1] + spec.d1
     return out
+
+
+def forward_single(q: Sequence[float], spec: ArmSpec = PAPER_ARM) -> tuple[float, float, float]:
+    """:func:`forward` of one configuration of plain floats, as a tuple of floats (mm): no checks.
+
+    The env's per-step path, where numpy calls on 4-vectors would cost more than the arithmetic. It uses
+    ``math.cos``/``math.sin``, which may differ from numpy's in the last bit.
+    """
+    q1, q2, q3, q4 = q
+    r = q4 + spec.d4
+    c3 = math.cos(q3)
+    return (r * math.cos(q1) * c3, r * math.sin(q1) * c3, r * math.sin(q3) + q2 + spec.d1)
+
+
+def forward_rows(q: np.ndarray, spec: ArmSpec = PAPER_ARM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`forward` of N configurations given as rows (4, N) (structure of arrays): ``(x, y, z)``, rows (N,)
+    in mm; no checks.
+
+    The native vector env's per-step path: every operation runs on contiguous rows, and the caller keeps its
+    joints finite and inside the box. The same arithmetic as :func:`forward`, the same bits.
+    """
+    q1, q2, q3, q4 = q
+    r = q4 + spec.d4
+    rc3 = r * np.cos(q3)
+    return rc3 * np.cos(q1), rc3 * np.sin(q1), r * np.sin(q3) + q2 + spec.d1
 
 
 def jacobian(q: ArrayLike, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:

@@ -44,7 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .arm import JOINT_NAMES, N_JOINTS, PAPER_ARM, REVOLUTE, ArmSpec
+from .arm import JOINT_NAMES, N_JOINTS, PAPER_ARM, REVOLUTE, ArmSpec, short_way
+from .files import atomic_write_text
 
 __all__ = [
     "PAPER_SETS",
@@ -214,7 +215,7 @@ class Catalogue:
         """Squared normalized distance to each minimal set, shape (..., S); ``q`` already validated."""
         offsets = q[..., self._pair_joint] - self._pair_value
         if self._pair_wrap.any():
-            offsets = np.where(self._pair_wrap, np.remainder(offsets + math.pi, 2 * math.pi) - math.pi, offsets)
+            offsets = np.where(self._pair_wrap, short_way(offsets), offsets)
         offsets *= self._pair_inv_scale
         return np.square(offsets, out=offsets) @ self._incidence
 
@@ -230,6 +231,26 @@ class Catalogue:
         if check and (len(q) != N_JOINTS or not all(math.isfinite(v) for v in q)):
             self.spec.validate_joints(np.asarray(q, dtype=np.float64), check_limits=False)
         return math.sqrt(self._squared_min(q))
+
+    def distance_rows(self, rows: Sequence[np.ndarray]) -> np.ndarray:
+        """:meth:`distance` for joints given as rows (structure of arrays): ``rows`` (4, N) -> (N,).
+
+        The native vector env's per-step path: the env keeps its joints as (4, N) rows and inside the
+        box, so nothing is validated, and one row operation per (joint, value) pair of the catalogue
+        replaces the (N, P) temporaries of :meth:`distance` (the same sets and pairs, the same values).
+        """
+        squared = [np.square((rows[j] - v) * inv) if not wrap else
+                   np.square(short_way(rows[j] - v) * inv)
+                   for j, v, inv, wrap in self._pair_list]
+        best = None
+        for members in self._set_pairs:
+            total = squared[members[0]]
+            for k in members[1:]:
+                total = total + squared[k]
+            best = total if best is None else np.minimum(best, total)
+        if best is None:  # an arm without singular sets
+            return np.full(np.shape(rows[0]), np.inf)
+        return np.sqrt(best)
 
     def nearest(self, q: np.ndarray) -> np.ndarray:
         """Index (into :attr:`sets`) of the nearest minimal set for each configuration, shape (...)."""
@@ -328,11 +349,7 @@ def _spec_json(spec: ArmSpec) -> dict:
 def write_shipped_catalogue(path: Path | None = None) -> Path:
     """Derive the paper arm's catalogue and write it (atomically) where the package reads it."""
     path = path or Path(__file__).with_name("data") / CATALOGUE_FILE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(derive_catalogue(PAPER_ARM).to_json(), indent=1) + "\n")
-    tmp.replace(path)
-    return path
+    return atomic_write_text(path, json.dumps(derive_catalogue(PAPER_ARM).to_json(), indent=1) + "\n")
 
 
 # ============================================================================================ CLI

@@ -5,16 +5,22 @@ from FK(q_initial) to FK(q_goal) and arrive at the goal. Sampled tasks are those
 generator can plan (re-planning included: then the re-planned start is the episode's start and the
 segment runs from there), so every task has an expert plan.
 
-Everything here is shared by the single env, the vector env and the evaluation: scalar helpers (plain
-floats, for ``env.step``) and batched ones (numpy, for the vector env) compute the same quantities.
+The scoring is defined here once, for the single env, the vector env and the goal env's
+``compute_reward``: the tip's state relative to the segment (:func:`segment_state_single` /
+:func:`segment_state_batch`) and the reward terms (:data:`REWARD_TERMS`, :func:`reward_terms_single` /
+:func:`reward_terms_batch`). Each comes as a scalar kernel on plain floats (``env.step``, where a numpy call
+on a 3-vector costs more than the arithmetic) and a batched one on rows of N sub-envs; they compute the same
+formulas, and ``tests/test_contract.py`` checks them against each other.
 Units: joints internal [rad, mm, rad, mm]; lengths mm.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,8 +28,15 @@ from .arm import PAPER_ARM, ArmSpec
 from .geometric import BatchPlan, Plan, plan, plan_batch
 from .kinematics import forward
 
-__all__ = ["RewardWeights", "Task", "TaskBatch", "TaskDistribution", "pinned_task", "reachable_on_branch", "sample_task",
-           "sample_task_batch", "sample_tasks", "trackable"]
+if TYPE_CHECKING:
+    from .params import EnvParams
+
+__all__ = ["REWARD_TERMS", "RewardWeights", "Task", "TaskBatch", "TaskDistribution", "pinned_options", "pinned_task",
+           "reachable_on_branch", "reward_terms_batch", "reward_terms_single", "sample_task", "sample_task_batch",
+           "sample_tasks", "segment_state_batch", "segment_state_single", "trackable"]
+
+#: The reward's terms, in the order of ``info["reward_terms"]`` (see :class:`RewardWeights`).
+REWARD_TERMS: tuple[str, ...] = ("deviation", "singular", "limit", "action", "progress", "success")
 
 
 @dataclass(frozen=True)
@@ -47,7 +60,7 @@ class RewardWeights:
     singular: float = 1.0
     limit: float = 1.0
     action: float = 0.01
-    progress: float = 200.0  # over the whole segment; at 20 standing still out-scored the expert's return
+    progress: float = 200.0
     success: float = 20.0
     singular_margin: float = 0.05
     limit_margin: float = 0.02
@@ -61,6 +74,97 @@ class RewardWeights:
                 raise ValueError(f"{name} = {getattr(self, name)!r} must be > 0")
 
 
+# ============================================================================================ scoring
+def segment_state_single(tip: Sequence[float], start: Sequence[float], direction: Sequence[float],
+                         end: Sequence[float], length: float):
+    """The tip relative to the segment, plain floats.
+
+    Args:
+        tip, start, end: (3,) mm; direction: the segment's unit vector (3,); length: its length, mm.
+
+    Returns:
+        ``(deviation, deviation_vector, progress, goal_vector, goal_distance)``: the distance (mm) and the
+        vector tip − nearest point of the segment (3,), the progress t ∈ [0, 1] of that point, the vector
+        goal − tip (3,) and its length (mm).
+    """
+    a, u, b = start, direction, end
+    rel = (tip[0] - a[0], tip[1] - a[1], tip[2] - a[2])
+    s = rel[0] * u[0] + rel[1] * u[1] + rel[2] * u[2]
+    s = 0.0 if s < 0.0 else (min(s, length))
+    closest = (a[0] + s * u[0], a[1] + s * u[1], a[2] + s * u[2])
+    dv = (tip[0] - closest[0], tip[1] - closest[1], tip[2] - closest[2])
+    deviation = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+    g = (b[0] - tip[0], b[1] - tip[1], b[2] - tip[2])
+    goal_distance = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+    return deviation, dv, s / length, g, goal_distance
+
+
+def segment_state_batch(tip: Sequence[np.ndarray], start: np.ndarray, direction: np.ndarray, end: np.ndarray,
+                        length: np.ndarray):
+    """:func:`segment_state_single` for N segments: ``tip`` 3 rows (N,), ``start``, ``direction``, ``end``
+    (3, N), ``length`` (N,). Returns the same five quantities, vectors as 3-tuples of rows (N,)."""
+    st, u = start, direction
+    rel = (tip[0] - st[0], tip[1] - st[1], tip[2] - st[2])
+    s = np.clip(rel[0] * u[0] + rel[1] * u[1] + rel[2] * u[2], 0.0, length)
+    dv = (rel[0] - s * u[0], rel[1] - s * u[1], rel[2] - s * u[2])
+    g = (end[0] - tip[0], end[1] - tip[1], end[2] - tip[2])
+    deviation = np.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+    goal_distance = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+    return deviation, dv, s / length, g, goal_distance
+
+
+def reward_terms_single(p: EnvParams, q: Sequence[float], action: Sequence[float], deviation: float,
+                        singular_distance: float, progress_gain: float, success: bool) -> dict[str, float]:
+    """The signed reward terms of one step (their sum is the reward), plain floats.
+
+    Args:
+        p: the env's parameters (weights, joint limits).
+        q: joints after the step (4,); action: the clipped action (4,); deviation: mm from the segment;
+        singular_distance: normalized; progress_gain: increase of the progress t in this step; success: the
+        tip is in the success ball.
+    """
+    w, lo, hi, rng = p.reward_weights, p.arm.lower, p.arm.upper, p.joint_ranges
+    margin = w.limit_margin
+    s = 1.0 - singular_distance / w.singular_margin
+    singular_penalty = s**2 if s > 0.0 else 0.0  # max(0, s)² without the builtin call
+    limit_penalty = 0.0
+    for j in p.limited_joints:
+        m = min(q[j] - lo[j], hi[j] - q[j]) / rng[j]
+        if m < margin:
+            limit_penalty += (1.0 - m / margin) ** 2
+    a0, a1, a2, a3 = action
+    return {
+        "deviation": -w.deviation * deviation,
+        "singular": -w.singular * singular_penalty,
+        "limit": -w.limit * limit_penalty,
+        "action": -w.action * (a0 * a0 + a1 * a1 + a2 * a2 + a3 * a3) / 4,
+        "progress": w.progress * progress_gain,
+        "success": w.success if success else 0.0,
+    }
+
+
+def reward_terms_batch(p: EnvParams, q: np.ndarray, action: np.ndarray, deviation: np.ndarray,
+                       singular_distance: np.ndarray, progress_gain: np.ndarray,
+                       success: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`reward_terms_single` for N sub-envs: ``q`` and ``action`` (4, N), the rest (N,)."""
+    w, lo, hi, rng = p.reward_weights, p.arm.lower, p.arm.upper, p.joint_ranges
+    singular_penalty = np.square(np.maximum(0.0, 1.0 - singular_distance / w.singular_margin))
+    limit_penalty = np.zeros(q.shape[1])
+    for j in p.limited_joints:
+        m = np.minimum(q[j] - lo[j], hi[j] - q[j]) / rng[j]
+        limit_penalty += np.square(np.maximum(0.0, 1.0 - m / w.limit_margin))
+    a = action
+    return {
+        "deviation": -w.deviation * deviation,
+        "singular": -w.singular * singular_penalty,
+        "limit": -w.limit * limit_penalty,
+        "action": -w.action * (a[0] * a[0] + a[1] * a[1] + a[2] * a[2] + a[3] * a[3]) / 4,
+        "progress": w.progress * progress_gain,
+        "success": w.success * success,
+    }
+
+
+# ============================================================================================ tasks
 @dataclass(frozen=True)
 class TaskDistribution:
     """Where sampled tasks come from: both configurations uniform in a sub-box of the joint box.
@@ -81,6 +185,15 @@ class TaskDistribution:
     n_div: int = 20
     max_tries: int = 1000
     trackable_only: bool = False
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.n_div, numbers.Integral) and not isinstance(self.n_div, bool) and self.n_div >= 1):
+            raise ValueError(f"task distribution n_div = {self.n_div!r} must be an integer >= 1")
+        if not (isinstance(self.max_tries, numbers.Integral) and not isinstance(self.max_tries, bool)
+                and self.max_tries >= 1):
+            raise ValueError(f"task distribution max_tries = {self.max_tries!r} must be an integer >= 1")
+        if not (math.isfinite(self.min_length_mm) and self.min_length_mm >= 0):
+            raise ValueError(f"task distribution min_length_mm = {self.min_length_mm!r} must be finite and >= 0")
 
     def box(self, spec: ArmSpec) -> tuple[np.ndarray, np.ndarray]:
         """The sampling box in internal units, checked against the arm's limits."""
@@ -185,6 +298,20 @@ def pinned_task(q_initial_paper: Sequence[float], q_goal_paper: Sequence[float],
         raise ValueError(f"the segment from q_initial {list(q_initial_paper)} to q_goal {list(q_goal_paper)} "
                          f"cannot be planned: {p.reason}")
     return _task_from_plan(p, spec)
+
+
+def pinned_options(options: dict | None) -> tuple | None:
+    """``(q_initial, q_goal)`` of an env's ``reset(options=...)`` (paper units, as given), or ``None`` when no task is
+    pinned; ``ValueError`` for an unknown option or only one of the two."""
+    options = dict(options or {})
+    pinned = {k: options.pop(k) for k in ("q_initial", "q_goal") if k in options}
+    if options:
+        raise ValueError(f"unknown reset options {sorted(options)}; valid: ['q_initial', 'q_goal']")
+    if not pinned:
+        return None
+    if set(pinned) != {"q_initial", "q_goal"}:
+        raise ValueError("reset options must give both 'q_initial' and 'q_goal' (paper units)")
+    return pinned["q_initial"], pinned["q_goal"]
 
 
 def sample_task_batch(rng: np.random.Generator, count: int, *, spec: ArmSpec = PAPER_ARM,

@@ -100,9 +100,9 @@ def test_make_vec_with_mujoco():
 
 def test_mujoco_options_change_the_model_and_bad_ones_are_errors():
     fine = gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"timestep": 0.002, "servo_lag": 0.01})
-    backend = fine.unwrapped._backend
+    backend = fine.unwrapped.simulation
     assert (backend.timestep, backend.frame_skip, backend.params.servo_lag) == (0.002, 25, 0.01)
-    default = gym.make("Sph4StraightPath-v0", backend="mujoco").unwrapped._backend
+    default = gym.make("Sph4StraightPath-v0", backend="mujoco").unwrapped.simulation
     assert (default.timestep, default.frame_skip) == (0.01, 5)
     # the stiffer servo lags less: a full-speed q4 ramp (200 mm/s) leaves a (servo_lag - timestep) * v gap
     for b, gap_mm in ((backend, (0.01 - 0.002) * 200.0), (default, (0.025 - 0.01) * 200.0)):

@@ -1,16 +1,16 @@
-"""agents/sb3_adapter.py: the policy's extra inputs, checked against the env's own steps (independent FK)."""
+"""agents/features.py: the policy's extra inputs, checked against the env's own steps (independent FK)."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import sph4_env  # noqa: F401 - registers the env
-from agents.sb3_adapter import JOINT_DAMPING_MM, PolicyFeatures, PolicyFeaturesWrapper
+from agents.features import JOINT_DAMPING_MM, PolicyFeatures, PolicyFeaturesWrapper
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM, ArmSpec
-from sph4_env.env import DEFAULT_CONTROL_PERIOD, OBS_SIZE
+from sph4_env.params import DEFAULT_CONTROL_PERIOD, OBS_SIZE, EnvParams
 from sph4_env.kinematics import jacobian
 
-FEATURES = PolicyFeatures.from_env(20.0, True, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD)
+FEATURES = PolicyFeatures(fine_mm=20.0, joint=True)
 U_GOAL, U_LINE = slice(OBS_SIZE + 6, OBS_SIZE + 10), slice(OBS_SIZE + 10, OBS_SIZE + 14)
 
 
@@ -20,7 +20,7 @@ def _env():
 
 def _goal_error(env):
     u = env.unwrapped
-    return float(np.linalg.norm(u.task.end - u._tip()))
+    return float(np.linalg.norm(u.task.end - u.tip))
 
 
 def test_size_space_and_fine_features():
@@ -91,7 +91,7 @@ def test_far_goal_is_scaled_not_clipped():
     assert np.max(np.abs(u)) == pytest.approx(1.0, abs=1e-6)
     unwrapped = env.unwrapped
     J = jacobian(unwrapped.joints) * np.asarray(FEATURES.joint_step)
-    e = unwrapped.task.end - unwrapped._tip()
+    e = unwrapped.task.end - unwrapped.tip
     full = J.T @ np.linalg.solve(J @ J.T + JOINT_DAMPING_MM**2 * np.eye(3), e)
     np.testing.assert_allclose(u, full / np.max(np.abs(full)), atol=1e-5)
 
@@ -102,13 +102,18 @@ def test_batched_equals_single_and_bad_arguments():
     batch = FEATURES(np.stack(rows))
     for k, row in enumerate(rows):
         np.testing.assert_allclose(batch[k], FEATURES(row), atol=1e-6)
-    with pytest.raises(ValueError, match="joint_step"):
-        PolicyFeatures(joint_step=(0.1, -1.0, 0.1, 1.0))
+    with pytest.raises(ValueError, match="joint_speeds"):
+        PolicyFeatures(joint=True, params=EnvParams(joint_speeds=(0.1, -1.0, 0.1, 1.0)))
     with pytest.raises(ValueError, match="fine_mm"):
         PolicyFeatures(fine_mm=-1.0)
+    # a run config's sections give the same features as the parameters themselves
+    env_section = {"joint_speeds": [2.0, 100.0, 1.0, 150.0], "control_period": 0.04, "max_episode_steps": 80}
+    from_config = PolicyFeatures.from_run_config({"fine_features_mm": 20.0, "joint_features": True}, env_section)
+    assert from_config.joint_step == pytest.approx((0.08, 4.0, 0.04, 6.0)) and from_config.fine_mm == 20.0
+    assert not from_config.null_space and from_config.size(OBS_SIZE) == OBS_SIZE + 14
 
 
-NULL_FEATURES = PolicyFeatures.from_env(20.0, True, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD, null_space=True)
+NULL_FEATURES = PolicyFeatures(fine_mm=20.0, joint=True, null_space=True)
 U_NULL = slice(OBS_SIZE + 14, OBS_SIZE + 18)
 
 
@@ -152,15 +157,15 @@ def test_null_action_on_the_stops_of_task_26():
     env = gym.make("Sph4StraightPath-v0")
     obs = []
     for q in (stuck, centre):
-        env.reset(options={"q_initial": ArmSpec.to_paper_units(q).tolist(), "q_goal": [46.0, 293.6, 101.6, 69.0]})
-        obs.append(env.unwrapped._observe(env.unwrapped._tip(), {}, False)[0])
+        obs.append(env.reset(options={"q_initial": ArmSpec.to_paper_units(q).tolist(),
+                                      "q_goal": [46.0, 293.6, 101.6, 69.0]})[0])
     u_stuck, u_centre = NULL_FEATURES(np.stack(obs))[:, U_NULL]
     assert u_stuck[1] < -0.1 and u_stuck[2] > 0.5 and u_stuck[3] < 0.0, u_stuck
     m = np.array([0.0, -30.0, np.cos(stuck[2]), 30.0 * np.sin(stuck[2])])  # the null direction by hand, r = 30 mm
     m_action = m / (np.asarray(DEFAULT_JOINT_SPEEDS) * DEFAULT_CONTROL_PERIOD)
     np.testing.assert_allclose(u_stuck / np.max(np.abs(u_stuck)), m_action / np.max(np.abs(m_action)), atol=1e-5)
     np.testing.assert_allclose(u_centre, 0.0, atol=1e-6)
-    with pytest.raises(ValueError, match="null_space needs joint_step"):
+    with pytest.raises(ValueError, match="null_space needs the joint-space features"):
         PolicyFeatures(null_space=True)
-    with pytest.raises(ValueError, match="joint_features"):
-        PolicyFeatures.from_env(0.0, False, DEFAULT_JOINT_SPEEDS, DEFAULT_CONTROL_PERIOD, null_space=True)
+    with pytest.raises(ValueError, match="policy.joint_features"):
+        PolicyFeatures.from_run_config({"null_features": True}, {})

@@ -1,5 +1,5 @@
-"""Smoke tests of scripts/plot_workspace.py and scripts/bench.py: they run, with small sizes, and write
-what they promise (a real PNG; one JSON object with the documented keys). Timings are not checked."""
+"""Smoke tests of the workspace plot and scripts/bench.py: they run, with small sizes, and write what they
+promise (a real PNG; one JSON object with the documented keys). Timings are not checked."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from _scripts import load_script
 
 from sph4_env.singular import catalogue
+from sph4_env.workspace_plot import WorkspacePlotOptions, plot_workspace
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -21,15 +21,18 @@ MIN_PNG_BYTES = 5_000  # an empty figure of this size is already larger; a blank
 
 
 def test_plot_workspace_writes_a_png(tmp_path):
-    plot_workspace = load_script("plot_workspace")
     out = tmp_path / "sub" / "workspace.png"
-    written = plot_workspace.main(["--out", str(out), "--samples", "5000", "--cloud", "300", "--grid", "9",
-                                   "--dpi", "50"])
+    written = plot_workspace(out, WorkspacePlotOptions(samples=5000, cloud=300, grid=9, dpi=50))
     assert written == out and out.is_file()
     data = out.read_bytes()
     assert data.startswith(PNG_SIGNATURE)
     assert len(data) > MIN_PNG_BYTES
     assert [p.name for p in out.parent.iterdir()] == [out.name]  # the temporary file was renamed, not left
+    # the command line maps its flags onto the same options
+    again = tmp_path / "cli.png"
+    subprocess.run([sys.executable, str(SCRIPTS / "plot_workspace.py"), "--out", str(again), "--samples", "5000",
+                    "--cloud", "300", "--grid", "9", "--dpi", "50"], check=True, capture_output=True, timeout=120)
+    assert again.read_bytes().startswith(PNG_SIGNATURE)
 
 
 def test_bench_singular_json():

@@ -1,15 +1,20 @@
 """The trained model shipped under models/: scripts/evaluate.py --model works on it right after install, and
-it reproduces the default run's own evaluation (models/ppo_analytic/eval/episodes.csv) on the paper's cases."""
+it reproduces the default run's own evaluation (models/ppo_analytic/eval/episodes.csv) on the paper's cases;
+evaluating it again never replaces that committed report."""
 
 from __future__ import annotations
 
 import csv
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
-from _scripts import ROOT, load_script
 
-evaluate = load_script("evaluate")
+from agents.evaluation import PAPER_CASES
+
+ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "models" / "ppo_analytic"
 MODEL = SHIPPED / "ppo_analytic.zip"
 
@@ -21,12 +26,14 @@ def test_the_shipped_folder_is_complete():
     assert MODEL.stat().st_size < 2_000_000  # a small zip
 
 
-def test_evaluate_the_shipped_model_reproduces_its_recorded_episodes(tmp_path, capsys):
+def test_evaluate_the_shipped_model_reproduces_its_recorded_episodes(tmp_path):
     tasks = tmp_path / "paper.json"
-    tasks.write_text(json.dumps([dict(c) for c in evaluate.PAPER_CASES]))
-    evaluate.main(["--model", str(MODEL), "--tasks", str(tasks), "--agents", "--out", str(tmp_path / "eval"),
-                   "--no-plots", "--json"])
-    result = json.loads(capsys.readouterr().out)
+    tasks.write_text(json.dumps([dict(c) for c in PAPER_CASES]))
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "evaluate.py"), "--model", str(MODEL), "--tasks",
+                           str(tasks), "--agents", "--out", str(tmp_path / "eval"), "--no-plots", "--json"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
     metrics = result["agents"]["ppo_analytic"]  # a model is named by its file's stem
     assert set(metrics) >= {"success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm",
                             "min_singular_distance", "limit_contacts", "max_joint_step", "episode_length"}
@@ -40,3 +47,19 @@ def test_evaluate_the_shipped_model_reproduces_its_recorded_episodes(tmp_path, c
         for key in ("mean_deviation_mm", "max_deviation_mm", "final_error_mm"):
             # deterministic: equal on this machine; the tolerance covers float differences of other CPUs' kernels
             assert float(new[key]) == pytest.approx(float(old[key]), rel=1e-3, abs=1e-6), key
+
+
+def test_evaluating_the_shipped_model_keeps_its_committed_report(tmp_path):
+    """The default report folder (eval/ beside the model) holds the committed report: a new evaluation without
+    --out goes to a fresh folder beside it and leaves the committed files as they are."""
+    import shutil
+
+    from agents.evaluation import evaluate
+
+    copy = tmp_path / "ppo_analytic"
+    shutil.copytree(SHIPPED, copy)
+    before = {p.name: p.read_bytes() for p in (copy / "eval").iterdir()}
+    with pytest.warns(UserWarning, match="already holds a report"):
+        result = evaluate([copy / "ppo_analytic.zip"], [], tasks=[dict(PAPER_CASES[0])], plots=False)
+    assert Path(result["report"]).parent == copy / "eval-2"
+    assert {p.name: p.read_bytes() for p in (copy / "eval").iterdir()} == before

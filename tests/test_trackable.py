@@ -6,7 +6,7 @@ import pytest
 from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.kinematics import forward
 from sph4_env.task import TaskDistribution, pinned_task, reachable_on_branch, sample_task_batch, trackable
-from tests._scripts import load_script
+from agents.evaluation import default_tasks
 
 
 def _brute_force_reachable(points, back, n_q2=801):
@@ -39,8 +39,7 @@ def test_reachability_equals_a_brute_force_search():
 
 
 def test_the_suites_untrackable_task_is_found_and_trackable_only_rejects_such_draws():
-    evaluate = load_script("evaluate")
-    tasks = [pinned_task(t["q_initial"], t["q_goal"]) for t in evaluate.default_tasks()]
+    tasks = [pinned_task(t["q_initial"], t["q_goal"]) for t in default_tasks()]
     ok = trackable(np.array([t.q_initial for t in tasks]), np.array([t.start for t in tasks]),
                    np.array([t.end for t in tasks]))
     # task 32: goal below the lowest q3 pivot (front branch only), start on the back branch, the segment
@@ -52,8 +51,8 @@ def test_the_suites_untrackable_task_is_found_and_trackable_only_rejects_such_dr
     only = sample_task_batch(np.random.default_rng(5), 3000, distribution=TaskDistribution(trackable_only=True))
     assert trackable(only.q_initial, only.start, only.end).all()
     # the suite ignores the flag: a training choice does not change the benchmark
-    same = evaluate.default_tasks(env_kwargs={"task_distribution": {"trackable_only": True}})
-    assert same == evaluate.default_tasks()
+    same = default_tasks(env_kwargs={"task_distribution": {"trackable_only": True}})
+    assert same == default_tasks()
 
 
 @pytest.mark.parametrize("q3", [100.0, 170.0])

@@ -1,23 +1,33 @@
-"""scripts/train.py and agents/imitation.py: a short run end to end, resume after Ctrl-C equal to an
-uninterrupted run, config validation, and behaviour cloning / DAgger / value warm-up on the SB3 policy.
+"""agents.training and agents/imitation.py: a short run end to end, resume after Ctrl-C equal to an
+uninterrupted run (through scripts/train.py), checkpoints and their fallback, config validation, and behaviour
+cloning / DAgger / value warm-up on the SB3 policy.
 
-Everything runs on the analytic backend with tiny networks and a few thousand steps."""
+Everything runs on the analytic backend (MuJoCo where said) with tiny networks and a few thousand steps."""
 
 from __future__ import annotations
 
 import csv
 from dataclasses import asdict
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch as th
 import yaml
-from _scripts import ROOT, load_script
 
 from agents import imitation as im
+from agents import training as train
 from agents.geometric import GeometricExpert, PlanFollower
+from agents.errors import RunFolderError
+from agents.training.checkpoints import latest_checkpoint, load_latest
+from agents.training.envs import make_single_env, make_train_env, make_validation_env
 
-train = load_script("train")
+ROOT = Path(__file__).resolve().parents[1]
+TRAIN_SCRIPT = ROOT / "scripts" / "train.py"
 
 TINY = {
     "ppo": {"n_steps": 64, "batch_size": 256, "n_epochs": 2},
@@ -43,7 +53,10 @@ def policy_vector(model) -> np.ndarray:
 # ============================================================================= end to end
 def test_short_run_writes_the_run_folder(tmp_path):
     cfg = tiny_config(eval={"final": True, "final_n_tasks": 1, "final_baselines": ["geometric"], "final_plots": False})
-    summary = train.train(cfg, tmp_path)
+    result = train.train(cfg, tmp_path)
+    summary = result.summary
+    assert result.run == tmp_path and result.model_path == tmp_path / "model.zip"
+    assert json.loads((tmp_path / "summary.json").read_text())["num_timesteps"] == summary["num_timesteps"]
     for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "progress.csv", "summary.json", "evaluations.npz",
                  "best/model.zip", "best/vecnormalize.pkl", "eval/eval.md", "eval/eval.csv"):
         assert (tmp_path / name).is_file(), name
@@ -53,7 +66,7 @@ def test_short_run_writes_the_run_folder(tmp_path):
     # the resolved config round-trips
     assert train.load_config(tmp_path / "config.yaml") == cfg
     # the latest marker names a complete checkpoint
-    ckpt = train.latest_checkpoint(tmp_path)
+    ckpt = latest_checkpoint(tmp_path)
     assert {p.name for p in ckpt.iterdir()} == {"model.zip", "vecnormalize.pkl", "state.pkl"}
     assert not list(tmp_path.rglob(".*tmp*"))  # no temporary file left behind
     with open(tmp_path / "progress.csv") as f:
@@ -91,11 +104,14 @@ def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path, backend):
     interrupted = tmp_path / "interrupted"
     with pytest.raises(KeyboardInterrupt):
         train.train(cfg, interrupted, callbacks=[_Interrupt(at=1024 + 200)])  # in the third rollout (512 each)
-    ckpt = train.latest_checkpoint(interrupted)
+    ckpt = latest_checkpoint(interrupted)
     assert int(ckpt.name) == 1024  # the state at the start of the interrupted rollout
     assert (interrupted / "model.zip").is_file() and (interrupted / "vecnormalize.pkl").is_file()
 
-    summary = train.main(["--resume", str(interrupted)])
+    proc = subprocess.run([sys.executable, str(TRAIN_SCRIPT), "--resume", str(interrupted)], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((interrupted / "summary.json").read_text())
     assert summary["resumed_from"] == 1024 and summary["env_state_restored"] is True
 
     from stable_baselines3 import PPO
@@ -132,6 +148,24 @@ def test_checkpoints_are_pruned_and_marked(tmp_path):
     assert (tmp_path / "checkpoints" / "latest").read_text().strip() == folders[-1]
 
 
+def test_an_unreadable_latest_checkpoint_falls_back_to_the_previous_one(tmp_path):
+    """A truncated model.zip in the newest checkpoint: resume warns and loads the one before it; with every
+    checkpoint broken it says that none is usable."""
+    cfg = tiny_config(train={"checkpoint_freq": 512, "keep_checkpoints": 2}, eval={"freq": 0})
+    train.train(cfg, tmp_path)
+    newest, previous = sorted(p for p in (tmp_path / "checkpoints").iterdir() if p.is_dir())[::-1]
+    (newest / "model.zip").write_bytes((newest / "model.zip").read_bytes()[:100])  # cut short
+    venv = make_train_env(cfg).venv
+    with pytest.warns(UserWarning, match=f"checkpoint {newest} cannot be read"):
+        ckpt = load_latest(tmp_path, venv)
+    assert ckpt.folder == previous and ckpt.model.num_timesteps == int(previous.name)
+    (previous / "state.pkl").write_bytes(b"not a pickle")
+    with pytest.warns(UserWarning), pytest.raises(RunFolderError, match="no checkpoint of .* can be read"):
+        load_latest(tmp_path, venv)
+    with pytest.raises(RunFolderError, match="has no complete checkpoint"):
+        latest_checkpoint(tmp_path / "nothing")
+
+
 # ============================================================================= config
 def test_unknown_config_keys_are_errors_naming_them(tmp_path):
     with pytest.raises(train.ConfigError, match=r"ppo\.lerning_rate"):
@@ -147,41 +181,61 @@ def test_unknown_config_keys_are_errors_naming_them(tmp_path):
     with pytest.raises(train.ConfigError, match=r"bad\.yaml.*train\.total_timestep"):
         train.load_config(bad)
     with pytest.raises(train.ConfigError, match=r"bc\.epoch"):
-        train.main(["--config", str(ROOT / "configs" / "ppo.yaml"), "--set", "bc.epoch=3", "--out", str(tmp_path)])
+        train.load_config(ROOT / "configs" / "ppo.yaml", train.parse_set(["bc.epoch=3"]))
+
+
+@pytest.mark.parametrize(("item", "match"), [
+    ("ppo.gamma=1.5", r"config key ppo.gamma = 1.5 is outside the allowed range \[0, 1\]"),
+    ("ppo.n_steps=-5", r"config key ppo.n_steps = -5 is outside the allowed range \[1, inf\)"),
+    ("ppo.learning_rate=0", r"ppo.learning_rate = 0.0 is outside the allowed range \(0, inf\)"),
+    ("ppo.batch_size=1", r"ppo.batch_size = 1 must be >= 2 with ppo.normalize_advantage = true"),
+    ("dagger.beta=2", r"dagger.beta = 2.0 is outside the allowed range \[0, 1\]"),
+    ("policy.net_arch=[64, 0]", r"policy.net_arch = \[64, 0\] is outside the allowed range \[1, inf\)"),
+    ("policy.activation=sigmoid", r"policy.activation = 'sigmoid' must be one of \['tanh', 'relu'\]"),
+    ("eval.final_baselines=[clik, rrt]", r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik'\]"),
+    ("env.control_period=0", r"config key env.control_period = 0.0 s must be finite and > 0"),
+    ("env.joint_speeds=[1, 2, 3]", r"config key env.joint_speeds = .* must be 4 finite values > 0"),
+    ("env.reward_weights.deviation=-1", r"env.reward_weights: reward weight deviation = -1 must be finite"),
+    ("env.task_distribution.n_div=0", r"config key env.task_distribution"),
+    ("train.device=gpu7", r"train.device = 'gpu7' is not a torch device"),
+    ("train.seed=-1", r"train.seed = -1 is outside the allowed range \[0, 4294967295\]"),
+    ("ppo.gamma=.nan", r"ppo.gamma = nan is outside the allowed range"),
+])
+def test_config_values_are_checked_not_only_keys(item, match):
+    with pytest.raises(train.ConfigError, match=match):
+        train.load_config(overrides=train.parse_set([item]))
 
 
 def test_set_one_field_of_a_mapping_key_keeps_the_others():
-    args = train.build_parser().parse_args(["--set", "env.reward_weights.deviation=0.5",
-                                            "--set", "env.task_distribution.n_div=10"])
-    cfg = train.config_from_dict(train._overrides(args))
+    cfg = train.config_from_dict(train.parse_set(["env.reward_weights.deviation=0.5", "env.task_distribution.n_div=10"]))
     defaults = train.Config().env
     assert cfg.env.reward_weights == {**defaults.reward_weights, "deviation": 0.5}
     assert cfg.env.task_distribution == {**defaults.task_distribution, "n_div": 10}
     with pytest.raises(train.ConfigError, match=r"env\.reward_weights\.deviaton"):
-        train.config_from_dict(train._overrides(train.build_parser().parse_args(["--set", "env.reward_weights.deviaton=1"])))
+        train.config_from_dict(train.parse_set(["env.reward_weights.deviaton=1"]))
 
 
 def test_training_success_tolerance_is_only_for_training():
     """train.success_tolerance shrinks the success ball of the envs PPO and imitation run; validation and the
     final report keep env.success_tolerance (the benchmark's)."""
     cfg = tiny_config(train={"success_tolerance": 1.25})
-    venv = train.make_train_env(cfg)
+    venv = make_train_env(cfg)
     assert venv.get_attr("success_tolerance") == [1.25] * cfg.train.n_envs
-    assert train.make_single_env(cfg).unwrapped.success_tolerance == 1.25
-    validation, _cycle = train.make_validation_env(cfg)
+    assert make_single_env(cfg).unwrapped.success_tolerance == 1.25
+    validation, _cycle = make_validation_env(cfg)
     assert validation.get_attr("success_tolerance") == [cfg.env.success_tolerance] == [2.0]
     assert train.env_kwargs(cfg)["success_tolerance"] == 2.0  # what the final report is given
-    assert train.make_train_env(tiny_config(train={"success_tolerance": None})).get_attr("success_tolerance")[0] == 2.0
+    assert make_train_env(tiny_config(train={"success_tolerance": None})).get_attr("success_tolerance")[0] == 2.0
     with pytest.raises(train.ConfigError, match="train.success_tolerance = -1"):
         tiny_config(train={"success_tolerance": -1.0})
 
 
 def test_learning_rate_final_decays_linearly():
     cfg = tiny_config(ppo={"learning_rate": 4e-4, "learning_rate_final": 1e-4})
-    model = train.build_model(cfg, train.make_train_env(cfg))
+    model = train.build_model(cfg, make_train_env(cfg))
     assert [model.lr_schedule(p) for p in (1.0, 0.5, 0.0)] == pytest.approx([4e-4, 2.5e-4, 1e-4])
     flat = tiny_config(ppo={"learning_rate_final": None})
-    constant = train.build_model(flat, train.make_train_env(flat))
+    constant = train.build_model(flat, make_train_env(flat))
     assert constant.lr_schedule(0.0) == constant.lr_schedule(1.0) == train.Config().ppo.learning_rate
 
 
@@ -221,9 +275,9 @@ def test_default_yaml_equals_the_dataclass_defaults():
 @pytest.fixture(scope="module")
 def tiny_model():
     cfg = tiny_config()
-    vecnorm = train.make_train_env(cfg)
+    vecnorm = make_train_env(cfg)
     model = train.build_model(cfg, vecnorm)
-    env = train.make_single_env(cfg)
+    env = make_single_env(cfg)
     yield cfg, model, vecnorm, env
     env.close()
 
@@ -349,15 +403,15 @@ def test_clik_expert_demonstrations_and_labels(tiny_model):
         im.collect_demonstrations(env, 1, seed=3, expert="plan")
     with pytest.raises(train.ConfigError, match="bc.expert = 'plan'"):
         train.load_config(overrides={"bc": {"expert": "plan"}})
-    for flags, expected in ((["--dagger", "--expert", "geometric"], (True, True, "geometric")),
-                            (["--bc"], (True, False, "clik")), (["--no-imitation"], (False, False, "clik")),
-                            ([], (True, True, "clik"))):
-        cfg = train.config_from_dict(train._overrides(train.build_parser().parse_args(flags)))
+    for flags, expected in (({"dagger": True, "expert": "geometric"}, (True, True, "geometric")),
+                            ({"bc": True}, (True, False, "clik")), ({"no_imitation": True}, (False, False, "clik")),
+                            ({}, (True, True, "clik"))):
+        cfg = train.config_from_dict(train.overrides_from_cli(**flags))
         assert (cfg.bc.enabled, cfg.dagger.enabled, cfg.bc.expert) == expected, flags
     with pytest.raises(train.ConfigError, match="dagger.enabled = true needs bc.enabled = true"):
         train.load_config(overrides={"bc": {"enabled": False}})  # the default has DAgger on: say so, not ignore
     with pytest.raises(train.ConfigError, match="--no-imitation contradicts"):
-        train._overrides(train.build_parser().parse_args(["--no-imitation", "--dagger"]))
+        train.overrides_from_cli(no_imitation=True, dagger=True)
 
 
 def test_train_with_bc_and_dagger_flags(tmp_path):
@@ -365,7 +419,6 @@ def test_train_with_bc_and_dagger_flags(tmp_path):
                                        "bc": {"enabled": True, "n_episodes": 4, "epochs": 2, "value_epochs": 2},
                                        "dagger": {"enabled": True, "iterations": 1, "episodes_per_iteration": 2,
                                                   "epochs": 1}})
-    summary = train.train(cfg, tmp_path)
-    stats = summary["imitation"]
+    stats = train.train(cfg, tmp_path).summary["imitation"]
     assert stats["bc/loss_after"] < stats["bc/loss_before"]
     assert "dagger/iter0_loss" in stats and stats["bc/log_std_min"] >= cfg.bc.log_std_floor - 1e-6

@@ -9,7 +9,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import sph4_env  # noqa: F401 - registers the env
-from sph4_env.vector_env import SB3VecEnv, Sph4StraightPathVectorEnv
+from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 PAPER_CASE = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}
 
@@ -101,7 +101,7 @@ def test_mujoco_sub_envs_restart_at_rest_at_their_new_task():
     q_new = np.array([venv.task(k).q_initial for k in range(3)])
     np.testing.assert_allclose(venv.q, q_new, atol=1e-9)
     for k in range(3):
-        data = venv._mujoco.data(k)
+        data = venv.simulation.data(k)
         assert data.time == 0.0 and not data.qvel.any()
 
 
@@ -119,8 +119,9 @@ def test_bad_actions():
 
 
 def test_sb3_adapter_infos():
-    pytest.importorskip("stable_baselines3")
-    vec = SB3VecEnv.create(3, seed=0, max_episode_steps=4)
+    from agents.sb3 import SB3VecEnv
+
+    vec = SB3VecEnv(3, seed=0, max_episode_steps=4)
     obs = vec.reset()
     assert obs.shape == (3, 24)
     for t in range(4):
@@ -130,6 +131,16 @@ def test_sb3_adapter_infos():
         assert info["TimeLimit.truncated"] is True and "is_success" in info
         assert info["terminal_observation"].shape == (24,)
     assert not np.allclose(infos[0]["terminal_observation"], obs[0])
+    # one native env behind every index: reading works per index, writing only for all of them
+    assert vec.get_attr("success_tolerance", indices=[0, 2]) == [2.0, 2.0]
+    assert vec.get_attr("max_episode_steps", indices=1) == [4]
+    vec.set_attr("max_episode_steps", 6)
+    assert vec.native.max_episode_steps == 6
+    with pytest.raises(ValueError, match=r"set_attr\('max_episode_steps'\) with indices=\[1\]: the 3 sub-envs share"):
+        vec.set_attr("max_episode_steps", 5, indices=[1])
+    with pytest.raises(ValueError, match="env_method"):
+        vec.env_method("task", 0, indices=0)
+    assert vec.env_method("singular_distance")[0].shape == (3,)
 
 
 @pytest.mark.parametrize("backend", ["analytic", "mujoco"])

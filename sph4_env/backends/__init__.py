@@ -1,8 +1,44 @@
-"""Simulation backends of the env.
+"""Simulation backends of the env, behind one interface each for the single and the vector env.
 
-* ``analytic`` (in :mod:`sph4_env.env`): joint velocities integrated exactly, no dynamics.
+* :mod:`sph4_env.backends.analytic`: joint velocities integrated exactly, no dynamics.
 * :mod:`sph4_env.backends.mujoco`: the arm as a MuJoCo model built with ``mujoco.MjSpec`` from the
   :class:`~sph4_env.arm.ArmSpec`, driven by integrated-velocity servos (masses, gravity, servo lag).
 
-Nothing is imported here: ``import sph4_env`` must not pay for (or require) MuJoCo.
+A single-env backend (:func:`make_backend`) has ``reset(q)``, ``advance(action) -> (q, tip)`` (the step),
+``joints()``, ``targets()`` (where the actions have commanded the joints), ``make_renderer()`` and
+``draw(renderer, line_start, line_end, trace)``. A batch backend (:func:`make_batch`) steps N of them as rows:
+``reset(idx, q)``, ``step(action, idx)``, ``joints(out=None)``, ``get_state()`` and ``set_state(state)``.
+
+MuJoCo is imported only when a MuJoCo backend is made: ``import sph4_env`` must not pay for (or require) it.
 """
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .analytic import AnalyticBackend, AnalyticBatch
+
+if TYPE_CHECKING:
+    from ..params import EnvParams
+    from .mujoco import MujocoBackend, MujocoBatch
+
+__all__ = ["AnalyticBackend", "AnalyticBatch", "make_backend", "make_batch"]
+
+
+def make_backend(params: EnvParams) -> AnalyticBackend | MujocoBackend:
+    """The single-env backend of ``params.backend``."""
+    if params.backend == "analytic":
+        return AnalyticBackend(params.arm, params.step_size)
+    from .mujoco import MujocoBackend
+
+    return MujocoBackend.from_options(params.arm, params.control_period, params.joint_speeds,
+                                      params.mujoco_options)
+
+
+def make_batch(params: EnvParams, num_envs: int) -> AnalyticBatch | MujocoBatch:
+    """The batch backend of ``params.backend`` for ``num_envs`` sub-envs (MuJoCo: one ``mujoco.batch.Batch``)."""
+    if params.backend == "analytic":
+        return AnalyticBatch(params.arm, params.step_size, num_envs)
+    from .mujoco import MujocoBatch
+
+    return MujocoBatch(make_backend(params), num_envs)

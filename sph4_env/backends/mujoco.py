@@ -420,6 +420,8 @@ class MujocoBackend:
     bit-identical states (MuJoCo is deterministic on one thread).
     """
 
+    name = "mujoco"
+
     def __init__(
         self,
         arm: ArmSpec = PAPER_ARM,
@@ -458,6 +460,23 @@ class MujocoBackend:
         self._wrap = [i for i in range(N_JOINTS) if arm.continuous[i]]
         self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         self.reset(np.clip(np.zeros(N_JOINTS), self._lo, self._hi))
+
+    @classmethod
+    def from_options(cls, arm: ArmSpec, control_period: float, joint_speeds: Sequence[float],
+                     options: dict | None = None) -> MujocoBackend:
+        """The backend of an env's ``mujoco_options``: ``timestep`` (s) and fields of :class:`MujocoParams`.
+
+        Raises:
+            ValueError: on an unknown option (listing the valid ones) and on the errors of the constructor.
+        """
+        options = dict(options or {})
+        timestep = options.pop("timestep", DEFAULT_TIMESTEP)
+        valid = ["timestep", *MujocoParams.__dataclass_fields__]
+        unknown = sorted(set(options) - set(valid))
+        if unknown:
+            raise ValueError(f"unknown mujoco_options {unknown}; valid: {valid}")
+        return cls(arm, control_period=control_period, joint_speeds=tuple(joint_speeds), timestep=float(timestep),
+                   params=MujocoParams(**options))
 
     # ------------------------------------------------------------------ commands
     def reset(self, q) -> None:
@@ -565,6 +584,20 @@ class MujocoBackend:
         """Simulated time since the last reset, s."""
         return float(self.data.time)
 
+    @property
+    def ctrl_scale(self) -> np.ndarray:
+        """Action fraction -> actuator control, per joint (4,) [rad/s, m/s, rad/s, m/s] (a copy)."""
+        return self._ctrl_scale.copy()
+
+    # ------------------------------------------------------------------ rendering
+    def make_renderer(self) -> MujocoRenderer:
+        """A :class:`MujocoRenderer` of this model (creates the OpenGL context)."""
+        return MujocoRenderer(self.model)
+
+    def draw(self, renderer: MujocoRenderer, line_start, line_end, trace) -> np.ndarray:
+        """A frame of the current simulation state with the segment and the tip's trace (mm)."""
+        return renderer.draw(self.data, line_start, line_end, trace)
+
 
 class MujocoBatch:
     """N copies of a :class:`MujocoBackend`'s model stepped together by ``mujoco.batch.Batch`` (MuJoCo 4).
@@ -583,6 +616,8 @@ class MujocoBatch:
     Raises:
         ImportError: if this MuJoCo has no ``mujoco.batch`` (before MuJoCo 4).
     """
+
+    name = "mujoco"
 
     def __init__(self, backend: MujocoBackend, num_envs: int, nthread: int = 0):
         import mujoco.batch as mjbatch  # MuJoCo >= 4
@@ -627,12 +662,16 @@ class MujocoBatch:
             k = int(np.flatnonzero(status)[0])
             raise RuntimeError(f"MuJoCo simulation {k} failed: {self._batch.error(k) or 'status ' + str(status[k])}")
 
-    def joints(self) -> np.ndarray:
-        """Joints (4, N) [rad, mm, rad, mm], q1 wrapped as :meth:`MujocoBackend.joints`; a new array."""
+    def joints(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Joints (4, N) [rad, mm, rad, mm], q1 wrapped as :meth:`MujocoBackend.joints`: a new array, or
+        written into ``out``."""
         q = self._qpos.T * _FROM_SI[:, None]
         for i in self._wrap:
             q[i] = self._lo[i, 0] + np.mod(q[i] - self._lo[i, 0], 2.0 * math.pi)
-        return q
+        if out is None:
+            return q
+        out[...] = q
+        return out
 
     def data(self, k: int) -> mujoco.MjData:
         """Simulation ``k``'s whole MjData (a copy: for rendering or inspection)."""

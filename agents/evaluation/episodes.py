@@ -1,0 +1,152 @@
+"""Episodes and their metrics: run an agent on pinned tasks, record each episode, summarise per agent.
+
+Metrics per agent (the means are over episodes; "step" = one control period):
+
+======================  =================================================================================
+success_rate            fraction of episodes that ended with the tip within the success tolerance of the goal
+mean_deviation_mm       mean over episodes of the per-step mean distance of the tip from the segment (mm)
+max_deviation_mm        mean over episodes of each episode's largest distance of the tip from the segment (mm)
+final_error_mm          mean over episodes of the final distance of the tip from the goal (mm)
+min_singular_distance   mean over episodes of each episode's smallest normalized singular distance
+                        (:mod:`sph4_env.singular`; 0 = on a singular set)
+limit_contacts          mean over episodes of the number of steps that end with a limited joint (q2, q3, q4)
+                        on one of its limits
+max_joint_step          the largest per-step joint change |q_j(k+1) - q_j(k)| over every joint, step and
+                        episode, each joint in its paper unit (degrees for q1, q3; mm for q2, q4; q1 measured
+                        the short way round). With the default speeds the env allows at most 4.5 deg / 10 mm.
+max_joint_step_ratio    the same change over the joint's largest step (joint_speed * control_period), 0..1
+episode_length          mean number of steps per episode
+mean_return             mean over episodes of the undiscounted env reward
+======================  =================================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from sph4_env import ENV_ID
+from sph4_env.arm import ArmSpec
+
+__all__ = ["LIMIT_CONTACT_TOL", "METRICS", "EpisodeRecord", "make_eval_env", "run_agents", "run_episode", "summarize"]
+
+METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "min_singular_distance",
+           "limit_contacts", "max_joint_step", "max_joint_step_ratio", "episode_length", "mean_return")
+#: A limited joint within this distance (rad or mm) of a limit is "on" it (the env stops it exactly there).
+LIMIT_CONTACT_TOL = 1e-9
+#: Keys of a run config's ``env`` section that are not env constructor keywords.
+_MAKE_KEYS = ("max_episode_steps",)
+
+
+@dataclass
+class EpisodeRecord:
+    """One episode of one agent (paper units in the summary fields; traces in mm, internal joints)."""
+
+    agent: str
+    task: int
+    success: bool
+    length: int
+    mean_deviation_mm: float
+    max_deviation_mm: float
+    final_error_mm: float
+    min_singular_distance: float
+    limit_contacts: int
+    max_joint_step: float
+    max_joint_step_ratio: float
+    episode_return: float
+    tip: np.ndarray = field(repr=False)  # (T+1, 3) mm, reset included
+    deviation: np.ndarray = field(repr=False)  # (T,) mm, after each step
+    singular_distance: np.ndarray = field(repr=False)  # (T,)
+    line: np.ndarray = field(repr=False)  # (2, 3) mm: the segment's start and end
+
+    #: The fields that are per-step traces (not columns of ``episodes.csv``).
+    TRACES = ("tip", "deviation", "singular_distance", "line")
+
+
+def make_eval_env(env_kwargs: Mapping | None = None, backend: str | None = None) -> gym.Env:
+    """A single ``Sph4StraightPath-v0`` from a run's ``env`` config section (``max_episode_steps`` included;
+    a ``None`` value takes the env's default)."""
+    kwargs = dict(env_kwargs or {})
+    if backend is not None:
+        kwargs["backend"] = backend
+    make = {k: kwargs.pop(k) for k in _MAKE_KEYS if k in kwargs}
+    kwargs = {k: v for k, v in kwargs.items() if v is not None}
+    if "joint_speeds" in kwargs:
+        kwargs["joint_speeds"] = tuple(kwargs["joint_speeds"])
+    return gym.make(ENV_ID, max_episode_steps=make.get("max_episode_steps", 200), **kwargs)
+
+
+def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | None = None) -> EpisodeRecord:
+    """Run ``agent`` on the pinned ``task`` (paper units) until the env terminates or truncates."""
+    obs, info = env.reset(seed=seed, options={"q_initial": task["q_initial"], "q_goal": task["q_goal"]})
+    u = env.unwrapped
+    agent.reset(env)
+    arm: ArmSpec = u.arm
+    limited = np.asarray(arm.limited_mask)
+    lo, hi = arm.lower_array, arm.upper_array
+    step_size = np.asarray(u.params.step_size)
+    q_prev = u.joints
+    tips, devs, sings = [np.asarray(info["ee_position_mm"], dtype=np.float64)], [], []
+    contacts, max_step, max_ratio, ret = 0, 0.0, 0.0, 0.0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(agent.act(obs, env))
+        q = u.joints
+        dq = np.abs(arm.joint_difference(q, q_prev))  # q1 the short way round
+        max_step = max(max_step, float(np.max(ArmSpec.to_paper_units(dq))))
+        max_ratio = max(max_ratio, float(np.max(dq / step_size)))
+        at_limit = limited & ((q - lo <= LIMIT_CONTACT_TOL) | (hi - q <= LIMIT_CONTACT_TOL))
+        contacts += bool(at_limit.any())
+        q_prev = q
+        ret += float(reward)
+        tips.append(np.asarray(info["ee_position_mm"], dtype=np.float64))
+        devs.append(float(info["deviation_mm"]))
+        sings.append(float(info["singular_distance"]))
+    tip = np.array(tips)
+    end = np.asarray(u.task.end, dtype=np.float64)
+    return EpisodeRecord(
+        agent=agent.name, task=index, success=bool(info["is_success"]), length=len(devs),
+        mean_deviation_mm=float(np.mean(devs)), max_deviation_mm=float(np.max(devs)),
+        final_error_mm=float(np.linalg.norm(tip[-1] - end)), min_singular_distance=float(np.min(sings)),
+        limit_contacts=int(contacts), max_joint_step=max_step, max_joint_step_ratio=max_ratio, episode_return=ret,
+        tip=tip, deviation=np.array(devs), singular_distance=np.array(sings),
+        line=np.stack([np.asarray(u.task.start, dtype=np.float64), end]))
+
+
+def summarize(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """The metrics of the module docstring from one agent's episodes."""
+    def mean(key):
+        return float(np.mean([getattr(r, key) for r in records]))
+
+    return {
+        "success_rate": mean("success"),
+        "mean_deviation_mm": mean("mean_deviation_mm"),
+        "max_deviation_mm": mean("max_deviation_mm"),
+        "final_error_mm": mean("final_error_mm"),
+        "min_singular_distance": mean("min_singular_distance"),
+        "limit_contacts": mean("limit_contacts"),
+        "max_joint_step": float(max(r.max_joint_step for r in records)),
+        "max_joint_step_ratio": float(max(r.max_joint_step_ratio for r in records)),
+        "episode_length": mean("length"),
+        "mean_return": mean("episode_return"),
+    }
+
+
+def run_agents(agents: Sequence, tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = None,
+               backend: str | None = None, seed: int = 2024) -> dict[str, dict]:
+    """Run every agent on every task (task ``i`` reset with seed ``seed + i``).
+
+    Returns ``{name: {"metrics": {...}, "episodes": [EpisodeRecord]}}``.
+    """
+    env = make_eval_env(env_kwargs, backend)
+    results: dict[str, dict] = {}
+    try:
+        for agent in agents:
+            episodes = [run_episode(env, agent, task, i, seed=seed + i) for i, task in enumerate(tasks)]
+            results[agent.name] = {"metrics": summarize(episodes), "episodes": episodes}
+    finally:
+        env.close()
+    return results

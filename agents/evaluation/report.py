@@ -1,0 +1,140 @@
+"""The evaluation report: ``eval.md`` (a markdown table), ``eval.csv`` (one row per agent), ``episodes.csv`` (one
+row per agent and episode), and PNG plots of one task (``path_3d.png``: each agent's tip path against the
+segment; ``deviation.png`` and ``singular_distance.png`` over time). Every file is written atomically.
+
+A report folder is never overwritten silently: :func:`report_folder` refuses a folder that holds a report
+unless asked to replace it (``force``), and picks a fresh one (``eval-2``, ``eval-3``, ...) for the default.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import warnings
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from agents.errors import ReportExistsError
+from agents.evaluation.episodes import METRICS, EpisodeRecord
+from sph4_env.files import atomic_path, atomic_write_text
+
+__all__ = ["REPORT_FILES", "has_report", "plot_case", "report_folder", "write_report"]
+
+#: The files that make a report folder (the plots are optional).
+REPORT_FILES = ("eval.md", "eval.csv", "episodes.csv")
+UNITS = ("Units: mm; singular distance normalized; max_joint_step in degrees (q1, q3) or mm (q2, q4); "
+         "limit_contacts and episode_length in steps per episode. See scripts/evaluate.py for definitions.")
+
+
+def has_report(folder: str | os.PathLike) -> bool:
+    """Whether ``folder`` holds any file of a report."""
+    return any((Path(folder) / name).exists() for name in REPORT_FILES)
+
+
+def report_folder(out: str | os.PathLike | None, default: str | os.PathLike, *, force: bool = False) -> Path:
+    """Where to write a report.
+
+    ``out`` given: that folder; if it holds a report, ``force`` replaces it, else :class:`ReportExistsError`.
+    ``out`` None: ``default`` if it holds no report (or ``force``), else the first of ``default-2``,
+    ``default-3``, ... that holds none.
+    """
+    if out is not None:
+        out = Path(out)
+        if has_report(out) and not force:
+            raise ReportExistsError(f"{out} already holds a report ({', '.join(REPORT_FILES)}); pass --force to "
+                                    "replace it, or choose another --out")
+        return out
+    default = Path(default)
+    if force or not has_report(default):
+        return default
+    k = 2
+    while has_report(default.with_name(f"{default.name}-{k}")):
+        k += 1
+    fresh = default.with_name(f"{default.name}-{k}")
+    warnings.warn(f"{default} already holds a report: writing this one to {fresh} (--force replaces it)",
+                  stacklevel=3)
+    return fresh
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.3f}" if abs(value) < 1000 else f"{value:.1f}"
+
+
+def _csv_text(rows: list[list]) -> str:
+    buffer = io.StringIO(newline="")
+    csv.writer(buffer).writerows(rows)
+    return buffer.getvalue()
+
+
+def write_report(results: Mapping[str, dict], out: str | os.PathLike, *, title: str = "Evaluation",
+                 note: str = "") -> dict[str, Path]:
+    """Write ``eval.md``, ``eval.csv`` and ``episodes.csv`` into ``out``; returns their paths.
+
+    ``results``: ``{name: {"metrics": {...}, "episodes": [EpisodeRecord]}}`` (what the episode runner returns).
+    """
+    out = Path(out)
+    paths = {"markdown": out / "eval.md", "csv": out / "eval.csv", "episodes": out / "episodes.csv"}
+    lines = [f"# {title}", ""]
+    if note:
+        lines += [note, ""]
+    lines += ["| agent | " + " | ".join(METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
+    for name, res in results.items():
+        lines.append(f"| {name} | " + " | ".join(_fmt(res["metrics"][m]) for m in METRICS) + " |")
+    lines += ["", UNITS, ""]
+    atomic_write_text(paths["markdown"], "\n".join(lines))
+    rows = [["agent", *METRICS]] + [[name, *(repr(res["metrics"][m]) for m in METRICS)]
+                                    for name, res in results.items()]
+    atomic_write_text(paths["csv"], _csv_text(rows))
+    keys = [k for k in EpisodeRecord.__dataclass_fields__ if k not in EpisodeRecord.TRACES]
+    rows = [keys] + [[getattr(r, k) for k in keys] for res in results.values() for r in res["episodes"]]
+    atomic_write_text(paths["episodes"], _csv_text(rows))
+    return paths
+
+
+def plot_case(records: Mapping[str, EpisodeRecord], out: str | os.PathLike, *, control_period: float,
+              title: str = "") -> list[Path]:
+    """PNGs of one task for several agents: 3-D tip paths with the segment, deviation and singular distance."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    written = []
+    line = next(iter(records.values())).line
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*line.T, "k--", lw=2, label="segment")
+    for name, r in records.items():
+        ax.plot(*r.tip.T, lw=1.5, label=f"{name} ({'ok' if r.success else 'fail'})")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_zlabel("z [mm]")
+    ax.set_title(title or "tip path")
+    ax.legend(loc="upper left", fontsize=8)
+    written.append(_save(fig, out / "path_3d.png"))
+    plt.close(fig)
+    for key, ylabel, fname in (("deviation", "distance from the segment [mm]", "deviation.png"),
+                               ("singular_distance", "normalized singular distance", "singular_distance.png")):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for name, r in records.items():
+            values = getattr(r, key)
+            ax.plot(np.arange(1, len(values) + 1) * control_period, values, label=name)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        written.append(_save(fig, out / fname))
+        plt.close(fig)
+    return written
+
+
+def _save(fig, path: Path, dpi: int = 100) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    return path

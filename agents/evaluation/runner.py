@@ -1,0 +1,100 @@
+"""One evaluation: models and baselines on a task set, the report and plots written, the metrics returned."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from agents.errors import UserError
+from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
+from agents.evaluation.report import plot_case, report_folder, write_report
+from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks
+from agents.evaluation.trackers import BASELINES, build_agents, read_run_config
+
+__all__ = ["evaluate"]
+
+
+def _run_env(model: str | os.PathLike) -> dict | None:
+    """The ``env`` section of the config beside a model, if any."""
+    data = read_run_config(model)
+    return None if data is None else dict(data.get("env") or {})
+
+
+def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] = BASELINES, *,
+             tasks: Sequence[Mapping] | None = None, backend: str | None = None, out: str | os.PathLike | None = None,
+             force: bool = False, seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS,
+             env_kwargs: Mapping | None = None, plots: bool = True, device: str = "cpu",
+             title: str = "Evaluation") -> dict:
+    """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
+
+    Args:
+        models: SB3 PPO zips (each loads the ``vecnormalize.pkl`` and ``config.yaml`` beside it; unpickled:
+            trusted files only).
+        baselines: Any of ``"geometric"``, ``"clik"``.
+        tasks: Task dicts in paper units (:func:`~agents.evaluation.tasks.load_tasks`); default: the paper's
+            two cases and ``n_tasks`` tasks sampled with ``seed``.
+        backend: ``"analytic"`` or ``"mujoco"`` (default: the env settings').
+        out: Report folder. An existing report there is replaced only with ``force``. Default: ``eval/``
+            beside the first model (else ``./eval``), or ``eval-2``, ``eval-3``, ... if that holds a report.
+        force: Replace an existing report.
+        seed: Seed of the default suite; episode ``i`` resets the env with ``seed + i``.
+        env_kwargs: The env settings for every agent (a run config's ``env`` section); default: those of the
+            first model's ``config.yaml``, so all agents run under the conditions the model was trained in.
+        plots: Also write the PNG plots of the paper's first case.
+        device: Torch device of the models.
+        title: The report's heading.
+
+    Returns:
+        ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``; the
+        result is deterministic for a given seed and task set.
+
+    Raises:
+        UserError: nothing to evaluate; :class:`~agents.errors.ReportExistsError`;
+            :class:`~agents.errors.TaskFileError` for a task that cannot be run;
+            :class:`~agents.errors.RunFolderError` for a missing model.
+    """
+    agents = build_agents(models, baselines, device)
+    if not agents:
+        raise UserError("nothing to evaluate: give --model and/or --agents")
+    if env_kwargs is None and models:
+        env_kwargs = _run_env(models[0])
+        for m in models[1:]:
+            other = _run_env(m)
+            if other is not None and other != env_kwargs:
+                warnings.warn(f"{m} was trained with other env settings than {models[0]}; evaluating all agents "
+                              f"with those of {models[0]}", stacklevel=2)
+    env_kwargs = dict(env_kwargs or {})
+    if tasks is None:
+        tasks = default_tasks(seed, n_tasks, env_kwargs)
+    else:
+        check_tasks(list(tasks), env_kwargs)
+    default_out = Path(models[0]).parent / "eval" if models else Path("eval")
+    out = report_folder(out, default_out, force=force)
+    results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed)
+    backend_name = backend or env_kwargs.get("backend") or "analytic"
+    note = f"{len(tasks)} tasks, backend {backend_name}, seed {seed}; agents: {', '.join(results)}."
+    files = write_report(results, out, title=title, note=note)
+    if plots:
+        _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
+    return {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
+            "backend": backend_name, "seed": seed, "report": str(files["markdown"])}
+
+
+def _paper_case_plots(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *,
+                      env_kwargs: Mapping, backend: str | None, seed: int) -> list[Path]:
+    """Plots of the paper's first case (taken from ``results`` when it is in the task set, else run now)."""
+    case = PAPER_CASES[0]
+    index = next((i for i, t in enumerate(tasks) if t == case), None)
+    env = make_eval_env(env_kwargs, backend)
+    try:
+        if index is not None:
+            records = {name: res["episodes"][index] for name, res in results.items()}
+        else:
+            records = {agent.name: run_episode(env, agent, case, 0, seed=seed) for agent in agents}
+        control_period = env.unwrapped.control_period
+    finally:
+        env.close()
+    return plot_case(records, out, control_period=control_period,
+                     title=f"paper case {case['q_initial']} -> {case['q_goal']}")

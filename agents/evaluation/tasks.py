@@ -1,0 +1,93 @@
+"""The tasks an evaluation runs: the default suite, or a task file.
+
+The default suite is the paper's two printed cases, ([100, 120, 110, 30] -> [10, 40, -15, 120] and
+[300, 0, 80, 30] -> [47, 400, -75, 100]), followed by ``n_tasks`` tasks of
+:func:`sph4_env.task.sample_tasks` drawn with ``seed`` from the env's task box. A task file is a JSON list of
+``{"q_initial": [q1 deg, q2 mm, q3 deg, q4 mm], "q_goal": [...]}``. Paper units throughout.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import replace
+
+import numpy as np
+
+from agents.errors import TaskFileError
+from sph4_env.arm import PAPER_ARM
+from sph4_env.task import TaskDistribution, pinned_task, sample_tasks
+
+__all__ = ["DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES", "check_tasks", "default_tasks", "load_tasks"]
+
+DEFAULT_SEED = 2024
+DEFAULT_N_TASKS = 50
+#: The paper's printed cases, [q1 deg, q2 mm, q3 deg, q4 mm].
+PAPER_CASES: tuple[dict, ...] = (
+    {"q_initial": [100.0, 120.0, 110.0, 30.0], "q_goal": [10.0, 40.0, -15.0, 120.0]},
+    {"q_initial": [300.0, 0.0, 80.0, 30.0], "q_goal": [47.0, 400.0, -75.0, 100.0]},
+)
+
+
+def default_tasks(seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS,
+                  env_kwargs: Mapping | None = None) -> list[dict]:
+    """The paper's two cases, then ``n_tasks`` tasks of :func:`sample_tasks` drawn with ``seed`` (paper units).
+
+    ``env_kwargs["task_distribution"]`` gives the box; its ``trackable_only`` is ignored: the suite is every
+    plannable task of the box, also the untrackable ones a run may train without, so a training choice does
+    not change the benchmark it is scored on.
+    """
+    dist = (env_kwargs or {}).get("task_distribution") or {}
+    dist = dist if isinstance(dist, TaskDistribution) else TaskDistribution(**dist)
+    dist = replace(dist, trackable_only=False)
+    sampled = sample_tasks(np.random.default_rng(seed), n_tasks, distribution=dist) if n_tasks else []
+    return [dict(c) for c in PAPER_CASES] + [t.to_paper() for t in sampled]
+
+
+def load_tasks(path: str | os.PathLike) -> list[dict]:
+    """Read a JSON task list ``[{"q_initial": [4 values], "q_goal": [4 values]}, ...]`` (paper units).
+
+    Raises:
+        TaskFileError: a missing file, one that is not JSON, or not a non-empty list of such objects (naming
+            the task and the key).
+    """
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except FileNotFoundError:
+        raise TaskFileError(f"task file {path} does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise TaskFileError(f"task file {path} is not JSON ({err})") from None
+    if not isinstance(data, list) or not data:
+        raise TaskFileError(f"{path}: expected a non-empty JSON list of tasks, got {type(data).__name__}")
+    tasks = []
+    for i, item in enumerate(data):
+        if not isinstance(item, dict) or set(item) != {"q_initial", "q_goal"}:
+            raise TaskFileError(f"{path}: task {i} must be an object with exactly 'q_initial' and 'q_goal', "
+                                f"got {item!r}")
+        for key in ("q_initial", "q_goal"):
+            q = item[key]
+            if not (isinstance(q, list) and len(q) == 4
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in q)):
+                raise TaskFileError(f"{path}: task {i} {key} must be 4 numbers [q1 deg, q2 mm, q3 deg, q4 mm], "
+                                    f"got {q!r}")
+        tasks.append({"q_initial": [float(v) for v in item["q_initial"]], "q_goal": [float(v) for v in item["q_goal"]]})
+    return tasks
+
+
+def check_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> None:
+    """Plan every task as the env will (``reset(options=task)``), before any agent runs.
+
+    Raises:
+        TaskFileError: naming the first task whose joints are outside the limits or that cannot be planned.
+    """
+    env_kwargs = env_kwargs or {}
+    dist = env_kwargs.get("task_distribution") or {}
+    n_div = dist.n_div if isinstance(dist, TaskDistribution) else TaskDistribution(**dist).n_div
+    spec = env_kwargs.get("arm") or PAPER_ARM
+    for i, task in enumerate(tasks):
+        try:
+            pinned_task(task["q_initial"], task["q_goal"], spec=spec, n_div=n_div)
+        except ValueError as err:
+            raise TaskFileError(f"task {i} ({task['q_initial']} -> {task['q_goal']}): {err}") from None

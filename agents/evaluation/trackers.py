@@ -1,0 +1,163 @@
+"""The trackers an evaluation compares, each as an agent with ``name``, ``reset(env)`` and ``act(obs, env)``.
+
+``geometric``
+    The paper's generator: :class:`agents.geometric.PlanFollower` on the episode's plan (analytic backend).
+    PlanFollower moves on to the next plan point only once the joints stand on the current one exactly,
+    which a dynamic backend (MuJoCo's servos) never does; there the expert is
+    :class:`agents.imitation.ExpertLabeler` (the next plan point ahead of the tip's progress).
+``clik``
+    Closed-loop inverse kinematics, damped least squares (:class:`agents.clik.ClikController`), its
+    normalized action.
+a model
+    An SB3 PPO zip with the ``vecnormalize.pkl`` beside it (normalising its observations with VecNormalize's
+    own ``normalize_obs``) and the ``config.yaml`` beside it (the policy's extra inputs,
+    :meth:`agents.features.PolicyFeatures.from_run_config`); deterministic actions (the policy's mean).
+
+SECURITY: a model zip and its ``vecnormalize.pkl`` are unpickled: only load files you trust.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+from agents.clik import controller_for_task
+from agents.errors import RunFolderError
+from agents.features import PolicyFeatures
+from agents.geometric import PlanFollower
+from agents.imitation import ExpertLabeler
+from sph4_env.params import OBS_SIZE
+
+__all__ = ["BASELINES", "ClikAgent", "GeometricAgent", "ModelAgent", "build_agents", "read_run_config"]
+
+#: The baselines an evaluation can run beside the models.
+BASELINES = ("geometric", "clik")
+
+
+class GeometricAgent:
+    """The paper's generator (see the module docstring)."""
+
+    name = "geometric"
+
+    def reset(self, env: gym.Env) -> None:
+        u = env.unwrapped
+        if u.backend == "analytic":
+            self._follower = PlanFollower(u.task.plan, u.joint_speeds, u.control_period)
+        else:
+            self._follower = ExpertLabeler()
+            self._follower.reset(env)
+
+    def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        return self._follower.act(env.unwrapped.joints)
+
+
+class ClikAgent:
+    """Closed-loop inverse kinematics, damped least squares, with the env's period and joint speeds."""
+
+    name = "clik"
+
+    def reset(self, env: gym.Env) -> None:
+        u = env.unwrapped
+        self._controller = controller_for_task(u.params, u.task.q_initial, u.task.q_goal, method="dls")
+
+    def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        return self._controller.act_normalized(env.unwrapped.joints)
+
+
+def read_run_config(model_path: str | os.PathLike) -> dict | None:
+    """The ``config.yaml`` beside a model (a training run writes it), as a mapping; ``None`` if there is none."""
+    path = Path(model_path).parent / "config.yaml"
+    if not path.is_file():
+        return None
+    with open(path) as f:
+        return yaml.safe_load(f) or {}
+
+
+class ModelAgent:
+    """An SB3 PPO model with the VecNormalize statistics and config saved beside it (deterministic actions).
+
+    Args:
+        path: The model zip.
+        name: The agent's name in the report (default: the file's stem).
+        device: Torch device.
+
+    Raises:
+        RunFolderError: if ``path`` is not a file.
+        ValueError: if the model's input size does not match the features its config names.
+
+    SECURITY: loads ``path`` and ``vecnormalize.pkl`` with pickle; only load files you trust.
+    """
+
+    def __init__(self, path: str | os.PathLike, name: str | None = None, device: str = "cpu"):
+        from stable_baselines3 import PPO
+
+        path = Path(path)
+        if not path.is_file():
+            raise RunFolderError(f"model {path} does not exist")
+        self.path = path
+        self.name = name or path.stem
+        self.model = PPO.load(path, device=device)
+        stats = path.parent / "vecnormalize.pkl"
+        self.vecnormalize = None  # a VecNormalize without its venv: normalize_obs works on arrays
+        if stats.is_file():
+            with open(stats, "rb") as f:
+                self.vecnormalize = pickle.load(f)
+        else:
+            warnings.warn(f"{stats} not found: {path} is evaluated on raw observations", stacklevel=2)
+        self.features = PolicyFeatures()
+        n_obs = self.model.observation_space.shape[0]
+        if n_obs != OBS_SIZE:  # the extra inputs the policy was trained with: its config says which
+            run_cfg = read_run_config(path) or {}
+            self.features = PolicyFeatures.from_run_config(run_cfg.get("policy") or {}, run_cfg.get("env") or {})
+            if self.features.size(OBS_SIZE) != n_obs:
+                raise ValueError(f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
+                                 f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features / "
+                                 f"policy.null_features add {self.features.size(OBS_SIZE) - OBS_SIZE}")
+
+    @property
+    def obs_rms(self):
+        """The observation statistics (``None`` without normalisation)."""
+        vn = self.vecnormalize
+        return vn.obs_rms if vn is not None and vn.norm_obs else None
+
+    def reset(self, env: gym.Env) -> None:
+        pass
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """The policy's input for a raw observation (..., 24): features appended, then VecNormalize's."""
+        if self.features.enabled:
+            obs = self.features(obs)
+        return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
+
+    def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        action, _ = self.model.predict(self.normalize(obs), deterministic=True)
+        return action
+
+
+def build_agents(models: Sequence[str | os.PathLike], baselines: Sequence[str], device: str = "cpu") -> list:
+    """Model agents (named by file stem, the parent folder prefixed on collisions), then the baselines.
+
+    Raises:
+        ValueError: an unknown baseline, or two agents with the same name.
+    """
+    paths = [Path(m) for m in models]
+    stems = [p.stem for p in paths]
+    agents = []
+    for p, stem in zip(paths, stems):
+        name = stem if stems.count(stem) == 1 else f"{p.parent.name}/{stem}"
+        agents.append(ModelAgent(p, name=name, device=device))
+    for b in baselines:
+        if b not in BASELINES:
+            raise ValueError(f"unknown agent {b!r}; baselines are {list(BASELINES)}")
+        agents.append(GeometricAgent() if b == "geometric" else ClikAgent())
+    names = [a.name for a in agents]
+    if len(set(names)) != len(names):
+        raise ValueError(f"agent names collide: {names}")
+    return agents

@@ -1,0 +1,462 @@
+"""A training run's config: sections of dataclasses, loaded from YAML and checked key by key and value by value.
+
+Every hyperparameter is a field below; its default is the default, and ``configs/ppo.yaml`` lists all of
+them. A YAML file is a mapping of sections (``env``, ``ppo``, ``policy``, ``normalize``, ``train``,
+``eval``, ``bc``, ``dagger``); keys left out take the defaults; a partial ``env.reward_weights`` or
+``env.task_distribution`` is merged into the defaults. Overrides (``--set SECTION.KEY=VALUE``, VALUE parsed as
+YAML; ``SECTION.KEY.FIELD=VALUE`` for one field of a mapping key) have the same shape.
+
+Checks, all before anything runs (:class:`~agents.errors.ConfigError`, naming the key, the value and what is
+allowed): unknown sections and keys; types (YAML's ``1e6`` is read as a number, ``8.0`` as an int where an
+int is meant); ranges (a field's ``bounds`` metadata, e.g. ``ppo.gamma`` in [0, 1]); choices; and the
+values other libraries define — the env section through :class:`~sph4_env.params.EnvParams`, the CLIK
+expert's options through :class:`~agents.clik.ClikConfig` — so a bad value fails here, not minutes later.
+Units: s, mm, rad.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+import types
+import typing
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from agents.clik import ClikConfig
+from agents.errors import ConfigError
+from agents.evaluation.trackers import BASELINES
+from agents.imitation import EXPERTS
+from sph4_env.arm import DEFAULT_JOINT_SPEEDS
+from sph4_env.files import atomic_write_text
+from sph4_env.params import BACKENDS, EnvParams
+from sph4_env.task import RewardWeights, TaskDistribution
+
+__all__ = ["BASELINES", "DEFAULT_CONFIG", "RESUME_MUTABLE", "BCSection", "Config", "ConfigError", "DaggerSection",
+           "EnvConfig", "EvalSection", "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection",
+           "config_from_dict", "env_kwargs", "load_config", "overrides_from_cli", "parse_set", "save_config"]
+
+#: The default config file (``python scripts/train.py`` with no ``--config``).
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "ppo.yaml"
+_SEED_MAX = 2**32 - 1  # numpy's and torch's seeds
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Allowed values of a numeric field (or of each element of a list field): ``low`` to ``high``."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False  # low itself excluded
+
+    def contains(self, value: float) -> bool:
+        above = value > self.low if self.low_open else value >= self.low
+        return math.isfinite(value) and above and value <= self.high
+
+    def __str__(self) -> str:
+        def show(v: float) -> str:
+            if math.isinf(v):
+                return "inf" if v > 0 else "-inf"
+            return str(int(v)) if float(v).is_integer() else f"{v:g}"
+
+        left = "(" if self.low_open or self.low == -math.inf else "["
+        right = ")" if self.high == math.inf else "]"
+        return f"{left}{show(self.low)}, {show(self.high)}{right}"
+
+
+def _f(default: Any = dataclasses.MISSING, *, low: float = -math.inf, high: float = math.inf, low_open: bool = False,
+       choices: Sequence[str] | None = None, factory: Any = dataclasses.MISSING):
+    """A config field with its allowed values (checked by :func:`config_from_dict`)."""
+    meta = {"bounds": Bounds(low, high, low_open), "choices": tuple(choices) if choices else None}
+    if factory is not dataclasses.MISSING:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+POSITIVE = {"low": 0.0, "low_open": True}
+NON_NEGATIVE = {"low": 0.0}
+AT_LEAST_ONE = {"low": 1}
+UNIT = {"low": 0.0, "high": 1.0}
+SEED = {"low": 0, "high": _SEED_MAX}
+
+
+# ============================================================================= sections
+@dataclass
+class EnvConfig:
+    """Keyword arguments of ``Sph4StraightPath-v0`` (see its docstring), plus the episode length.
+
+    ``reward_weights`` and ``task_distribution`` are the fields of :class:`~sph4_env.task.RewardWeights` and
+    :class:`~sph4_env.task.TaskDistribution`; the training defaults differ from the env's (the README's
+    "default recipe" says why).
+    """
+
+    backend: str = _f("analytic", choices=BACKENDS)
+    max_episode_steps: int = _f(200, **AT_LEAST_ONE)
+    control_period: float = 0.05  # s; checked by EnvParams (as the other env keys)
+    joint_speeds: list[float] = field(default_factory=lambda: list(DEFAULT_JOINT_SPEEDS))
+    success_tolerance: float = 2.0  # mm
+    reward_weights: dict = field(default_factory=lambda: {
+        "deviation": 1.0, "singular": 1.0, "limit": 1.0, "action": 0.01, "progress": 200.0, "success": 100.0,
+        "singular_margin": 0.05, "limit_margin": 0.02})
+    task_distribution: dict = field(default_factory=lambda: {
+        "lower": None, "upper": None, "min_length_mm": 50.0, "n_div": 20, "max_tries": 1000,
+        "trackable_only": True})
+
+
+@dataclass
+class PPOConfig:
+    """Arguments of ``stable_baselines3.PPO`` (n_steps per env; one rollout = n_steps * n_envs steps)."""
+
+    learning_rate: float = _f(1e-4, **POSITIVE)
+    n_steps: int = _f(128, **AT_LEAST_ONE)
+    batch_size: int = _f(1024, **AT_LEAST_ONE)
+    n_epochs: int = _f(5, **AT_LEAST_ONE)
+    gamma: float = _f(0.99, **UNIT)
+    gae_lambda: float = _f(0.95, **UNIT)
+    clip_range: float = _f(0.2, **POSITIVE)
+    clip_range_vf: float | None = _f(None, **POSITIVE)
+    normalize_advantage: bool = True
+    ent_coef: float = _f(0.0, **NON_NEGATIVE)
+    vf_coef: float = _f(0.5, **NON_NEGATIVE)
+    max_grad_norm: float = _f(0.5, **POSITIVE)
+    target_kl: float | None = _f(0.03, **POSITIVE)  # stops an update's epochs early
+    #: Not a PPO argument: with a value, learning_rate decays linearly to it over the run (SB3 LinearSchedule).
+    learning_rate_final: float | None = _f(3e-5, **POSITIVE)
+
+
+@dataclass
+class PolicyConfig:
+    """``MlpPolicy`` shape (separate actor and critic MLPs of ``net_arch`` each) and the policy's extra inputs."""
+
+    net_arch: list[int] = _f(factory=lambda: [128, 128], **AT_LEAST_ONE)  # noqa: RUF009 - _f is a field()
+    activation: str = _f("tanh", choices=("tanh", "relu"))
+    log_std_init: float = _f(-0.5)
+    #: With a value, a ceiling on the policy's log_std that falls linearly from log_std_init to it over the
+    #: run (applied at every rollout start): the exploration noise PPO trains under goes down with it.
+    log_std_final: float | None = _f(-3.5)
+    ortho_init: bool = True
+    #: Fine goal features (agents/features.py): clip(v / scale, -1, 1) of the deviation and goal vectors; 0: off.
+    fine_features_mm: float = _f(20.0, **NON_NEGATIVE)
+    #: Joint-space features (agents/features.py): goal and line errors through the damped, limit-aware Jacobian.
+    joint_features: bool = True
+    #: Null-space feature (agents/features.py, needs joint_features): the self-motion that centres q2-q4.
+    null_features: bool = True
+
+
+@dataclass
+class NormalizeConfig:
+    """``VecNormalize`` (its gamma is ppo.gamma)."""
+
+    norm_obs: bool = True
+    norm_reward: bool = True
+    clip_obs: float = _f(10.0, **POSITIVE)
+    clip_reward: float = _f(10.0, **POSITIVE)
+
+
+@dataclass
+class TrainSection:
+    total_timesteps: int = _f(6_500_000, **AT_LEAST_ONE)  # PPO's env steps (imitation's come on top)
+    n_envs: int = _f(64, **AT_LEAST_ONE)
+    seed: int = _f(0, **SEED)
+    device: str = "cpu"  # a torch device ("cpu", "cuda", "cuda:1", ...) or "auto"
+    torch_threads: int = _f(1, **NON_NEGATIVE)  # torch.set_num_threads; 0 leaves torch's default
+    subproc: bool = False  # MuJoCo backend: SubprocVecEnv of single envs instead of the native batched env
+    #: The success ball (mm) of the envs PPO and imitation run; null = env.success_tolerance. Validation and the
+    #: final report always use env.success_tolerance (the benchmark's), so a smaller value here is a margin.
+    success_tolerance: float | None = _f(1.5, **POSITIVE)
+    checkpoint_freq: int = _f(1_000_000, **AT_LEAST_ONE)  # env steps between checkpoints (at rollout boundaries)
+    keep_checkpoints: int = _f(2, **AT_LEAST_ONE)
+    log_interval: int = _f(1, **AT_LEAST_ONE)  # rollouts between log dumps
+    progress_bar: bool = True  # needs tqdm and rich; skipped with a warning without them
+    verbose: int = _f(1, low=0, high=2)  # 0: no stdout log
+
+
+@dataclass
+class EvalSection:
+    freq: int = _f(500_000, **NON_NEGATIVE)  # env steps between validations (0: none)
+    n_tasks: int = _f(10, **NON_NEGATIVE)  # validation tasks, sampled once with `seed`
+    seed: int = _f(7, **SEED)
+    final: bool = True  # the evaluation report at the end of training
+    final_n_tasks: int = _f(50, **NON_NEGATIVE)  # the final report's sampled tasks (plus the paper's two cases)
+    final_seed: int = _f(2024, **SEED)
+    final_baselines: list[str] = _f(factory=lambda: ["geometric", "clik"], choices=BASELINES)  # noqa: RUF009
+    final_plots: bool = True
+
+
+@dataclass
+class BCSection:
+    """Behaviour cloning of the actor from expert demonstrations (agents/imitation.py)."""
+
+    enabled: bool = True
+    expert: str = _f("clik", choices=EXPERTS)  # clik (projection-reference DLS) | geometric (the paper's plan)
+    n_episodes: int = _f(800, **AT_LEAST_ONE)  # expert episodes on sampled tasks
+    seed: int = _f(100, **SEED)  # task seed of the demonstrations
+    epochs: int = _f(30, **NON_NEGATIVE)
+    batch_size: int = _f(256, **AT_LEAST_ONE)
+    learning_rate: float = _f(1e-3, **POSITIVE)
+    loss: str = _f("mse", choices=("mse", "nll"))  # mse (mean action) | nll (log-likelihood, fits log_std too)
+    log_std_floor: float = _f(-2.3)  # log(0.1): log_std is raised to at least this after imitation
+    #: The CLIK expert's redundancy resolution (agents/clik.py ClikConfig, which checks them): null-space gain
+    #: k0 (s) and the weight of its joint-centring term (ClikConfig's defaults: 0.5, 1).
+    clik_null_gain: float = 2.0
+    clik_limit_weight: float = 5.0
+    value_epochs: int = _f(20, **NON_NEGATIVE)  # critic warm-up on Monte-Carlo returns (0: none)
+    value_learning_rate: float = _f(1e-3, **POSITIVE)
+
+
+@dataclass
+class DaggerSection:
+    """DAgger after BC: the learner drives, the expert labels (needs bc.enabled)."""
+
+    enabled: bool = True
+    iterations: int = _f(10, **NON_NEGATIVE)
+    episodes_per_iteration: int = _f(200, **AT_LEAST_ONE)
+    epochs: int = _f(20, **NON_NEGATIVE)  # BC epochs on the aggregate after each iteration
+    beta: float = _f(0.3, **UNIT)  # probability of executing the expert's action, decaying linearly to 0
+
+
+@dataclass
+class Config:
+    """A whole training run (see the module docstring)."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    normalize: NormalizeConfig = field(default_factory=NormalizeConfig)
+    train: TrainSection = field(default_factory=TrainSection)
+    eval: EvalSection = field(default_factory=EvalSection)
+    bc: BCSection = field(default_factory=BCSection)
+    dagger: DaggerSection = field(default_factory=DaggerSection)
+
+
+#: Keys that ``--resume`` may override: they do not change the training trajectory.
+RESUME_MUTABLE = frozenset({"train.total_timesteps", "train.device", "train.progress_bar", "train.verbose",
+                            "train.log_interval", "train.checkpoint_freq", "train.keep_checkpoints", "eval.final",
+                            "eval.final_n_tasks", "eval.final_seed", "eval.final_baselines", "eval.final_plots"})
+
+_NESTED = {"env.reward_weights": RewardWeights, "env.task_distribution": TaskDistribution}
+
+
+# ============================================================================= reading and checking
+def _coerce(value: Any, hint: Any, key: str) -> Any:
+    """``value`` as type ``hint`` (YAML reads 1e6 as a string, ints where floats are meant, ...)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _coerce(value, inner[0], key)
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"config key {key!r} = {value!r} must be true or false")
+    if hint in (int, float):
+        if isinstance(value, bool):
+            raise ConfigError(f"config key {key!r} = {value!r} must be a number")
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"config key {key!r} = {value!r} must be a number") from None
+        if hint is int:
+            if not number.is_integer():
+                raise ConfigError(f"config key {key!r} = {value!r} must be an integer")
+            return int(number)
+        return number
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"config key {key!r} = {value!r} must be a string")
+        return value
+    if origin is list:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"config key {key!r} = {value!r} must be a list")
+        return [_coerce(v, args[0], f"{key}[{i}]") for i, v in enumerate(value)] if args else list(value)
+    if hint is dict or origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"config key {key!r} = {value!r} must be a mapping")
+        allowed = [f.name for f in dataclasses.fields(_NESTED[key])] if key in _NESTED else None
+        if allowed is not None:
+            unknown = sorted(set(value) - set(allowed))
+            if unknown:
+                raise ConfigError(f"unknown config key {key}.{unknown[0]!s} (valid keys of {key}: {allowed})")
+        return dict(value)
+    return value
+
+
+def config_from_dict(data: Mapping | None, base: Config | None = None) -> Config:
+    """Merge a (partial) mapping of sections into ``base`` (default: the defaults), checking every key and value."""
+    cfg = copy.deepcopy(base) if base is not None else Config()
+    data = data or {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"a config must be a mapping of sections, got {type(data).__name__}")
+    sections = {f.name: f for f in dataclasses.fields(Config)}
+    for name, values in data.items():
+        if name not in sections:
+            raise ConfigError(f"unknown config section {name!r} (valid sections: {list(sections)})")
+        if values is None:
+            continue
+        if not isinstance(values, Mapping):
+            raise ConfigError(f"config section {name!r} must be a mapping, got {values!r}")
+        section = getattr(cfg, name)
+        hints = typing.get_type_hints(type(section))
+        valid = [f.name for f in dataclasses.fields(section)]
+        for key, value in values.items():
+            if key not in valid:
+                raise ConfigError(f"unknown config key {name}.{key} (valid keys of {name}: {valid})")
+            value = _coerce(value, hints[key], f"{name}.{key}")
+            if isinstance(value, dict):  # a mapping key is merged: the fields left out keep their values
+                value = {**getattr(section, key), **value}
+            setattr(section, key, value)
+    _check(cfg)
+    return cfg
+
+
+def _check_fields(cfg: Config) -> None:
+    """Each field against its ``bounds`` and ``choices`` metadata (list fields element by element)."""
+    for section_field in dataclasses.fields(cfg):
+        section = getattr(cfg, section_field.name)
+        for f in dataclasses.fields(section):
+            key, value = f"{section_field.name}.{f.name}", getattr(section, f.name)
+            bounds, choices = f.metadata.get("bounds"), f.metadata.get("choices")
+            items = value if isinstance(value, list) else [value]
+            for item in items:
+                if choices is not None and item not in choices:
+                    if items is value:  # a list of choices
+                        raise ConfigError(f"config key {key} has {item!r}; valid: {list(choices)}")
+                    raise ConfigError(f"config key {key} = {value!r} must be one of {list(choices)}")
+                if bounds is not None and isinstance(item, (int, float)) and not isinstance(item, bool) \
+                        and not bounds.contains(item):
+                    raise ConfigError(f"config key {key} = {value!r} is outside the allowed range {bounds}")
+
+
+def _check(cfg: Config) -> None:
+    """Every value, and the combinations the libraries would only report late (or not at all)."""
+    _check_fields(cfg)
+    env = {k: v for k, v in asdict(cfg.env).items() if k != "max_episode_steps"}
+    for key, cls in (("reward_weights", RewardWeights), ("task_distribution", TaskDistribution)):
+        try:
+            cls(**env[key])
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"config key env.{key}: {err}") from None
+    try:
+        EnvParams(**env)
+    except ValueError as err:
+        raise ConfigError(f"config key env.{err}") from None
+    if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
+        raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
+                          "clone); to train from scratch set both false (--no-imitation)")
+    if cfg.policy.null_features and not cfg.policy.joint_features:
+        raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
+    try:  # the expert's own validation, reported under the config keys
+        ClikConfig(null_gain=cfg.bc.clik_null_gain, limit_weight=cfg.bc.clik_limit_weight)
+    except ValueError as err:
+        raise ConfigError(f"config key bc.clik_{err}") from None
+    if cfg.ppo.normalize_advantage and cfg.ppo.batch_size < 2:  # SB3 asserts it: advantages need a spread
+        raise ConfigError(f"config key ppo.batch_size = {cfg.ppo.batch_size} must be >= 2 with "
+                          "ppo.normalize_advantage = true")
+    if cfg.ppo.n_steps * cfg.train.n_envs < 2:
+        raise ConfigError(f"config keys ppo.n_steps = {cfg.ppo.n_steps} and train.n_envs = {cfg.train.n_envs} "
+                          "make a rollout of one step; PPO needs at least 2")
+    device = cfg.train.device
+    if device != "auto":
+        import torch as th
+
+        try:
+            th.device(device)
+        except (RuntimeError, TypeError):
+            raise ConfigError(f"config key train.device = {device!r} is not a torch device "
+                              "(e.g. 'cpu', 'cuda', 'cuda:1', or 'auto')") from None
+    if (cfg.ppo.n_steps * cfg.train.n_envs) % cfg.ppo.batch_size:
+        warnings.warn(f"ppo.batch_size {cfg.ppo.batch_size} does not divide the rollout "
+                      f"(n_steps {cfg.ppo.n_steps} * n_envs {cfg.train.n_envs}): the last minibatch is truncated",
+                      stacklevel=4)
+
+
+def load_config(path: str | os.PathLike | None = None, overrides: Mapping | None = None) -> Config:
+    """Defaults <- the YAML file at ``path`` (default ``configs/ppo.yaml``) <- ``overrides`` (same shape).
+
+    Raises:
+        ConfigError: a file that is missing or not YAML, and every error of :func:`config_from_dict`.
+    """
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except yaml.YAMLError as err:
+        raise ConfigError(f"config file {path} is not valid YAML: {str(err).splitlines()[0]}") from None
+    try:
+        cfg = config_from_dict(data)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    return config_from_dict(overrides, base=cfg) if overrides else cfg
+
+
+def save_config(cfg: Config, path: str | os.PathLike) -> None:
+    """Write the resolved config as YAML (atomically): :func:`load_config` reads it back equal."""
+    atomic_write_text(path, yaml.safe_dump(asdict(cfg), sort_keys=False))
+
+
+def env_kwargs(cfg: Config, *, training: bool = False) -> dict:
+    """The env section as keyword arguments of the single / vector env (``max_episode_steps`` included);
+    ``training``: with ``train.success_tolerance`` in place of the env's (the envs PPO and imitation run)."""
+    kw = asdict(cfg.env)
+    kw["joint_speeds"] = tuple(kw["joint_speeds"])
+    if training and cfg.train.success_tolerance is not None:
+        kw["success_tolerance"] = cfg.train.success_tolerance
+    return kw
+
+
+# ============================================================================= overrides
+def parse_set(items: Sequence[str]) -> dict:
+    """``SECTION.KEY=VALUE`` strings (VALUE parsed as YAML; ``SECTION.KEY.FIELD=VALUE`` for one field of a
+    mapping key) as an override mapping of sections."""
+    out: dict[str, dict] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        section, dot, key = name.partition(".")
+        if not sep or not dot or not key:
+            raise ConfigError(f"--set {item!r} must look like SECTION.KEY=VALUE (or SECTION.KEY.FIELD=VALUE)")
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {item!r}: the value {value!r} is not valid YAML") from None
+        key, _, sub = key.partition(".")
+        if sub:  # one field of a mapping key (env.reward_weights.deviation=0.5): merged by config_from_dict
+            out.setdefault(section, {}).setdefault(key, {})[sub] = parsed
+        else:
+            out.setdefault(section, {})[key] = parsed
+    return out
+
+
+def overrides_from_cli(set_items: Sequence[str] = (), *, total_timesteps: float | None = None,
+                       seed: int | None = None, n_envs: int | None = None, device: str | None = None,
+                       backend: str | None = None, bc: bool = False, dagger: bool = False, expert: str | None = None,
+                       no_imitation: bool = False) -> dict:
+    """The override mapping of ``scripts/train.py``'s flags (each flag is a shorthand for a config key)."""
+    o = parse_set(set_items)
+
+    def put(section: str, key: str, value: Any) -> None:
+        o.setdefault(section, {})[key] = value
+
+    for section, key, value in (("train", "total_timesteps", total_timesteps), ("train", "seed", seed),
+                                ("train", "n_envs", n_envs), ("train", "device", device),
+                                ("env", "backend", backend), ("bc", "expert", expert)):
+        if value is not None:
+            put(section, key, value)
+    if bc or dagger:
+        put("bc", "enabled", True)
+        put("dagger", "enabled", bool(dagger))  # --bc alone: behaviour cloning only
+    if no_imitation:
+        if bc or dagger:
+            raise ConfigError("--no-imitation contradicts --bc / --dagger")
+        put("bc", "enabled", False)
+        put("dagger", "enabled", False)
+    return o

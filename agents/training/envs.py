@@ -1,0 +1,103 @@
+"""The envs of a training run, built from its config.
+
+* Training (:func:`make_train_env`): the native batched env through :class:`agents.sb3.SB3VecEnv` on both
+  backends (MuJoCo: one ``mujoco.batch.Batch`` for all sub-envs; with ``train.subproc`` SB3's
+  ``SubprocVecEnv`` of ``gymnasium.make`` envs instead), then the policy's extra inputs
+  (:class:`agents.sb3.PolicyFeaturesVecEnv`), ``VecMonitor`` and ``VecNormalize``. Its episodes end at
+  ``train.success_tolerance``, a margin inside the benchmark's ``env.success_tolerance``.
+* Imitation (:func:`make_single_env`): one ``gymnasium.make`` env as the policy sees it (features and training
+  tolerance included).
+* Validation (:func:`make_validation_env`): one env cycling through ``eval.n_tasks`` tasks sampled once with
+  ``eval.seed``, wrapped level for level as the training env so ``EvalCallback`` can sync the statistics, at
+  the benchmark's tolerance. Its tasks come from the task box without the ``trackable_only`` filter, so every
+  recipe is validated on the same tasks, whatever it trains on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
+
+import sph4_env  # noqa: F401 - registers the env
+from agents.features import PolicyFeatures, PolicyFeaturesWrapper
+from agents.sb3 import PolicyFeaturesVecEnv, SB3VecEnv
+from agents.training.config import Config, env_kwargs
+from sph4_env import ENV_ID
+from sph4_env.task import TaskDistribution, sample_tasks
+
+__all__ = ["TaskCycle", "make_single_env", "make_train_env", "make_validation_env", "policy_features",
+           "validation_tasks"]
+
+
+class TaskCycle(gym.Wrapper):
+    """Each reset pins the next task of a fixed list (paper units), cycling; :meth:`rewind` restarts the list."""
+
+    def __init__(self, env: gym.Env, tasks: Sequence[dict]):
+        super().__init__(env)
+        self.tasks = [dict(t) for t in tasks]
+        self.index = 0
+
+    def rewind(self) -> None:
+        self.index = 0
+
+    def reset(self, *, seed=None, options=None):
+        task = self.tasks[self.index % len(self.tasks)]
+        self.index += 1
+        return self.env.reset(seed=seed, options=task)
+
+
+def policy_features(cfg: Config) -> PolicyFeatures:
+    """The inputs appended to the observation for this config's policy (:mod:`agents.features`)."""
+    return PolicyFeatures.from_run_config(vars(cfg.policy), vars(cfg.env))
+
+
+def _single_env(kwargs: dict, features: PolicyFeatures | None = None) -> gym.Env:
+    """One ``gymnasium.make`` env from env keywords (with the policy's extra inputs when given)."""
+    kwargs = dict(kwargs)
+    steps = kwargs.pop("max_episode_steps")
+    env = gym.make(ENV_ID, max_episode_steps=steps, **kwargs)
+    return PolicyFeaturesWrapper(env, features) if features is not None and features.enabled else env
+
+
+def make_single_env(cfg: Config) -> gym.Env:
+    """A single training env as the policy sees it (imitation): extra inputs and training tolerance included."""
+    return _single_env(env_kwargs(cfg, training=True), policy_features(cfg))
+
+
+def make_train_env(cfg: Config) -> VecNormalize:
+    """``VecNormalize(VecMonitor([PolicyFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
+    kw = env_kwargs(cfg, training=True)
+    n, seed = cfg.train.n_envs, cfg.train.seed
+    if cfg.train.subproc and cfg.env.backend == "mujoco":
+        venv = SubprocVecEnv([lambda: _single_env(kw) for _ in range(n)])
+        venv.seed(seed)
+    else:  # the native batched env (MuJoCo: one mujoco.batch.Batch for all sub-envs)
+        venv = SB3VecEnv(n, seed=seed, **kw)
+    features = policy_features(cfg)
+    if features.enabled:
+        venv = PolicyFeaturesVecEnv(venv, features)
+    return VecNormalize(VecMonitor(venv), norm_obs=cfg.normalize.norm_obs, norm_reward=cfg.normalize.norm_reward,
+                        clip_obs=cfg.normalize.clip_obs, clip_reward=cfg.normalize.clip_reward, gamma=cfg.ppo.gamma)
+
+
+def validation_tasks(cfg: Config) -> list[dict]:
+    """``eval.n_tasks`` tasks drawn with ``eval.seed`` from the task box, untrackable ones included (paper units)."""
+    dist = TaskDistribution(**{**cfg.env.task_distribution, "trackable_only": False})
+    return [t.to_paper() for t in sample_tasks(np.random.default_rng(cfg.eval.seed), cfg.eval.n_tasks,
+                                               distribution=dist)]
+
+
+def make_validation_env(cfg: Config) -> tuple[VecNormalize, TaskCycle]:
+    """One env cycling through the validation tasks, ``VecNormalize(training=False)`` (synced by EvalCallback)."""
+    cycle = TaskCycle(_single_env(env_kwargs(cfg)), validation_tasks(cfg))
+    venv = DummyVecEnv([lambda: cycle])
+    features = policy_features(cfg)
+    if features.enabled:
+        venv = PolicyFeaturesVecEnv(venv, features)
+    venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
+    vecnorm = VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
+                           clip_obs=cfg.normalize.clip_obs, gamma=cfg.ppo.gamma)
+    return vecnorm, cycle
