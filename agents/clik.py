@@ -116,6 +116,7 @@ __all__ = [
     "DEFAULT_MAX_JOINT_SPEED",
     "METHODS",
     "REFERENCES",
+    "ClikBatch",
     "ClikConfig",
     "ClikController",
     "ClikResult",
@@ -138,6 +139,11 @@ DEFAULT_MAX_JOINT_SPEED = DEFAULT_JOINT_SPEEDS  # the env's limits: CLIK and the
 COINCIDENT_TOL = 1e-9
 #: Central finite-difference step for ∇w, as a fraction of each joint's range.
 FD_STEP = 1e-6
+#: A normalized rate counts as crossing a limit's rate only beyond this: the null-space headroom puts a joint
+#: exactly on its speed limit (±1), where round-off of 1e-16 must not read as a limit crossing and lock it.
+RATE_TOL = 1e-12
+#: Null-motion components (normalized rate) below this are round-off of zero (see :func:`_headroom`).
+NULL_TOL = 1e-12
 #: Extra time (s) :func:`track` allows after ``2 T`` before it gives up (see ``max_steps``).
 SETTLE_TIME = 10.0
 
@@ -503,8 +509,8 @@ class ClikController:
             if u_null is not None and free.all():
                 null_scale = _headroom(u, u_null)
                 u = u + null_scale * u_null
-            over = self._limited & free & (u > upper_rate)
-            under = self._limited & free & (u < lower_rate)
+            over = self._limited & free & (u > upper_rate + RATE_TOL)
+            under = self._limited & free & (u < lower_rate - RATE_TOL)
             if not (over.any() or under.any()):
                 break
             u_locked = np.where(over, upper_rate, np.where(under, lower_rate, u_locked))
@@ -571,6 +577,152 @@ class ClikController:
         return grad
 
 
+class ClikBatch:
+    """The law of :class:`ClikController` for N arms at once, with the projection reference (no clock).
+
+    ``reference="projection"`` makes the command a function of the joints and the segment alone, so one
+    object serves N sub-envs in any phase of their episodes (what batched imitation needs): :meth:`reset`
+    sets the segments of some of them, :meth:`act` / :meth:`act_normalized` command all of them. Every step
+    of :meth:`ClikController._command` is done on (N, ...) arrays: locked joints are zero columns of J̃ (the
+    same minimum-norm solution as the reduced matrix), and the lock-and-re-solve passes run on a mask of the
+    arms not yet settled. The commands equal the single controller's to round-off (tested to 1e-9).
+
+    Args:
+        config: :class:`ClikConfig` with ``reference="projection"``.
+        num_envs: N.
+        spec: The arm.
+    """
+
+    def __init__(self, config: ClikConfig, num_envs: int, spec: ArmSpec = PAPER_ARM):
+        if config.reference != "projection":
+            raise ValueError(f"ClikBatch needs reference='projection' (no clock per arm), got {config.reference!r}")
+        self.config, self.spec, self.num_envs = config, spec, int(num_envs)
+        self._w = np.array(config.max_joint_speed)
+        self._lower, self._upper = spec.lower_array, spec.upper_array
+        self._limited = np.asarray(spec.limited_mask)
+        self._mid = 0.5 * (self._lower + self._upper)
+        self._range = np.asarray(spec.range_array)
+        self._fd_step = FD_STEP * self._range
+        self._catalogue = catalogue(spec)
+        self._x_start = np.zeros((self.num_envs, 3))
+        self._direction = np.zeros((self.num_envs, 3))
+        self._length = np.zeros(self.num_envs)
+
+    def reset(self, idx: ArrayLike, q_initial: ArrayLike, q_goal: ArrayLike) -> None:
+        """Segments ``FK(q_initial) → FK(q_goal)`` (k, 4) for arms ``idx`` (k,), as :meth:`ClikController.reset`.
+
+        Raises:
+            ValueError: a configuration outside the limits, or two tips closer than :data:`COINCIDENT_TOL`.
+        """
+        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
+        q0 = self.spec.wrap(self.spec.validate_joints(np.asarray(q_initial, dtype=np.float64).reshape(-1, 4),
+                                                      name="q_initial"))
+        q1 = self.spec.wrap(self.spec.validate_joints(np.asarray(q_goal, dtype=np.float64).reshape(-1, 4),
+                                                      name="q_goal"))
+        x0, x1 = kin.forward(q0, spec=self.spec), kin.forward(q1, spec=self.spec)
+        delta = x1 - x0
+        length = np.linalg.norm(delta, axis=-1)
+        if not np.all(length > COINCIDENT_TOL):
+            k = int(np.argmin(length))
+            raise ValueError(f"arm {int(idx[k])}: q_initial and q_goal put the tip {length[k]:.3g} mm apart: the "
+                             f"segment needs a length > {COINCIDENT_TOL:g} mm")
+        self._x_start[idx], self._direction[idx], self._length[idx] = x0, delta / length[:, None], length
+
+    def act_normalized(self, q: ArrayLike) -> np.ndarray:
+        """:meth:`act` divided by ``max_joint_speed``: the normalized actions (N, 4) in ``[−1, 1]``."""
+        return self.act(q) / self._w
+
+    def act(self, q: ArrayLike) -> np.ndarray:
+        """Joint rates (N, 4) [rad/s, mm/s, rad/s, mm/s] for joints ``q`` (N, 4) inside the box."""
+        cfg, spec, dt, w = self.config, self.spec, self.config.dt, self._w
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self.num_envs, N_JOINTS):
+            raise ValueError(f"q must have shape ({self.num_envs}, {N_JOINTS}), got {q.shape}")
+        x = kin.forward(q, spec=spec)
+        s = np.clip(np.einsum("ni,ni->n", x - self._x_start, self._direction), 0.0, self._length)
+        left = self._length - s
+        speed = np.minimum(np.minimum(cfg.cartesian_speed, np.sqrt(2.0 * cfg.cartesian_accel * left)), cfg.gain * left)
+        x_d = self._x_start + s[:, None] * self._direction
+        v = speed[:, None] * self._direction + cfg.gain * (x_d - x)
+        Jw = kin.jacobian(q, spec=spec) * w  # (N, 3, 4), every column in mm/s
+        n = self.num_envs
+        u_null, has_null = np.zeros((n, N_JOINTS)), np.zeros(n, dtype=bool)
+        if cfg.null_gain > 0.0:
+            m = null_direction(q, spec=spec) / w
+            mm = np.einsum("nj,nj->n", m, m)
+            has_null = mm > 0.0
+            g = w * self._objective_gradient(q)
+            coef = np.divide(cfg.null_gain * np.einsum("nj,nj->n", m, g), mm, out=np.zeros(n), where=has_null)
+            u_null = coef[:, None] * m
+        locked = np.zeros((n, N_JOINTS), dtype=bool)
+        u_locked = np.zeros((n, N_JOINTS))
+        lower_rate = np.clip((self._lower - q) / (dt * w), -1.0, 1.0)
+        upper_rate = np.clip((self._upper - q) / (dt * w), -1.0, 1.0)
+        result = np.zeros((n, N_JOINTS))
+        rows = np.arange(n)  # the arms not yet settled: each pass solves only for them
+        for _ in range(N_JOINTS + 1):
+            free, held = ~locked[rows], np.where(locked[rows], u_locked[rows], 0.0)
+            rhs = v[rows] - np.einsum("nij,nj->ni", Jw[rows], held)
+            u_free = self._solve(Jw[rows] * free[:, None, :], rhs, free.sum(axis=1))
+            peak = np.max(np.abs(u_free), axis=1)
+            task_scale = np.where(peak > 1.0, 1.0 / np.maximum(peak, 1.0), 1.0)  # uniform: the tip's direction kept
+            u = np.where(free, u_free * task_scale[:, None], u_locked[rows])
+            null = has_null[rows] & free.all(axis=1)
+            if null.any():
+                u = u + np.where(null, _headroom_batch(u, u_null[rows]), 0.0)[:, None] * u_null[rows]
+            over = self._limited & free & (u > upper_rate[rows] + RATE_TOL)
+            under = self._limited & free & (u < lower_rate[rows] - RATE_TOL)
+            crossing = (over | under).any(axis=1)
+            result[rows[~crossing]] = u[~crossing]
+            if not crossing.any():
+                break
+            over, under, rows = over[crossing], under[crossing], rows[crossing]
+            u_locked[rows] = np.where(over, upper_rate[rows], np.where(under, lower_rate[rows], u_locked[rows]))
+            locked[rows] |= over | under
+        return result * w
+
+    def _solve(self, Jw: np.ndarray, v: np.ndarray, n_free: np.ndarray) -> np.ndarray:
+        """:meth:`ClikController._solve` for (N, 3, 4) matrices with the locked columns zeroed: rates (N, 4)."""
+        cfg = self.config
+        if cfg.method == "transpose":
+            g = np.einsum("nij,ni->nj", Jw, v)
+            Ag = np.einsum("nij,nj->ni", Jw, g)
+            denom = np.einsum("ni,ni->n", Ag, Ag)
+            scale = np.divide(np.einsum("ni,ni->n", v, Ag), denom, out=np.zeros(len(v)), where=denom > 0.0)
+            return scale[:, None] * g
+        U, S, Vt = np.linalg.svd(Jw, full_matrices=False)
+        if cfg.method == "pinv":
+            inv = np.divide(1.0, S, out=np.zeros_like(S), where=S > cfg.pinv_rcond * S[:, :1])
+        else:  # dls, variable damping from the smallest singular value (0 with fewer than 3 free columns)
+            sigma_min = np.where(n_free >= 3, S[:, -1], 0.0)
+            eps = cfg.damping_threshold
+            lam2 = np.where(sigma_min < eps, cfg.damping**2 * (1.0 - (sigma_min / eps) ** 2), 0.0)
+            inv = S / (S * S + lam2[:, None])
+        return np.einsum("nki,nk->ni", Vt, inv * np.einsum("nik,ni->nk", U, v))
+
+    def _objective_gradient(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`ClikController._objective_gradient` for (N, 4) joints."""
+        cfg = self.config
+        grad = np.where(self._limited, -2.0 * cfg.limit_weight * (q - self._mid) / self._range**2, 0.0)
+        if cfg.singular_weight:
+            distance = self._catalogue.distance_rows
+            rows = q.T
+            for j in range(1, N_JOINTS):
+                h = float(self._fd_step[j])
+                plus, minus = rows.copy(), rows.copy()
+                plus[j] += h
+                minus[j] -= h
+                grad[:, j] += cfg.singular_weight * (distance(plus) - distance(minus)) / (2.0 * h)
+        return grad
+
+
+def _headroom_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`_headroom` per row: the largest ``β ∈ [0, 1]`` with ``|a + β b| ≤ 1``, (N,)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        limit = np.where(b > NULL_TOL, (1.0 - a) / b, np.where(b < -NULL_TOL, (1.0 + a) / -b, np.inf))
+    return np.maximum(np.minimum(1.0, limit.min(axis=1)), 0.0)
+
+
 def controller_for_task(params: EnvParams, q_initial: ArrayLike, q_goal: ArrayLike, **config) -> ClikController:
     """A :class:`ClikController` for one env task, already :meth:`~ClikController.reset` on it.
 
@@ -587,12 +739,16 @@ def controller_for_task(params: EnvParams, q_initial: ArrayLike, q_goal: ArrayLi
 
 
 def _headroom(a: np.ndarray, b: np.ndarray) -> float:
-    """Largest ``β ∈ [0, 1]`` with ``|a_j + β b_j| ≤ 1`` for all j, given ``|a_j| ≤ 1``."""
+    """Largest ``β ∈ [0, 1]`` with ``|a_j + β b_j| ≤ 1`` for all j, given ``|a_j| ≤ 1``.
+
+    Components ``|b_j| ≤ NULL_TOL`` are round-off of a zero (e.g. ``r sin q3`` at q3 = 180°) and bound nothing:
+    against a joint at full speed they would decide β by the sign of a 1e-16 residue.
+    """
     beta = 1.0
     for aj, bj in zip(a.tolist(), b.tolist()):
-        if bj > 0.0:
+        if bj > NULL_TOL:
             beta = min(beta, (1.0 - aj) / bj)
-        elif bj < 0.0:
+        elif bj < -NULL_TOL:
             beta = min(beta, (1.0 + aj) / -bj)
     return max(beta, 0.0)
 

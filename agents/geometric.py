@@ -13,10 +13,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from sph4_env.arm import PAPER_ARM, ArmSpec, short_way
-from sph4_env.geometric import Plan, plan
+from sph4_env.geometric import Plan, plan, plan_batch
 from sph4_env.kinematics import forward
 
-__all__ = ["GeometricExpert", "PlanFollower"]
+__all__ = ["GeometricBatch", "GeometricExpert", "PlanFollower"]
 
 
 class GeometricExpert:
@@ -93,3 +93,84 @@ class PlanFollower:
         if peak > 1.0:
             action /= peak
         return action
+
+
+class GeometricBatch:
+    """The geometric expert for N arms at once, in either of its two single-arm forms.
+
+    ``follow_plan=True``: :class:`PlanFollower` (the plan of the task, point after point, moving on only when
+    the joints stand on a point exactly: the analytic backend's demonstrations). ``follow_plan=False``: the
+    labeler of :func:`agents.imitation.expert_action` (the next plan point beyond the tip's progress along the
+    task's segment, never behind the episode's previous one: DAgger labels, and the expert under dynamics,
+    where the joints never stand exactly on a point). Either way the action moves straight in joint space
+    towards the target point, q1 the short way round, scaled uniformly into [-1, 1].
+
+    Args:
+        num_envs: N.
+        n_div: The plans' subintervals (``task_distribution.n_div``).
+        step_size: Joint motion of a full action in one control period (4,) [rad, mm, rad, mm].
+        follow_plan: Which form (see above).
+        spec: The arm.
+    """
+
+    def __init__(self, num_envs: int, n_div: int, step_size: Sequence[float], *, follow_plan: bool,
+                 spec: ArmSpec = PAPER_ARM):
+        self.num_envs, self.n_div, self.follow_plan, self.spec = int(num_envs), int(n_div), bool(follow_plan), spec
+        self.step_size = np.asarray(step_size, dtype=np.float64)
+        self._plan_q = np.zeros((self.num_envs, self.n_div + 1, 4))
+        self._start = np.zeros((self.num_envs, 3))
+        self._axis = np.zeros((self.num_envs, 3))
+        self._index = np.ones(self.num_envs, dtype=np.intp)
+
+    def reset(self, idx: Sequence[int], q_initial: np.ndarray, q_goal: np.ndarray,
+              plan_q: np.ndarray | None = None) -> None:
+        """New tasks for arms ``idx`` (k,): configurations (k, 4), and the plans' joints (k, n_div + 1, 4)
+        (default: planned here from ``q_initial`` and ``q_goal``, as :class:`GeometricExpert` does)."""
+        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
+        q_initial = np.asarray(q_initial, dtype=np.float64).reshape(-1, 4)
+        q_goal = np.asarray(q_goal, dtype=np.float64).reshape(-1, 4)
+        if plan_q is None:
+            plan_q = plan_batch(q_initial, q_goal, self.n_div, spec=self.spec).q
+        self._plan_q[idx] = plan_q
+        start, end = forward(q_initial, spec=self.spec), forward(q_goal, spec=self.spec)
+        self._start[idx], self._axis[idx] = start, end - start
+        self._index[idx] = 1
+
+    def act(self, q: np.ndarray) -> np.ndarray:
+        """Actions (N, 4) in [-1, 1] for the joints ``q`` (N, 4) (advances each arm's plan index)."""
+        q = np.asarray(q, dtype=np.float64)
+        rows, n = np.arange(self.num_envs), self.n_div
+        if self.follow_plan:
+            def standing_on_target() -> np.ndarray:
+                target = self._plan_q[rows, np.minimum(self._index, n)]
+                return (self._index <= n) & np.all(np.abs(q - target) <= 1e-12, axis=1)
+
+            standing = standing_on_target()
+            while standing.any():  # the joints stand on the point (to 1e-12): the next one
+                self._index += standing
+                standing = standing_on_target()
+            done = self._index > n
+            target = self._plan_q[rows, np.minimum(self._index, n)]
+            delta = target - q
+            delta[:, 0] = short_way(delta[:, 0])
+        else:
+            self._index = np.maximum(self._index, self._target_index(q))
+            delta = self.spec.joint_difference(self._plan_q[rows, self._index], q)
+            standing = (self._index < n) & np.all(np.abs(delta / self.step_size) <= 1e-9, axis=1)
+            while standing.any():  # standing on the target: the next one
+                self._index += standing
+                delta = np.where(standing[:, None], self.spec.joint_difference(self._plan_q[rows, self._index], q),
+                                 delta)
+                standing = (self._index < n) & np.all(np.abs(delta / self.step_size) <= 1e-9, axis=1)
+            done = np.zeros(self.num_envs, dtype=bool)
+        action = delta / self.step_size
+        peak = np.max(np.abs(action), axis=1, keepdims=True)
+        action = np.where(peak > 1.0, action / np.where(peak > 1.0, peak, 1.0), action)
+        return np.where(done[:, None], 0.0, action)
+
+    def _target_index(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`GeometricExpert.target_index` per arm: the next plan point beyond the tip's progress."""
+        tip = forward(q, spec=self.spec)
+        length2 = np.einsum("ni,ni->n", self._axis, self._axis)
+        progress = np.clip(np.einsum("ni,ni->n", tip - self._start, self._axis) / length2, 0.0, 1.0)
+        return np.minimum(np.floor(progress * self.n_div + 1e-9).astype(np.intp) + 1, self.n_div)

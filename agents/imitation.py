@@ -6,8 +6,8 @@ the SB3 policy itself (``ActorCriticPolicy``).
 Experts (:data:`EXPERTS`, the ``expert`` argument):
 
 ``"geometric"`` (default)
-    The paper's generator. Demonstrations: :class:`~agents.geometric.PlanFollower` drives the env through
-    the plan of each sampled task (other backends: :class:`ExpertLabeler`). DAgger labels:
+    The paper's generator. Demonstrations: the plan of each sampled task followed point after point, as
+    :class:`~agents.geometric.PlanFollower` does (other backends: as :class:`ExpertLabeler`). DAgger labels:
     :class:`ExpertLabeler` (:func:`expert_action`): the next plan point of :meth:`GeometricExpert.target`
     (never behind the episode's previous one) turned into a joint-velocity action,
     ``(target - q) / (joint_speeds * dt)`` with q1 the short way round, scaled down *uniformly* to [-1, 1]
@@ -21,10 +21,14 @@ Experts (:data:`EXPERTS`, the ``expert`` argument):
     left). It is a time-invariant feedback law of the joints and the segment — all in the observation —
     so a policy can represent it exactly, and it labels any state DAgger visits consistently.
 
-* **Demonstrations** (:func:`collect_demonstrations`): the expert drives; the states are the env's
-  observations, the labels its normalized actions in [-1, 1]^4.
-* **DAgger** (:func:`collect_dagger`): the learner drives (with probability ``beta`` per step the expert
-  does), and the expert labels every visited state.
+* **Demonstrations** (:func:`collect_demonstrations`): the expert drives the N sub-envs of a native vector env
+  (:class:`BatchExpert`: the batched forms of the experts, :class:`~agents.clik.ClikBatch` and
+  :class:`~agents.geometric.GeometricBatch`, equal to the single ones to round-off); the states are the env's
+  observations (with the policy's extra inputs), the labels the expert's normalized actions in [-1, 1]^4.
+  The first ``n_episodes`` episodes to *start* are kept, each stored whole, episode after episode: the
+  transitions a single env would give, so the normalisation and the returns below read them as before.
+* **DAgger** (:func:`collect_dagger`): the learner drives (with probability ``beta`` per sub-env and step the
+  expert does), and the expert labels every visited state.
 * **Normalisation** (:func:`update_normalizer`): PPO trains on VecNormalize-d observations and rewards, so the
   demonstrations update the very ``VecNormalize`` PPO will use (observation statistics from the
   demonstration states; return statistics from their discounted returns, as VecNormalize would) and are then
@@ -43,17 +47,20 @@ Units: actions normalized, rewards the env's; nothing here touches joint units e
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 import torch as th
+from gymnasium.vector import AutoresetMode
 
-from agents.clik import ClikConfig, controller_for_task
-from agents.geometric import GeometricExpert, PlanFollower
+from agents.clik import ClikBatch, ClikConfig, controller_for_task
+from agents.features import PolicyFeatures
+from agents.geometric import GeometricBatch, GeometricExpert
+from agents.progress import Progress
 
-__all__ = ["EXPERTS", "ClikExpert", "Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std",
+__all__ = ["EXPERTS", "BatchExpert", "ClikExpert", "Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std",
            "collect_dagger", "collect_demonstrations", "expert_action", "fit_log_std", "imitation_loss", "make_labeler",
            "monte_carlo_returns", "update_normalizer", "warmup_value"]
 
@@ -162,77 +169,132 @@ def make_labeler(expert: str, clik_options: dict | None = None) -> ExpertLabeler
     return ExpertLabeler() if expert == "geometric" else ClikExpert(clik_options)
 
 
-def _rollout(env: gym.Env, n_episodes: int, seed: int, choose: Callable, label: Callable,
-             on_reset: Callable) -> Demonstrations:
-    """Generic rollout: ``on_reset(env)`` per episode, ``label(obs, env)`` the stored action,
-    ``choose(obs, env, label)`` the executed one."""
-    obs_l, act_l, rew_l, done_l, term_l = [], [], [], [], []
-    successes = 0
-    for ep in range(n_episodes):
-        obs, _ = env.reset(seed=seed if ep == 0 else None)  # one seed, then the env's RNG stream
-        on_reset(env)
-        terminated = truncated = False
-        while not (terminated or truncated):
-            a_label = np.asarray(label(obs, env), dtype=np.float64)
-            a_exec = choose(obs, env, a_label)
-            obs_l.append(obs)
-            act_l.append(a_label)
-            obs, reward, terminated, truncated, _ = env.step(a_exec)
-            rew_l.append(reward)
-            done_l.append(terminated or truncated)
-            term_l.append(terminated)
-        successes += bool(terminated)
-    return Demonstrations(np.asarray(obs_l, dtype=np.float32), np.asarray(act_l, dtype=np.float32),
-                          np.asarray(rew_l, dtype=np.float64), np.asarray(done_l, dtype=bool),
-                          np.asarray(term_l, dtype=bool), episodes=n_episodes, successes=successes)
+class BatchExpert:
+    """An expert for every sub-env of a native vector env at once (the batched forms of the experts above).
 
+    ``"clik"``: :class:`~agents.clik.ClikBatch` (the law of :class:`ClikExpert`). ``"geometric"``:
+    :class:`~agents.geometric.GeometricBatch`, following each task's plan point after point with
+    ``follow_plan`` (the demonstrations on the analytic backend, as :class:`~agents.geometric.PlanFollower`), else labelling by
+    progress (:class:`ExpertLabeler`: DAgger labels, and demonstrations under dynamics).
 
-def collect_demonstrations(env: gym.Env, n_episodes: int, seed: int, expert: str = "geometric",
-                           clik_options: dict | None = None) -> Demonstrations:
-    """Roll out the expert on ``n_episodes`` tasks sampled by ``env`` (seeded once with ``seed``).
-
-    ``expert="geometric"``: :class:`PlanFollower` on the analytic backend, :class:`ExpertLabeler` on others
-    (PlanFollower waits for the joints to stand exactly on each plan point, which servos never do).
-    ``expert="clik"``: :class:`ClikExpert` with ``clik_options``.
+    Args:
+        expert: ``"clik"`` or ``"geometric"``.
+        venv: The :class:`~sph4_env.vector_env.Sph4StraightPathVectorEnv` it labels (its parameters and size).
+        clik_options: Further :class:`~agents.clik.ClikConfig` fields of the CLIK expert.
+        follow_plan: See above (geometric only).
     """
-    state = {}
-    make_labeler(expert, clik_options)  # validates the name and options before any episode runs
 
-    def on_reset(e):
-        u = e.unwrapped
-        if expert == "geometric" and getattr(u, "backend", "analytic") == "analytic":
-            state["follower"] = PlanFollower(u.task.plan, u.joint_speeds, u.control_period)
+    def __init__(self, expert: str, venv, clik_options: dict | None = None, *, follow_plan: bool = False):
+        if expert not in EXPERTS:
+            raise ValueError(f"expert = {expert!r} is not one of {list(EXPERTS)}")
+        p, n = venv.params, venv.num_envs
+        self.expert, self.follow_plan = expert, follow_plan and expert == "geometric"
+        if expert == "clik":
+            config = ClikConfig(method="dls", reference="projection", dt=p.control_period,
+                                max_joint_speed=p.joint_speeds, **dict(clik_options or {}))
+            self._law = ClikBatch(config, n, p.arm)
         else:
-            state["follower"] = make_labeler(expert, clik_options)
-            state["follower"].reset(e)
+            self._law = GeometricBatch(n, p.task_distribution.n_div, p.step_size, follow_plan=self.follow_plan,
+                                       spec=p.arm)
 
-    def label(obs, e):
-        return state["follower"].act(e.unwrapped.joints)
+    def reset(self, venv, idx: Sequence[int]) -> None:
+        """Take up the current tasks of sub-envs ``idx`` of ``venv``."""
+        tasks = [venv.task(int(k)) for k in idx]
+        q0 = np.array([t.q_initial for t in tasks]).reshape(-1, 4)
+        q1 = np.array([t.q_goal for t in tasks]).reshape(-1, 4)
+        if self.follow_plan:
+            self._law.reset(idx, q0, q1, np.array([t.plan.q for t in tasks]))
+        else:
+            self._law.reset(idx, q0, q1)
 
-    return _rollout(env, n_episodes, seed, choose=lambda obs, e, a: a, label=label, on_reset=on_reset)
+    def act(self, q: np.ndarray) -> np.ndarray:
+        """Labels (N, 4) in [-1, 1] for the joints ``q`` (N, 4)."""
+        return self._law.act_normalized(q) if self.expert == "clik" else self._law.act(q)
 
 
-def collect_dagger(env: gym.Env, policy, normalize: Callable[[np.ndarray], np.ndarray], n_episodes: int, seed: int,
+def _rollout(venv, expert: BatchExpert, n_episodes: int, seed: int, features: PolicyFeatures | None,
+             choose: Callable[[np.ndarray, np.ndarray], np.ndarray], progress: str | None) -> Demonstrations:
+    """Step all sub-envs until the first ``n_episodes`` episodes to *start* have ended; ``choose(policy input
+    (N, D), labels (N, 4))`` gives the executed actions.
+
+    Episodes are taken in the order they start (step, then sub-env), not the order they end, so short
+    episodes are not favoured: the sample is the task distribution's, as one env stepping ``n_episodes``
+    episodes would draw it. Each episode is stored contiguously, episode after episode. ``progress``: a
+    description to show progress under (:class:`~agents.progress.Progress`), or None.
+    """
+    if venv.autoreset_mode != AutoresetMode.SAME_STEP:
+        raise ValueError("imitation needs a vector env with autoreset_mode SAME_STEP (the next obs is the new task's)")
+    n = venv.num_envs
+    obs, _ = venv.reset(seed=seed)
+    expert.reset(venv, range(n))
+    columns: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "actions", "rewards", "dones", "terminated")}
+    # The kept episodes as [start step, sub-env, end step]; open[k]: the one running in sub-env k, if kept.
+    chosen: list[list[int]] = [[0, k, -1] for k in range(min(n, n_episodes))]
+    open_: dict[int, list[int]] = {k: episode for k, episode in enumerate(chosen)}
+    step = 0
+    shown = Progress(progress or "", n_episodes, "episodes", enabled=progress is not None)
+    while open_:
+        x = features(obs) if features is not None and features.enabled else obs
+        labels = expert.act(venv.q)
+        obs, reward, terminated, truncated, _ = venv.step(choose(x, labels))
+        done = terminated | truncated
+        for key, value in (("obs", x), ("actions", labels), ("rewards", reward), ("dones", done),
+                           ("terminated", terminated)):
+            columns[key].append(np.asarray(value))
+        for k in np.flatnonzero(done).tolist():
+            if k in open_:
+                open_.pop(k)[2] = step
+                shown.update(1)
+            if len(chosen) < n_episodes:  # the episode starting now in sub-env k is kept
+                chosen.append([step + 1, k, -1])
+                open_[k] = chosen[-1]
+        if done.any():
+            expert.reset(venv, np.flatnonzero(done))
+        step += 1
+    shown.close()
+    data = {k: np.stack(v) for k, v in columns.items()}  # (T, N, ...); chosen is in start order already
+
+    def take(key: str, dtype) -> np.ndarray:
+        return np.concatenate([data[key][s:e + 1, k] for s, k, e in chosen]).astype(dtype)
+
+    return Demonstrations(take("obs", np.float32), take("actions", np.float32), take("rewards", np.float64),
+                          take("dones", bool), take("terminated", bool), episodes=len(chosen),
+                          successes=int(sum(data["terminated"][e, k] for _, k, e in chosen)))
+
+
+def collect_demonstrations(venv, n_episodes: int, seed: int, expert: str = "geometric",
+                           clik_options: dict | None = None, features: PolicyFeatures | None = None,
+                           progress: str | None = None) -> Demonstrations:
+    """The expert drives the sub-envs of ``venv`` (seeded once with ``seed``) for ``n_episodes`` episodes.
+
+    ``expert="geometric"``: the plan followed point after point on the analytic backend, labelled by progress
+    on others (servos never stand exactly on a point). ``expert="clik"``: :class:`ClikExpert`'s law with
+    ``clik_options``. ``features``: the policy's extra inputs, appended to the stored observations.
+    """
+    batch = BatchExpert(expert, venv, clik_options, follow_plan=venv.backend == "analytic")
+    return _rollout(venv, batch, n_episodes, seed, features, choose=lambda x, labels: labels, progress=progress)
+
+
+def collect_dagger(venv, policy, normalize: Callable[[np.ndarray], np.ndarray], n_episodes: int, seed: int,
                    beta: float = 0.0, rng: np.random.Generator | None = None, expert: str = "geometric",
-                   clik_options: dict | None = None) -> Demonstrations:
-    """Roll out the learner (deterministic mean action); the expert (:func:`make_labeler`) labels every state.
+                   clik_options: dict | None = None, features: PolicyFeatures | None = None,
+                   progress: str | None = None) -> Demonstrations:
+    """The learner drives (deterministic mean action) the sub-envs of ``venv``; the expert labels every state.
 
-    With probability ``beta`` per step the expert's action is executed instead (the DAgger mixture).
-    ``normalize`` maps raw observations to the policy's input (the VecNormalize statistics).
+    With probability ``beta`` per sub-env and step the expert's action is executed instead (the DAgger
+    mixture). ``normalize`` maps the policy's raw inputs to its normalised ones (the VecNormalize statistics).
     """
     rng = rng if rng is not None else np.random.default_rng(seed)
-    labeler = make_labeler(expert, clik_options)
+    batch = BatchExpert(expert, venv, clik_options)
 
-    def label(obs, e):
-        return labeler.act(e.unwrapped.joints)
+    def choose(x: np.ndarray, labels: np.ndarray) -> np.ndarray:
+        with th.inference_mode():
+            actions, _ = policy.predict(normalize(x), deterministic=True)
+        if beta > 0.0:
+            actions = np.where((rng.random(len(labels)) < beta)[:, None], labels, actions)
+        return actions
 
-    def choose(obs, e, a_expert):
-        if beta > 0.0 and rng.random() < beta:
-            return a_expert
-        action, _ = policy.predict(normalize(obs), deterministic=True)
-        return action
-
-    return _rollout(env, n_episodes, seed, choose=choose, label=label, on_reset=labeler.reset)
+    return _rollout(venv, batch, n_episodes, seed, features, choose=choose, progress=progress)
 
 
 # ============================================================================= normalisation
@@ -281,7 +343,10 @@ def _bc_loss(policy, obs: th.Tensor, actions: th.Tensor, loss: str) -> th.Tensor
     if loss == "nll":
         _, log_prob, _ = policy.evaluate_actions(obs, actions)
         return -log_prob.mean()
-    mean = policy.get_distribution(obs).distribution.mean
+    # The mean action alone (the Gaussian's mean is action_net's output): building the distribution object
+    # for it would cost a third of a small minibatch's step.
+    features = policy.extract_features(obs, policy.pi_features_extractor)
+    mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
     return th.mean(th.sum((mean - actions) ** 2, dim=-1))
 
 
@@ -294,11 +359,15 @@ def imitation_loss(policy, obs: np.ndarray, actions: np.ndarray, loss: str = "ms
 
 
 def _minibatch_fit(policy, parameters, batch_loss, n: int, *, epochs: int, batch_size: int, learning_rate: float,
-                   rng: np.random.Generator) -> list[float]:
-    """Adam over shuffled minibatches of ``n`` samples; ``batch_loss(idx)`` -> scalar tensor. Mean loss per epoch."""
+                   rng: np.random.Generator, progress: str | None = None) -> list[float]:
+    """Adam over shuffled minibatches of ``n`` samples; ``batch_loss(idx)`` -> scalar tensor. Mean loss per epoch.
+
+    ``progress``: a description to show the samples fitted under (:class:`~agents.progress.Progress`), or None.
+    """
     policy.set_training_mode(True)
-    optimizer = th.optim.Adam(parameters, lr=learning_rate)
+    optimizer = th.optim.Adam(parameters, lr=learning_rate, fused=policy.device.type == "cpu")  # one kernel per step
     history = []
+    shown = Progress(progress or "", epochs * n, "samples", enabled=progress is not None)
     for _ in range(epochs):
         order = rng.permutation(n)
         total = 0.0
@@ -309,30 +378,35 @@ def _minibatch_fit(policy, parameters, batch_loss, n: int, *, epochs: int, batch
             value.backward()
             optimizer.step()
             total += float(value.detach()) * len(idx)
+            shown.update(len(idx))
         history.append(total / n)
+    shown.close()
     policy.set_training_mode(False)
     return history
 
 
 def behaviour_clone(policy, obs: np.ndarray, actions: np.ndarray, *, epochs: int, batch_size: int,
-                    learning_rate: float, loss: str = "nll", rng: np.random.Generator) -> list[float]:
+                    learning_rate: float, loss: str = "nll", rng: np.random.Generator,
+                    progress: str | None = None) -> list[float]:
     """Fit the actor to (normalised obs, expert action) pairs; returns the mean loss of each epoch."""
     if loss not in ("nll", "mse"):
         raise ValueError(f"loss = {loss!r} must be 'nll' or 'mse'")
     o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
     a = th.as_tensor(actions, dtype=th.float32, device=policy.device)
     return _minibatch_fit(policy, _actor_parameters(policy), lambda idx: _bc_loss(policy, o[idx], a[idx], loss),
-                          len(o), epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, rng=rng)
+                          len(o), epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, rng=rng,
+                          progress=progress)
 
 
 def warmup_value(policy, obs: np.ndarray, returns: np.ndarray, *, epochs: int, batch_size: int,
-                 learning_rate: float, rng: np.random.Generator) -> list[float]:
+                 learning_rate: float, rng: np.random.Generator, progress: str | None = None) -> list[float]:
     """Fit the critic to Monte-Carlo returns (MSE); returns the mean loss of each epoch."""
     o = th.as_tensor(obs, dtype=th.float32, device=policy.device)
     g = th.as_tensor(returns, dtype=th.float32, device=policy.device)
     return _minibatch_fit(policy, _critic_parameters(policy),
                           lambda idx: th.mean((policy.predict_values(o[idx]).flatten() - g[idx]) ** 2),
-                          len(o), epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, rng=rng)
+                          len(o), epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, rng=rng,
+                          progress=progress)
 
 
 def fit_log_std(policy, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:

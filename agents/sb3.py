@@ -116,10 +116,14 @@ class PolicyFeaturesVecEnv(VecEnvWrapper):
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
-        for info in infos:
-            if "terminal_observation" in info:
-                info["terminal_observation"] = self.features(info["terminal_observation"])
-        return self.features(obs), rewards, dones, infos
+        ended = [k for k in np.flatnonzero(dones) if "terminal_observation" in infos[k]]
+        if not ended:
+            return self.features(obs), rewards, dones, infos
+        # One call for the observations and the terminal ones: a call costs ~0.3 ms, whatever the batch.
+        both = self.features(np.concatenate([obs, np.stack([infos[k]["terminal_observation"] for k in ended])]))
+        for k, row in zip(ended, both[len(obs):]):
+            infos[k]["terminal_observation"] = row
+        return both[:len(obs)], rewards, dones, infos
 
 
 def find_native(venv: VecEnv) -> SB3VecEnv | None:

@@ -45,6 +45,7 @@ ppo:                              # stable_baselines3.PPO
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
+  vf_net_arch: null                # the critic's hidden layers; null = net_arch
   activation: tanh
   log_std_init: -0.5
   log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none
@@ -86,6 +87,7 @@ eval:
 bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
   enabled: true
   expert: clik                    # clik (projection-reference DLS, a function of the state) | geometric (the paper's plan)
+  n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
   n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100
   epochs: 30
@@ -103,4 +105,5 @@ dagger:                           # DAgger after BC (--no-imitation: off)
   iterations: 10
   episodes_per_iteration: 200
   epochs: 20                      # BC epochs on the aggregate after each iteration
+  final_epochs: 0                 # BC epochs on the whole aggregate after the last iteration
   beta: 0.3                       # probability of the expert's action, decaying linearly to 0

@@ -35,6 +35,8 @@ Parts (``--only``):
   ``Pendulum-v1`` and ``Reacher-v5`` (MuJoCo; needs ``mujoco`` and ``imageio``, else ``null``), timed the same
   way in interleaved rounds: µs per ``env.step(action)`` with pre-generated actions, resets on episode end
   included in the average. See :func:`bench_env`.
+* ``train`` — the default config's PPO and imitation throughput against SB3's PPO defaults on Pendulum-v1
+  (``--train-steps``). See :func:`bench_train`.
 * ``vector`` — env-steps/s of the native vector env (``make_vec(..., "vector_entry_point")``) and of a
   ``SyncVectorEnv`` of the single env at N = 1, 64, 4096 sub-envs (``--batch`` caps N), auto-resets
   included, and the native env's peak memory at the largest N. See :func:`bench_vector`.
@@ -87,9 +89,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--round-time", type=float, default=0.2,
                         help="seconds each round of the env and vector parts loops for, at least")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random configurations")
+    parser.add_argument("--train-steps", type=int, default=262_144,
+                        help="env steps of the train part's PPO measurement (whole rollouts, at least one)")
     args = parser.parse_args(argv)
-    if args.repeat < 1 or args.batch < 1 or args.min_time < 0 or args.round_time < 0:
-        parser.error("--repeat and --batch must be >= 1, --min-time and --round-time >= 0")
+    if args.repeat < 1 or args.batch < 1 or args.train_steps < 1 or args.min_time < 0 or args.round_time < 0:
+        parser.error("--repeat, --batch and --train-steps must be >= 1, --min-time and --round-time >= 0")
     return args
 
 
@@ -843,6 +847,59 @@ def _bench_mujoco_batch(ctx: Context, backend, n_sims: int = 256) -> list[Figure
     return figures
 
 
+# ---------------------------------------------------------------------------------------------- training
+def bench_train(ctx: Context) -> list[Figure]:
+    """Training throughput of the default config (``configs/ppo.yaml``), against SB3's own PPO defaults.
+
+    ``ppo_env_steps_per_s``: :func:`agents.training.build_model`'s PPO on the default config's training env
+    (native vector env, policy features, VecMonitor, VecNormalize; the config's torch threads), learning
+    ``--train-steps`` env steps after one warm-up rollout, without callbacks. ``imitation_env_steps_per_s``: the
+    default config's whole imitation warm start (demonstrations, DAgger rounds, cloning, critic warm-up),
+    its env steps over its wall time. ``sb3_ppo_reference_steps_per_s``: ``PPO("MlpPolicy", "Pendulum-v1")`` with
+    SB3's defaults (one env, 2048-step rollouts, 10 epochs of 64-sample minibatches), the ecosystem's baseline
+    speed on a classic-control task, over 2 rollouts after one warm-up rollout.
+    """
+    import gymnasium as gym
+    import torch as th
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+
+    from agents.training import build_model, load_config
+    from agents.training.envs import make_train_env
+    from agents.training.warm_start import pretrain
+
+    threads = th.get_num_threads()
+    cfg = load_config(None, {"train": {"progress_bar": False, "verbose": 0}})
+    th.set_num_threads(cfg.train.torch_threads or threads)
+    venv = make_train_env(cfg)
+    model = build_model(cfg, venv)
+    rollout = cfg.ppo.n_steps * cfg.train.n_envs
+    steps = max(rollout, ctx.args.train_steps // rollout * rollout)
+    model.learn(rollout)  # warm-up: the first rollout builds the buffers
+    ppo_s = _timed(lambda: model.learn(steps, reset_num_timesteps=False))
+    fresh = make_train_env(cfg)
+    t0 = time.perf_counter()
+    stats = pretrain(build_model(cfg, fresh), fresh, cfg, configure(None, []))
+    imitation_s = time.perf_counter() - t0
+    th.set_num_threads(threads)
+    reference = PPO("MlpPolicy", gym.make("Pendulum-v1"), seed=0, device="cpu")
+    reference.learn(reference.n_steps)
+    reference_steps = 2 * reference.n_steps
+    reference_s = _timed(lambda: reference.learn(reference_steps, reset_num_timesteps=False))
+    ppo = steps / ppo_s
+    return [
+        Figure("ppo_env_steps_per_s", ppo, "steps/s",
+               f"default config's PPO: {steps} env steps, n_envs {cfg.train.n_envs}, rollout {rollout}, "
+               f"batch {cfg.ppo.batch_size}, {cfg.ppo.n_epochs} epochs, {cfg.train.torch_threads} torch threads"),
+        Figure("imitation_env_steps_per_s", stats["imitation/env_steps"] / imitation_s, "steps/s",
+               f"default warm start: {stats['imitation/env_steps']} env steps in {imitation_s:.1f} s, cloning included"),
+        Figure("sb3_ppo_reference_steps_per_s", reference_steps / reference_s, "steps/s",
+               "SB3 PPO defaults on Pendulum-v1, one env"),
+        Figure("ppo_over_reference", ppo / (reference_steps / reference_s), "",
+               "ppo_env_steps_per_s / sb3_ppo_reference_steps_per_s"),
+    ]
+
+
 PARTS: dict[str, Callable[[Context], list[Figure]]] = {
     "kinematics": bench_kinematics,
     "singular": bench_singular,
@@ -850,6 +907,7 @@ PARTS: dict[str, Callable[[Context], list[Figure]]] = {
     "env": bench_env,
     "vector": bench_vector,
     "mujoco": bench_mujoco,
+    "train": bench_train,
 }
 
 #: Ratios worth a line of their own: (key, numerator key, denominator key, description). A ratio is

@@ -64,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
         result = evaluate(args.model, BASELINES if args.agents is None else args.agents,
                           tasks=load_tasks(args.tasks) if args.tasks else None, backend=args.backend, out=args.out,
                           force=args.force, seed=args.seed, n_tasks=args.n_tasks, plots=not args.no_plots,
-                          device=args.device)
+                          device=args.device, progress=sys.stderr)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -38,6 +38,7 @@ from .singular import catalogue
 from .task import (
     REWARD_TERMS,
     Task,
+    TaskBatch,
     pinned_options,
     pinned_task,
     reward_terms_batch,
@@ -46,6 +47,9 @@ from .task import (
 )
 
 __all__ = ["Sph4StraightPathVectorEnv", "make_vector_env"]
+
+#: Tasks sampled (and planned) at once for the coming resets (more when one reset needs more).
+TASK_BUFFER = 1024
 
 
 class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
@@ -110,6 +114,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._task_refs: list = [None] * n  # per sub-env: a Task, or (TaskBatch, index) built on demand
+        self._task_buffer: TaskBatch | None = None  # tasks sampled ahead for the coming resets
+        self._buffer_pos = 0
 
     # ================================================================== API
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
@@ -117,6 +123,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             if not isinstance(seed, (int, np.integer)):
                 raise ValueError("seed must be one int (the vector env has one RNG)")
             self._np_random, self._np_random_seed = gym.utils.seeding.np_random(int(seed))
+            self._task_buffer = None  # a seed fixes the tasks from here on
         pinned = pinned_options(options)
         everyone = np.ones(self.num_envs, dtype=bool)
         if pinned is not None:
@@ -199,6 +206,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         """
         state = {name: getattr(self, name).copy() for name in self._STATE_ARRAYS}
         state["task_refs"] = list(self._task_refs)
+        state["task_buffer"] = (self._task_buffer, self._buffer_pos)
         state["rng"] = self.np_random.bit_generator.state
         state["backend"] = self.backend
         state["simulation"] = self.simulation.get_state()
@@ -212,6 +220,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         for name in self._STATE_ARRAYS:
             setattr(self, name, state[name].copy())
         self._task_refs = list(state["task_refs"])
+        self._task_buffer, self._buffer_pos = state["task_buffer"]
         self.np_random.bit_generator.state = state["rng"]
         self.simulation.set_state(state["simulation"])
 
@@ -241,10 +250,11 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         if not len(idx):
             return
         if tasks is None:
-            batch = sample_task_batch(self.np_random, len(idx), spec=self.arm, distribution=self.task_distribution)
-            q0, start, end = batch.q_initial, batch.start, batch.end
+            batch, first = self._next_tasks(len(idx))
+            take = slice(first, first + len(idx))
+            q0, start, end = batch.q_initial[take], batch.start[take], batch.end[take]
             for j, k in enumerate(idx):
-                self._task_refs[k] = (batch, j)
+                self._task_refs[k] = (batch, first + j)
         else:
             chosen = [tasks[k] for k in idx]
             q0 = np.array([t.q_initial for t in chosen])
@@ -262,6 +272,20 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._prev_action[:, idx] = 0.0
         self._steps[idx] = 0
         self._progress[idx] = 0.0  # every task starts at its segment's start: FK(q_initial) = start
+
+    def _next_tasks(self, count: int) -> tuple[TaskBatch, int]:
+        """``count`` sampled tasks for the coming resets: ``(batch, first index)``, from a buffer of at least
+        :data:`TASK_BUFFER` tasks drawn from the env's RNG at once (one planning call costs ~1 ms whatever its
+        size, and finished episodes would otherwise pay it at nearly every step)."""
+        buffer = self._task_buffer
+        if buffer is None or self._buffer_pos + count > len(buffer):
+            size = max(count, TASK_BUFFER)
+            buffer = self._task_buffer = sample_task_batch(self.np_random, size, spec=self.arm,
+                                                           distribution=self.task_distribution)
+            self._buffer_pos = 0
+        first = self._buffer_pos
+        self._buffer_pos += count
+        return buffer, first
 
     def _measure(self):
         """Tip, deviation and goal vectors of the current joints (cached for :meth:`_observe`);

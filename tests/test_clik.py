@@ -13,6 +13,7 @@ import pytest
 from agents.clik import (
     COINCIDENT_TOL,
     METHODS,
+    ClikBatch,
     ClikConfig,
     ClikController,
     SegmentReference,
@@ -519,3 +520,37 @@ def test_bad_calls_raise():
     with pytest.raises(ValueError, match=r"joint q3 = nan is not finite"):
         ctrl.act(np.array([0.0, 100.0, np.nan, 100.0]))
     assert COINCIDENT_TOL == 1e-9
+
+
+# ============================================================================= the batched law
+def _random_states(seed: int, n: int):
+    """Tasks and joints in the box, a sixth of the joints on their stops (where locks and headroom act)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = PAPER_ARM.lower_array, PAPER_ARM.upper_array
+    q0, q1, q = (rng.uniform(lo, hi, (n, 4)) for _ in range(3))
+    on_stop = rng.random((n, 4)) < 0.15
+    return q0, q1, np.where(on_stop, np.where(rng.random((n, 4)) < 0.5, lo, hi), q)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("options", [{}, {"null_gain": 2.0, "limit_weight": 5.0}, {"null_gain": 0.0}],
+                         ids=["default", "strong-null", "no-null"])
+def test_the_batched_law_equals_the_controller(method, options):
+    """ClikBatch on 600 random (task, joints) pairs gives each single ClikController's command (projection)."""
+    q0, q1, q = _random_states(7, 600)
+    cfg = ClikConfig(method=method, reference="projection", **options)
+    batch = ClikBatch(cfg, len(q))
+    batch.reset(np.arange(len(q)), q0, q1)
+    got = batch.act_normalized(q)
+    for k in range(len(q)):
+        single = ClikController(cfg)
+        single.reset(q0[k], q1[k])
+        np.testing.assert_allclose(got[k], single.act_normalized(q[k]), rtol=0, atol=1e-9, err_msg=str(k))
+    # a reset of some arms leaves the others' segments alone
+    batch.reset([3], q1[3:4], q0[3:4])
+    again = batch.act_normalized(q)
+    np.testing.assert_array_equal(np.delete(again, 3, axis=0), np.delete(got, 3, axis=0))
+    with pytest.raises(ValueError, match="reference='projection'"):
+        ClikBatch(ClikConfig(reference="clock"), 2)
+    with pytest.raises(ValueError, match=r"shape \(600, 4\)"):
+        batch.act(q[:5])

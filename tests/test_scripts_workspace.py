@@ -83,3 +83,16 @@ def test_bench_mujoco_json():
                                                           rel=1e-9)  # one round: the median is that round's
     assert set(result["mujoco_batch_speedup"]) >= {"1"} and all(v > 0 for v in result["mujoco_batch_speedup"].values())
     assert "(bit-identical: True)" in proc.stderr
+
+
+def test_bench_train_json():
+    """The train part: the default config's PPO and imitation throughput and SB3's Pendulum-v1 reference."""
+    cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "train", "--json", "--train-steps", "8192"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
+    result = json.loads(proc.stdout)
+    for key in ("ppo_env_steps_per_s", "imitation_env_steps_per_s", "sb3_ppo_reference_steps_per_s",
+                "ppo_over_reference"):
+        assert result[key] > 0, key
+    assert result["ppo_over_reference"] == pytest.approx(
+        result["ppo_env_steps_per_s"] / result["sb3_ppo_reference_steps_per_s"], rel=1e-9)
+    assert "ppo_env_steps_per_s" in proc.stderr

@@ -24,7 +24,13 @@ from agents import training as train
 from agents.geometric import GeometricExpert, PlanFollower
 from agents.errors import RunFolderError
 from agents.training.checkpoints import latest_checkpoint, load_latest
-from agents.training.envs import make_single_env, make_train_env, make_validation_env
+from agents.training.envs import (
+    make_imitation_env,
+    make_single_env,
+    make_train_env,
+    make_validation_env,
+    policy_features,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN_SCRIPT = ROOT / "scripts" / "train.py"
@@ -67,7 +73,7 @@ def test_short_run_writes_the_run_folder(tmp_path):
     assert train.load_config(tmp_path / "config.yaml") == cfg
     # the latest marker names a complete checkpoint
     ckpt = latest_checkpoint(tmp_path)
-    assert {p.name for p in ckpt.iterdir()} == {"model.zip", "vecnormalize.pkl", "state.pkl"}
+    assert {p.name for p in ckpt.iterdir()} == {"model.zip", "vecnormalize.pkl", "state.pkl", "config.yaml"}
     assert not list(tmp_path.rglob(".*tmp*"))  # no temporary file left behind
     with open(tmp_path / "progress.csv") as f:
         rows = list(csv.DictReader(f))
@@ -109,7 +115,7 @@ def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path, backend):
     assert (interrupted / "model.zip").is_file() and (interrupted / "vecnormalize.pkl").is_file()
 
     proc = subprocess.run([sys.executable, str(TRAIN_SCRIPT), "--resume", str(interrupted)], capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((interrupted / "summary.json").read_text())
     assert summary["resumed_from"] == 1024 and summary["env_state_restored"] is True
@@ -222,8 +228,8 @@ def test_training_success_tolerance_is_only_for_training():
     venv = make_train_env(cfg)
     assert venv.get_attr("success_tolerance") == [1.25] * cfg.train.n_envs
     assert make_single_env(cfg).unwrapped.success_tolerance == 1.25
-    validation, _cycle = make_validation_env(cfg)
-    assert validation.get_attr("success_tolerance") == [cfg.env.success_tolerance] == [2.0]
+    validation = make_validation_env(cfg)
+    assert validation.get_attr("success_tolerance") == [cfg.env.success_tolerance] * cfg.eval.n_tasks == [2.0] * 2
     assert train.env_kwargs(cfg)["success_tolerance"] == 2.0  # what the final report is given
     assert make_train_env(tiny_config(train={"success_tolerance": None})).get_attr("success_tolerance")[0] == 2.0
     with pytest.raises(train.ConfigError, match="train.success_tolerance = -1"):
@@ -274,12 +280,13 @@ def test_default_yaml_equals_the_dataclass_defaults():
 # ============================================================================= imitation
 @pytest.fixture(scope="module")
 def tiny_model():
-    cfg = tiny_config()
+    """A tiny model, its training env, and the imitation vector env (4 sub-envs) with the policy's features."""
+    cfg = tiny_config(bc={"n_envs": 4})
     vecnorm = make_train_env(cfg)
     model = train.build_model(cfg, vecnorm)
-    env = make_single_env(cfg)
-    yield cfg, model, vecnorm, env
-    env.close()
+    venv = make_imitation_env(cfg)
+    yield cfg, model, vecnorm, venv
+    venv.close()
 
 
 def test_expert_action_matches_the_plan_follower_on_its_plan():
@@ -306,9 +313,47 @@ def test_expert_action_matches_the_plan_follower_on_its_plan():
     assert np.mean(agree) > 0.5  # the same rule; they differ only where the progress skips a plan point
 
 
+@pytest.mark.parametrize("follow_plan", [True, False], ids=["plan-follower", "labeler"])
+def test_the_batched_geometric_expert_equals_the_single_ones(follow_plan):
+    """GeometricBatch on 12 sampled tasks, stepped in the vector env, commands what PlanFollower (follow_plan)
+    or ExpertLabeler command in 12 single envs given the same tasks, step for step until every episode ends."""
+    import gymnasium as gym
+
+    from agents.geometric import GeometricBatch
+    from sph4_env.vector_env import Sph4StraightPathVectorEnv
+
+    n = 12
+    venv = Sph4StraightPathVectorEnv(n, max_episode_steps=300)
+    venv.reset(seed=3)
+    tasks = [venv.task(k) for k in range(n)]
+    singles = [gym.make("Sph4StraightPath-v0", max_episode_steps=300) for _ in range(n)]
+    experts = []
+    for env, task in zip(singles, tasks):
+        env.reset(options=task.to_paper())
+        u = env.unwrapped
+        if follow_plan:
+            experts.append(PlanFollower(u.task.plan, u.joint_speeds, u.control_period))
+        else:
+            experts.append(im.ExpertLabeler())
+            experts[-1].reset(env)
+    batch = GeometricBatch(n, 20, venv.params.step_size, follow_plan=follow_plan)
+    batch.reset(np.arange(n), np.array([t.q_initial for t in tasks]), np.array([t.q_goal for t in tasks]),
+                np.array([t.plan.q for t in tasks]) if follow_plan else None)
+    alive = np.ones(n, dtype=bool)
+    while alive.any():
+        got = batch.act(venv.q)
+        for k in np.flatnonzero(alive):
+            expected = experts[k].act(singles[k].unwrapped.joints)
+            np.testing.assert_allclose(got[k], expected, rtol=0, atol=1e-12)
+            _, _, term, trunc, _ = singles[k].step(expected)
+            alive[k] = not (term or trunc)
+        venv.step(got)
+
+
 def test_behaviour_cloning_lowers_the_imitation_loss(tiny_model):
-    _cfg, model, vecnorm, env = tiny_model
-    demos = im.collect_demonstrations(env, 6, seed=3)
+    cfg, model, vecnorm, env = tiny_model
+    demos = im.collect_demonstrations(env, 6, seed=3, features=policy_features(cfg))
+    assert demos.obs.shape[1] == model.observation_space.shape[0]  # stored as the policy sees them
     assert demos.successes == 6 and len(demos) == len(demos.actions) == len(demos.rewards)
     assert np.all(np.abs(demos.actions) <= 1.0 + 1e-6)
     count_before = vecnorm.obs_rms.count
@@ -332,8 +377,8 @@ def test_behaviour_cloning_lowers_the_imitation_loss(tiny_model):
 
 def test_fit_log_std_is_the_maximum_likelihood_std_of_the_clone(tiny_model):
     """After an MSE clone, log_std = log RMS error of the mean per dimension: the NLL is lowest there."""
-    _cfg, model, vecnorm, env = tiny_model
-    demos = im.collect_demonstrations(env, 3, seed=11)
+    cfg, model, vecnorm, env = tiny_model
+    demos = im.collect_demonstrations(env, 3, seed=11, features=policy_features(cfg))
     obs = vecnorm.normalize_obs(demos.obs)
     im.behaviour_clone(model.policy, obs, demos.actions, epochs=5, batch_size=128, learning_rate=3e-3, loss="mse",
                        rng=np.random.default_rng(0))
@@ -356,42 +401,65 @@ def test_monte_carlo_returns_restart_at_episode_ends():
 
 
 def test_dagger_labels_learner_states(tiny_model):
-    _cfg, model, vecnorm, env = tiny_model
-    data = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 2, seed=5, beta=0.5)
-    assert data.episodes == 2 and len(data) > 0
+    cfg, model, vecnorm, env = tiny_model
+    features = policy_features(cfg)
+    data = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 2, seed=5, beta=0.5, features=features)
+    assert data.episodes == 2 and len(data) > 0 and data.dones.sum() == 2 and data.dones[-1]
     assert np.all(np.abs(data.actions) <= 1.0 + 1e-6)
-    again = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 2, seed=5, beta=0.5)
+    again = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 2, seed=5, beta=0.5, features=features)
     np.testing.assert_array_equal(data.obs, again.obs)  # deterministic for a seed
 
 
-def _relabelled_dagger_episode(model, vecnorm, env, options):
-    """One CLIK-labelled DAgger episode (seed 5); its first 20 labels are checked against a projection-reference
-    DLS controller with ``options`` fed the same joints (replayed from the learner's actions)."""
-    from agents.clik import ClikConfig, ClikController
+def test_episodes_are_kept_in_the_order_they_start_each_one_whole():
+    """With as many episodes as sub-envs, the kept ones are every sub-env's first episode, whatever their
+    lengths (not the first to end, which would favour short tasks), each stored contiguously."""
+    from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
-    data = im.collect_dagger(env, model.policy, vecnorm.normalize_obs, 1, seed=5, beta=0.0, expert="clik",
-                             clik_options=options)
-    u = env.unwrapped  # still at the DAgger episode's task: relabel its states from their joints alone
-    ctrl = ClikController(ClikConfig(method="dls", reference="projection", dt=u.control_period,
-                                     max_joint_speed=tuple(u.joint_speeds), **options), u.arm)
-    ctrl.reset(u.task.q_initial, u.task.q_goal)
-    obs, _ = env.reset(seed=5)
+    venv = Sph4StraightPathVectorEnv(6, autoreset_mode="SameStep", max_episode_steps=60)
+    demos = im.collect_demonstrations(venv, 6, seed=2, expert="clik")
+    lengths = np.diff(np.concatenate([[-1], np.flatnonzero(demos.dones)]))
+    assert demos.episodes == 6 and len(lengths) == 6 and lengths.sum() == len(demos)
+    first_obs, _ = Sph4StraightPathVectorEnv(6, autoreset_mode="SameStep", max_episode_steps=60).reset(seed=2)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    np.testing.assert_array_equal(demos.obs[starts], first_obs)  # sub-env k's first episode is the k-th kept
+    assert len(set(lengths.tolist())) > 1  # tasks of several lengths: the test would see a length bias
+    assert demos.terminated[np.flatnonzero(demos.dones)].sum() == demos.successes
+
+
+def _relabelled_dagger_episode(model, vecnorm, cfg, options):
+    """One CLIK-labelled DAgger episode (seed 5, one sub-env); its first 20 labels are checked against a
+    projection-reference DLS controller with ``options`` fed the same joints (replayed from the learner's
+    actions in a fresh env of the same seed)."""
+    from agents.clik import ClikConfig, ClikController
+    from sph4_env.vector_env import Sph4StraightPathVectorEnv
+
+    features = policy_features(cfg)
+    make = lambda: Sph4StraightPathVectorEnv(1, autoreset_mode="SameStep", max_episode_steps=200)
+    data = im.collect_dagger(make(), model.policy, vecnorm.normalize_obs, 1, seed=5, beta=0.0, expert="clik",
+                             clik_options=options, features=features)
+    venv = make()
+    obs, _ = venv.reset(seed=5)
+    task = venv.task(0)
+    p = venv.params
+    ctrl = ClikController(ClikConfig(method="dls", reference="projection", dt=p.control_period,
+                                     max_joint_speed=p.joint_speeds, **options), p.arm)
+    ctrl.reset(task.q_initial, task.q_goal)
     for k in range(min(len(data), 20)):
-        np.testing.assert_allclose(data.actions[k], ctrl.act_normalized(u.joints), atol=1e-6)
-        action, _ = model.policy.predict(vecnorm.normalize_obs(obs), deterministic=True)
-        obs, *_ = env.step(action)
+        np.testing.assert_allclose(data.actions[k], ctrl.act_normalized(venv.q[0]), atol=1e-6)
+        action, _ = model.policy.predict(vecnorm.normalize_obs(features(obs)), deterministic=True)
+        obs, *_ = venv.step(action)
     return data
 
 
 def test_clik_expert_demonstrations_and_labels(tiny_model):
     """The CLIK expert drives its demonstrations to the goal, and labels DAgger states exactly as a projection-
     reference DLS controller would from those joints (a function of the state, not of the clock)."""
-    _cfg, model, vecnorm, env = tiny_model
+    cfg, model, vecnorm, env = tiny_model
     demos = im.collect_demonstrations(env, 4, seed=3, expert="clik")
     assert demos.successes == 4 and np.all(np.abs(demos.actions) <= 1.0 + 1e-9)
-    data = _relabelled_dagger_episode(model, vecnorm, env, {})
+    data = _relabelled_dagger_episode(model, vecnorm, cfg, {})
     # The expert's redundancy options (bc.clik_null_gain, bc.clik_limit_weight) reach its controller.
-    strong = _relabelled_dagger_episode(model, vecnorm, env, {"null_gain": 2.0, "limit_weight": 5.0})
+    strong = _relabelled_dagger_episode(model, vecnorm, cfg, {"null_gain": 2.0, "limit_weight": 5.0})
     assert not np.allclose(strong.actions[:20], data.actions[:20])  # the options change the labels
     with pytest.raises(ValueError, match="null_gain"):
         im.make_labeler("clik", {"null_gain": -1.0})

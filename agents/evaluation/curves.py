@@ -19,7 +19,8 @@ from pathlib import Path
 from agents.errors import RunDataError, RunFolderError
 from sph4_env.files import atomic_path
 
-__all__ = ["COLUMNS", "Curve", "first_reach", "plot", "reach_table", "read_curve"]
+__all__ = ["COLUMNS", "Curve", "first_reach", "plot", "plot_time_to_quality", "reach_table", "read_curve",
+           "suite_over_time"]
 
 COLUMNS = {"success": "eval/success_rate", "deviation": "eval/mean_deviation_mm", "length": "eval/mean_ep_length"}
 
@@ -120,3 +121,67 @@ def reach_table(curves: Sequence[Curve], reach: float) -> tuple[list[dict], str]
                      f"{c.deviation[-1]:.2f} | {'never' if hit is None else f'{hit:,.0f}'} | "
                      f"{'-' if frac is None else f'{frac:.2f}'} |")
     return rows, "\n".join(lines)
+
+
+def suite_over_time(run: Path, *, n_tasks: int = 50, seed: int = 2024) -> list[dict]:
+    """The evaluation suite's success and deviation at every checkpoint kept in a run folder, and at its end,
+    against the wall seconds of the run at that point (imitation included, the final report excluded).
+
+    A checkpoint's wall time is the imitation's seconds (``summary.json``) plus PPO's ``time/time_elapsed`` at the
+    logged step nearest below it (``progress.csv``); the final model's is imitation plus ``train_seconds``.
+    Keep the checkpoints (``train.keep_checkpoints``) of a run meant for this. Returns rows of ``steps``
+    (PPO's), ``wall_s``, and the suite's ``success_rate``, ``mean_deviation_mm``, ``max_deviation_mm``.
+    """
+    from agents.evaluation.runner import evaluate
+
+    run = Path(run)
+    summary_path = run / "summary.json"
+    if not summary_path.is_file():
+        raise RunFolderError(f"{summary_path} does not exist: is {run} a finished run folder?")
+    summary = json.loads(summary_path.read_text())
+    imitation = float((summary.get("imitation") or {}).get("bc/seconds", 0.0))
+    elapsed: list[tuple[float, float]] = []
+    with open(run / "progress.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            if row.get("time/time_elapsed"):
+                elapsed.append((float(row["time/total_timesteps"]), float(row["time/time_elapsed"])))
+    points = [(int(p.name), p / "model.zip") for p in sorted((run / "checkpoints").glob("[0-9]*"))
+              if (p / "model.zip").is_file() and (p / "config.yaml").is_file()]
+    points = [(s, m) for s, m in points if s < summary["num_timesteps"]]
+    rows = []
+    for steps, model in [*points, (summary["num_timesteps"], run / "model.zip")]:
+        if model.parent == run:
+            wall = imitation + float(summary["train_seconds"])
+        else:
+            wall = imitation + max([t for s, t in elapsed if s <= steps] or [0.0])
+        metrics = evaluate([model], [], n_tasks=n_tasks, seed=seed, plots=False, force=True,
+                           out=run / "time_to_quality" / f"{steps:012d}")["agents"]["model"]
+        rows.append({"steps": steps, "wall_s": wall, **{k: metrics[k] for k in
+                                                         ("success_rate", "mean_deviation_mm", "max_deviation_mm")}})
+    return rows
+
+
+def plot_time_to_quality(runs: Sequence[tuple[str, list[dict]]], out: Path, dpi: int = 110) -> Path:
+    """Suite success and mean deviation against wall seconds for several runs (:func:`suite_over_time` rows)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for label, rows in runs:
+        wall = [r["wall_s"] / 60.0 for r in rows]
+        axes[0].plot(wall, [r["success_rate"] for r in rows], "o-", lw=1.6, label=label)
+        axes[1].plot(wall, [r["mean_deviation_mm"] for r in rows], "o-", lw=1.6, label=label)
+    for ax, ylabel in zip(axes, ("suite success rate", "suite mean deviation [mm]")):
+        ax.set_xlabel("wall time of the run [min] (imitation included)")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+    return Path(out)

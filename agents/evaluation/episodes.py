@@ -24,10 +24,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import IO
 
 import gymnasium as gym
 import numpy as np
 
+from agents.progress import Progress
 from sph4_env import ENV_ID
 from sph4_env.arm import ArmSpec
 
@@ -136,17 +138,24 @@ def summarize(records: Sequence[EpisodeRecord]) -> dict[str, float]:
 
 
 def run_agents(agents: Sequence, tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = None,
-               backend: str | None = None, seed: int = 2024) -> dict[str, dict]:
+               backend: str | None = None, seed: int = 2024, progress: bool | IO[str] = False) -> dict[str, dict]:
     """Run every agent on every task (task ``i`` reset with seed ``seed + i``).
 
+    ``progress``: show the episodes run (:class:`~agents.progress.Progress`) on stdout (``True``) or a stream.
     Returns ``{name: {"metrics": {...}, "episodes": [EpisodeRecord]}}``.
     """
     env = make_eval_env(env_kwargs, backend)
     results: dict[str, dict] = {}
+    stream = None if isinstance(progress, bool) else progress
+    shown = Progress("evaluation", len(agents) * len(tasks), "episodes", enabled=bool(progress), stream=stream)
     try:
         for agent in agents:
-            episodes = [run_episode(env, agent, task, i, seed=seed + i) for i, task in enumerate(tasks)]
+            episodes = []
+            for i, task in enumerate(tasks):
+                episodes.append(run_episode(env, agent, task, i, seed=seed + i))
+                shown.update(1)
             results[agent.name] = {"metrics": summarize(episodes), "episodes": episodes}
     finally:
+        shown.close()
         env.close()
     return results

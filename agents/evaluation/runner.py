@@ -6,6 +6,7 @@ import os
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import IO
 
 from agents.errors import UserError
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
@@ -26,7 +27,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              tasks: Sequence[Mapping] | None = None, backend: str | None = None, out: str | os.PathLike | None = None,
              force: bool = False, seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS,
              env_kwargs: Mapping | None = None, plots: bool = True, device: str = "cpu",
-             title: str = "Evaluation") -> dict:
+             title: str = "Evaluation", progress: bool | IO[str] = False) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -45,6 +46,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         plots: Also write the PNG plots of the paper's first case.
         device: Torch device of the models.
         title: The report's heading.
+        progress: Show the episodes run with rate and ETA, on stdout (``True``) or a stream.
 
     Returns:
         ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``; the
@@ -72,7 +74,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         check_tasks(list(tasks), env_kwargs)
     default_out = Path(models[0]).parent / "eval" if models else Path("eval")
     out = report_folder(out, default_out, force=force)
-    results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed)
+    results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
     backend_name = backend or env_kwargs.get("backend") or "analytic"
     note = f"{len(tasks)} tasks, backend {backend_name}, seed {seed}; agents: {', '.join(results)}."
     files = write_report(results, out, title=title, note=note)

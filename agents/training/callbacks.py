@@ -9,10 +9,10 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
+from agents.progress import Progress
 from agents.training.checkpoints import Snapshot, save_checkpoint, save_pair
-from agents.training.envs import TaskCycle
 
-__all__ = ["CheckpointCallback", "LogStdCeiling", "SaveBest", "ValidationCallback"]
+__all__ = ["CheckpointCallback", "LogStdCeiling", "ProgressCallback", "SaveBest", "ValidationCallback"]
 
 
 class CheckpointCallback(BaseCallback):
@@ -59,19 +59,17 @@ class SaveBest(BaseCallback):
 
 
 class ValidationCallback(EvalCallback):
-    """SB3's ``EvalCallback`` on a fixed task cycle: rewinds it before each evaluation (the same tasks in the
-    same order every time), logs ``eval/mean_deviation_mm``, and counts its period in env steps from the run's
-    start, so a resumed run validates at the same steps as an uninterrupted one.
+    """SB3's ``EvalCallback`` on the validation tasks (one env each, so every evaluation runs the same tasks),
+    also logging ``eval/mean_deviation_mm``, and counting its period in env steps from the run's start, so a
+    resumed run validates at the same steps as an uninterrupted one.
 
     Args:
-        cycle: The :class:`~agents.training.envs.TaskCycle` inside the evaluation env.
         *args, **kwargs: ``EvalCallback``'s.
     """
 
-    def __init__(self, *args, cycle: TaskCycle, **kwargs):
+    def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self.cycle = cycle
-        self._dev_sum = self._dev_n = 0.0
+        self._deviation: dict[int, list[float]] = {}  # per validation env: the current episode's deviations
         self._episode_devs: list[float] = []
 
     def _on_training_start(self) -> None:
@@ -79,19 +77,16 @@ class ValidationCallback(EvalCallback):
 
     def _log_success_callback(self, locals_, globals_) -> None:
         super()._log_success_callback(locals_, globals_)
-        info = locals_["info"]
+        info, env = locals_["info"], int(locals_["i"])
         if "deviation_mm" in info:
-            self._dev_sum += float(info["deviation_mm"])
-            self._dev_n += 1
-        if locals_["done"] and self._dev_n:
-            self._episode_devs.append(self._dev_sum / self._dev_n)
-            self._dev_sum = self._dev_n = 0.0
+            self._deviation.setdefault(env, []).append(float(info["deviation_mm"]))
+        if locals_["done"] and self._deviation.get(env):
+            self._episode_devs.append(float(np.mean(self._deviation.pop(env))))
             self.logger.record("eval/mean_deviation_mm", float(np.mean(self._episode_devs)))
 
     def _on_step(self) -> bool:
         if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-            self.cycle.rewind()
-            self._episode_devs, self._dev_sum, self._dev_n = [], 0.0, 0.0
+            self._episode_devs, self._deviation = [], {}
         return super()._on_step()
 
 
@@ -110,6 +105,31 @@ class LogStdCeiling(BaseCallback):
         frac = min(self.model.num_timesteps / self.total, 1.0)
         with th.no_grad():
             self.model.policy.log_std.clamp_(max=self.init + (self.final - self.init) * frac)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+class ProgressCallback(BaseCallback):
+    """PPO's env steps towards ``total`` with rate and ETA (:class:`~agents.progress.Progress`), updated at
+    every rollout's end; a resumed run counts from where it resumed."""
+
+    def __init__(self, total: int, desc: str = "PPO"):
+        super().__init__()
+        self.total, self.desc = total, desc
+        self.progress: Progress | None = None
+        self._counted = 0
+
+    def _on_training_start(self) -> None:
+        self._counted = self.model.num_timesteps
+        self.progress = Progress(self.desc, max(self.total - self._counted, 0), "steps")
+
+    def _on_rollout_end(self) -> None:
+        self.progress.update(self.model.num_timesteps - self._counted)
+        self._counted = self.model.num_timesteps
+
+    def _on_training_end(self) -> None:
+        self.progress.close()
 
     def _on_step(self) -> bool:
         return True

@@ -1,8 +1,9 @@
 """Checkpoints of a training run: save atomically, keep the last few, resume from the newest usable one.
 
 A checkpoint is ``<run>/checkpoints/<steps>/`` with ``model.zip`` (SB3: policy, optimizer, counters),
-``vecnormalize.pkl`` (the normalisation statistics) and ``state.pkl`` (the vector env's state and the
-torch / numpy / random RNG states), each written to a temporary name and ``os.replace``d; then the marker
+``vecnormalize.pkl`` (the normalisation statistics), ``state.pkl`` (the vector env's state and the
+torch / numpy / random RNG states) and a copy of the run's ``config.yaml`` (so the evaluation can load the
+folder as a model), each written to a temporary name and ``os.replace``d; then the marker
 ``checkpoints/latest`` is replaced. A checkpoint is complete once ``latest`` names it; the previous ones stay
 (``train.keep_checkpoints``), so a checkpoint that cannot be read (a disk error, a file cut short by a crash
 outside this code) is skipped with a warning and the one before it is used (:func:`load_latest`).
@@ -32,7 +33,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.errors import RunFolderError
 from agents.sb3 import find_native
-from sph4_env.files import atomic_path, atomic_write_text
+from sph4_env.files import atomic_path, atomic_write_bytes, atomic_write_text
 
 __all__ = ["Checkpoint", "Snapshot", "env_state", "latest_checkpoint", "load_latest", "rng_state",
            "save_checkpoint", "save_pair", "set_env_state", "set_rng_state"]
@@ -123,6 +124,8 @@ def save_checkpoint(run: Path, model: PPO, vecnorm: VecNormalize, keep: int) -> 
     name = f"{model.num_timesteps:012d}"
     save_pair(root / name, model, vecnorm, {"env": env_state(vecnorm), "rng": rng_state(),
                                             "num_timesteps": model.num_timesteps})
+    if (Path(run) / "config.yaml").is_file():  # a checkpoint is also a model folder the evaluation can load
+        atomic_write_bytes(root / name / "config.yaml", (Path(run) / "config.yaml").read_bytes())
     atomic_write_text(root / "latest", name + "\n")
     done = sorted(p for p in root.iterdir() if p.is_dir() and p.name.isdigit())
     for old in done[:-max(keep, 1)]:

@@ -133,9 +133,12 @@ class PPOConfig:
 
 @dataclass
 class PolicyConfig:
-    """``MlpPolicy`` shape (separate actor and critic MLPs of ``net_arch`` each) and the policy's extra inputs."""
+    """``MlpPolicy`` shape (separate actor and critic MLPs: ``net_arch``, and ``vf_net_arch`` for the critic if set)
+    and the policy's extra inputs."""
 
     net_arch: list[int] = _f(factory=lambda: [128, 128], **AT_LEAST_ONE)  # noqa: RUF009 - _f is a field()
+    #: The critic's own hidden layers; null: the same as net_arch.
+    vf_net_arch: list[int] | None = _f(None, **AT_LEAST_ONE)
     activation: str = _f("tanh", choices=("tanh", "relu"))
     log_std_init: float = _f(-0.5)
     #: With a value, a ceiling on the policy's log_std that falls linearly from log_std_init to it over the
@@ -196,6 +199,7 @@ class BCSection:
 
     enabled: bool = True
     expert: str = _f("clik", choices=EXPERTS)  # clik (projection-reference DLS) | geometric (the paper's plan)
+    n_envs: int = _f(256, **AT_LEAST_ONE)  # sub-envs of the native vector env the demonstrations and DAgger run on
     n_episodes: int = _f(800, **AT_LEAST_ONE)  # expert episodes on sampled tasks
     seed: int = _f(100, **SEED)  # task seed of the demonstrations
     epochs: int = _f(30, **NON_NEGATIVE)
@@ -219,6 +223,7 @@ class DaggerSection:
     iterations: int = _f(10, **NON_NEGATIVE)
     episodes_per_iteration: int = _f(200, **AT_LEAST_ONE)
     epochs: int = _f(20, **NON_NEGATIVE)  # BC epochs on the aggregate after each iteration
+    final_epochs: int = _f(0, **NON_NEGATIVE)  # BC epochs on the whole aggregate after the last iteration
     beta: float = _f(0.3, **UNIT)  # probability of executing the expert's action, decaying linearly to 0
 
 

@@ -5,11 +5,14 @@
   ``SubprocVecEnv`` of ``gymnasium.make`` envs instead), then the policy's extra inputs
   (:class:`agents.sb3.PolicyFeaturesVecEnv`), ``VecMonitor`` and ``VecNormalize``. Its episodes end at
   ``train.success_tolerance``, a margin inside the benchmark's ``env.success_tolerance``.
-* Imitation (:func:`make_single_env`): one ``gymnasium.make`` env as the policy sees it (features and training
-  tolerance included).
-* Validation (:func:`make_validation_env`): one env cycling through ``eval.n_tasks`` tasks sampled once with
-  ``eval.seed``, wrapped level for level as the training env so ``EvalCallback`` can sync the statistics, at
-  the benchmark's tolerance. Its tasks come from the task box without the ``trackable_only`` filter, so every
+* Imitation (:func:`make_imitation_env`): the native vector env with ``bc.n_envs`` sub-envs and the training
+  tolerance; the policy's extra inputs are applied to its observations by the rollout
+  (:func:`agents.imitation.collect_demonstrations`). :func:`make_single_env` is one ``gymnasium.make`` env as
+  the policy sees it.
+* Validation (:func:`make_validation_env`): ``eval.n_tasks`` tasks sampled once with ``eval.seed``, one pinned
+  env each in a ``DummyVecEnv`` (the episodes run side by side, the policy acting on them in one batch),
+  wrapped level for level as the training env so ``EvalCallback`` can sync the statistics, at the benchmark's
+  tolerance. Its tasks come from the task box without the ``trackable_only`` filter, so every
   recipe is validated on the same tasks, whatever it trains on.
 """
 
@@ -19,6 +22,7 @@ from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
 import sph4_env  # noqa: F401 - registers the env
@@ -27,20 +31,18 @@ from agents.sb3 import PolicyFeaturesVecEnv, SB3VecEnv
 from agents.training.config import Config, env_kwargs
 from sph4_env import ENV_ID
 from sph4_env.task import TaskDistribution, sample_tasks
+from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
-__all__ = ["TaskCycle", "make_single_env", "make_train_env", "make_validation_env", "policy_features",
-           "validation_tasks"]
+__all__ = ["TaskCycle", "make_imitation_env", "make_single_env", "make_train_env", "make_validation_env",
+           "policy_features", "validation_tasks"]
 
 
 class TaskCycle(gym.Wrapper):
-    """Each reset pins the next task of a fixed list (paper units), cycling; :meth:`rewind` restarts the list."""
+    """Each reset pins the next task of a fixed list (paper units), cycling."""
 
     def __init__(self, env: gym.Env, tasks: Sequence[dict]):
         super().__init__(env)
         self.tasks = [dict(t) for t in tasks]
-        self.index = 0
-
-    def rewind(self) -> None:
         self.index = 0
 
     def reset(self, *, seed=None, options=None):
@@ -67,6 +69,13 @@ def make_single_env(cfg: Config) -> gym.Env:
     return _single_env(env_kwargs(cfg, training=True), policy_features(cfg))
 
 
+def make_imitation_env(cfg: Config) -> Sph4StraightPathVectorEnv:
+    """The native vector env of the warm start: ``bc.n_envs`` sub-envs with the training tolerance, autoreset in
+    the same step (the expert takes up a new task as soon as it is installed)."""
+    return Sph4StraightPathVectorEnv(cfg.bc.n_envs, autoreset_mode=AutoresetMode.SAME_STEP,
+                                     **env_kwargs(cfg, training=True))
+
+
 def make_train_env(cfg: Config) -> VecNormalize:
     """``VecNormalize(VecMonitor([PolicyFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
     kw = env_kwargs(cfg, training=True)
@@ -90,14 +99,14 @@ def validation_tasks(cfg: Config) -> list[dict]:
                                                distribution=dist)]
 
 
-def make_validation_env(cfg: Config) -> tuple[VecNormalize, TaskCycle]:
-    """One env cycling through the validation tasks, ``VecNormalize(training=False)`` (synced by EvalCallback)."""
-    cycle = TaskCycle(_single_env(env_kwargs(cfg)), validation_tasks(cfg))
-    venv = DummyVecEnv([lambda: cycle])
-    features = policy_features(cfg)
+def make_validation_env(cfg: Config) -> VecNormalize:
+    """The validation tasks, one env each (a ``DummyVecEnv``: the policy acts on all of them in one batch), under
+    ``VecNormalize(training=False)`` (synced by EvalCallback)."""
+    tasks = validation_tasks(cfg)
+    env_kw, features = env_kwargs(cfg), policy_features(cfg)
+    venv = DummyVecEnv([lambda task=task: TaskCycle(_single_env(env_kw), [task]) for task in tasks])
     if features.enabled:
         venv = PolicyFeaturesVecEnv(venv, features)
     venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
-    vecnorm = VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
-                           clip_obs=cfg.normalize.clip_obs, gamma=cfg.ppo.gamma)
-    return vecnorm, cycle
+    return VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
+                        clip_obs=cfg.normalize.clip_obs, gamma=cfg.ppo.gamma)

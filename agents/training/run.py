@@ -42,7 +42,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.errors import ConfigError, RunFolderError
-from agents.training.callbacks import CheckpointCallback, LogStdCeiling, SaveBest, ValidationCallback
+from agents.training.callbacks import CheckpointCallback, LogStdCeiling, ProgressCallback, SaveBest, ValidationCallback
 from agents.training.checkpoints import load_latest, save_checkpoint, save_pair, set_env_state, set_rng_state
 from agents.training.config import DEFAULT_CONFIG, RESUME_MUTABLE, Config, env_kwargs, load_config, save_config
 from agents.training.envs import make_train_env, make_validation_env
@@ -74,7 +74,10 @@ class TrainResult:
 def build_model(cfg: Config, vecnorm: VecNormalize) -> PPO:
     """The PPO model of ``cfg`` on the training env (not trained)."""
     activation = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}[cfg.policy.activation]
-    policy_kwargs = {"net_arch": list(cfg.policy.net_arch), "activation_fn": activation,
+    net_arch = list(cfg.policy.net_arch)
+    if cfg.policy.vf_net_arch is not None:
+        net_arch = {"pi": net_arch, "vf": list(cfg.policy.vf_net_arch)}
+    policy_kwargs = {"net_arch": net_arch, "activation_fn": activation,
                      "log_std_init": cfg.policy.log_std_init, "ortho_init": cfg.policy.ortho_init}
     ppo_kwargs = asdict(cfg.ppo)
     final = ppo_kwargs.pop("learning_rate_final")
@@ -137,18 +140,6 @@ def _logger(run: Path, cfg: Config, resume: bool) -> Logger:
     return logger
 
 
-def _progress_bar(wanted: bool) -> bool:
-    if not wanted:
-        return False
-    try:
-        import rich  # noqa: F401
-        import tqdm  # noqa: F401
-    except ImportError:
-        warnings.warn("progress bar needs tqdm and rich (pip install tqdm rich): training without it", stacklevel=3)
-        return False
-    return True
-
-
 def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
           callbacks: Sequence[BaseCallback] = ()) -> TrainResult:
     """Train (or resume) the run of ``cfg`` in the folder ``out``; the summary is also written to summary.json.
@@ -194,18 +185,19 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
     if cfg.policy.log_std_final is not None:
         cbs.insert(0, LogStdCeiling(cfg.policy.log_std_init, cfg.policy.log_std_final, cfg.train.total_timesteps))
     if cfg.eval.freq > 0 and cfg.eval.n_tasks > 0:
-        eval_env, cycle = make_validation_env(cfg)
-        cbs.append(ValidationCallback(eval_env, cycle=cycle, n_eval_episodes=cfg.eval.n_tasks,
+        cbs.append(ValidationCallback(make_validation_env(cfg), n_eval_episodes=cfg.eval.n_tasks,
                                       eval_freq=max(cfg.eval.freq // cfg.train.n_envs, 1), log_path=str(run),
                                       deterministic=True, verbose=0,
                                       callback_on_new_best=SaveBest(run / "best", vecnorm)))
+    if cfg.train.progress_bar:
+        cbs.append(ProgressCallback(cfg.train.total_timesteps))
     cbs.extend(callbacks)
     remaining = cfg.train.total_timesteps - model.num_timesteps
     start_steps, t0 = model.num_timesteps, time.time()
     try:
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=cbs, log_interval=cfg.train.log_interval,
-                        reset_num_timesteps=False, progress_bar=_progress_bar(cfg.train.progress_bar))
+                        reset_num_timesteps=False)
     except KeyboardInterrupt:
         if ckpt_cb.snapshot is not None:
             ckpt_cb.snapshot.restore(model, vecnorm)
@@ -226,7 +218,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
         t1 = time.time()
         report = evaluate([run / "model.zip"], cfg.eval.final_baselines, out=run / "eval", force=True,
                           seed=cfg.eval.final_seed, n_tasks=cfg.eval.final_n_tasks, env_kwargs=env_kwargs(cfg),
-                          plots=cfg.eval.final_plots, device=cfg.train.device,
+                          plots=cfg.eval.final_plots, device=cfg.train.device, progress=cfg.train.progress_bar,
                           title=f"Evaluation of {run.name} after {model.num_timesteps} steps")
         summary["final_eval"] = report["agents"]
         summary["eval_seconds"] = time.time() - t1
