@@ -28,9 +28,9 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 1.0e-4           # fine-tuning the clone
-  n_steps: 128                    # per env: a rollout is n_steps * n_envs = 8192 steps
-  batch_size: 1024
-  n_epochs: 5
+  n_steps: 32                     # per env: a rollout is n_steps * n_envs = 8192 steps
+  batch_size: 2048
+  n_epochs: 3
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
@@ -60,16 +60,16 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 6500000         # PPO's env steps, after 0.22 M of imitation
-  n_envs: 64
+  total_timesteps: 6500000         # PPO's env steps, after about 0.21 M of imitation
+  n_envs: 256
   seed: 0
   device: cpu
-  torch_threads: 1
+  torch_threads: 2                # torch.set_num_threads (the update runs alone on both cores)
   subproc: false                  # MuJoCo only: SubprocVecEnv
-  success_tolerance: 1.5          # mm, the training envs' success ball: a margin inside the 2 mm benchmark (null = env's)
+  success_tolerance: 1.0          # mm, the training envs' success ball: a margin inside the 2 mm benchmark (null = env's)
   checkpoint_freq: 1000000        # env steps
   keep_checkpoints: 2
-  log_interval: 1
+  log_interval: 10                # rollouts between log dumps
   progress_bar: true
   verbose: 1
 
@@ -89,20 +89,20 @@ bc:                               # behaviour cloning of an expert before PPO (-
   n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
   n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100
-  epochs: 30
-  batch_size: 256
+  epochs: 20
+  batch_size: 1024
   learning_rate: 1.0e-3
   loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
   log_std_floor: -2.3             # log(0.1)
   clik_null_gain: 2.0             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/clik.py;
   clik_limit_weight: 5.0          # its defaults 0.5 and 1): keeps q2 and q4 off their stops
-  value_epochs: 20
+  value_epochs: 10
   value_learning_rate: 1.0e-3
 
 dagger:                           # DAgger after BC (--no-imitation: off)
   enabled: true
-  iterations: 10
-  episodes_per_iteration: 200
-  epochs: 20                      # BC epochs on the aggregate after each iteration
+  iterations: 6
+  episodes_per_iteration: 300
+  epochs: 5                       # BC epochs on the aggregate after each iteration
   final_epochs: 0                 # BC epochs on the whole aggregate after the last iteration
   beta: 0.3                       # probability of the expert's action, decaying linearly to 0

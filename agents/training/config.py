@@ -115,9 +115,9 @@ class PPOConfig:
     """Arguments of ``stable_baselines3.PPO`` (n_steps per env; one rollout = n_steps * n_envs steps)."""
 
     learning_rate: float = _f(1e-4, **POSITIVE)
-    n_steps: int = _f(128, **AT_LEAST_ONE)
-    batch_size: int = _f(1024, **AT_LEAST_ONE)
-    n_epochs: int = _f(5, **AT_LEAST_ONE)
+    n_steps: int = _f(32, **AT_LEAST_ONE)
+    batch_size: int = _f(2048, **AT_LEAST_ONE)
+    n_epochs: int = _f(3, **AT_LEAST_ONE)
     gamma: float = _f(0.99, **UNIT)
     gae_lambda: float = _f(0.95, **UNIT)
     clip_range: float = _f(0.2, **POSITIVE)
@@ -166,17 +166,17 @@ class NormalizeConfig:
 @dataclass
 class TrainSection:
     total_timesteps: int = _f(6_500_000, **AT_LEAST_ONE)  # PPO's env steps (imitation's come on top)
-    n_envs: int = _f(64, **AT_LEAST_ONE)
+    n_envs: int = _f(256, **AT_LEAST_ONE)
     seed: int = _f(0, **SEED)
     device: str = "cpu"  # a torch device ("cpu", "cuda", "cuda:1", ...) or "auto"
-    torch_threads: int = _f(1, **NON_NEGATIVE)  # torch.set_num_threads; 0 leaves torch's default
+    torch_threads: int = _f(2, **NON_NEGATIVE)  # torch.set_num_threads; 0 leaves torch's default
     subproc: bool = False  # MuJoCo backend: SubprocVecEnv of single envs instead of the native batched env
     #: The success ball (mm) of the envs PPO and imitation run; null = env.success_tolerance. Validation and the
     #: final report always use env.success_tolerance (the benchmark's), so a smaller value here is a margin.
-    success_tolerance: float | None = _f(1.5, **POSITIVE)
+    success_tolerance: float | None = _f(1.0, **POSITIVE)
     checkpoint_freq: int = _f(1_000_000, **AT_LEAST_ONE)  # env steps between checkpoints (at rollout boundaries)
     keep_checkpoints: int = _f(2, **AT_LEAST_ONE)
-    log_interval: int = _f(1, **AT_LEAST_ONE)  # rollouts between log dumps
+    log_interval: int = _f(10, **AT_LEAST_ONE)  # rollouts between log dumps
     progress_bar: bool = True  # needs tqdm and rich; skipped with a warning without them
     verbose: int = _f(1, low=0, high=2)  # 0: no stdout log
 
@@ -202,8 +202,8 @@ class BCSection:
     n_envs: int = _f(256, **AT_LEAST_ONE)  # sub-envs of the native vector env the demonstrations and DAgger run on
     n_episodes: int = _f(800, **AT_LEAST_ONE)  # expert episodes on sampled tasks
     seed: int = _f(100, **SEED)  # task seed of the demonstrations
-    epochs: int = _f(30, **NON_NEGATIVE)
-    batch_size: int = _f(256, **AT_LEAST_ONE)
+    epochs: int = _f(20, **NON_NEGATIVE)
+    batch_size: int = _f(1024, **AT_LEAST_ONE)
     learning_rate: float = _f(1e-3, **POSITIVE)
     loss: str = _f("mse", choices=("mse", "nll"))  # mse (mean action) | nll (log-likelihood, fits log_std too)
     log_std_floor: float = _f(-2.3)  # log(0.1): log_std is raised to at least this after imitation
@@ -211,7 +211,7 @@ class BCSection:
     #: k0 (s) and the weight of its joint-centring term (ClikConfig's defaults: 0.5, 1).
     clik_null_gain: float = 2.0
     clik_limit_weight: float = 5.0
-    value_epochs: int = _f(20, **NON_NEGATIVE)  # critic warm-up on Monte-Carlo returns (0: none)
+    value_epochs: int = _f(10, **NON_NEGATIVE)  # critic warm-up on Monte-Carlo returns (0: none)
     value_learning_rate: float = _f(1e-3, **POSITIVE)
 
 
@@ -220,9 +220,9 @@ class DaggerSection:
     """DAgger after BC: the learner drives, the expert labels (needs bc.enabled)."""
 
     enabled: bool = True
-    iterations: int = _f(10, **NON_NEGATIVE)
-    episodes_per_iteration: int = _f(200, **AT_LEAST_ONE)
-    epochs: int = _f(20, **NON_NEGATIVE)  # BC epochs on the aggregate after each iteration
+    iterations: int = _f(6, **NON_NEGATIVE)
+    episodes_per_iteration: int = _f(300, **AT_LEAST_ONE)
+    epochs: int = _f(5, **NON_NEGATIVE)  # BC epochs on the aggregate after each iteration
     final_epochs: int = _f(0, **NON_NEGATIVE)  # BC epochs on the whole aggregate after the last iteration
     beta: float = _f(0.3, **UNIT)  # probability of executing the expert's action, decaying linearly to 0
 
