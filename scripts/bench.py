@@ -855,7 +855,8 @@ def bench_train(ctx: Context) -> list[Figure]:
     (native vector env, policy features, VecMonitor, VecNormalize; the config's torch threads), learning
     ``--train-steps`` env steps after one warm-up rollout, without callbacks. ``imitation_env_steps_per_s``: the
     default config's whole imitation warm start (demonstrations, DAgger rounds, cloning, critic warm-up),
-    its env steps over its wall time. ``sb3_ppo_reference_steps_per_s``: ``PPO("MlpPolicy", "Pendulum-v1")`` with
+    its env steps over its wall time; ``imitation_rollout_env_steps_per_s``: the same env steps over the wall time
+    of its rollouts alone (expert labels, learner actions, env steps; the cloning excluded). ``sb3_ppo_reference_steps_per_s``: ``PPO("MlpPolicy", "Pendulum-v1")`` with
     SB3's defaults (one env, 2048-step rollouts, 10 epochs of 64-sample minibatches), the ecosystem's baseline
     speed on a classic-control task, over 2 rollouts after one warm-up rollout.
     """
@@ -893,6 +894,8 @@ def bench_train(ctx: Context) -> list[Figure]:
                f"batch {cfg.ppo.batch_size}, {cfg.ppo.n_epochs} epochs, {cfg.train.torch_threads} torch threads"),
         Figure("imitation_env_steps_per_s", stats["imitation/env_steps"] / imitation_s, "steps/s",
                f"default warm start: {stats['imitation/env_steps']} env steps in {imitation_s:.1f} s, cloning included"),
+        Figure("imitation_rollout_env_steps_per_s", stats["imitation/env_steps"] / stats["imitation/rollout_seconds"],
+               "steps/s", f"its rollouts alone: {stats['imitation/rollout_seconds']:.1f} s (the cloning excluded)"),
         Figure("sb3_ppo_reference_steps_per_s", reference_steps / reference_s, "steps/s",
                "SB3 PPO defaults on Pendulum-v1, one env"),
         Figure("ppo_over_reference", ppo / (reference_steps / reference_s), "",

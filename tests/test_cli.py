@@ -15,7 +15,7 @@ PAPER_CASE = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}
 
 
 def run(script: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(SCRIPTS / script), *args], capture_output=True, text=True, timeout=300,
+    return subprocess.run([sys.executable, str(SCRIPTS / script), *args], capture_output=True, text=True, timeout=300, check=False,
                           cwd=cwd)
 
 
@@ -32,26 +32,26 @@ def files(tmp_path_factory) -> Path:
 
 
 CASES = [
-    ("train.py", ["--set", "ppo.gamma=1.5"], "train.py: error: config key ppo.gamma = 1.5 is outside the allowed "
-                                             "range [0, 1]"),
-    ("train.py", ["--set", "ppo.n_steps=-5"], "train.py: error: config key ppo.n_steps = -5 is outside the allowed "
-                                              "range [1, inf)"),
+    ("train.py", ["--set", "ppo.gamma=1.5"], ("train.py: error: config key ppo.gamma = 1.5 is outside the allowed "
+                                             "range [0, 1]")),
+    ("train.py", ["--set", "ppo.n_steps=-5"], ("train.py: error: config key ppo.n_steps = -5 is outside the allowed "
+                                              "range [1, inf)")),
     ("train.py", ["--set", "ppo.lerning_rate=1e-3"], "train.py: error: "),
     ("train.py", ["--set", "gamma"], "train.py: error: --set 'gamma' must look like SECTION.KEY=VALUE"),
     ("train.py", ["--resume", "no_such_run"], "train.py: error: --resume no_such_run: no such run folder"),
-    ("train.py", ["--resume", "empty_run"], "train.py: error: --resume empty_run: not a run folder (it has no "
-                                            "config.yaml)"),
+    ("train.py", ["--resume", "empty_run"], ("train.py: error: --resume empty_run: not a run folder (it has no "
+                                            "config.yaml)")),
     ("train.py", ["--config", "missing.yaml"], "train.py: error: config file missing.yaml does not exist"),
     ("train.py", ["--backend", "bullet"], "train.py: error: argument --backend: invalid choice: 'bullet'"),
     ("evaluate.py", ["--model", "missing.zip"], "evaluate.py: error: model missing.zip does not exist"),
     ("evaluate.py", ["--tasks", "not_json.json"], "evaluate.py: error: task file not_json.json is not JSON"),
-    ("evaluate.py", ["--tasks", "wrong_shape.json"], "evaluate.py: error: wrong_shape.json: task 0 q_initial must be "
-                                                     "4 numbers [q1 deg, q2 mm, q3 deg, q4 mm], got [1, 2, 3]"),
+    ("evaluate.py", ["--tasks", "wrong_shape.json"], ("evaluate.py: error: wrong_shape.json: task 0 q_initial must be "
+                                                     "4 numbers [q1 deg, q2 mm, q3 deg, q4 mm], got [1, 2, 3]")),
     ("evaluate.py", ["--agents", "clik", "--tasks", "tasks.json", "--out", "report"],
      "evaluate.py: error: report already holds a report (eval.md, eval.csv, episodes.csv); pass --force"),
     ("evaluate.py", ["--agents"], "evaluate.py: error: nothing to evaluate: give --model and/or --agents"),
-    ("plot_learning_curves.py", ["empty_run"], "plot_learning_curves.py: error: empty_run/progress.csv does not "
-                                               "exist"),
+    ("plot_learning_curves.py", ["empty_run"], ("plot_learning_curves.py: error: empty_run/progress.csv does not "
+                                               "exist")),
 ]
 
 

@@ -37,7 +37,8 @@ def task_file(tmp_path_factory):
 
 
 def run_script(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(EVALUATE_SCRIPT), *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, str(EVALUATE_SCRIPT), *args], capture_output=True, text=True,
+                          timeout=300, check=False)
 
 
 def test_json_schema_on_the_baselines(task_file, tmp_path):

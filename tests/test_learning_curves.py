@@ -45,7 +45,7 @@ def test_reach_table_and_png(tmp_path):
     # the command line: the same table on stdout, the PNG written atomically
     out = tmp_path / "plots" / "curves.png"
     proc = subprocess.run([sys.executable, str(SCRIPT), str(scratch), f"{warm}=BC+PPO", "--out", str(out)],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert table in proc.stdout
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and list(out.parent.iterdir()) == [out]

@@ -7,8 +7,8 @@ import pytest
 import sph4_env  # noqa: F401 - registers the env
 from agents.features import JOINT_DAMPING_MM, PolicyFeatures, PolicyFeaturesWrapper
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM, ArmSpec
-from sph4_env.params import DEFAULT_CONTROL_PERIOD, OBS_SIZE, EnvParams
 from sph4_env.kinematics import jacobian
+from sph4_env.params import DEFAULT_CONTROL_PERIOD, OBS_SIZE, EnvParams
 
 FEATURES = PolicyFeatures(fine_mm=20.0, joint=True)
 U_GOAL, U_LINE = slice(OBS_SIZE + 6, OBS_SIZE + 10), slice(OBS_SIZE + 10, OBS_SIZE + 14)

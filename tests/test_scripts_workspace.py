@@ -90,9 +90,10 @@ def test_bench_train_json():
     cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "train", "--json", "--train-steps", "8192"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
     result = json.loads(proc.stdout)
-    for key in ("ppo_env_steps_per_s", "imitation_env_steps_per_s", "sb3_ppo_reference_steps_per_s",
-                "ppo_over_reference"):
+    for key in ("ppo_env_steps_per_s", "imitation_env_steps_per_s", "imitation_rollout_env_steps_per_s",
+                "sb3_ppo_reference_steps_per_s", "ppo_over_reference"):
         assert result[key] > 0, key
+    assert result["imitation_rollout_env_steps_per_s"] > result["imitation_env_steps_per_s"]  # a part of its time
     assert result["ppo_over_reference"] == pytest.approx(
         result["ppo_env_steps_per_s"] / result["sb3_ppo_reference_steps_per_s"], rel=1e-9)
     assert "ppo_env_steps_per_s" in proc.stderr

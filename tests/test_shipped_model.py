@@ -31,7 +31,7 @@ def test_evaluate_the_shipped_model_reproduces_its_recorded_episodes(tmp_path):
     tasks.write_text(json.dumps([dict(c) for c in PAPER_CASES]))
     proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "evaluate.py"), "--model", str(MODEL), "--tasks",
                            str(tasks), "--agents", "--out", str(tmp_path / "eval"), "--no-plots", "--json"],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
     metrics = result["agents"]["ppo_analytic"]  # a model is named by its file's stem

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from agents.evaluation import default_tasks
 from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.kinematics import forward
 from sph4_env.task import TaskDistribution, pinned_task, reachable_on_branch, sample_task_batch, trackable
-from agents.evaluation import default_tasks
 
 
 def _brute_force_reachable(points, back, n_q2=801):

@@ -7,11 +7,10 @@ Everything runs on the analytic backend (MuJoCo where said) with tiny networks a
 from __future__ import annotations
 
 import csv
-from dataclasses import asdict
-
 import json
 import subprocess
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +20,8 @@ import yaml
 
 from agents import imitation as im
 from agents import training as train
-from agents.geometric import GeometricExpert, PlanFollower
 from agents.errors import RunFolderError
+from agents.geometric import GeometricExpert, PlanFollower
 from agents.training.checkpoints import latest_checkpoint, load_latest
 from agents.training.envs import (
     make_imitation_env,

@@ -138,7 +138,7 @@ class PolicyConfig:
 
     net_arch: list[int] = _f(factory=lambda: [128, 128], **AT_LEAST_ONE)  # noqa: RUF009 - _f is a field()
     #: The critic's own hidden layers; null: the same as net_arch.
-    vf_net_arch: list[int] | None = _f(None, **AT_LEAST_ONE)
+    vf_net_arch: list[int] | None = _f(None, **AT_LEAST_ONE)  # noqa: RUF009 - _f is a field()
     activation: str = _f("tanh", choices=("tanh", "relu"))
     log_std_init: float = _f(-0.5)
     #: With a value, a ceiling on the policy's log_std that falls linearly from log_std_init to it over the

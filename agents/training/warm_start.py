@@ -27,7 +27,8 @@ def pretrain(model: PPO, vecnorm: VecNormalize, cfg: Config, logger: Logger) -> 
     """Run the warm start of ``cfg`` on ``model``'s policy; returns its statistics (also logged at step 0).
 
     ``imitation/env_steps`` is the env steps it took (demonstrations and DAgger rollouts), counted on top of
-    PPO's ``train.total_timesteps``.
+    PPO's ``train.total_timesteps``; ``imitation/rollout_seconds`` the wall seconds of those rollouts (expert,
+    learner and env stepping; the cloning excluded), ``bc/seconds`` of the whole warm start.
     """
     policy, rng = model.policy, np.random.default_rng(cfg.bc.seed)
     venv, features = make_imitation_env(cfg), policy_features(cfg)
@@ -37,9 +38,11 @@ def pretrain(model: PPO, vecnorm: VecNormalize, cfg: Config, logger: Logger) -> 
     def shown(desc: str) -> str | None:  # the progress of a phase, or none
         return f"imitation: {desc}" if cfg.train.progress_bar else None
 
+    rollout_s = time.time()
     demos = im.collect_demonstrations(venv, cfg.bc.n_episodes, seed=cfg.bc.seed, expert=cfg.bc.expert,
                                       clik_options=clik_options, features=features,
                                       progress=shown(f"{cfg.bc.expert} demonstrations"))
+    rollout_s = time.time() - rollout_s
     im.update_normalizer(vecnorm, demos)
     norm = vecnorm.normalize_obs
 
@@ -54,9 +57,11 @@ def pretrain(model: PPO, vecnorm: VecNormalize, cfg: Config, logger: Logger) -> 
         for i in range(cfg.dagger.iterations):
             beta = cfg.dagger.beta * (1.0 - i / max(cfg.dagger.iterations, 1))
             rounds = f"DAgger round {i + 1}/{cfg.dagger.iterations}"
+            t_round = time.time()
             new = im.collect_dagger(venv, policy, norm, cfg.dagger.episodes_per_iteration,
                                     seed=cfg.bc.seed + 1000 * (i + 1), beta=beta, rng=rng, expert=cfg.bc.expert,
                                     clik_options=clik_options, features=features, progress=shown(rounds))
+            rollout_s += time.time() - t_round
             stats[f"dagger/iter{i}_learner_success_rate"] = new.successes / max(new.episodes, 1)
             im.update_normalizer(vecnorm, new)
             data = im.Demonstrations.concat([data, new])
@@ -82,6 +87,7 @@ def pretrain(model: PPO, vecnorm: VecNormalize, cfg: Config, logger: Logger) -> 
         stats["bc/log_std_fitted_mean"] = float(np.mean(fitted))
     stats["bc/log_std_min"] = im.clamp_log_std(policy, cfg.bc.log_std_floor)
     stats["imitation/env_steps"] = len(data)
+    stats["imitation/rollout_seconds"] = rollout_s
     stats["bc/seconds"] = time.time() - t0
     venv.close()
     for k, v in stats.items():

@@ -26,9 +26,9 @@ env:
     trackable_only: true
 ppo:
   learning_rate: 0.0001
-  n_steps: 128
-  batch_size: 1024
-  n_epochs: 5
+  n_steps: 32
+  batch_size: 2048
+  n_epochs: 3
   gamma: 0.99
   gae_lambda: 0.95
   clip_range: 0.2
@@ -43,6 +43,7 @@ policy:
   net_arch:
   - 128
   - 128
+  vf_net_arch: null
   activation: tanh
   log_std_init: -0.5
   log_std_final: -3.5
@@ -57,15 +58,15 @@ normalize:
   clip_reward: 10.0
 train:
   total_timesteps: 6500000
-  n_envs: 64
+  n_envs: 256
   seed: 0
   device: cpu
-  torch_threads: 1
+  torch_threads: 2
   subproc: false
-  success_tolerance: 1.5
+  success_tolerance: 1.0
   checkpoint_freq: 1000000
   keep_checkpoints: 2
-  log_interval: 1
+  log_interval: 10
   progress_bar: true
   verbose: 1
 eval:
@@ -82,20 +83,22 @@ eval:
 bc:
   enabled: true
   expert: clik
+  n_envs: 256
   n_episodes: 800
   seed: 100
-  epochs: 30
-  batch_size: 256
+  epochs: 20
+  batch_size: 1024
   learning_rate: 0.001
   loss: mse
   log_std_floor: -2.3
   clik_null_gain: 2.0
   clik_limit_weight: 5.0
-  value_epochs: 20
+  value_epochs: 10
   value_learning_rate: 0.001
 dagger:
   enabled: true
-  iterations: 10
-  episodes_per_iteration: 200
-  epochs: 20
+  iterations: 6
+  episodes_per_iteration: 300
+  epochs: 5
+  final_epochs: 0
   beta: 0.3
