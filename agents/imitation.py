@@ -6,7 +6,12 @@ the SB3 policy itself (``ActorCriticPolicy``).
 Experts (:data:`EXPERTS`, the ``expert`` argument):
 
 ``"geometric"`` (default)
-    The paper's generator. Demonstrations: the plan of each sampled task followed point after point, as
+    The paper's method closed loop, :class:`~agents.geometric.ClosedLoopTracker`: its closed-form IK at every
+    step to the farthest point of the segment one step can reach (exact on the line wherever an exact step
+    exists). A function of the joints, the segment and the goal point — what the observation shows — so it
+    labels any state DAgger visits consistently. Single env: :class:`ClosedLoopExpert`.
+``"plan"``
+    The paper's open-loop plan (the expert ``"geometric"`` named before the closed loop). Demonstrations: the plan of each sampled task followed point after point, as
     :class:`~agents.geometric.PlanFollower` does (other backends: as :class:`ExpertLabeler`). DAgger labels:
     :class:`ExpertLabeler` (:func:`expert_action`): the next plan point of :meth:`GeometricExpert.target`
     (never behind the episode's previous one) turned into a joint-velocity action,
@@ -57,15 +62,15 @@ from gymnasium.vector import AutoresetMode
 
 from agents.clik import ClikBatch, ClikConfig, controller_for_task
 from agents.features import PolicyFeatures
-from agents.geometric import GeometricBatch, GeometricExpert
+from agents.geometric import GeometricBatch, GeometricExpert, closed_loop_tracker
 from agents.progress import Progress
 
-__all__ = ["EXPERTS", "BatchExpert", "ClikExpert", "Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std",
+__all__ = ["EXPERTS", "BatchExpert", "ClikExpert", "ClosedLoopExpert", "Demonstrations", "ExpertLabeler", "behaviour_clone", "clamp_log_std",
            "collect_dagger", "collect_demonstrations", "expert_action", "fit_log_std", "imitation_loss", "make_labeler",
            "monte_carlo_returns", "update_normalizer", "warmup_value"]
 
 #: The experts imitation can learn from (see the module docstring).
-EXPERTS: tuple[str, ...] = ("geometric", "clik")
+EXPERTS: tuple[str, ...] = ("geometric", "clik", "plan")
 
 
 @dataclass
@@ -161,38 +166,61 @@ class ClikExpert:
         return self.controller.act_normalized(q)
 
 
-def make_labeler(expert: str, clik_options: dict | None = None) -> ExpertLabeler | ClikExpert:
-    """The expert that labels arbitrary states (DAgger): ``"geometric"`` or ``"clik"`` (with ``clik_options``,
-    :class:`ClikExpert`'s)."""
+class ClosedLoopExpert:
+    """The closed-loop geometric expert for any state of one episode (:class:`~agents.geometric.ClosedLoopTracker`
+    on one arm). ``options``: further :class:`~agents.clik.ClikConfig` fields of its CLIK fallback."""
+
+    def __init__(self, options: dict | None = None):
+        self.options = dict(options or {})
+        ClikConfig(method="dls", reference="projection", **self.options)  # validates the options now
+
+    def reset(self, env: gym.Env) -> None:
+        u = env.unwrapped
+        self.tracker = closed_loop_tracker(u.params, 1, self.options)
+        self.tracker.reset([0], u.task.q_initial, u.task.q_goal)
+
+    def act(self, q: np.ndarray) -> np.ndarray:
+        return self.tracker.act(np.asarray(q, dtype=np.float64)[None, :])[0]
+
+
+def make_labeler(expert: str, clik_options: dict | None = None) -> ExpertLabeler | ClikExpert | ClosedLoopExpert:
+    """The expert that labels arbitrary states of one env (DAgger): ``"geometric"`` (:class:`ClosedLoopExpert`),
+    ``"clik"`` (:class:`ClikExpert`) or ``"plan"`` (:class:`ExpertLabeler`); ``clik_options``: the CLIK law's
+    further options (the fallback's, for ``"geometric"``)."""
     if expert not in EXPERTS:
         raise ValueError(f"expert = {expert!r} is not one of {list(EXPERTS)}")
-    return ExpertLabeler() if expert == "geometric" else ClikExpert(clik_options)
+    if expert == "plan":
+        return ExpertLabeler()
+    return ClikExpert(clik_options) if expert == "clik" else ClosedLoopExpert(clik_options)
 
 
 class BatchExpert:
     """An expert for every sub-env of a native vector env at once (the batched forms of the experts above).
 
     ``"clik"``: :class:`~agents.clik.ClikBatch` (the law of :class:`ClikExpert`). ``"geometric"``:
+    :class:`~agents.geometric.ClosedLoopTracker` (its fallback the CLIK law with ``clik_options``). ``"plan"``:
     :class:`~agents.geometric.GeometricBatch`, following each task's plan point after point with
     ``follow_plan`` (the demonstrations on the analytic backend, as :class:`~agents.geometric.PlanFollower`), else labelling by
     progress (:class:`ExpertLabeler`: DAgger labels, and demonstrations under dynamics).
 
     Args:
-        expert: ``"clik"`` or ``"geometric"``.
+        expert: One of :data:`EXPERTS`.
         venv: The :class:`~sph4_env.vector_env.Sph4StraightPathVectorEnv` it labels (its parameters and size).
         clik_options: Further :class:`~agents.clik.ClikConfig` fields of the CLIK expert.
-        follow_plan: See above (geometric only).
+        follow_plan: See above (``"plan"`` only).
     """
 
     def __init__(self, expert: str, venv, clik_options: dict | None = None, *, follow_plan: bool = False):
         if expert not in EXPERTS:
             raise ValueError(f"expert = {expert!r} is not one of {list(EXPERTS)}")
         p, n = venv.params, venv.num_envs
-        self.expert, self.follow_plan = expert, follow_plan and expert == "geometric"
+        self.expert, self.follow_plan = expert, follow_plan and expert == "plan"
         if expert == "clik":
             config = ClikConfig(method="dls", reference="projection", dt=p.control_period,
                                 max_joint_speed=p.joint_speeds, **dict(clik_options or {}))
             self._law = ClikBatch(config, n, p.arm)
+        elif expert == "geometric":
+            self._law = closed_loop_tracker(p, n, clik_options)
         else:
             self._law = GeometricBatch(n, p.task_distribution.n_div, p.step_size, follow_plan=self.follow_plan,
                                        spec=p.arm)
@@ -267,9 +295,9 @@ def collect_demonstrations(venv, n_episodes: int, seed: int, expert: str = "geom
                            progress: str | None = None) -> Demonstrations:
     """The expert drives the sub-envs of ``venv`` (seeded once with ``seed``) for ``n_episodes`` episodes.
 
-    ``expert="geometric"``: the plan followed point after point on the analytic backend, labelled by progress
-    on others (servos never stand exactly on a point). ``expert="clik"``: :class:`ClikExpert`'s law with
-    ``clik_options``. ``features``: the policy's extra inputs, appended to the stored observations.
+    ``expert="geometric"``: the closed-loop tracker. ``expert="plan"``: the plan followed point after point on
+    the analytic backend, labelled by progress on others (servos never stand exactly on a point).
+    ``expert="clik"``: :class:`ClikExpert`'s law with ``clik_options``. ``features``: the policy's extra inputs, appended to the stored observations.
     """
     batch = BatchExpert(expert, venv, clik_options, follow_plan=venv.backend == "analytic")
     return _rollout(venv, batch, n_episodes, seed, features, choose=lambda x, labels: labels, progress=progress)

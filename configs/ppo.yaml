@@ -80,12 +80,12 @@ eval:
   final: true                     # the evaluation report into <run>/eval at the end
   final_n_tasks: 50
   final_seed: 2024
-  final_baselines: [geometric, clik]
+  final_baselines: [geometric, clik, paper_ik]
   final_plots: true
 
 bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
   enabled: true
-  expert: clik                    # clik (projection-reference DLS, a function of the state) | geometric (the paper's plan)
+  expert: clik                    # clik (projection-reference DLS) | geometric (the paper's IK closed loop) | plan (its open-loop plan)
   n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
   n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100

@@ -80,12 +80,12 @@ eval:
   final: true                     # the evaluation report into <run>/eval at the end
   final_n_tasks: 50
   final_seed: 2024
-  final_baselines: [geometric, clik]
+  final_baselines: [geometric, clik, paper_ik]
   final_plots: true
 
 bc:                               # --bc: behaviour cloning of an expert before PPO
   enabled: false
-  expert: geometric               # geometric (the paper's plan) | clik (projection-reference DLS, labels DAgger too)
+  expert: geometric               # geometric (the paper's IK closed loop) | clik (projection-reference DLS) | plan (the open-loop plan)
   n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
   n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100

@@ -5,7 +5,7 @@
 
 The command line of :func:`agents.evaluation.evaluate` (agents, tasks and the metrics are documented in
 :mod:`agents.evaluation`). Agents: ``--model PATH`` (repeatable; the ``vecnormalize.pkl`` and ``config.yaml``
-beside it are read, and the first model's env settings apply to every agent), ``--agents geometric clik``
+beside it are read, and the first model's env settings apply to every agent), ``--agents geometric clik paper_ik``
 (the baselines; ``--agents`` with no names for none). Tasks: ``--tasks FILE``, a JSON list of
 ``{"q_initial": [q1 deg, q2 mm, q3 deg, q4 mm], "q_goal": [...]}``, else the paper's two cases and
 ``--n-tasks`` tasks sampled with ``--seed``.
@@ -14,7 +14,11 @@ Writes into ``--out`` (default: ``eval/`` beside the first model, else ``./eval`
 already holds a report is not replaced: ``eval-2``, ``eval-3``, ... is used instead, and ``--out`` on one is
 an error unless ``--force``): ``eval.md``, ``eval.csv``, ``episodes.csv`` and the plots of the paper's first
 case. ``--json`` prints ``{"agents": {"<name>": {metric: value}}, "n_tasks", "backend", "seed", "report"}``.
-A mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
+``--frontier`` adds the classical speed–accuracy frontier on the same tasks (CLIK with both references at
+50–400 mm/s, the paper's IK closed loop), says in ``eval.md`` which settings dominate each model, plots
+``frontier_mean.png`` and ``frontier_largest.png``, and adds ``"frontier": [{"agent", "cartesian_speed",
+"success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length"}]`` and ``"dominated_by"`` to the
+JSON. A mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
 stderr and exit status 2.
 
 SECURITY: a model zip and the ``vecnormalize.pkl`` beside it are unpickled, which runs arbitrary code: only
@@ -41,7 +45,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--model", action="append", default=[], metavar="PATH",
                    help="SB3 PPO zip (repeatable); loads vecnormalize.pkl from its folder. UNPICKLES: trusted files only")
     p.add_argument("--agents", nargs="*", default=None, choices=BASELINES,
-                   help="baselines to run (default: geometric clik; pass --agents with no names for none)")
+                   help="baselines to run (default: geometric clik paper_ik; pass --agents with no names for none)")
     p.add_argument("--tasks", type=Path, help='JSON list of {"q_initial": [deg, mm, deg, mm], "q_goal": [...]}')
     p.add_argument("--n-tasks", type=int, default=DEFAULT_N_TASKS, help="sampled tasks of the default suite")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of the default suite and the env")
@@ -51,6 +55,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace a report already in the output folder")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--frontier", action="store_true",
+                   help="also run CLIK (clock and projection references) at 50-400 mm/s and the paper's IK closed "
+                        "loop, and say which settings dominate each model (table in eval.md, frontier_*.png)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON to stdout")
     return p
 
@@ -64,7 +71,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
         result = evaluate(args.model, BASELINES if args.agents is None else args.agents,
                           tasks=load_tasks(args.tasks) if args.tasks else None, backend=args.backend, out=args.out,
                           force=args.force, seed=args.seed, n_tasks=args.n_tasks, plots=not args.no_plots,
-                          device=args.device, progress=sys.stderr)
+                          device=args.device, progress=sys.stderr, frontier=args.frontier)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

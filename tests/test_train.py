@@ -197,7 +197,7 @@ def test_unknown_config_keys_are_errors_naming_them(tmp_path):
     ("dagger.beta=2", r"dagger.beta = 2.0 is outside the allowed range \[0, 1\]"),
     ("policy.net_arch=[64, 0]", r"policy.net_arch = \[64, 0\] is outside the allowed range \[1, inf\)"),
     ("policy.activation=sigmoid", r"policy.activation = 'sigmoid' must be one of \['tanh', 'relu'\]"),
-    ("eval.final_baselines=[clik, rrt]", r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik'\]"),
+    ("eval.final_baselines=[clik, rrt]", r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik', 'paper_ik'\]"),
     ("env.control_period=0", r"config key env.control_period = 0.0 s must be finite and > 0"),
     ("env.joint_speeds=[1, 2, 3]", r"config key env.joint_speeds = .* must be 4 finite values > 0"),
     ("env.reward_weights.deviation=-1", r"env.reward_weights: reward weight deviation = -1 must be finite"),
@@ -466,10 +466,10 @@ def test_clik_expert_demonstrations_and_labels(tiny_model):
         train.load_config(overrides={"bc": {"clik_limit_weight": -1.0}})
     with pytest.raises(train.ConfigError, match="policy.null_features = true needs policy.joint_features = true"):
         train.load_config(overrides={"policy": {"null_features": True, "joint_features": False}})
-    with pytest.raises(ValueError, match=r"expert = 'plan' is not one of \['geometric', 'clik'\]"):
-        im.collect_demonstrations(env, 1, seed=3, expert="plan")
-    with pytest.raises(train.ConfigError, match="bc.expert = 'plan'"):
-        train.load_config(overrides={"bc": {"expert": "plan"}})
+    with pytest.raises(ValueError, match=r"expert = 'rrt' is not one of \['geometric', 'clik', 'plan'\]"):
+        im.collect_demonstrations(env, 1, seed=3, expert="rrt")
+    with pytest.raises(train.ConfigError, match="bc.expert = 'rrt'"):
+        train.load_config(overrides={"bc": {"expert": "rrt"}})
     for flags, expected in (({"dagger": True, "expert": "geometric"}, (True, True, "geometric")),
                             ({"bc": True}, (True, False, "clik")), ({"no_imitation": True}, (False, False, "clik")),
                             ({}, (True, True, "clik"))):

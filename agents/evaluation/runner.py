@@ -10,9 +10,12 @@ from typing import IO
 
 from agents.errors import UserError
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
+from agents.evaluation.frontier import (FRONTIER_SPEEDS, dominance_labels, frontier_agents, frontier_markdown,
+                                       frontier_points, plot_frontier)
 from agents.evaluation.report import plot_case, report_folder, write_report
 from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks
 from agents.evaluation.trackers import BASELINES, build_agents, read_run_config
+from sph4_env.files import atomic_write_text
 
 __all__ = ["evaluate"]
 
@@ -27,13 +30,14 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              tasks: Sequence[Mapping] | None = None, backend: str | None = None, out: str | os.PathLike | None = None,
              force: bool = False, seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS,
              env_kwargs: Mapping | None = None, plots: bool = True, device: str = "cpu",
-             title: str = "Evaluation", progress: bool | IO[str] = False) -> dict:
+             title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
+             frontier_speeds: Sequence[float] = FRONTIER_SPEEDS) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
         models: SB3 PPO zips (each loads the ``vecnormalize.pkl`` and ``config.yaml`` beside it; unpickled:
             trusted files only).
-        baselines: Any of ``"geometric"``, ``"clik"``.
+        baselines: Any of :data:`~agents.evaluation.trackers.BASELINES`.
         tasks: Task dicts in paper units (:func:`~agents.evaluation.tasks.load_tasks`); default: the paper's
             two cases and ``n_tasks`` tasks sampled with ``seed``.
         backend: ``"analytic"`` or ``"mujoco"`` (default: the env settings').
@@ -47,10 +51,17 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         device: Torch device of the models.
         title: The report's heading.
         progress: Show the episodes run with rate and ETA, on stdout (``True``) or a stream.
+        frontier: Also run the classical frontier (:mod:`agents.evaluation.frontier`: CLIK with both references
+            at ``frontier_speeds`` mm/s, the paper's IK closed loop) on the same tasks, add its table and which
+            settings dominate each model to ``eval.md``, and plot it (``frontier_mean.png``,
+            ``frontier_largest.png``, with ``plots``).
 
     Returns:
-        ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``; the
-        result is deterministic for a given seed and task set.
+        ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``, with
+        ``frontier`` also ``"frontier": [{"agent", "cartesian_speed", "success_rate", "mean_deviation_mm",
+        "max_deviation_mm", "episode_length"}]`` (models first, then the classical points) and
+        ``"dominated_by": {model: {"mean_deviation_mm": [labels], "max_deviation_mm": [labels]}}``; the result
+        is deterministic for a given seed and task set.
 
     Raises:
         UserError: nothing to evaluate; :class:`~agents.errors.ReportExistsError`;
@@ -58,7 +69,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             :class:`~agents.errors.RunFolderError` for a missing model.
     """
     agents = build_agents(models, baselines, device)
-    if not agents:
+    if not agents and not frontier:
         raise UserError("nothing to evaluate: give --model and/or --agents")
     if env_kwargs is None and models:
         env_kwargs = _run_env(models[0])
@@ -80,8 +91,37 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
     files = write_report(results, out, title=title, note=note)
     if plots:
         _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
-    return {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
-            "backend": backend_name, "seed": seed, "report": str(files["markdown"])}
+    summary = {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
+               "backend": backend_name, "seed": seed, "report": str(files["markdown"])}
+    if frontier:
+        summary.update(_frontier(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed,
+                                 speeds=frontier_speeds, plots=plots, progress=progress, backend_name=backend_name))
+    return summary
+
+
+def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *,
+              env_kwargs: Mapping, backend: str | None, seed: int, speeds: Sequence[float], plots: bool,
+              progress: bool | IO[str], backend_name: str) -> dict:
+    """Run the classical frontier beside the evaluated agents; append its section to eval.md, plot it."""
+    from agents.evaluation.trackers import ModelAgent
+
+    classical = frontier_agents(speeds)
+    todo = [a for a in classical if a.name not in results]
+    ran = run_agents(todo, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress) if todo else {}
+    metrics = {name: res["metrics"] for name, res in {**results, **ran}.items()}
+    models = [a for a in agents if isinstance(a, ModelAgent)]
+    points = frontier_points(metrics, [*models, *classical])
+    model_names = [a.name for a in models]
+    env = make_eval_env(env_kwargs, backend)
+    control_period = env.unwrapped.control_period
+    env.close()
+    report = out / "eval.md"
+    atomic_write_text(report, report.read_text() + "\n" + frontier_markdown(points, model_names,
+                                                                            control_period=control_period))
+    if plots:
+        plot_frontier(points, out, control_period=control_period, models=model_names,
+                      title=f"speed–accuracy frontier, {len(tasks)} tasks, backend {backend_name}")
+    return {"frontier": points, "dominated_by": dominance_labels(points, model_names)}
 
 
 def _paper_case_plots(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *,

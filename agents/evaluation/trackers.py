@@ -8,6 +8,9 @@
 ``clik``
     Closed-loop inverse kinematics, damped least squares (:class:`agents.clik.ClikController`), its
     normalized action.
+``paper_ik``
+    The paper's closed-form IK closed loop (:class:`agents.geometric.ClosedLoopTracker`, one arm): every step
+    to the farthest point of the segment one step can reach, exactly on the line where a step can be exact.
 a model
     An SB3 PPO zip with the ``vecnormalize.pkl`` beside it (normalising its observations with VecNormalize's
     own ``normalize_obs``) and the ``config.yaml`` beside it (the policy's extra inputs,
@@ -28,17 +31,17 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-from agents.clik import controller_for_task
+from agents.clik import ClikConfig, controller_for_task
 from agents.errors import RunFolderError
 from agents.features import PolicyFeatures
-from agents.geometric import PlanFollower
+from agents.geometric import PlanFollower, closed_loop_tracker
 from agents.imitation import ExpertLabeler
 from sph4_env.params import OBS_SIZE
 
-__all__ = ["BASELINES", "ClikAgent", "GeometricAgent", "ModelAgent", "build_agents", "read_run_config"]
+__all__ = ["BASELINES", "ClikAgent", "ClosedLoopAgent", "GeometricAgent", "ModelAgent", "build_agents", "read_run_config"]
 
 #: The baselines an evaluation can run beside the models.
-BASELINES = ("geometric", "clik")
+BASELINES = ("geometric", "clik", "paper_ik")
 
 
 class GeometricAgent:
@@ -59,16 +62,37 @@ class GeometricAgent:
 
 
 class ClikAgent:
-    """Closed-loop inverse kinematics, damped least squares, with the env's period and joint speeds."""
+    """Closed-loop inverse kinematics, damped least squares, with the env's period and joint speeds.
 
-    name = "clik"
+    ``config``: further :class:`agents.clik.ClikConfig` fields (``reference``, ``cartesian_speed``, ...; checked
+    here); the default is ClikConfig's (the clock reference at 100 mm/s).
+    """
+
+    def __init__(self, name: str = "clik", **config):
+        ClikConfig(method="dls", **config)  # a bad field fails now, naming it
+        self.name, self.config = name, dict(config)
 
     def reset(self, env: gym.Env) -> None:
         u = env.unwrapped
-        self._controller = controller_for_task(u.params, u.task.q_initial, u.task.q_goal, method="dls")
+        self._controller = controller_for_task(u.params, u.task.q_initial, u.task.q_goal, method="dls",
+                                               **self.config)
 
     def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
         return self._controller.act_normalized(env.unwrapped.joints)
+
+
+class ClosedLoopAgent:
+    """The paper's IK closed loop (:class:`agents.geometric.ClosedLoopTracker`), the env's period and speeds."""
+
+    name = "paper_ik"
+
+    def reset(self, env: gym.Env) -> None:
+        u = env.unwrapped
+        self._tracker = closed_loop_tracker(u.params, 1)
+        self._tracker.reset([0], u.task.q_initial, u.task.q_goal)
+
+    def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        return self._tracker.act(env.unwrapped.joints[None, :])[0]
 
 
 def read_run_config(model_path: str | os.PathLike) -> dict | None:
@@ -156,7 +180,7 @@ def build_agents(models: Sequence[str | os.PathLike], baselines: Sequence[str], 
     for b in baselines:
         if b not in BASELINES:
             raise ValueError(f"unknown agent {b!r}; baselines are {list(BASELINES)}")
-        agents.append(GeometricAgent() if b == "geometric" else ClikAgent())
+        agents.append({"geometric": GeometricAgent, "clik": ClikAgent, "paper_ik": ClosedLoopAgent}[b]())
     names = [a.name for a in agents]
     if len(set(names)) != len(names):
         raise ValueError(f"agent names collide: {names}")

@@ -189,7 +189,7 @@ class EvalSection:
     final: bool = True  # the evaluation report at the end of training
     final_n_tasks: int = _f(50, **NON_NEGATIVE)  # the final report's sampled tasks (plus the paper's two cases)
     final_seed: int = _f(2024, **SEED)
-    final_baselines: list[str] = _f(factory=lambda: ["geometric", "clik"], choices=BASELINES)  # noqa: RUF009
+    final_baselines: list[str] = _f(factory=lambda: ["geometric", "clik", "paper_ik"], choices=BASELINES)  # noqa: RUF009
     final_plots: bool = True
 
 
@@ -198,7 +198,7 @@ class BCSection:
     """Behaviour cloning of the actor from expert demonstrations (agents/imitation.py)."""
 
     enabled: bool = True
-    expert: str = _f("clik", choices=EXPERTS)  # clik (projection-reference DLS) | geometric (the paper's plan)
+    expert: str = _f("clik", choices=EXPERTS)  # clik (projection DLS) | geometric (the paper's IK closed loop) | plan
     n_envs: int = _f(256, **AT_LEAST_ONE)  # sub-envs of the native vector env the demonstrations and DAgger run on
     n_episodes: int = _f(800, **AT_LEAST_ONE)  # expert episodes on sampled tasks
     seed: int = _f(100, **SEED)  # task seed of the demonstrations

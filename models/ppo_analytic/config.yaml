@@ -79,6 +79,7 @@ eval:
   final_baselines:
   - geometric
   - clik
+  - paper_ik
   final_plots: true
 bc:
   enabled: true
