@@ -10,8 +10,14 @@ from typing import IO
 
 from agents.errors import UserError
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
-from agents.evaluation.frontier import (FRONTIER_SPEEDS, dominance_labels, frontier_agents, frontier_markdown,
-                                       frontier_points, plot_frontier)
+from agents.evaluation.frontier import (
+    FRONTIER_SPEEDS,
+    dominance_labels,
+    frontier_agents,
+    frontier_markdown,
+    frontier_points,
+    plot_frontier,
+)
 from agents.evaluation.report import plot_case, report_folder, write_report
 from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks
 from agents.evaluation.trackers import BASELINES, build_agents, read_run_config
