@@ -35,6 +35,8 @@ Parts (``--only``):
   ``Pendulum-v1`` and ``Reacher-v5`` (MuJoCo; needs ``mujoco`` and ``imageio``, else ``null``), timed the same
   way in interleaved rounds: µs per ``env.step(action)`` with pre-generated actions, resets on episode end
   included in the average. See :func:`bench_env`.
+* ``trackers`` — the batched experts per arm and step at N = 256: the paper's IK closed loop and the CLIK
+  expert, against a native vector-env step. See :func:`bench_trackers`.
 * ``train`` — the default config's PPO and imitation throughput against SB3's PPO defaults on Pendulum-v1
   (``--train-steps``). See :func:`bench_train`.
 * ``vector`` — env-steps/s of the native vector env (``make_vec(..., "vector_entry_point")``) and of a
@@ -847,6 +849,46 @@ def _bench_mujoco_batch(ctx: Context, backend, n_sims: int = 256) -> list[Figure
     return figures
 
 
+
+# ---------------------------------------------------------------------------------------------- trackers
+#: Arms of the tracker figures (the default config's sub-envs).
+TRACKER_N = 256
+
+
+def bench_trackers(ctx: Context) -> list[Figure]:
+    """The batched experts per arm and step, on ``TRACKER_N`` sub-envs of the native vector env mid-episode
+    (reset, then 5 steps of the tracker): the paper's IK closed loop (:class:`agents.geometric.ClosedLoopTracker`,
+    its scan, bisection and choice) and the CLIK law (:class:`agents.clik.ClikBatch`, the default imitation
+    expert), against one native vector-env step of the same N."""
+    import gymnasium as gym
+
+    from agents.imitation import BatchExpert
+
+    n = TRACKER_N
+    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    native = venv.unwrapped
+    experts = {name: BatchExpert(name, native, {"null_gain": 2.0, "limit_weight": 5.0}) for name in ("geometric", "clik")}
+    for expert in experts.values():
+        expert.reset(native, range(n))
+    for _ in range(5):
+        venv.step(experts["geometric"].act(native.q))
+    q = native.q.copy()
+    per_arm = {name: time_us(ctx, lambda e=e: e.act(q), per=n) for name, e in experts.items()}
+    action = experts["clik"].act(q).astype(np.float32)
+    step_us = time_us(ctx, lambda: venv.step(action), per=n)  # auto-resets included, as in bench_vector
+    venv.close()
+    return [
+        Figure("paper_ik_us_per_arm", per_arm["geometric"], "us/config",
+               f"ClosedLoopTracker.act on N={n} arms mid-episode, per arm"),
+        Figure("clik_batch_us_per_arm", per_arm["clik"], "us/config",
+               f"ClikBatch.act_normalized (the CLIK expert) on the same N={n} arms, per arm"),
+        Figure("paper_ik_over_clik_batch", per_arm["geometric"] / per_arm["clik"], "",
+               "paper_ik / CLIK expert, per arm"),
+        Figure("paper_ik_over_vector_step", per_arm["geometric"] / step_us, "",
+               f"paper_ik / one native vector-env step, per sub-env (N={n})"),
+    ]
+
 # ---------------------------------------------------------------------------------------------- training
 def bench_train(ctx: Context) -> list[Figure]:
     """Training throughput of the default config (``configs/ppo.yaml``), against SB3's own PPO defaults.
@@ -910,6 +952,7 @@ PARTS: dict[str, Callable[[Context], list[Figure]]] = {
     "env": bench_env,
     "vector": bench_vector,
     "mujoco": bench_mujoco,
+    "trackers": bench_trackers,
     "train": bench_train,
 }
 

@@ -85,6 +85,17 @@ def test_bench_mujoco_json():
     assert "(bit-identical: True)" in proc.stderr
 
 
+def test_bench_trackers_json():
+    """The trackers part: the batched experts per arm, and their ratios against each other and a vector step."""
+    cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "trackers", "--json", "--repeat", "1", "--min-time", "0.01"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=True)
+    result = json.loads(proc.stdout)
+    for key in ("paper_ik_us_per_arm", "clik_batch_us_per_arm", "paper_ik_over_clik_batch", "paper_ik_over_vector_step"):
+        assert result[key] > 0, key
+    assert result["paper_ik_over_clik_batch"] == pytest.approx(
+        result["paper_ik_us_per_arm"] / result["clik_batch_us_per_arm"], rel=1e-9)
+
+
 def test_bench_train_json():
     """The train part: the default config's PPO and imitation throughput and SB3's Pendulum-v1 reference."""
     cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "train", "--json", "--train-steps", "8192"]
