@@ -18,7 +18,8 @@ case. ``--json`` prints ``{"agents": {"<name>": {metric: value}}, "n_tasks", "ba
 50–400 mm/s, the paper's IK closed loop), says in ``eval.md`` which settings dominate each model, plots
 ``frontier_mean.png`` and ``frontier_largest.png``, and adds ``"frontier": [{"agent", "cartesian_speed",
 "success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length"}]`` and ``"dominated_by"`` to the
-JSON. A mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
+JSON. ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
+mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
 stderr and exit status 2.
 
 SECURITY: a model zip and the ``vecnormalize.pkl`` beside it are unpickled, which runs arbitrary code: only
@@ -58,6 +59,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--frontier", action="store_true",
                    help="also run CLIK (clock and projection references) at 50-400 mm/s and the paper's IK closed "
                         "loop, and say which settings dominate each model (table in eval.md, frontier_*.png)")
+    p.add_argument("--animations", action="store_true",
+                   help="also write a GIF of each of the paper's cases per agent (case<k>_<agent>.gif; needs imageio)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON to stdout")
     return p
 
@@ -71,7 +74,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
         result = evaluate(args.model, BASELINES if args.agents is None else args.agents,
                           tasks=load_tasks(args.tasks) if args.tasks else None, backend=args.backend, out=args.out,
                           force=args.force, seed=args.seed, n_tasks=args.n_tasks, plots=not args.no_plots,
-                          device=args.device, progress=sys.stderr, frontier=args.frontier)
+                          device=args.device, progress=sys.stderr, frontier=args.frontier,
+                          animations=args.animations)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

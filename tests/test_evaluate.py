@@ -167,3 +167,17 @@ def test_metric_definitions_on_a_known_episode():
     record = evaluate.run_episode(env, type("Down", (TurnQ1,), {"act": lambda s, o, e: np.array([0, -1.0, 0, 0])})(),
                                   THREE_TASKS[1])  # starts at q2 = 0
     assert record.limit_contacts == record.length
+
+
+def test_animations_of_the_paper_cases(tmp_path):
+    """``animations``: one GIF per paper case and agent, one frame per step plus the first, listed in eval.md."""
+    import imageio.v3 as iio
+
+    result = evaluate.evaluate([], ["paper_ik"], tasks=[dict(c) for c in evaluate.PAPER_CASES], out=tmp_path,
+                               plots=False, animations=True)
+    with open(tmp_path / "episodes.csv") as f:
+        lengths = [int(line.split(",")[3]) for line in f.read().splitlines()[1:]]
+    for k in range(2):
+        frames = iio.imread(tmp_path / f"case{k}_paper_ik.gif")
+        assert frames.shape[0] == lengths[k] + 1 and frames.shape[-1] == 3
+    assert "[paper_ik](case0_paper_ik.gif)" in Path(result["report"]).read_text()

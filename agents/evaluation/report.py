@@ -1,6 +1,7 @@
 """The evaluation report: ``eval.md`` (a markdown table), ``eval.csv`` (one row per agent), ``episodes.csv`` (one
 row per agent and episode), and PNG plots of one task (``path_3d.png``: each agent's tip path against the
-segment; ``deviation.png`` and ``singular_distance.png`` over time). Every file is written atomically.
+segment; ``deviation.png`` and ``singular_distance.png`` over time), and GIFs of an episode
+(:func:`animate_episode`). Every file is written atomically.
 
 A report folder is never overwritten silently: :func:`report_folder` refuses a folder that holds a report
 unless asked to replace it (``force``), and picks a fresh one (``eval-2``, ``eval-3``, ...) for the default.
@@ -21,7 +22,7 @@ from agents.errors import ReportExistsError
 from agents.evaluation.episodes import METRICS, EpisodeRecord
 from sph4_env.files import atomic_path, atomic_write_text
 
-__all__ = ["REPORT_FILES", "has_report", "plot_case", "report_folder", "write_report"]
+__all__ = ["animate_episode", "REPORT_FILES", "has_report", "plot_case", "report_folder", "write_report"]
 
 #: The files that make a report folder (the plots are optional).
 REPORT_FILES = ("eval.md", "eval.csv", "episodes.csv")
@@ -132,6 +133,28 @@ def plot_case(records: Mapping[str, EpisodeRecord], out: str | os.PathLike, *, c
         written.append(_save(fig, out / fname))
         plt.close(fig)
     return written
+
+
+def animate_episode(env, agent, task: Mapping, path: str | os.PathLike, *, seed: int | None = None,
+                    stride: int = 1) -> Path:
+    """A GIF of one episode of ``agent`` on ``task`` (paper units) in ``env`` (``render_mode="rgb_array"``): the
+    arm, the segment and the tip's trace, every ``stride``-th step, played at the env's control rate (through
+    ``imageio``, the ``plot`` extra). Written atomically; returns ``path``."""
+    import imageio.v3 as iio
+
+    obs, _ = env.reset(seed=seed, options={"q_initial": task["q_initial"], "q_goal": task["q_goal"]})
+    agent.reset(env)
+    frames, step, done = [env.render()], 0, False
+    while not done:
+        obs, _, terminated, truncated, _ = env.step(agent.act(obs, env))
+        done, step = terminated or truncated, step + 1
+        if step % stride == 0 or done:
+            frames.append(env.render())
+    duration_ms = 1000.0 * env.unwrapped.control_period * stride
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=duration_ms, loop=0)
+    return path
 
 
 def _save(fig, path: Path, dpi: int = 100) -> Path:

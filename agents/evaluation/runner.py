@@ -18,7 +18,7 @@ from agents.evaluation.frontier import (
     frontier_points,
     plot_frontier,
 )
-from agents.evaluation.report import plot_case, report_folder, write_report
+from agents.evaluation.report import animate_episode, plot_case, report_folder, write_report
 from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks
 from agents.evaluation.trackers import BASELINES, build_agents, read_run_config
 from sph4_env.files import atomic_write_text
@@ -37,7 +37,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              force: bool = False, seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS,
              env_kwargs: Mapping | None = None, plots: bool = True, device: str = "cpu",
              title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
-             frontier_speeds: Sequence[float] = FRONTIER_SPEEDS) -> dict:
+             frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -61,6 +61,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             at ``frontier_speeds`` mm/s, the paper's IK closed loop) on the same tasks, add its table and which
             settings dominate each model to ``eval.md``, and plot it (``frontier_mean.png``,
             ``frontier_largest.png``, with ``plots``).
+        animations: Also write a GIF of each of the paper's cases per agent (``case<k>_<agent>.gif``) and list
+            them in ``eval.md``.
 
     Returns:
         ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``, with
@@ -99,6 +101,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
     summary = {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
                "backend": backend_name, "seed": seed, "report": str(files["markdown"])}
+    if animations:
+        _paper_case_animations(agents, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
     if frontier:
         summary.update(_frontier(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed,
                                  speeds=frontier_speeds, plots=plots, progress=progress, backend_name=backend_name))
@@ -128,6 +132,26 @@ def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Map
         plot_frontier(points, out, control_period=control_period, models=model_names,
                       title=f"speed–accuracy frontier, {len(tasks)} tasks, backend {backend_name}")
     return {"frontier": points, "dominated_by": dominance_labels(points, model_names)}
+
+
+def _paper_case_animations(agents: Sequence, out: Path, *, env_kwargs: Mapping, backend: str | None,
+                           seed: int) -> list[Path]:
+    """A GIF per paper case and agent, listed in a section of eval.md."""
+    env = make_eval_env({**env_kwargs, "render_mode": "rgb_array"}, backend)
+    lines, written = ["", "## The paper's cases, animated", ""], []
+    try:
+        for k, case in enumerate(PAPER_CASES):
+            links = []
+            for agent in agents:
+                name = f"case{k}_{agent.name.replace('/', '_')}.gif"
+                written.append(animate_episode(env, agent, case, out / name, seed=seed))
+                links.append(f"[{agent.name}]({name})")
+            lines.append(f"- case {k} ({case['q_initial']} -> {case['q_goal']}): " + ", ".join(links))
+    finally:
+        env.close()
+    report = out / "eval.md"
+    atomic_write_text(report, report.read_text() + "\n".join(lines) + "\n")
+    return written
 
 
 def _paper_case_plots(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *,
