@@ -22,7 +22,7 @@ from agents.errors import ReportExistsError
 from agents.evaluation.episodes import METRICS, EpisodeRecord
 from sph4_env.files import atomic_path, atomic_write_text
 
-__all__ = ["animate_episode", "REPORT_FILES", "has_report", "plot_case", "report_folder", "write_report"]
+__all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "report_folder", "write_report"]
 
 #: The files that make a report folder (the plots are optional).
 REPORT_FILES = ("eval.md", "eval.csv", "episodes.csv")
