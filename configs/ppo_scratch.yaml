@@ -52,6 +52,8 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
   joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
   null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
+  residual: null                  # residual learning on an expert (agents/residual.py: paper_ik); null = off
+  residual_scale: 0.25             # the residual's share of the full action range per joint
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true

@@ -14,7 +14,8 @@
 a model
     An SB3 PPO zip with the ``vecnormalize.pkl`` beside it (normalising its observations with VecNormalize's
     own ``normalize_obs``) and the ``config.yaml`` beside it (the policy's extra inputs,
-    :meth:`agents.features.PolicyFeatures.from_run_config`); deterministic actions (the policy's mean).
+    :meth:`agents.features.PolicyFeatures.from_run_config`, and a residual policy's expert,
+    :mod:`agents.residual`); deterministic actions (the policy's mean; a residual policy's added to its expert).
 
 SECURITY: a model zip and its ``vecnormalize.pkl`` are unpickled: only load files you trust.
 """
@@ -137,13 +138,18 @@ class ModelAgent:
             warnings.warn(f"{stats} not found: {path} is evaluated on raw observations", stacklevel=2)
         self.features = PolicyFeatures()
         n_obs = self.model.observation_space.shape[0]
-        if n_obs != OBS_SIZE:  # the extra inputs the policy was trained with: its config says which
+        policy_cfg = (read_run_config(path) or {}).get("policy") or {}
+        #: The residual policy's expert and scale (agents.residual), from the config; None: a plain policy.
+        self.residual, self.residual_scale = policy_cfg.get("residual"), float(policy_cfg.get("residual_scale") or 0.0)
+        extra = 4 if self.residual is not None else 0
+        if n_obs != OBS_SIZE + extra:  # the extra inputs the policy was trained with: its config says which
             run_cfg = read_run_config(path) or {}
             self.features = PolicyFeatures.from_run_config(run_cfg.get("policy") or {}, run_cfg.get("env") or {})
-            if self.features.size(OBS_SIZE) != n_obs:
+            if self.features.size(OBS_SIZE) + extra != n_obs:
                 raise ValueError(f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
                                  f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features / "
-                                 f"policy.null_features add {self.features.size(OBS_SIZE) - OBS_SIZE}")
+                                 f"policy.null_features / policy.residual add "
+                                 f"{self.features.size(OBS_SIZE) + extra - OBS_SIZE}")
 
     @property
     def obs_rms(self):
@@ -152,17 +158,31 @@ class ModelAgent:
         return vn.obs_rms if vn is not None and vn.norm_obs else None
 
     def reset(self, env: gym.Env) -> None:
-        pass
+        if self.residual is not None:
+            from agents.imitation import ClosedLoopExpert
+            from agents.residual import EXPERT_OPTIONS
 
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        """The policy's input for a raw observation (..., 24): features appended, then VecNormalize's."""
+            self._expert = ClosedLoopExpert(EXPERT_OPTIONS)
+            self._expert.reset(env)
+
+    def normalize(self, obs: np.ndarray, expert_action: np.ndarray | None = None) -> np.ndarray:
+        """The policy's input for a raw observation (..., 24): features appended, the residual policy's expert
+        action after them, then VecNormalize's."""
         if self.features.enabled:
             obs = self.features(obs)
+        if expert_action is not None:
+            obs = np.concatenate([obs, expert_action.astype(np.float32)], axis=-1)
         return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
 
     def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        action, _ = self.model.predict(self.normalize(obs), deterministic=True)
-        return action
+        if self.residual is None:
+            action, _ = self.model.predict(self.normalize(obs), deterministic=True)
+            return action
+        from agents.residual import combine
+
+        expert_action = self._expert.act(env.unwrapped.joints)
+        residual, _ = self.model.predict(self.normalize(obs, expert_action), deterministic=True)
+        return combine(expert_action, residual, self.residual_scale)
 
 
 def build_agents(models: Sequence[str | os.PathLike], baselines: Sequence[str], device: str = "cpu") -> list:

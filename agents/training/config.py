@@ -151,6 +151,10 @@ class PolicyConfig:
     joint_features: bool = True
     #: Null-space feature (agents/features.py, needs joint_features): the self-motion that centres q2-q4.
     null_features: bool = True
+    #: Residual learning (agents/residual.py): the env takes clip(expert + residual_scale * policy), the policy
+    #: sees the expert's action, its output starts at 0; null: off. Needs no imitation (bc.enabled false).
+    residual: str | None = _f(None, choices=(None, "paper_ik"))
+    residual_scale: float = _f(0.25, low=0.0, high=2.0, low_open=True)  # of the full action range per joint
 
 
 @dataclass
@@ -356,6 +360,12 @@ def _check(cfg: Config) -> None:
     if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
         raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
                           "clone); to train from scratch set both false (--no-imitation)")
+    if cfg.policy.residual is not None and cfg.bc.enabled:
+        raise ConfigError(f"config key policy.residual = {cfg.policy.residual!r} needs bc.enabled = false (the "
+                          "residual policy starts as its expert; there is nothing to clone)")
+    if cfg.policy.residual is not None and cfg.train.subproc:
+        raise ConfigError("config key policy.residual needs train.subproc = false (the expert reads the native "
+                          "batched env)")
     if cfg.policy.null_features and not cfg.policy.joint_features:
         raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
     try:  # the expert's own validation, reported under the config keys

@@ -3,7 +3,8 @@
 * Training (:func:`make_train_env`): the native batched env through :class:`agents.sb3.SB3VecEnv` on both
   backends (MuJoCo: one ``mujoco.batch.Batch`` for all sub-envs; with ``train.subproc`` SB3's
   ``SubprocVecEnv`` of ``gymnasium.make`` envs instead), then the policy's extra inputs
-  (:class:`agents.sb3.PolicyFeaturesVecEnv`), ``VecMonitor`` and ``VecNormalize``. Its episodes end at
+  (:class:`agents.sb3.PolicyFeaturesVecEnv`), the residual policy's expert (:class:`agents.residual.ResidualVecEnv`,
+  with ``policy.residual``), ``VecMonitor`` and ``VecNormalize``. Its episodes end at
   ``train.success_tolerance``, a margin inside the benchmark's ``env.success_tolerance``.
 * Imitation (:func:`make_imitation_env`): the native vector env with ``bc.n_envs`` sub-envs and the training
   tolerance; the policy's extra inputs are applied to its observations by the rollout
@@ -27,6 +28,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 
 import sph4_env  # noqa: F401 - registers the env
 from agents.features import PolicyFeatures, PolicyFeaturesWrapper
+from agents.residual import ResidualVecEnv
 from agents.sb3 import PolicyFeaturesVecEnv, SB3VecEnv
 from agents.training.config import Config, env_kwargs
 from sph4_env import ENV_ID
@@ -88,6 +90,8 @@ def make_train_env(cfg: Config) -> VecNormalize:
     features = policy_features(cfg)
     if features.enabled:
         venv = PolicyFeaturesVecEnv(venv, features)
+    if cfg.policy.residual is not None:
+        venv = ResidualVecEnv(venv, cfg.policy.residual_scale)
     return VecNormalize(VecMonitor(venv), norm_obs=cfg.normalize.norm_obs, norm_reward=cfg.normalize.norm_reward,
                         clip_obs=cfg.normalize.clip_obs, clip_reward=cfg.normalize.clip_reward, gamma=cfg.ppo.gamma)
 
@@ -107,6 +111,8 @@ def make_validation_env(cfg: Config) -> VecNormalize:
     venv = DummyVecEnv([lambda task=task: TaskCycle(_single_env(env_kw), [task]) for task in tasks])
     if features.enabled:
         venv = PolicyFeaturesVecEnv(venv, features)
+    if cfg.policy.residual is not None:
+        venv = ResidualVecEnv(venv, cfg.policy.residual_scale)
     venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
     return VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
                         clip_obs=cfg.normalize.clip_obs, gamma=cfg.ppo.gamma)

@@ -42,6 +42,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.errors import ConfigError, RunFolderError
+from agents.residual import zero_actor_output
 from agents.training.callbacks import CheckpointCallback, LogStdCeiling, ProgressCallback, SaveBest, ValidationCallback
 from agents.training.checkpoints import load_latest, save_checkpoint, save_pair, set_env_state, set_rng_state
 from agents.training.config import DEFAULT_CONFIG, RESUME_MUTABLE, Config, env_kwargs, load_config, save_config
@@ -83,8 +84,11 @@ def build_model(cfg: Config, vecnorm: VecNormalize) -> PPO:
     final = ppo_kwargs.pop("learning_rate_final")
     if final is not None:  # progress_remaining 1 -> 0 over total_timesteps (resumed runs keep the schedule)
         ppo_kwargs["learning_rate"] = LinearSchedule(cfg.ppo.learning_rate, final, 1.0)
-    return PPO("MlpPolicy", vecnorm, seed=cfg.train.seed, device=cfg.train.device, verbose=0,
-               policy_kwargs=policy_kwargs, **ppo_kwargs)
+    model = PPO("MlpPolicy", vecnorm, seed=cfg.train.seed, device=cfg.train.device, verbose=0,
+                policy_kwargs=policy_kwargs, **ppo_kwargs)
+    if cfg.policy.residual is not None:  # the residual policy starts as its expert
+        zero_actor_output(model.policy)
+    return model
 
 
 def default_run_folder(cfg: Config, config_path: str | os.PathLike | None = None, root: Path = Path("runs")) -> Path:

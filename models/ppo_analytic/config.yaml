@@ -51,6 +51,8 @@ policy:
   fine_features_mm: 20.0
   joint_features: true
   null_features: true
+  residual: null
+  residual_scale: 0.25
 normalize:
   norm_obs: true
   norm_reward: true

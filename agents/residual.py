@@ -1,0 +1,150 @@
+"""Residual learning on top of the paper's IK closed loop (Silver et al. 2018, "Residual policy learning";
+Johannink et al. 2019, "Residual reinforcement learning for robot control").
+
+The env is driven by ``clip(expert + scale · policy, -1, 1)``: the closed-loop tracker
+(:class:`agents.geometric.ClosedLoopTracker`) proposes an action, the policy adds a correction of at most
+``scale`` of the full range per joint, and the policy sees the expert's action as four more inputs (appended
+after the policy features). With the actor's output layer started at zero (:func:`zero_actor_output`) the
+learner *is* the expert at the start, deterministically; PPO can then only learn what the expert gets wrong —
+under dynamics its lag and sag, which a kinematic tracker cannot see.
+
+* :class:`ResidualVecEnv`: the SB3 ``VecEnvWrapper`` of the native batched env (training), one batched expert.
+* :class:`ResidualWrapper`: the ``gymnasium.Wrapper`` of one env (validation, and what a model is evaluated in).
+
+Config: ``policy.residual: paper_ik`` and ``policy.residual_scale`` (:mod:`agents.training.config`).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
+
+from agents.imitation import BatchExpert, ClosedLoopExpert
+
+__all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "residual_space", "zero_actor_output"]
+
+#: The experts a residual policy can sit on (the name ``policy.residual`` takes).
+RESIDUAL_EXPERTS = ("paper_ik",)
+#: The fallback options of the expert (the default recipe's CLIK expert: null-space gain 2 s, limit weight 5).
+EXPERT_OPTIONS = {"null_gain": 2.0, "limit_weight": 5.0}
+
+
+def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float) -> np.ndarray:
+    """The env's action (..., 4) in [-1, 1]: ``expert + scale · policy``, clipped (the env's own box); float64, so a
+    zero policy steps exactly as its expert (float32 would move the tip off the line by ~1e-7 mm)."""
+    return np.clip(np.asarray(expert_action, np.float64) + scale * np.clip(policy_action, -1.0, 1.0), -1.0, 1.0)
+
+
+def residual_space(space: spaces.Box) -> spaces.Box:
+    """The observation space with the expert's four actions (in [-1, 1]) appended."""
+    return spaces.Box(np.concatenate([space.low, -np.ones(4, np.float32)]),
+                      np.concatenate([space.high, np.ones(4, np.float32)]), dtype=np.float32)
+
+
+def zero_actor_output(policy) -> None:
+    """Start the actor's mean at 0 (its output layer's weights and bias zeroed): the residual policy begins as its
+    expert."""
+    with th.no_grad():
+        policy.action_net.weight.zero_()
+        policy.action_net.bias.zero_()
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """The residual policy's view of an SB3 VecEnv: observations with the expert's action appended, the policy's
+    actions added to it.
+
+    Under the native batched env (an :class:`agents.sb3.SB3VecEnv`, found through any wrappers) one batched
+    expert serves every sub-env; under a ``DummyVecEnv`` of ``gymnasium`` envs (validation) each env has its own.
+
+    Args:
+        venv: The SB3 VecEnv (its observations: the env's, with the policy features if any).
+        scale: The residual's share of the full action range (> 0).
+    """
+
+    def __init__(self, venv: VecEnv, scale: float):
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        from agents.sb3 import find_native
+
+        if not scale > 0.0:
+            raise ValueError(f"residual scale = {scale} must be > 0")
+        super().__init__(venv, observation_space=residual_space(venv.observation_space))
+        self.scale = float(scale)
+        adapter, inner = find_native(venv), venv
+        while not isinstance(inner, DummyVecEnv) and hasattr(inner, "venv"):
+            inner = inner.venv
+        if adapter is not None:
+            self.native = adapter.native
+            self.batch = BatchExpert("geometric", self.native, EXPERT_OPTIONS)
+        elif isinstance(inner, DummyVecEnv):
+            self.native, self.envs = None, inner.envs
+            self.singles = [ClosedLoopExpert(EXPERT_OPTIONS) for _ in self.envs]
+        else:
+            raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
+        self._expert_action = np.zeros((self.num_envs, 4))
+
+    def _reset_experts(self, idx) -> None:
+        if self.native is not None:
+            self.batch.reset(self.native, idx)
+        else:
+            for k in idx:
+                self.singles[k].reset(self.envs[k])
+
+    def _with_expert(self, obs: np.ndarray) -> np.ndarray:
+        if self.native is not None:
+            action = self.batch.act(self.native.q)
+        else:
+            action = np.stack([e.act(env.unwrapped.joints) for e, env in zip(self.singles, self.envs)])
+        self._expert_action = np.asarray(action, dtype=np.float64)
+        return np.concatenate([obs, self._expert_action.astype(np.float32)], axis=1)
+
+    def reset(self) -> VecEnvObs:
+        obs = self.venv.reset()
+        self._reset_experts(range(self.num_envs))
+        return self._with_expert(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(combine(self._expert_action, actions, self.scale))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        ended = np.flatnonzero(dones)
+        for k in ended:
+            if "terminal_observation" in infos[k]:  # (only a truncation's value bootstrap reads it)
+                # The expert's action at the final state is gone with its task (the sub-env already holds the
+                # next one): zeros keep the shape.
+                infos[k]["terminal_observation"] = np.concatenate([infos[k]["terminal_observation"],
+                                                                   np.zeros(4, np.float32)])
+        if len(ended):
+            self._reset_experts(ended)  # the new episodes' tasks (SB3 auto-resets in the same step)
+        return self._with_expert(obs), rewards, dones, infos
+
+
+class ResidualWrapper(gym.Wrapper):
+    """:class:`ResidualVecEnv` for one ``gymnasium`` env (under the policy features' wrapper, if any)."""
+
+    def __init__(self, env: gym.Env, scale: float):
+        if not scale > 0.0:
+            raise ValueError(f"residual scale = {scale} must be > 0")
+        super().__init__(env)
+        self.observation_space = residual_space(env.observation_space)
+        self.scale = float(scale)
+        self.expert = ClosedLoopExpert(EXPERT_OPTIONS)
+        self._expert_action = np.zeros(4)
+
+    def _with_expert(self, obs: np.ndarray) -> np.ndarray:
+        self._expert_action = np.asarray(self.expert.act(self.env.unwrapped.joints), dtype=np.float64)
+        return np.concatenate([obs, self._expert_action.astype(np.float32)])
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.expert.reset(self.env)
+        return self._with_expert(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(combine(self._expert_action, action, self.scale))
+        return self._with_expert(obs), reward, terminated, truncated, info

@@ -1,0 +1,109 @@
+# Residual learning on the paper's IK closed loop (agents/residual.py): the env takes
+# clip(paper_ik + 0.25 * policy); the policy sees paper_ik's action and starts as it (output layer at 0),
+# so no imitation. Otherwise configs/ppo.yaml's recipe on backend mujoco.
+# Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
+env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
+  backend: mujoco
+  max_episode_steps: 200          # 10 s at the control period
+  control_period: 0.05            # s
+  joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
+  success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
+  reward_weights:                 # sph4_env.task.RewardWeights
+    deviation: 1.0                # per mm from the segment, per step (why these weights: docs/experiments.md)
+    singular: 1.0
+    limit: 1.0
+    action: 0.01
+    progress: 200.0               # over the whole segment
+    success: 100.0
+    singular_margin: 0.05
+    limit_margin: 0.02
+  task_distribution:              # sph4_env.task.TaskDistribution
+    lower: null                   # [deg, mm, deg, mm]; null = the arm's limits
+    upper: null
+    min_length_mm: 50.0
+    n_div: 20
+    max_tries: 1000
+    trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
+
+ppo:                              # stable_baselines3.PPO
+  learning_rate: 1.0e-4           # fine-tuning the clone
+  n_steps: 32                     # per env: a rollout is n_steps * n_envs = 8192 steps
+  batch_size: 2048
+  n_epochs: 3
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: null
+  normalize_advantage: true
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03                 # stops an update's epochs early
+  learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
+
+policy:                           # MlpPolicy: separate actor and critic MLPs
+  net_arch: [128, 128]
+  vf_net_arch: null                # the critic's hidden layers; null = net_arch
+  activation: tanh
+  log_std_init: -1.5              # of the residual, which moves at most 0.25 of the full action
+  log_std_final: -3.5             # ceiling on log_std, falling linearly from log_std_init to this (std 0.03); null = none
+  ortho_init: true
+  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
+  null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
+  residual: paper_ik               # residual learning on this expert (agents/residual.py); null = off
+  residual_scale: 0.25             # the residual's share of the full action range per joint
+
+normalize:                        # VecNormalize (gamma = ppo.gamma)
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  clip_reward: 10.0
+
+train:
+  total_timesteps: 3000000         # PPO's env steps (no imitation)
+  n_envs: 256
+  seed: 0
+  device: cpu
+  torch_threads: 2                # torch.set_num_threads (the update runs alone on both cores)
+  subproc: false                  # MuJoCo only: SubprocVecEnv
+  success_tolerance: 1.0          # mm, the training envs' success ball: a margin inside the 2 mm benchmark (null = env's)
+  checkpoint_freq: 1000000        # env steps
+  keep_checkpoints: 2
+  log_interval: 10                # rollouts between log dumps
+  progress_bar: true
+  verbose: 1
+
+eval:
+  freq: 500000                    # env steps between validations
+  n_tasks: 10                     # validation tasks (sampled once with eval.seed)
+  seed: 7
+  final: true                     # the evaluation report into <run>/eval at the end
+  final_n_tasks: 50
+  final_seed: 2024
+  final_baselines: [geometric, clik, paper_ik]
+  final_plots: true
+
+bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
+  enabled: false
+  expert: clik                    # clik (projection-reference DLS) | geometric (the paper's IK closed loop) | plan (its open-loop plan)
+  n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
+  n_episodes: 800                 # expert episodes (~60 k transitions)
+  seed: 100
+  epochs: 20
+  batch_size: 1024
+  learning_rate: 1.0e-3
+  loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
+  log_std_floor: -2.3             # log(0.1)
+  clik_null_gain: 2.0             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/clik.py;
+  clik_limit_weight: 5.0          # its defaults 0.5 and 1): keeps q2 and q4 off their stops
+  value_epochs: 10
+  value_learning_rate: 1.0e-3
+
+dagger:                           # DAgger after BC (--no-imitation: off)
+  enabled: false
+  iterations: 6
+  episodes_per_iteration: 300
+  epochs: 5                       # BC epochs on the aggregate after each iteration
+  final_epochs: 0                 # BC epochs on the whole aggregate after the last iteration
+  beta: 0.3                       # probability of the expert's action, decaying linearly to 0

@@ -1,0 +1,110 @@
+"""Residual learning on the paper's IK closed loop (agents.residual): the wrappers' observations and actions, a
+zero-initialised residual policy evaluated as exactly its expert, the config's checks, and a short run."""
+
+import numpy as np
+import pytest
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from agents import training as train
+from agents.evaluation import evaluate
+from agents.evaluation.tasks import PAPER_CASES, default_tasks
+from agents.imitation import BatchExpert
+from agents.residual import EXPERT_OPTIONS, ResidualVecEnv, combine
+from agents.sb3 import SB3VecEnv
+from agents.training.checkpoints import save_pair
+from agents.training.envs import TaskCycle, make_train_env, make_validation_env
+
+TINY = {
+    "ppo": {"n_steps": 32, "batch_size": 128, "n_epochs": 1},
+    "policy": {"net_arch": [16, 16], "residual": "paper_ik", "residual_scale": 0.25, "log_std_init": -2.0},
+    "train": {"total_timesteps": 512, "n_envs": 8, "checkpoint_freq": 256, "progress_bar": False, "verbose": 0},
+    "eval": {"freq": 256, "n_tasks": 2, "final": False},
+    "bc": {"enabled": False},
+    "dagger": {"enabled": False},
+}
+
+
+def tiny_config(**sections) -> train.Config:
+    data = {k: dict(v) for k, v in TINY.items()}
+    for name, values in sections.items():
+        data.setdefault(name, {}).update(values)
+    return train.config_from_dict(data)
+
+
+def test_the_wrapper_appends_the_expert_action_and_adds_the_policy_to_it():
+    """ResidualVecEnv on the native env: the last four inputs are BatchExpert('geometric')'s labels; a zero policy
+    steps the env with exactly them; a policy action adds ``scale`` times itself, clipped to [-1, 1]."""
+    n = 6
+    venv = ResidualVecEnv(SB3VecEnv(n, seed=3), scale=0.5)
+    obs = venv.reset()
+    assert obs.shape == (n, 24 + 4) and venv.observation_space.shape == (28,)
+    native = venv.native
+    reference = BatchExpert("geometric", native, EXPERT_OPTIONS)
+    reference.reset(native, range(n))
+    for _ in range(30):
+        np.testing.assert_allclose(obs[:, -4:], reference.act(native.q), atol=1e-6)
+        q_before = native.q.copy()
+        obs, _, dones, _ = venv.step(np.zeros((n, 4), np.float32))
+        if dones.any():
+            reference.reset(native, np.flatnonzero(dones))
+        assert not np.array_equal(q_before, native.q)
+    assert np.allclose(combine(np.array([0.9, -0.2, 0.0, -1.0]), np.array([1.0, 1.0, 3.0, -1.0]), 0.5),
+                       [1.0, 0.3, 0.5, -1.0])
+
+
+def test_under_a_dummy_vec_env_a_zero_policy_drives_the_paper_ik_episode():
+    """The validation form (a DummyVecEnv of single envs, one expert each): with zero residual actions the env runs
+    exactly the episode the paper_ik agent runs on the same task (paper case 0, which crosses the z-axis)."""
+    import gymnasium as gym
+
+    from agents.evaluation.episodes import make_eval_env, run_episode
+    from agents.evaluation.trackers import ClosedLoopAgent
+
+    case = dict(PAPER_CASES[0])
+    reference = run_episode(make_eval_env(), ClosedLoopAgent(), case)
+    venv = ResidualVecEnv(DummyVecEnv([lambda: TaskCycle(gym.make("Sph4StraightPath-v0"), [case])]), scale=0.25)
+    venv.reset()
+    env = venv.envs[0].unwrapped
+    tips = []
+    for _ in range(reference.length):
+        _, _, dones, infos = venv.step(np.zeros((1, 4), np.float32))
+        tips.append(infos[0]["ee_position_mm"])
+    assert dones[0]  # the episode ended where the reference's did
+    np.testing.assert_allclose(np.array(tips), reference.tip[1:], atol=1e-9)
+    assert env is venv.envs[0].unwrapped
+
+
+def test_a_zero_residual_policy_is_exactly_its_expert(tmp_path):
+    """The model as built (its actor's output zeroed) evaluates to the paper_ik baseline episode for episode."""
+    cfg = tiny_config()
+    vecnorm = make_train_env(cfg)
+    vecnorm.reset()
+    for _ in range(4):
+        vecnorm.step(np.zeros((cfg.train.n_envs, 4), np.float32))  # some normalisation statistics
+    model = train.build_model(cfg, vecnorm)
+    run = tmp_path / "run"
+    save_pair(run, model, vecnorm)
+    train.save_config(cfg, run / "config.yaml")
+    tasks = [dict(c) for c in PAPER_CASES] + default_tasks(n_tasks=4)[2:]
+    result = evaluate([run / "model.zip"], ["paper_ik"], tasks=tasks, out=tmp_path / "eval", plots=False)
+    model_metrics, expert_metrics = result["agents"]["model"], result["agents"]["paper_ik"]
+    for key in ("success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length"):
+        assert model_metrics[key] == pytest.approx(expert_metrics[key], rel=1e-6, abs=1e-9), key
+    assert make_validation_env(cfg).observation_space.shape == vecnorm.observation_space.shape
+
+
+def test_the_config_refuses_a_residual_with_imitation_or_an_unknown_expert():
+    with pytest.raises(train.ConfigError, match="policy.residual = 'paper_ik' needs bc.enabled = false"):
+        tiny_config(bc={"enabled": True})
+    with pytest.raises(train.ConfigError, match=r"policy.residual = 'clik' must be one of \[None, 'paper_ik'\]"):
+        tiny_config(policy={"residual": "clik"})
+    with pytest.raises(train.ConfigError, match=r"policy.residual_scale = 0.0 is outside the allowed range"):
+        tiny_config(policy={"residual_scale": 0.0})
+
+
+def test_a_short_residual_run_trains_and_reports(tmp_path):
+    cfg = tiny_config(eval={"freq": 256, "n_tasks": 2, "final": True, "final_n_tasks": 1, "final_baselines": [],
+                            "final_plots": False})
+    result = train.train(cfg, tmp_path / "run")
+    assert result.summary["num_timesteps"] >= 512
+    assert set(result.summary["final_eval"]) == {"model"}
