@@ -432,8 +432,9 @@ class ClosedLoopTracker:
         # admissible height nearest the target, and its distance
         lo, hi = f["lo"][:, 0, :, :, None], np.maximum(f["hi"], f["lo"])[:, 0, :, :, None]  # (N, 2, 2, 1)
         t_lo, t_hi = target_lo[:, :, None, :], target_hi[:, :, None, :]  # (N, 2, 1, 2)
-        h = np.clip(np.clip(0.5 * (t_lo + t_hi), lo, hi), lo, hi)
-        h = np.where(hi < t_lo, hi, np.where(lo > t_hi, lo, np.clip(h, np.maximum(lo, t_lo), np.minimum(hi, t_hi))))
+        # disjoint: the admissible end facing the target; overlapping: the target's middle, clipped into the overlap
+        middle = np.clip(0.5 * (t_lo + t_hi), np.maximum(lo, t_lo), np.minimum(hi, t_hi))
+        h = np.where(hi < t_lo, hi, np.where(lo > t_hi, lo, middle))
         gap = np.maximum(t_lo - h, 0.0) + np.maximum(h - t_hi, 0.0)
         usable = f["valid"][:, 0, :, :, None] & target_ok[:, :, None, :]
         gap = np.where(usable, gap, np.inf).reshape(self.num_envs, -1)
