@@ -108,3 +108,23 @@ def test_a_short_residual_run_trains_and_reports(tmp_path):
     result = train.train(cfg, tmp_path / "run")
     assert result.summary["num_timesteps"] >= 512
     assert set(result.summary["final_eval"]) == {"model"}
+
+
+def test_the_single_env_wrapper_with_a_zero_policy_runs_the_paper_ik_episode():
+    import gymnasium as gym
+
+    from agents.evaluation.episodes import make_eval_env, run_episode
+    from agents.evaluation.trackers import ClosedLoopAgent
+    from agents.residual import ResidualWrapper
+
+    case = dict(PAPER_CASES[1])
+    reference = run_episode(make_eval_env(), ClosedLoopAgent(), case)
+    env = ResidualWrapper(gym.make("Sph4StraightPath-v0"), scale=0.25)
+    obs, _ = env.reset(options=case)
+    assert obs.shape == (28,) and env.observation_space.shape == (28,)
+    tips, done = [], False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(np.zeros(4, np.float32))
+        tips.append(info["ee_position_mm"])
+        done = terminated or truncated
+    np.testing.assert_allclose(np.array(tips), reference.tip[1:], atol=1e-9)
