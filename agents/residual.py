@@ -8,8 +8,10 @@ after the policy features). With the actor's output layer started at zero (:func
 learner *is* the expert at the start, deterministically; PPO can then only learn what the expert gets wrong —
 under dynamics its lag and sag, which a kinematic tracker cannot see.
 
-* :class:`ResidualVecEnv`: the SB3 ``VecEnvWrapper`` of the native batched env (training), one batched expert.
-* :class:`ResidualWrapper`: the ``gymnasium.Wrapper`` of one env (validation, and what a model is evaluated in).
+* :class:`ResidualVecEnv`: the SB3 ``VecEnvWrapper`` of the training env (the native batched env, one batched
+  expert) and of the validation env (a ``DummyVecEnv``, an expert per env).
+* :class:`ResidualWrapper`: the ``gymnasium.Wrapper`` of one env, for using a residual policy outside SB3's
+  VecEnvs. The evaluation's :class:`agents.evaluation.trackers.ModelAgent` adds the expert itself.
 
 Config: ``policy.residual: paper_ik`` and ``policy.residual_scale`` (:mod:`agents.training.config`).
 """
@@ -27,7 +29,7 @@ from agents.imitation import BatchExpert, ClosedLoopExpert
 
 __all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "residual_space", "zero_actor_output"]
 
-#: The experts a residual policy can sit on (the name ``policy.residual`` takes).
+#: The experts a residual policy can sit on (the names ``policy.residual`` takes).
 RESIDUAL_EXPERTS = ("paper_ik",)
 #: The fallback options of the expert (the default recipe's CLIK expert: null-space gain 2 s, limit weight 5).
 EXPERT_OPTIONS = {"null_gain": 2.0, "limit_weight": 5.0}

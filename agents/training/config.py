@@ -34,6 +34,7 @@ from agents.clik import ClikConfig
 from agents.errors import ConfigError
 from agents.evaluation.trackers import BASELINES
 from agents.imitation import EXPERTS
+from agents.residual import RESIDUAL_EXPERTS
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS
 from sph4_env.files import atomic_write_text
 from sph4_env.params import BACKENDS, EnvParams
@@ -153,7 +154,7 @@ class PolicyConfig:
     null_features: bool = True
     #: Residual learning (agents/residual.py): the env takes clip(expert + residual_scale * policy), the policy
     #: sees the expert's action, its output starts at 0; null: off. Needs no imitation (bc.enabled false).
-    residual: str | None = _f(None, choices=(None, "paper_ik"))
+    residual: str | None = _f(None, choices=(None, *RESIDUAL_EXPERTS))
     residual_scale: float = _f(0.25, low=0.0, high=2.0, low_open=True)  # of the full action range per joint
 
 
