@@ -356,6 +356,19 @@ class ClikStep:
     limit_locked: np.ndarray
 
 
+def _set_law_constants(law, config: ClikConfig, spec: ArmSpec) -> None:
+    """What :class:`ClikController` and :class:`ClikBatch` both read: the config, the arm, the rate weights, the
+    limits and their middles, the finite-difference steps of the objective, the singular catalogue."""
+    law.config, law.spec = config, spec
+    law._w = np.array(config.max_joint_speed)
+    law._lower, law._upper = spec.lower_array, spec.upper_array
+    law._limited = np.asarray(spec.limited_mask)
+    law._mid = 0.5 * (law._lower + law._upper)
+    law._range = np.asarray(spec.range_array)
+    law._fd_step = FD_STEP * law._range
+    law._catalogue = catalogue(spec)
+
+
 class ClikController:
     """Step-wise CLIK tracker of one straight segment, usable as a policy.
 
@@ -377,15 +390,7 @@ class ClikController:
     """
 
     def __init__(self, config: ClikConfig | None = None, spec: ArmSpec = PAPER_ARM):
-        self.config = config if config is not None else ClikConfig()
-        self.spec = spec
-        self._w = np.array(self.config.max_joint_speed)
-        self._lower, self._upper = spec.lower_array, spec.upper_array
-        self._limited = np.asarray(spec.limited_mask)
-        self._mid = 0.5 * (self._lower + self._upper)
-        self._range = np.asarray(spec.range_array)
-        self._fd_step = FD_STEP * self._range
-        self._catalogue = catalogue(spec)
+        _set_law_constants(self, config if config is not None else ClikConfig(), spec)
         self._reference: SegmentReference | None = None
         self._t = 0.0
         self._k = 0
@@ -596,14 +601,8 @@ class ClikBatch:
     def __init__(self, config: ClikConfig, num_envs: int, spec: ArmSpec = PAPER_ARM):
         if config.reference != "projection":
             raise ValueError(f"ClikBatch needs reference='projection' (no clock per arm), got {config.reference!r}")
-        self.config, self.spec, self.num_envs = config, spec, int(num_envs)
-        self._w = np.array(config.max_joint_speed)
-        self._lower, self._upper = spec.lower_array, spec.upper_array
-        self._limited = np.asarray(spec.limited_mask)
-        self._mid = 0.5 * (self._lower + self._upper)
-        self._range = np.asarray(spec.range_array)
-        self._fd_step = FD_STEP * self._range
-        self._catalogue = catalogue(spec)
+        _set_law_constants(self, config, spec)
+        self.num_envs = int(num_envs)
         self._x_start = np.zeros((self.num_envs, 3))
         self._direction = np.zeros((self.num_envs, 3))
         self._length = np.zeros(self.num_envs)

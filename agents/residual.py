@@ -2,7 +2,8 @@
 Johannink et al. 2019, "Residual reinforcement learning for robot control").
 
 The env is driven by ``clip(expert + scale · policy, -1, 1)``: the closed-loop tracker
-(:class:`agents.geometric.ClosedLoopTracker`) proposes an action, the policy adds a correction of at most
+(:class:`agents.geometric.ClosedLoopTracker`, with :func:`agents.geometric.closed_loop_tracker`'s default
+fallback) proposes an action, the policy adds a correction of at most
 ``scale`` of the full range per joint, and the policy sees the expert's action as four more inputs (appended
 after the policy features). With the actor's output layer started at zero (:func:`zero_actor_output`) the
 learner *is* the expert at the start, deterministically; PPO can then only learn what the expert gets wrong —
@@ -31,8 +32,6 @@ __all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "
 
 #: The experts a residual policy can sit on (the names ``policy.residual`` takes).
 RESIDUAL_EXPERTS = ("paper_ik",)
-#: The fallback options of the expert (the default recipe's CLIK expert: null-space gain 2 s, limit weight 5).
-EXPERT_OPTIONS = {"null_gain": 2.0, "limit_weight": 5.0}
 
 
 def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float) -> np.ndarray:
@@ -81,10 +80,10 @@ class ResidualVecEnv(VecEnvWrapper):
             inner = inner.venv
         if adapter is not None:
             self.native = adapter.native
-            self.batch = BatchExpert("geometric", self.native, EXPERT_OPTIONS)
+            self.batch = BatchExpert("geometric", self.native)
         elif isinstance(inner, DummyVecEnv):
             self.native, self.envs = None, inner.envs
-            self.singles = [ClosedLoopExpert(EXPERT_OPTIONS) for _ in self.envs]
+            self.singles = [ClosedLoopExpert() for _ in self.envs]
         else:
             raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
         self._expert_action = np.zeros((self.num_envs, 4))
@@ -135,7 +134,7 @@ class ResidualWrapper(gym.Wrapper):
         super().__init__(env)
         self.observation_space = residual_space(env.observation_space)
         self.scale = float(scale)
-        self.expert = ClosedLoopExpert(EXPERT_OPTIONS)
+        self.expert = ClosedLoopExpert()
         self._expert_action = np.zeros(4)
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:

@@ -4,31 +4,28 @@ zero-initialised residual policy evaluated as exactly its expert, the config's c
 import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
+from tiny_config import tiny_config
 
 from agents import training as train
 from agents.evaluation import evaluate
 from agents.evaluation.tasks import PAPER_CASES, default_tasks
 from agents.imitation import BatchExpert
-from agents.residual import EXPERT_OPTIONS, ResidualVecEnv, combine
+from agents.residual import ResidualVecEnv, combine
 from agents.sb3 import SB3VecEnv
 from agents.training.checkpoints import save_pair
 from agents.training.envs import TaskCycle, make_train_env, make_validation_env
 
-TINY = {
-    "ppo": {"n_steps": 32, "batch_size": 128, "n_epochs": 1},
-    "policy": {"net_arch": [16, 16], "residual": "paper_ik", "residual_scale": 0.25, "log_std_init": -2.0},
-    "train": {"total_timesteps": 512, "n_envs": 8, "checkpoint_freq": 256, "progress_bar": False, "verbose": 0},
-    "eval": {"freq": 256, "n_tasks": 2, "final": False},
-    "bc": {"enabled": False},
-    "dagger": {"enabled": False},
-}
+RESIDUAL = {"policy": {"residual": "paper_ik", "residual_scale": 0.25, "log_std_init": -2.0},
+            "ppo": {"n_steps": 32, "batch_size": 128, "n_epochs": 1},
+            "train": {"total_timesteps": 512, "checkpoint_freq": 256}, "eval": {"freq": 256}}
 
 
-def tiny_config(**sections) -> train.Config:
-    data = {k: dict(v) for k, v in TINY.items()}
+def residual_config(**sections) -> train.Config:
+    """The shared tiny config (tests/tiny_config.py) as a residual policy, with ``sections`` on top."""
+    merged = {k: dict(v) for k, v in RESIDUAL.items()}
     for name, values in sections.items():
-        data.setdefault(name, {}).update(values)
-    return train.config_from_dict(data)
+        merged.setdefault(name, {}).update(values)
+    return tiny_config(**merged)
 
 
 def test_the_wrapper_appends_the_expert_action_and_adds_the_policy_to_it():
@@ -39,7 +36,7 @@ def test_the_wrapper_appends_the_expert_action_and_adds_the_policy_to_it():
     obs = venv.reset()
     assert obs.shape == (n, 24 + 4) and venv.observation_space.shape == (28,)
     native = venv.native
-    reference = BatchExpert("geometric", native, EXPERT_OPTIONS)
+    reference = BatchExpert("geometric", native)
     reference.reset(native, range(n))
     for _ in range(30):
         np.testing.assert_allclose(obs[:, -4:], reference.act(native.q), atol=1e-6)
@@ -76,7 +73,7 @@ def test_under_a_dummy_vec_env_a_zero_policy_drives_the_paper_ik_episode():
 
 def test_a_zero_residual_policy_is_exactly_its_expert(tmp_path):
     """The model as built (its actor's output zeroed) evaluates to the paper_ik baseline episode for episode."""
-    cfg = tiny_config()
+    cfg = residual_config()
     vecnorm = make_train_env(cfg)
     vecnorm.reset()
     for _ in range(4):
@@ -95,15 +92,15 @@ def test_a_zero_residual_policy_is_exactly_its_expert(tmp_path):
 
 def test_the_config_refuses_a_residual_with_imitation_or_an_unknown_expert():
     with pytest.raises(train.ConfigError, match="policy.residual = 'paper_ik' needs bc.enabled = false"):
-        tiny_config(bc={"enabled": True})
+        residual_config(bc={"enabled": True})
     with pytest.raises(train.ConfigError, match=r"policy.residual = 'clik' must be one of \[None, 'paper_ik'\]"):
-        tiny_config(policy={"residual": "clik"})
+        residual_config(policy={"residual": "clik"})
     with pytest.raises(train.ConfigError, match=r"policy.residual_scale = 0.0 is outside the allowed range"):
-        tiny_config(policy={"residual_scale": 0.0})
+        residual_config(policy={"residual_scale": 0.0})
 
 
 def test_a_short_residual_run_trains_and_reports(tmp_path):
-    cfg = tiny_config(eval={"freq": 256, "n_tasks": 2, "final": True, "final_n_tasks": 1, "final_baselines": [],
+    cfg = residual_config(eval={"freq": 256, "n_tasks": 2, "final": True, "final_n_tasks": 1, "final_baselines": [],
                             "final_plots": False})
     result = train.train(cfg, tmp_path / "run")
     assert result.summary["num_timesteps"] >= 512

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import torch as th
 import yaml
+from tiny_config import TINY, tiny_config
 
 from agents import imitation as im
 from agents import training as train
@@ -33,23 +34,6 @@ from agents.training.envs import (
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN_SCRIPT = ROOT / "scripts" / "train.py"
-
-TINY = {
-    "ppo": {"n_steps": 64, "batch_size": 256, "n_epochs": 2},
-    "policy": {"net_arch": [16, 16]},
-    "train": {"total_timesteps": 2048, "n_envs": 8, "checkpoint_freq": 1024, "progress_bar": False, "verbose": 0},
-    "eval": {"freq": 1024, "n_tasks": 2, "final": False},
-    "bc": {"enabled": False},  # the default warm start costs minutes; its own tests switch it on, small
-    "dagger": {"enabled": False},
-}
-
-
-def tiny_config(**sections) -> train.Config:
-    data = {k: dict(v) for k, v in TINY.items()}
-    for name, values in sections.items():
-        data.setdefault(name, {}).update(values)
-    return train.config_from_dict(data)
-
 
 def policy_vector(model) -> np.ndarray:
     return th.cat([p.detach().flatten() for p in model.policy.state_dict().values()]).numpy()

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from agents.errors import RunDataError, RunFolderError
-from sph4_env.files import atomic_path
+from agents.evaluation.report import save_png
 
 __all__ = ["COLUMNS", "Curve", "first_reach", "plot", "plot_time_to_quality", "reach_table", "read_curve",
            "suite_over_time"]
@@ -95,12 +95,7 @@ def plot(curves: Sequence[Curve], out: Path, reach: float | None = None, dpi: in
     axes[1].set_yscale("log")
     axes[0].legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    try:
-        with atomic_path(out) as tmp:
-            fig.savefig(tmp, format="png", dpi=dpi)
-    finally:
-        plt.close(fig)
-    return Path(out)
+    return save_png(fig, out, dpi)
 
 
 def reach_table(curves: Sequence[Curve], reach: float) -> tuple[list[dict], str]:
@@ -179,9 +174,4 @@ def plot_time_to_quality(runs: Sequence[tuple[str, list[dict]]], out: Path, dpi:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    try:
-        with atomic_path(out) as tmp:
-            fig.savefig(tmp, format="png", dpi=dpi)
-    finally:
-        plt.close(fig)
-    return Path(out)
+    return save_png(fig, out, dpi)

@@ -16,8 +16,8 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from agents.evaluation.report import save_png
 from agents.evaluation.trackers import ClikAgent, ClosedLoopAgent
-from sph4_env.files import atomic_path
 
 __all__ = ["CLIK_REFERENCES", "FRONTIER_METRICS", "FRONTIER_SPEEDS", "dominance_labels", "dominators", "frontier_agents",
            "frontier_markdown", "frontier_points", "plot_frontier"]
@@ -135,8 +135,5 @@ def plot_frontier(points: Sequence[Mapping], out: str | os.PathLike, *, control_
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        with atomic_path(out / name) as tmp:
-            fig.savefig(tmp, format="png", dpi=dpi)
-        plt.close(fig)
-        written.append(out / name)
+        written.append(save_png(fig, out / name, dpi))
     return written

@@ -116,8 +116,7 @@ def plot_case(records: Mapping[str, EpisodeRecord], out: str | os.PathLike, *, c
     ax.set_zlabel("z [mm]")
     ax.set_title(title or "tip path")
     ax.legend(loc="upper left", fontsize=8)
-    written.append(_save(fig, out / "path_3d.png"))
-    plt.close(fig)
+    written.append(save_png(fig, out / "path_3d.png"))
     for key, ylabel, fname in (("deviation", "distance from the segment [mm]", "deviation.png"),
                                ("singular_distance", "normalized singular distance", "singular_distance.png")):
         fig, ax = plt.subplots(figsize=(7, 4))
@@ -130,8 +129,7 @@ def plot_case(records: Mapping[str, EpisodeRecord], out: str | os.PathLike, *, c
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        written.append(_save(fig, out / fname))
-        plt.close(fig)
+        written.append(save_png(fig, out / fname))
     return written
 
 
@@ -157,7 +155,14 @@ def animate_episode(env, agent, task: Mapping, path: str | os.PathLike, *, seed:
     return path
 
 
-def _save(fig, path: Path, dpi: int = 100) -> Path:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png")
+def save_png(fig, path: str | os.PathLike, dpi: int = 100) -> Path:
+    """Write a matplotlib figure as a PNG atomically and close it; returns the path."""
+    path = Path(path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return path

@@ -138,13 +138,13 @@ class ModelAgent:
             warnings.warn(f"{stats} not found: {path} is evaluated on raw observations", stacklevel=2)
         self.features = PolicyFeatures()
         n_obs = self.model.observation_space.shape[0]
-        policy_cfg = (read_run_config(path) or {}).get("policy") or {}
+        run_cfg = read_run_config(path) or {}
+        policy_cfg = run_cfg.get("policy") or {}
         #: The residual policy's expert and scale (agents.residual), from the config; None: a plain policy.
         self.residual, self.residual_scale = policy_cfg.get("residual"), float(policy_cfg.get("residual_scale") or 0.0)
         extra = 4 if self.residual is not None else 0
         if n_obs != OBS_SIZE + extra:  # the extra inputs the policy was trained with: its config says which
-            run_cfg = read_run_config(path) or {}
-            self.features = PolicyFeatures.from_run_config(run_cfg.get("policy") or {}, run_cfg.get("env") or {})
+            self.features = PolicyFeatures.from_run_config(policy_cfg, run_cfg.get("env") or {})
             if self.features.size(OBS_SIZE) + extra != n_obs:
                 raise ValueError(f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
                                  f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features / "
@@ -160,9 +160,8 @@ class ModelAgent:
     def reset(self, env: gym.Env) -> None:
         if self.residual is not None:
             from agents.imitation import ClosedLoopExpert
-            from agents.residual import EXPERT_OPTIONS
 
-            self._expert = ClosedLoopExpert(EXPERT_OPTIONS)
+            self._expert = ClosedLoopExpert()
             self._expert.reset(env)
 
     def normalize(self, obs: np.ndarray, expert_action: np.ndarray | None = None) -> np.ndarray:
