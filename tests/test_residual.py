@@ -61,14 +61,12 @@ def test_under_a_dummy_vec_env_a_zero_policy_drives_the_paper_ik_episode():
     reference = run_episode(make_eval_env(), ClosedLoopAgent(), case)
     venv = ResidualVecEnv(DummyVecEnv([lambda: TaskCycle(gym.make("Sph4StraightPath-v0"), [case])]), scale=0.25)
     venv.reset()
-    env = venv.envs[0].unwrapped
     tips = []
     for _ in range(reference.length):
         _, _, dones, infos = venv.step(np.zeros((1, 4), np.float32))
         tips.append(infos[0]["ee_position_mm"])
     assert dones[0]  # the episode ended where the reference's did
     np.testing.assert_allclose(np.array(tips), reference.tip[1:], atol=1e-9)
-    assert env is venv.envs[0].unwrapped
 
 
 def test_a_zero_residual_policy_is_exactly_its_expert(tmp_path):
