@@ -14,7 +14,13 @@ under dynamics its lag and sag, which a kinematic tracker cannot see.
 * :class:`ResidualWrapper`: the ``gymnasium.Wrapper`` of one env, for using a residual policy outside SB3's
   VecEnvs. The evaluation's :class:`agents.evaluation.trackers.ModelAgent` adds the expert itself.
 
-Config: ``policy.residual: paper_ik`` and ``policy.residual_scale`` (:mod:`agents.training.config`).
+The expert is ``paper_ik`` (the tracker steered by the measured joints) or ``paper_ik_servo`` (steered by where the
+joints settle: MuJoCo's servo targets less the model's gravity sag; see :mod:`agents.evaluation.trackers`). Both
+are the same function on the analytic backend. A ``paper_ik_servo`` policy also sees the servo state its expert
+steers by: ``(settled − measured joints) / step_size`` (:func:`servo_error`, four more inputs after the expert's
+action; zeros on the analytic backend), the lag and sag a correction has to lead.
+
+Config: ``policy.residual: paper_ik | paper_ik_servo`` and ``policy.residual_scale`` (:mod:`agents.training.config`).
 """
 
 from __future__ import annotations
@@ -28,10 +34,16 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 
 from agents.imitation import BatchExpert, ClosedLoopExpert
 
-__all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "residual_space", "zero_actor_output"]
+__all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "extra_inputs", "residual_space",
+           "servo_error", "zero_actor_output"]
 
 #: The experts a residual policy can sit on (the names ``policy.residual`` takes).
-RESIDUAL_EXPERTS = ("paper_ik",)
+RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo")
+
+
+def _check_expert(expert: str) -> None:
+    if expert not in RESIDUAL_EXPERTS:
+        raise ValueError(f"residual expert = {expert!r} is not one of {list(RESIDUAL_EXPERTS)}")
 
 
 def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float) -> np.ndarray:
@@ -40,10 +52,27 @@ def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float) 
     return np.clip(np.asarray(expert_action, np.float64) + scale * np.clip(policy_action, -1.0, 1.0), -1.0, 1.0)
 
 
-def residual_space(space: spaces.Box) -> spaces.Box:
-    """The observation space with the expert's four actions (in [-1, 1]) appended."""
-    return spaces.Box(np.concatenate([space.low, -np.ones(4, np.float32)]),
-                      np.concatenate([space.high, np.ones(4, np.float32)]), dtype=np.float32)
+def extra_inputs(expert: str) -> int:
+    """How many inputs a residual policy on ``expert`` adds to its observation: the expert's action (4), and for
+    ``paper_ik_servo`` the servo error (4)."""
+    _check_expert(expert)
+    return 8 if expert == "paper_ik_servo" else 4
+
+
+def servo_error(settled: np.ndarray, q: np.ndarray, step_size) -> np.ndarray:
+    """``(settled − q) / step_size`` (..., 4), float32: where the joints will rest against where they are, in full-action
+    steps (q1's difference wrapped into [-π, π)). About ``(lag − dt) · speed + sag``: up to ~0.6 step at full speed."""
+    d = np.asarray(settled, np.float64) - np.asarray(q, np.float64)
+    d[..., 0] = np.mod(d[..., 0] + np.pi, 2.0 * np.pi) - np.pi
+    return (d / np.asarray(step_size, np.float64)).astype(np.float32)
+
+
+def residual_space(space: spaces.Box, extra: int = 4) -> spaces.Box:
+    """The observation space with the expert's ``extra`` inputs (:func:`extra_inputs`) appended: its four actions in
+    [-1, 1], then any servo error (unbounded in principle, a fraction of a step in practice)."""
+    low = np.concatenate([space.low, -np.ones(4, np.float32), np.full(extra - 4, -np.inf, np.float32)])
+    high = np.concatenate([space.high, np.ones(4, np.float32), np.full(extra - 4, np.inf, np.float32)])
+    return spaces.Box(low, high, dtype=np.float32)
 
 
 def zero_actor_output(policy) -> None:
@@ -64,17 +93,20 @@ class ResidualVecEnv(VecEnvWrapper):
     Args:
         venv: The SB3 VecEnv (its observations: the env's, with the policy features if any).
         scale: The residual's share of the full action range (> 0).
+        expert: One of :data:`RESIDUAL_EXPERTS`.
     """
 
-    def __init__(self, venv: VecEnv, scale: float):
+    def __init__(self, venv: VecEnv, scale: float, expert: str = "paper_ik"):
         from stable_baselines3.common.vec_env import DummyVecEnv
 
         from agents.sb3 import find_native
 
         if not scale > 0.0:
             raise ValueError(f"residual scale = {scale} must be > 0")
-        super().__init__(venv, observation_space=residual_space(venv.observation_space))
+        super().__init__(venv, observation_space=residual_space(venv.observation_space, extra_inputs(expert)))
         self.scale = float(scale)
+        self.settled = expert == "paper_ik_servo"
+        self.extra = extra_inputs(expert)
         adapter, inner = find_native(venv), venv
         while not isinstance(inner, DummyVecEnv) and hasattr(inner, "venv"):
             inner = inner.venv
@@ -97,11 +129,22 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
         if self.native is not None:
-            action = self.batch.act(self.native.q)
+            q = self.native.q
+            state = self.native.settled_q if self.settled else q
+            step_size = self.native.params.step_size
         else:
-            action = np.stack([e.act(env.unwrapped.joints) for e, env in zip(self.singles, self.envs)])
+            q = np.stack([env.unwrapped.joints for env in self.envs])
+            state = np.stack([env.unwrapped.settled_joints for env in self.envs]) if self.settled else q
+            step_size = self.envs[0].unwrapped.params.step_size
+        if self.native is not None:
+            action = self.batch.act(state)
+        else:
+            action = np.stack([e.act(s) for e, s in zip(self.singles, state)])
         self._expert_action = np.asarray(action, dtype=np.float64)
-        return np.concatenate([obs, self._expert_action.astype(np.float32)], axis=1)
+        parts = [obs, self._expert_action.astype(np.float32)]
+        if self.settled:
+            parts.append(servo_error(state, q, step_size))
+        return np.concatenate(parts, axis=1)
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
@@ -119,7 +162,7 @@ class ResidualVecEnv(VecEnvWrapper):
                 # The expert's action at the final state is gone with its task (the sub-env already holds the
                 # next one): zeros keep the shape.
                 infos[k]["terminal_observation"] = np.concatenate([infos[k]["terminal_observation"],
-                                                                   np.zeros(4, np.float32)])
+                                                                   np.zeros(self.extra, np.float32)])
         if len(ended):
             self._reset_experts(ended)  # the new episodes' tasks (SB3 auto-resets in the same step)
         return self._with_expert(obs), rewards, dones, infos
@@ -128,18 +171,24 @@ class ResidualVecEnv(VecEnvWrapper):
 class ResidualWrapper(gym.Wrapper):
     """:class:`ResidualVecEnv` for one ``gymnasium`` env (under the policy features' wrapper, if any)."""
 
-    def __init__(self, env: gym.Env, scale: float):
+    def __init__(self, env: gym.Env, scale: float, expert: str = "paper_ik"):
         if not scale > 0.0:
             raise ValueError(f"residual scale = {scale} must be > 0")
         super().__init__(env)
-        self.observation_space = residual_space(env.observation_space)
+        self.settled = expert == "paper_ik_servo"
+        self.observation_space = residual_space(env.observation_space, extra_inputs(expert))
         self.scale = float(scale)
         self.expert = ClosedLoopExpert()
         self._expert_action = np.zeros(4)
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
-        self._expert_action = np.asarray(self.expert.act(self.env.unwrapped.joints), dtype=np.float64)
-        return np.concatenate([obs, self._expert_action.astype(np.float32)])
+        u = self.env.unwrapped
+        state = u.settled_joints if self.settled else u.joints
+        self._expert_action = np.asarray(self.expert.act(state), dtype=np.float64)
+        parts = [obs, self._expert_action.astype(np.float32)]
+        if self.settled:
+            parts.append(servo_error(state, u.joints, u.params.step_size))
+        return np.concatenate(parts)
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)

@@ -1,6 +1,8 @@
 # Residual learning on the paper's IK closed loop (agents/residual.py): the env takes
-# clip(paper_ik + 0.25 * policy); the policy sees paper_ik's action and starts as it (output layer at 0),
-# so no imitation. Otherwise configs/ppo.yaml's recipe.
+# clip(paper_ik + 0.1 * policy); the policy sees paper_ik's action and starts as it (output layer at 0),
+# so no imitation; the deviation is paid 4x. Otherwise configs/ppo.yaml's recipe, 2 M PPO steps (~3 min).
+# On the analytic backend paper_ik is within 0.01 mm of the line: the residual cannot improve it, and this
+# recipe is here to measure what it costs (docs/experiments.md).
 # Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: analytic
@@ -9,7 +11,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
   reward_weights:                 # sph4_env.task.RewardWeights
-    deviation: 1.0                # per mm from the segment, per step (why these weights: docs/experiments.md)
+    deviation: 4.0                # per mm from the segment, per step: 4x the default, the residual's one job (docs/experiments.md)
     singular: 1.0
     limit: 1.0
     action: 0.01
@@ -52,7 +54,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
   null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
   residual: paper_ik               # residual learning on this expert (agents/residual.py); null = off
-  residual_scale: 0.25             # the residual's share of the full action range per joint
+  residual_scale: 0.1              # the residual's share of the full action range per joint (0.25 costs more accuracy)
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true
@@ -61,7 +63,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  total_timesteps: 3000000         # PPO's env steps (no imitation)
+  total_timesteps: 2000000         # PPO's env steps (no imitation)
   n_envs: 256
   seed: 0
   device: cpu

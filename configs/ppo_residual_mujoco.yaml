@@ -1,6 +1,7 @@
-# Residual learning on the paper's IK closed loop (agents/residual.py): the env takes
-# clip(paper_ik + 0.25 * policy); the policy sees paper_ik's action and starts as it (output layer at 0),
-# so no imitation. Otherwise configs/ppo.yaml's recipe on backend mujoco.
+# Residual learning on the paper's IK closed loop steered by the servo targets (agents/residual.py): the env takes
+# clip(paper_ik_servo + 0.25 * policy); the policy sees the expert's action and starts as it (output layer at 0),
+# so no imitation; the deviation is paid 4x. Otherwise configs/ppo.yaml's recipe on backend mujoco.
+# Ships models/ppo_mujoco/ (python scripts/train.py --config configs/ppo_residual_mujoco.yaml, seed 0).
 # Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: mujoco
@@ -9,7 +10,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
   reward_weights:                 # sph4_env.task.RewardWeights
-    deviation: 1.0                # per mm from the segment, per step (why these weights: docs/experiments.md)
+    deviation: 4.0                # per mm from the segment, per step: 4x the default, the residual's one job (docs/experiments.md)
     singular: 1.0
     limit: 1.0
     action: 0.01
@@ -51,7 +52,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
   joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
   null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
-  residual: paper_ik               # residual learning on this expert (agents/residual.py); null = off
+  residual: paper_ik_servo         # residual learning on this expert (agents/residual.py): paper_ik | paper_ik_servo; null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
@@ -81,7 +82,7 @@ eval:
   final: true                     # the evaluation report into <run>/eval at the end
   final_n_tasks: 50
   final_seed: 2024
-  final_baselines: [geometric, clik, paper_ik]
+  final_baselines: [geometric, clik, paper_ik, paper_ik_servo]
   final_plots: true
 
 bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)

@@ -18,7 +18,9 @@ case. ``--json`` prints ``{"agents": {"<name>": {metric: value}}, "n_tasks", "ba
 50–400 mm/s, the paper's IK closed loop), says in ``eval.md`` which settings dominate each model, plots
 ``frontier_mean.png`` and ``frontier_largest.png``, and adds ``"frontier": [{"agent", "cartesian_speed",
 "success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length"}]`` and ``"dominated_by"`` to the
-JSON. ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
+JSON. ``--trackable-only`` keeps the tasks that can be followed along the whole segment (the held-out benchmark:
+``--n-tasks 400 --seed 99 --trackable-only``, 386 tasks); ``--mujoco-options "{servo_lag: 0.05}"`` perturbs the
+plant for every agent. ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
 mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
 stderr and exit status 2.
 
@@ -28,13 +30,27 @@ load files you trust (your own runs).
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import yaml
+
 from agents.cli import ArgumentParser, main_guard
-from agents.evaluation import BASELINES, DEFAULT_N_TASKS, DEFAULT_SEED, evaluate, load_tasks
+from agents.evaluation import BASELINES, DEFAULT_BASELINES, DEFAULT_N_TASKS, DEFAULT_SEED, evaluate, load_tasks
+
+
+def _yaml_mapping(text: str) -> dict:
+    """``--mujoco-options``: a YAML mapping (argparse prints the error as a one-line usage error)."""
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise argparse.ArgumentTypeError(f"{text!r} is not YAML ({str(err).splitlines()[0]})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a YAML mapping such as '{{servo_lag: 0.05}}'")
+    return value
 
 
 def build_parser() -> ArgumentParser:
@@ -46,7 +62,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--model", action="append", default=[], metavar="PATH",
                    help="SB3 PPO zip (repeatable); loads vecnormalize.pkl from its folder. UNPICKLES: trusted files only")
     p.add_argument("--agents", nargs="*", default=None, choices=BASELINES,
-                   help="baselines to run (default: geometric clik paper_ik; pass --agents with no names for none)")
+                   help="baselines to run (default: geometric clik paper_ik; paper_ik_servo, the model-based one, by name; "
+                        "pass --agents with no names for none)")
     p.add_argument("--tasks", type=Path, help='JSON list of {"q_initial": [deg, mm, deg, mm], "q_goal": [...]}')
     p.add_argument("--n-tasks", type=int, default=DEFAULT_N_TASKS, help="sampled tasks of the default suite")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of the default suite and the env")
@@ -61,6 +78,12 @@ def build_parser() -> ArgumentParser:
                         "loop, and say which settings dominate each model (table in eval.md, frontier_*.png)")
     p.add_argument("--animations", action="store_true",
                    help="also write a GIF of each of the paper's cases per agent (case<k>_<agent>.gif; needs imageio)")
+    p.add_argument("--trackable-only", action="store_true",
+                   help="keep only the tasks whose whole segment can be followed on the start's branch "
+                        "(--n-tasks 400 --seed 99: 386 of 402)")
+    p.add_argument("--mujoco-options", type=_yaml_mapping, default=None, metavar="YAML",
+                   help='merged over the env\'s mujoco_options for every agent, e.g. "{servo_lag: 0.05, '
+                        'plant_mass_scale: 1.5}" (a perturbed plant: sph4_env.backends.mujoco.MujocoParams)')
     p.add_argument("--json", action="store_true", help="print the metrics as JSON to stdout")
     return p
 
@@ -71,11 +94,12 @@ def main(argv: Sequence[str] | None = None) -> dict:
     if args.n_tasks < 0:
         parser.error(f"--n-tasks {args.n_tasks} must be >= 0")
     with main_guard("evaluate.py"):
-        result = evaluate(args.model, BASELINES if args.agents is None else args.agents,
+        result = evaluate(args.model, DEFAULT_BASELINES if args.agents is None else args.agents,
                           tasks=load_tasks(args.tasks) if args.tasks else None, backend=args.backend, out=args.out,
                           force=args.force, seed=args.seed, n_tasks=args.n_tasks, plots=not args.no_plots,
                           device=args.device, progress=sys.stderr, frontier=args.frontier,
-                          animations=args.animations)
+                          animations=args.animations, trackable_only=args.trackable_only,
+                          mujoco_options=args.mujoco_options)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -120,9 +120,12 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
       normalized joints in the observation are clamped to [−1, 1]). ``mujoco_options`` (a dict:
       ``timestep`` and the fields of :class:`~sph4_env.backends.mujoco.MujocoParams`) changes the model,
       e.g. ``{"timestep": 0.002, "servo_lag": 0.01}``: 2.5× lower lag, 0.2 mm sag, ~2.5× slower steps.
+      ``{"servo_lag": 0.05, "plant_mass_scale": 1.5}`` is a perturbed plant (a 2x slower servo; parts 1.5x
+      heavier than the design its servos and sag compensation were tuned for).
       ``info["ee_position_mm"]`` is the tip site's position; :attr:`commanded_joints` are the servo
-      targets (what an open-loop plan drives). Rendering uses ``mujoco.Renderer`` (headless with
-      ``MUJOCO_GL=egl``).
+      targets (what an open-loop plan drives); :attr:`settled_joints` are where the joints come to rest if the
+      commands stop (the targets less the design model's gravity sag; the ``paper_ik_servo`` tracker steers
+      by them). Rendering uses ``mujoco.Renderer`` (headless with ``MUJOCO_GL=egl``).
 
     ## Arguments
     ``backend`` ("analytic" | "mujoco"), ``arm`` (an ArmSpec),
@@ -282,6 +285,13 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         """Where the actions so far have commanded the joints (4,): the servo targets on MuJoCo, the
         joints themselves on the analytic backend. Feeding a plan open loop drives these, not ``joints``."""
         return self.simulation.targets()
+
+    @property
+    def settled_joints(self) -> np.ndarray:
+        """Where the joints come to rest if the commands stop now (4,): on MuJoCo the servo targets less the static
+        gravity sag (``backends.mujoco.GravitySag``), what a tracker that knows its own commands and the load
+        steers by; the joints themselves on the analytic backend."""
+        return self.simulation.settled_joints()
 
     @property
     def tip(self) -> np.ndarray:

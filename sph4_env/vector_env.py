@@ -230,6 +230,12 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         return self._q.T.copy()
 
     @property
+    def settled_q(self) -> np.ndarray:
+        """Where every sub-env's joints come to rest if the commands stop now, (N, 4) internal units: MuJoCo's servo
+        targets less their gravity sag (``MujocoBatch.settled_joints``), the joints on the analytic backend."""
+        return self.simulation.settled_joints(self._q).T.copy()
+
+    @property
     def progress(self) -> np.ndarray:
         """Progress t of every sub-env along its segment, (N,) (a copy)."""
         return self._progress.copy()

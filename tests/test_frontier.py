@@ -43,6 +43,7 @@ def test_the_frontier_sweeps_clik_over_speeds_and_both_references():
     assert [a.name for a in agents] == ["clik-clock-100", "clik-clock-300", "clik-projection-100",
                                         "clik-projection-300", "paper_ik"]
     assert {a.config["reference"] for a in agents[:-1]} == set(CLIK_REFERENCES)
+    assert [a.name for a in frontier_agents((100.0,), backend="mujoco")][-2:] == ["paper_ik", "paper_ik_servo"]
     with pytest.raises(ValueError, match="cartesian_speed"):
         evaluate.ClikAgent(cartesian_speed=-1.0)
 

@@ -282,6 +282,40 @@ def test_servo_settles_on_its_target_with_a_small_gravity_sag():
     np.testing.assert_allclose(b.joint_velocities(), 0.0, atol=1e-6)
 
 
+@pytest.mark.parametrize("q0", [[0.3, 100.0, 0.0, 300.0], [4.0, 350.0, 1.2, 50.0], [1.0, 200.0, -1.3, 380.0]])
+def test_the_settled_joints_are_where_the_physics_comes_to_rest(q0):
+    """GravitySag's fitted model against the physics: after a move and 1.5 s of zero commands the joints stand
+    exactly where ``settled_joints`` said they would (targets less sag); moving, it is where they will settle.
+    (Away from the stops: a joint resting on one has part of its load carried by the stop.)"""
+    b = MujocoBackend()
+    b.reset(np.array(q0))
+    for _ in range(8):
+        b.step(np.array([0.5, -0.5, 0.3, -0.5]))
+    predicted = b.settled_joints()  # said while the arm still moves
+    assert np.abs(predicted - b.joints()).max() > 0.5  # (it does move: lag and sag are not zero)
+    for _ in range(30):
+        b.step(np.zeros(4))
+    np.testing.assert_allclose(b.settled_joints(), b.joints(), atol=1e-7)
+    np.testing.assert_allclose(predicted, b.joints(), atol=0.02)  # the sag differs by the move still to come
+
+
+def test_a_heavier_plant_keeps_the_design_gains_and_sags_by_its_weight():
+    """``plant_mass_scale``: the parts weigh 1.5x, the servo gains and the sag compensation stay the design's, so
+    the plant settles 1.5x as far below its target on q2 as the design's model predicts."""
+    design, heavy = MujocoBackend(), MujocoBackend(params=MujocoParams(plant_mass_scale=1.5))
+    np.testing.assert_allclose(heavy.model.body_mass[1:], 1.5 * design.model.body_mass[1:], rtol=1e-12)
+    np.testing.assert_array_equal(heavy.model.actuator_gainprm, design.model.actuator_gainprm)
+    np.testing.assert_array_equal(heavy.gravity_sag.coef, design.gravity_sag.coef)
+    heavy.reset(np.array([0.3, 100.0, 0.0, 300.0]))
+    for _ in range(30):
+        heavy.step(np.zeros(4))
+    sag_design = heavy.gravity_sag(heavy.joints())[1]
+    true_sag = heavy.targets()[1] - heavy.joints()[1]
+    assert true_sag == pytest.approx(1.5 * sag_design, rel=1e-6)
+    with pytest.raises(ValueError, match="plant_mass_scale = 0.0 must be > 0"):
+        MujocoParams(plant_mass_scale=0.0)
+
+
 # ---------------------------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize(
     "arm",

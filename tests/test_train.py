@@ -181,7 +181,7 @@ def test_unknown_config_keys_are_errors_naming_them(tmp_path):
     ("dagger.beta=2", r"dagger.beta = 2.0 is outside the allowed range \[0, 1\]"),
     ("policy.net_arch=[64, 0]", r"policy.net_arch = \[64, 0\] is outside the allowed range \[1, inf\)"),
     ("policy.activation=sigmoid", r"policy.activation = 'sigmoid' must be one of \['tanh', 'relu'\]"),
-    ("eval.final_baselines=[clik, rrt]", r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik', 'paper_ik'\]"),
+    ("eval.final_baselines=[clik, rrt]", r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik', 'paper_ik', 'paper_ik_servo'\]"),
     ("env.control_period=0", r"config key env.control_period = 0.0 s must be finite and > 0"),
     ("env.joint_speeds=[1, 2, 3]", r"config key env.joint_speeds = .* must be 4 finite values > 0"),
     ("env.reward_weights.deviation=-1", r"env.reward_weights: reward weight deviation = -1 must be finite"),
@@ -245,7 +245,7 @@ def test_config_values_are_coerced():
     assert cfg.train.n_envs == 8 and cfg.ppo.learning_rate == 1.0 and cfg.ppo.target_kl is None
 
 
-@pytest.mark.parametrize("name", ["ppo.yaml", "ppo_scratch.yaml", "ppo_mujoco.yaml"])
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "configs").glob("*.yaml")))
 def test_shipped_configs_list_every_key(name):
     with open(ROOT / "configs" / name) as f:
         data = yaml.safe_load(f)

@@ -30,12 +30,14 @@ CLIK_REFERENCES = ("clock", "projection")
 FRONTIER_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length")
 
 
-def frontier_agents(speeds: Sequence[float] = FRONTIER_SPEEDS) -> list:
+def frontier_agents(speeds: Sequence[float] = FRONTIER_SPEEDS, *, backend: str = "analytic") -> list:
     """CLIK at every cruise speed (mm/s) with both references (named ``clik-<reference>-<speed>``), and the paper's
-    IK closed loop."""
+    IK closed loop; on MuJoCo also its servo-steered, gravity-compensated form (``paper_ik_servo``, the one
+    model-based point: on the analytic backend it would repeat ``paper_ik``)."""
     agents = [ClikAgent(name=f"clik-{reference}-{speed:g}", reference=reference, cartesian_speed=float(speed))
               for reference in CLIK_REFERENCES for speed in speeds]
-    return [*agents, ClosedLoopAgent()]
+    loops = ["paper_ik"] + (["paper_ik_servo"] if backend == "mujoco" else [])
+    return [*agents, *(ClosedLoopAgent(name) for name in loops)]
 
 
 def frontier_points(metrics: Mapping[str, Mapping[str, float]], agents: Sequence) -> list[dict]:

@@ -19,8 +19,15 @@ from agents.evaluation.frontier import (
     plot_frontier,
 )
 from agents.evaluation.report import animate_episode, plot_case, report_folder, write_report
-from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks
-from agents.evaluation.trackers import BASELINES, build_agents, read_run_config
+from agents.evaluation.tasks import (
+    DEFAULT_N_TASKS,
+    DEFAULT_SEED,
+    PAPER_CASES,
+    check_tasks,
+    default_tasks,
+    trackable_tasks,
+)
+from agents.evaluation.trackers import DEFAULT_BASELINES, build_agents, read_run_config
 from sph4_env.files import atomic_write_text
 
 __all__ = ["evaluate"]
@@ -32,12 +39,13 @@ def _run_env(model: str | os.PathLike) -> dict | None:
     return None if data is None else dict(data.get("env") or {})
 
 
-def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] = BASELINES, *,
+def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] = DEFAULT_BASELINES, *,
              tasks: Sequence[Mapping] | None = None, backend: str | None = None, out: str | os.PathLike | None = None,
              force: bool = False, seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS,
              env_kwargs: Mapping | None = None, plots: bool = True, device: str = "cpu",
              title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
-             frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False) -> dict:
+             frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False,
+             trackable_only: bool = False, mujoco_options: Mapping | None = None) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -63,6 +71,10 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             ``frontier_largest.png``, with ``plots``).
         animations: Also write a GIF of each of the paper's cases per agent (``case<k>_<agent>.gif``) and list
             them in ``eval.md``.
+        trackable_only: Keep only the tasks that can be followed along the whole segment
+            (:func:`~agents.evaluation.tasks.trackable_tasks`).
+        mujoco_options: Merged over the env settings' ``mujoco_options`` (e.g. ``{"servo_lag": 0.05,
+            "plant_mass_scale": 1.5}``: a perturbed plant for every agent, models included).
 
     Returns:
         ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``, with
@@ -87,15 +99,25 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
                 warnings.warn(f"{m} was trained with other env settings than {models[0]}; evaluating all agents "
                               f"with those of {models[0]}", stacklevel=2)
     env_kwargs = dict(env_kwargs or {})
+    if mujoco_options:
+        env_kwargs["mujoco_options"] = {**(env_kwargs.get("mujoco_options") or {}), **mujoco_options}
     if tasks is None:
         tasks = default_tasks(seed, n_tasks, env_kwargs)
     else:
         check_tasks(list(tasks), env_kwargs)
+    if trackable_only:
+        tasks = trackable_tasks(list(tasks), env_kwargs)
+    try:  # bad env settings (a mujoco option, a backend) are the user's one-line mistake, before any episode
+        make_eval_env(env_kwargs, backend).close()
+    except (TypeError, ValueError) as err:
+        raise UserError(f"env settings {env_kwargs} (backend {backend}): {err}") from None
     default_out = Path(models[0]).parent / "eval" if models else Path("eval")
     out = report_folder(out, default_out, force=force)
     results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
     backend_name = backend or env_kwargs.get("backend") or "analytic"
-    note = f"{len(tasks)} tasks, backend {backend_name}, seed {seed}; agents: {', '.join(results)}."
+    note = (f"{len(tasks)} tasks{' (trackable only)' if trackable_only else ''}, backend {backend_name}"
+            f"{f', mujoco_options {dict(mujoco_options)}' if mujoco_options else ''}, seed {seed}; "
+            f"agents: {', '.join(results)}.")
     files = write_report(results, out, title=title, note=note)
     if plots:
         _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
@@ -115,7 +137,7 @@ def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Map
     """Run the classical frontier beside the evaluated agents; append its section to eval.md, plot it."""
     from agents.evaluation.trackers import ModelAgent
 
-    classical = frontier_agents(speeds)
+    classical = frontier_agents(speeds, backend=backend_name)
     todo = [a for a in classical if a.name not in results]
     ran = run_agents(todo, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress) if todo else {}
     metrics = {name: res["metrics"] for name, res in {**results, **ran}.items()}

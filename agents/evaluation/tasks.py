@@ -17,9 +17,10 @@ import numpy as np
 
 from agents.errors import TaskFileError
 from sph4_env.arm import PAPER_ARM
-from sph4_env.task import TaskDistribution, pinned_task, sample_tasks
+from sph4_env.task import TaskDistribution, pinned_task, sample_tasks, trackable
 
-__all__ = ["DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES", "check_tasks", "default_tasks", "load_tasks"]
+__all__ = ["DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES", "check_tasks", "default_tasks", "load_tasks",
+           "trackable_tasks"]
 
 DEFAULT_SEED = 2024
 DEFAULT_N_TASKS = 50
@@ -91,3 +92,18 @@ def check_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> None:
             pinned_task(task["q_initial"], task["q_goal"], spec=spec, n_div=n_div)
         except ValueError as err:
             raise TaskFileError(f"task {i} ({task['q_initial']} -> {task['q_goal']}): {err}") from None
+
+
+def trackable_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> list[dict]:
+    """The tasks whose whole segment can be followed on the start's branch (:func:`sph4_env.task.trackable`, on the
+    task as planned: a re-planned start counts), in order: the benchmark set of ``evaluate.py --trackable-only``
+    (``--n-tasks 400 --seed 99`` keeps 386 of 402)."""
+    env_kwargs = env_kwargs or {}
+    dist = env_kwargs.get("task_distribution") or {}
+    n_div = dist.n_div if isinstance(dist, TaskDistribution) else TaskDistribution(**dist).n_div
+    spec = env_kwargs.get("arm") or PAPER_ARM
+    planned = [pinned_task(t["q_initial"], t["q_goal"], spec=spec, n_div=n_div) for t in tasks]
+    keep = trackable(np.array([p.q_initial for p in planned]).reshape(-1, 4),
+                     np.array([p.start for p in planned]).reshape(-1, 3),
+                     np.array([p.end for p in planned]).reshape(-1, 3), spec=spec)
+    return [t for t, k in zip(tasks, keep) if k]

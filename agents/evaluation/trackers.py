@@ -11,6 +11,12 @@
 ``paper_ik``
     The paper's closed-form IK closed loop (:class:`agents.geometric.ClosedLoopTracker`, one arm): every step
     to the farthest point of the segment one step can reach, exactly on the line where a step can be exact.
+``paper_ik_servo``
+    The same closed loop steered by where the joints will *settle* rather than where they are
+    (``env.unwrapped.settled_joints``: the servo targets less the model's static gravity sag). Under MuJoCo the
+    servo targets then run the exact line as on the analytic backend, the lag stays along the path and the sag
+    is fed forward: a model-based classical tracker (it knows its own commands, the servo gains and the link
+    masses). On the analytic backend it is ``paper_ik``.
 a model
     An SB3 PPO zip with the ``vecnormalize.pkl`` beside it (normalising its observations with VecNormalize's
     own ``normalize_obs``) and the ``config.yaml`` beside it (the policy's extra inputs,
@@ -39,10 +45,15 @@ from agents.geometric import PlanFollower, closed_loop_tracker
 from agents.imitation import ExpertLabeler
 from sph4_env.params import OBS_SIZE
 
-__all__ = ["BASELINES", "ClikAgent", "ClosedLoopAgent", "GeometricAgent", "ModelAgent", "build_agents", "read_run_config"]
+__all__ = ["BASELINES", "DEFAULT_BASELINES", "ClikAgent", "ClosedLoopAgent", "GeometricAgent", "ModelAgent", "build_agents", "read_run_config"]
 
 #: The baselines an evaluation can run beside the models.
-BASELINES = ("geometric", "clik", "paper_ik")
+BASELINES = ("geometric", "clik", "paper_ik", "paper_ik_servo")
+#: The baselines an evaluation runs when none are named (``paper_ik_servo``, model-based, is asked for by name).
+DEFAULT_BASELINES = ("geometric", "clik", "paper_ik")
+
+#: The joint state each closed-loop tracker steers by: the env attribute it reads.
+TRACKER_STATE = {"paper_ik": "joints", "paper_ik_servo": "settled_joints"}
 
 
 class GeometricAgent:
@@ -83,9 +94,15 @@ class ClikAgent:
 
 
 class ClosedLoopAgent:
-    """The paper's IK closed loop (:class:`agents.geometric.ClosedLoopTracker`), the env's period and speeds."""
+    """The paper's IK closed loop (:class:`agents.geometric.ClosedLoopTracker`), the env's period and speeds.
 
-    name = "paper_ik"
+    ``name``: ``"paper_ik"`` (steers by the measured joints) or ``"paper_ik_servo"`` (by the settled joints; see
+    the module docstring)."""
+
+    def __init__(self, name: str = "paper_ik"):
+        if name not in TRACKER_STATE:
+            raise ValueError(f"closed-loop tracker {name!r} is not one of {list(TRACKER_STATE)}")
+        self.name, self.state = name, TRACKER_STATE[name]
 
     def reset(self, env: gym.Env) -> None:
         u = env.unwrapped
@@ -93,7 +110,7 @@ class ClosedLoopAgent:
         self._tracker.reset([0], u.task.q_initial, u.task.q_goal)
 
     def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
-        return self._tracker.act(env.unwrapped.joints[None, :])[0]
+        return self._tracker.act(getattr(env.unwrapped, self.state)[None, :])[0]
 
 
 def read_run_config(model_path: str | os.PathLike) -> dict | None:
@@ -142,7 +159,11 @@ class ModelAgent:
         policy_cfg = run_cfg.get("policy") or {}
         #: The residual policy's expert and scale (agents.residual), from the config; None: a plain policy.
         self.residual, self.residual_scale = policy_cfg.get("residual"), float(policy_cfg.get("residual_scale") or 0.0)
-        extra = 4 if self.residual is not None else 0
+        extra = 0
+        if self.residual is not None:
+            from agents.residual import extra_inputs
+
+            extra = extra_inputs(self.residual)
         if n_obs != OBS_SIZE + extra:  # the extra inputs the policy was trained with: its config says which
             self.features = PolicyFeatures.from_run_config(policy_cfg, run_cfg.get("env") or {})
             if self.features.size(OBS_SIZE) + extra != n_obs:
@@ -163,24 +184,30 @@ class ModelAgent:
 
             self._expert = ClosedLoopExpert()
             self._expert.reset(env)
+            self._expert_state = TRACKER_STATE[self.residual]
 
-    def normalize(self, obs: np.ndarray, expert_action: np.ndarray | None = None) -> np.ndarray:
-        """The policy's input for a raw observation (..., 24): features appended, the residual policy's expert
-        action after them, then VecNormalize's."""
+    def normalize(self, obs: np.ndarray, *expert_inputs: np.ndarray) -> np.ndarray:
+        """The policy's input for a raw observation (..., 24): features appended, a residual policy's expert inputs
+        after them (its action, any servo error: :mod:`agents.residual`), then VecNormalize's."""
         if self.features.enabled:
             obs = self.features(obs)
-        if expert_action is not None:
-            obs = np.concatenate([obs, expert_action.astype(np.float32)], axis=-1)
+        if expert_inputs:
+            obs = np.concatenate([obs, *(x.astype(np.float32) for x in expert_inputs)], axis=-1)
         return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
 
     def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
         if self.residual is None:
             action, _ = self.model.predict(self.normalize(obs), deterministic=True)
             return action
-        from agents.residual import combine
+        from agents.residual import combine, servo_error
 
-        expert_action = self._expert.act(env.unwrapped.joints)
-        residual, _ = self.model.predict(self.normalize(obs, expert_action), deterministic=True)
+        u = env.unwrapped
+        state = getattr(u, self._expert_state)
+        expert_action = self._expert.act(state)
+        inputs = [expert_action]
+        if self.residual == "paper_ik_servo":
+            inputs.append(servo_error(state, u.joints, u.params.step_size))
+        residual, _ = self.model.predict(self.normalize(obs, *inputs), deterministic=True)
         return combine(expert_action, residual, self.residual_scale)
 
 
@@ -199,7 +226,7 @@ def build_agents(models: Sequence[str | os.PathLike], baselines: Sequence[str], 
     for b in baselines:
         if b not in BASELINES:
             raise ValueError(f"unknown agent {b!r}; baselines are {list(BASELINES)}")
-        agents.append({"geometric": GeometricAgent, "clik": ClikAgent, "paper_ik": ClosedLoopAgent}[b]())
+        agents.append(GeometricAgent() if b == "geometric" else ClikAgent() if b == "clik" else ClosedLoopAgent(b))
     names = [a.name for a in agents]
     if len(set(names)) != len(names):
         raise ValueError(f"agent names collide: {names}")

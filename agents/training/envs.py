@@ -91,7 +91,7 @@ def make_train_env(cfg: Config) -> VecNormalize:
     if features.enabled:
         venv = PolicyFeaturesVecEnv(venv, features)
     if cfg.policy.residual is not None:
-        venv = ResidualVecEnv(venv, cfg.policy.residual_scale)
+        venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
     return VecNormalize(VecMonitor(venv), norm_obs=cfg.normalize.norm_obs, norm_reward=cfg.normalize.norm_reward,
                         clip_obs=cfg.normalize.clip_obs, clip_reward=cfg.normalize.clip_reward, gamma=cfg.ppo.gamma)
 
@@ -112,7 +112,7 @@ def make_validation_env(cfg: Config) -> VecNormalize:
     if features.enabled:
         venv = PolicyFeaturesVecEnv(venv, features)
     if cfg.policy.residual is not None:
-        venv = ResidualVecEnv(venv, cfg.policy.residual_scale)
+        venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
     venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
     return VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
                         clip_obs=cfg.normalize.clip_obs, gamma=cfg.ppo.gamma)

@@ -67,6 +67,10 @@ class AnalyticBackend:
         """Where the actions have commanded the joints (4,): the joints themselves (no lag), a new array."""
         return np.array(self._q)
 
+    def settled_joints(self) -> np.ndarray:
+        """Where the joints rest if the commands stop (4,): the joints themselves (no lag, no sag), a new array."""
+        return np.array(self._q)
+
     def make_renderer(self):
         """The analytic backend's renderer (:class:`~sph4_env.render.ArmRenderer`, no GL needed)."""
         from ..render import ArmRenderer  # drawing code only when rendering
@@ -122,6 +126,10 @@ class AnalyticBatch:
             return self._q.copy()
         out[...] = self._q
         return out
+
+    def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """Where the joints rest if the commands stop (4, N): the joints themselves (``q`` is ignored), a copy."""
+        return self._q.copy()
 
     def get_state(self) -> dict[str, np.ndarray]:
         """A copy of the state (``{"q": (4, N)}``)."""

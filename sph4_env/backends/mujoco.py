@@ -84,7 +84,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Self
 
 import mujoco
@@ -95,6 +95,7 @@ from ..arm import DEFAULT_JOINT_SPEEDS, JOINT_NAMES, N_JOINTS, PAPER_ARM, REVOLU
 __all__ = [
     "DEFAULT_JOINT_SPEEDS",
     "DEFAULT_PARAMS",
+    "GravitySag",
     "MujocoBackend",
     "MujocoBatch",
     "MujocoParams",
@@ -150,6 +151,9 @@ class MujocoParams:
             ``forcerange`` (the discrete servo needs up to ~2.5x the estimate: module docstring).
         width_fraction: Cosmetic: thickness of the parts relative to the arm's overall size
             ``d1 + d4 + (q2 range) + (q4 range)`` (only looks, and the inertias through the shapes).
+        plant_mass_scale: Factor on every part's mass (and so its inertia) applied *after* the servos are tuned
+            and :class:`GravitySag` is fitted: a plant heavier or lighter than the design its controller knows,
+            for robustness tests (``mujoco_options={"plant_mass_scale": 1.5}``). 1 = the design.
 
     Raises:
         ValueError: on a non-finite value, a mass, lag, margin or width ≤ 0, or a negative armature or
@@ -167,10 +171,11 @@ class MujocoParams:
     servo_lag: float = 0.025
     force_margin: float = 3.0
     width_fraction: float = 0.04
+    plant_mass_scale: float = 1.0
 
     def __post_init__(self) -> None:
         positive = {"turret_mass", "carriage_mass", "arm_mass", "rod_mass", "servo_lag", "force_margin",
-                    "width_fraction"}
+                    "width_fraction", "plant_mass_scale"}
         for f in fields(self):
             value = getattr(self, f.name)
             if not math.isfinite(value):
@@ -362,6 +367,9 @@ def build_spec(
         else:
             act.actlimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.actrange = [lo_si[i], hi_si[i]]
+    if params.plant_mass_scale != 1.0:  # the plant departs from the design the gains were tuned to
+        for geom in spec.geoms:
+            geom.mass *= params.plant_mass_scale
     return spec
 
 
@@ -379,6 +387,64 @@ def _inertia_and_load(model: mujoco.MjModel, arm: ArmSpec) -> tuple[np.ndarray, 
         inertia = np.maximum(inertia, np.diag(qm))
         load = np.maximum(load, np.abs(data.qfrc_bias))  # = gravity at zero velocity
     return inertia, load
+
+
+class GravitySag:
+    """The static gravity sag of every servo at a configuration: ``qfrc_bias(q, q̇ = 0) / kp``, internal units.
+
+    At rest a servo holds its joint where ``kp (target − q) = gravity load``, so the joint settles
+    ``load / kp`` below (or beside) its target: 1.45 mm on q2, configuration-dependent on q3 and q4. The loads
+    of this arm are exactly ``C · [1, cos q3, sin q3, q4 cos q3, q4 sin q3]`` (q1 turns about the vertical and
+    q2 slides along it, so neither changes them; every centre of mass sits at a fixed point of the elevation
+    frame, the rod's shifted by q4). ``C`` is fitted once to MuJoCo's own ``qfrc_bias`` on a grid and checked on
+    random configurations, so a model whose loads leave that basis fails here instead of compensating wrongly.
+    It is the servo's sag: a joint resting on a mechanical stop has part of its load carried by the stop.
+
+    Args:
+        model: A model compiled by :func:`build_model`.
+        arm: Its arm (the joint ranges to fit over).
+
+    Raises:
+        RuntimeError: if the loads are not in the basis (fit error above 1e-9 of the largest load).
+    """
+
+    def __init__(self, model: mujoco.MjModel, arm: ArmSpec):
+        data = mujoco.MjData(model)
+        rng = np.random.default_rng(0)
+        lo = np.where(arm.continuous, -math.pi, arm.lower)
+        hi = np.where(arm.continuous, math.pi, arm.upper)
+
+        def loads(q: np.ndarray) -> np.ndarray:  # (k, 4) internal -> (k, 4) internal units (N·m, N/mm·mm...)
+            out = np.empty_like(q)
+            for k, qk in enumerate(q):
+                data.qpos[:] = qk * _TO_SI
+                data.qvel[:] = 0.0
+                mujoco.mj_forward(model, data)
+                out[k] = data.qfrc_bias[:N_JOINTS]
+            return out
+
+        fit_q = rng.uniform(lo, hi, size=(64, N_JOINTS))
+        probe_q = rng.uniform(lo, hi, size=(32, N_JOINTS))
+        fit_loads = loads(fit_q)
+        coef, *_ = np.linalg.lstsq(self._basis(fit_q.T).T, fit_loads, rcond=None)
+        error = np.abs(self._basis(probe_q.T).T @ coef - loads(probe_q)).max()
+        scale = max(np.abs(fit_loads).max(), 1e-12)
+        if error > 1e-9 * scale:
+            raise RuntimeError(f"the model's gravity loads leave the basis [1, cos q3, sin q3, q4 cos q3, q4 sin q3] "
+                               f"by {error:.3g} (largest load {scale:.3g}): GravitySag cannot compensate this model")
+        kp = model.actuator_gainprm[:N_JOINTS, 0]
+        #: (4, 5): sag per basis function, internal units (rad, mm) per joint.
+        self.coef = (coef / kp).T * _FROM_SI[:, None]
+
+    @staticmethod
+    def _basis(q: np.ndarray) -> np.ndarray:
+        """(5, ...) basis functions of joints ``q`` (4, ...) [rad, mm, rad, mm]."""
+        c, s, r = np.cos(q[2]), np.sin(q[2]), q[3]
+        return np.stack([np.ones_like(c), c, s, r * c, r * s])
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        """Sag (4, ...) [rad, mm, rad, mm] at joints ``q`` (4, ...): where the joint settles is target − sag."""
+        return np.tensordot(self.coef, self._basis(np.asarray(q, dtype=np.float64)), axes=1)
 
 
 def build_model(
@@ -459,6 +525,11 @@ class MujocoBackend:
         self._limited = arm.limited_mask
         self._wrap = [i for i in range(N_JOINTS) if arm.continuous[i]]
         self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        #: The servos' static gravity sag (:class:`GravitySag`) of the design (``plant_mass_scale`` 1: what a
+        #: controller knows, not the perturbed plant).
+        design = self.model if params.plant_mass_scale == 1.0 else build_model(
+            arm, timestep=timestep, joint_speeds=self.joint_speeds, params=replace(params, plant_mass_scale=1.0))
+        self.gravity_sag = GravitySag(design, arm)
         self.reset(np.clip(np.zeros(N_JOINTS), self._lo, self._hi))
 
     @classmethod
@@ -571,6 +642,11 @@ class MujocoBackend:
                 q[i] = self._lo[i] + (q[i] - self._lo[i]) % (2.0 * math.pi)
         return q
 
+    def settled_joints(self) -> np.ndarray:
+        """Where the joints come to rest if the commands stop now (4,) [rad, mm, rad, mm]: the servo targets less
+        the static gravity sag at the current joints (:class:`GravitySag`), q1 wrapped. A new array."""
+        return self.targets() - self.gravity_sag(self.joints())
+
     def tip(self) -> np.ndarray:
         """Position (3,) of the ``tip`` site in mm (world frame), a new array."""
         return self.data.site_xpos[self._site] * 1e3
@@ -634,6 +710,7 @@ class MujocoBatch:
         self._hi = np.asarray(backend.arm.upper)[:, None]
         self._limited = np.array([not c for c in backend.arm.continuous])
         self._wrap = [i for i in range(N_JOINTS) if backend.arm.continuous[i]]
+        self.gravity_sag = backend.gravity_sag
 
     def reset(self, idx: np.ndarray, q: np.ndarray) -> None:
         """Put simulations ``idx`` (k,) at rest at ``q`` (4, k) [rad, mm, rad, mm], servo targets at ``q``.
@@ -672,6 +749,16 @@ class MujocoBatch:
             return q
         out[...] = q
         return out
+
+    def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """Where the joints come to rest if the commands stop now (4, N): the servo targets less the gravity sag
+        at the joints ``q`` (4, N; default: read now), as :meth:`MujocoBackend.settled_joints`. A new array."""
+        if q is None:
+            q = self.joints()
+        target = self._act.T * _FROM_SI[:, None]
+        for i in self._wrap:
+            target[i] = self._lo[i, 0] + np.mod(target[i] - self._lo[i, 0], 2.0 * math.pi)
+        return target - self.gravity_sag(q)
 
     def data(self, k: int) -> mujoco.MjData:
         """Simulation ``k``'s whole MjData (a copy: for rendering or inspection)."""
