@@ -26,6 +26,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     n_div: 20
     max_tries: 1000
     trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
+  mujoco_options: null            # backend mujoco: timestep and sph4_env.backends.mujoco.MujocoParams fields; null = defaults
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 1.0e-4           # fine-tuning the clone, as in ppo.yaml
@@ -75,6 +76,7 @@ train:
   log_interval: 1
   progress_bar: true
   verbose: 1
+  plant_variants: null            # MuJoCo domain randomisation: [mujoco_options, ...], sub-env k on plant k mod len; null = one plant
 
 eval:
   freq: 500000                    # env steps between validations

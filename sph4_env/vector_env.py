@@ -16,7 +16,7 @@ stable-baselines3 refuses a Gymnasium ``VectorEnv``: :class:`agents.sb3.SB3VecEn
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from typing import Any, ClassVar
 
@@ -60,6 +60,9 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         max_episode_steps: truncation length (the vector env truncates itself; no TimeLimit wrapper).
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``AutoresetMode.SAME_STEP``.
         observation_mode: must be ``"vector"``; render_mode: must be ``None`` (render a single env).
+        plant_variants: MuJoCo only, domain randomisation: a list of ``mujoco_options`` dicts (each merged over
+            ``mujoco_options``); sub-env ``k`` simulates plant ``k mod len(plant_variants)``, e.g.
+            ``[{}, {"servo_lag": 0.05}, {"plant_mass_scale": 1.5}]`` (``backends.mujoco.MujocoMixture``).
         **env_params: the single env's keywords (``backend``, ``arm``, ``reward_weights``, ``control_period``,
             ``joint_speeds``, ``success_tolerance``, ``task_distribution``, ``mujoco_options``): the fields of
             :class:`~sph4_env.params.EnvParams`, which validates them (an unknown one is a ``TypeError``).
@@ -76,7 +79,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int = 200,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, observation_mode: str = "vector",
-                 render_mode: str | None = None, **env_params):
+                 render_mode: str | None = None, plant_variants: Sequence[Mapping] | None = None, **env_params):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
         if observation_mode != "vector":
@@ -99,8 +102,15 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self.single_observation_space = observation_space()
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
-        #: The batch backend (:func:`sph4_env.backends.make_batch`): N integrators, or N MuJoCo simulations.
-        self.simulation = make_batch(self.params, self.num_envs)
+        if plant_variants is not None and (isinstance(plant_variants, Mapping) or not plant_variants
+                                           or not all(isinstance(v, Mapping) for v in plant_variants)):
+            raise ValueError(f"plant_variants = {plant_variants!r} must be a non-empty list of mujoco_options mappings")
+        if plant_variants is not None and len(plant_variants) > self.num_envs:
+            raise ValueError(f"plant_variants has {len(plant_variants)} plants for num_envs = {self.num_envs}: "
+                             "needs at most one per sub-env")
+        #: The batch backend (:func:`sph4_env.backends.make_batch`): N integrators, or N MuJoCo simulations
+        #: (over several plants with ``plant_variants``).
+        self.simulation = make_batch(self.params, self.num_envs, plant_variants)
 
         n = self.num_envs
         # State as structure of arrays, (joint or coordinate, N): every operation runs on contiguous rows.

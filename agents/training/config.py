@@ -35,7 +35,7 @@ from agents.errors import ConfigError
 from agents.evaluation.trackers import BASELINES
 from agents.imitation import EXPERTS
 from agents.residual import RESIDUAL_EXPERTS
-from sph4_env.arm import DEFAULT_JOINT_SPEEDS
+from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
 from sph4_env.files import atomic_write_text
 from sph4_env.params import BACKENDS, EnvParams
 from sph4_env.task import RewardWeights, TaskDistribution
@@ -109,6 +109,8 @@ class EnvConfig:
     task_distribution: dict = field(default_factory=lambda: {
         "lower": None, "upper": None, "min_length_mm": 50.0, "n_div": 20, "max_tries": 1000,
         "trackable_only": True})
+    #: backend mujoco: ``timestep`` and fields of ``sph4_env.backends.mujoco.MujocoParams``; null = the defaults.
+    mujoco_options: dict | None = None
 
 
 @dataclass
@@ -184,6 +186,10 @@ class TrainSection:
     log_interval: int = _f(10, **AT_LEAST_ONE)  # rollouts between log dumps
     progress_bar: bool = True  # needs tqdm and rich; skipped with a warning without them
     verbose: int = _f(1, low=0, high=2)  # 0: no stdout log
+    #: Domain randomisation of the training envs (backend mujoco, native env): a list of mujoco_options dicts
+    #: merged over env.mujoco_options, sub-env k on plant k mod len (sph4_env.backends.mujoco.MujocoMixture).
+    #: Validation and the final report run env.mujoco_options' plant. null = one plant.
+    plant_variants: list[dict] | None = None
 
 
 @dataclass
@@ -320,8 +326,8 @@ def config_from_dict(data: Mapping | None, base: Config | None = None) -> Config
             if key not in valid:
                 raise ConfigError(f"unknown config key {name}.{key} (valid keys of {name}: {valid})")
             value = _coerce(value, hints[key], f"{name}.{key}")
-            if isinstance(value, dict):  # a mapping key is merged: the fields left out keep their values
-                value = {**getattr(section, key), **value}
+            if isinstance(value, dict) and isinstance(getattr(section, key), dict):  # a mapping key is merged:
+                value = {**getattr(section, key), **value}  # the fields left out keep their values
             setattr(section, key, value)
     _check(cfg)
     return cfg
@@ -343,6 +349,25 @@ def _check_fields(cfg: Config) -> None:
                 if bounds is not None and isinstance(item, (int, float)) and not isinstance(item, bool) \
                         and not bounds.contains(item):
                     raise ConfigError(f"config key {key} = {value!r} is outside the allowed range {bounds}")
+
+
+def _check_plant_variants(cfg: Config) -> None:
+    """``train.plant_variants``: MuJoCo's native env, at most one plant per sub-env, each a buildable model."""
+    variants = cfg.train.plant_variants
+    if cfg.env.backend != "mujoco" or cfg.train.subproc:
+        raise ConfigError("config key train.plant_variants needs env.backend = mujoco and train.subproc = false "
+                          "(the native env simulates the plants side by side)")
+    if not variants or len(variants) > cfg.train.n_envs:
+        raise ConfigError(f"config key train.plant_variants has {len(variants)} plants; needs 1 to train.n_envs = "
+                          f"{cfg.train.n_envs}")
+    from sph4_env.backends.mujoco import MujocoBackend
+
+    base = cfg.env.mujoco_options or {}
+    for i, variant in enumerate(variants):
+        try:
+            MujocoBackend.from_options(PAPER_ARM, cfg.env.control_period, cfg.env.joint_speeds, {**base, **variant})
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"config key train.plant_variants[{i}] = {variant!r}: {err}") from None
 
 
 def _check(cfg: Config) -> None:
@@ -367,6 +392,15 @@ def _check(cfg: Config) -> None:
     if cfg.policy.residual is not None and cfg.train.subproc:
         raise ConfigError("config key policy.residual needs train.subproc = false (the expert reads the native "
                           "batched env)")
+    if cfg.env.mujoco_options and cfg.env.backend == "mujoco":  # a bad option now, not when the envs are built
+        from sph4_env.backends.mujoco import MujocoBackend
+
+        try:
+            MujocoBackend.from_options(PAPER_ARM, cfg.env.control_period, cfg.env.joint_speeds, cfg.env.mujoco_options)
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"config key env.mujoco_options = {cfg.env.mujoco_options!r}: {err}") from None
+    if cfg.train.plant_variants is not None:
+        _check_plant_variants(cfg)
     if cfg.policy.null_features and not cfg.policy.joint_features:
         raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
     try:  # the expert's own validation, reported under the config keys

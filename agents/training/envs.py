@@ -75,7 +75,7 @@ def make_imitation_env(cfg: Config) -> Sph4StraightPathVectorEnv:
     """The native vector env of the warm start: ``bc.n_envs`` sub-envs with the training tolerance, autoreset in
     the same step (the expert takes up a new task as soon as it is installed)."""
     return Sph4StraightPathVectorEnv(cfg.bc.n_envs, autoreset_mode=AutoresetMode.SAME_STEP,
-                                     **env_kwargs(cfg, training=True))
+                                     plant_variants=cfg.train.plant_variants, **env_kwargs(cfg, training=True))
 
 
 def make_train_env(cfg: Config) -> VecNormalize:
@@ -85,8 +85,8 @@ def make_train_env(cfg: Config) -> VecNormalize:
     if cfg.train.subproc and cfg.env.backend == "mujoco":
         venv = SubprocVecEnv([lambda: _single_env(kw) for _ in range(n)])
         venv.seed(seed)
-    else:  # the native batched env (MuJoCo: one mujoco.batch.Batch for all sub-envs)
-        venv = SB3VecEnv(n, seed=seed, **kw)
+    else:  # the native batched env (MuJoCo: one mujoco.batch.Batch per plant, all sub-envs in one call each)
+        venv = SB3VecEnv(n, seed=seed, plant_variants=cfg.train.plant_variants, **kw)
     features = policy_features(cfg)
     if features.enabled:
         venv = PolicyFeaturesVecEnv(venv, features)

@@ -24,6 +24,7 @@ env:
     n_div: 20
     max_tries: 1000
     trackable_only: true
+  mujoco_options: null
 ppo:
   learning_rate: 0.0001
   n_steps: 32
@@ -71,6 +72,7 @@ train:
   log_interval: 10
   progress_bar: true
   verbose: 1
+  plant_variants: null
 eval:
   freq: 500000
   n_tasks: 10

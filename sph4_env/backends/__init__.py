@@ -14,13 +14,14 @@ MuJoCo is imported only when a MuJoCo backend is made: ``import sph4_env`` must 
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 from .analytic import AnalyticBackend, AnalyticBatch
 
 if TYPE_CHECKING:
     from ..params import EnvParams
-    from .mujoco import MujocoBackend, MujocoBatch
+    from .mujoco import MujocoBackend, MujocoBatch, MujocoMixture
 
 __all__ = ["AnalyticBackend", "AnalyticBatch", "make_backend", "make_batch"]
 
@@ -35,10 +36,22 @@ def make_backend(params: EnvParams) -> AnalyticBackend | MujocoBackend:
                                       params.mujoco_options)
 
 
-def make_batch(params: EnvParams, num_envs: int) -> AnalyticBatch | MujocoBatch:
-    """The batch backend of ``params.backend`` for ``num_envs`` sub-envs (MuJoCo: one ``mujoco.batch.Batch``)."""
-    if params.backend == "analytic":
-        return AnalyticBatch(params.arm, params.step_size, num_envs)
-    from .mujoco import MujocoBatch
+def make_batch(params: EnvParams, num_envs: int, plant_variants: Sequence[Mapping] | None = None
+               ) -> AnalyticBatch | MujocoBatch | MujocoMixture:
+    """The batch backend of ``params.backend`` for ``num_envs`` sub-envs (MuJoCo: one ``mujoco.batch.Batch``).
 
-    return MujocoBatch(make_backend(params), num_envs)
+    ``plant_variants`` (MuJoCo only): a list of ``mujoco_options`` dicts, each merged over ``params.mujoco_options``;
+    sub-env ``k`` simulates variant ``k mod len(plant_variants)`` (:class:`~.mujoco.MujocoMixture`).
+    """
+    if params.backend == "analytic":
+        if plant_variants:
+            raise ValueError("plant_variants need backend='mujoco'")
+        return AnalyticBatch(params.arm, params.step_size, num_envs)
+    from .mujoco import MujocoBackend, MujocoBatch, MujocoMixture
+
+    if not plant_variants:
+        return MujocoBatch(make_backend(params), num_envs)
+    base = dict(params.mujoco_options or {})
+    backends = [MujocoBackend.from_options(params.arm, params.control_period, params.joint_speeds,
+                                           {**base, **dict(variant)}) for variant in plant_variants]
+    return MujocoMixture(backends, num_envs)

@@ -98,6 +98,7 @@ __all__ = [
     "GravitySag",
     "MujocoBackend",
     "MujocoBatch",
+    "MujocoMixture",
     "MujocoParams",
     "MujocoRenderer",
     "RenderingUnavailableError",
@@ -776,6 +777,91 @@ class MujocoBatch:
         for name in self.STATE_FIELDS:
             self._batch.bind(name)[:] = state[name]
         self._batch.forward()
+
+
+class MujocoMixture:
+    """Sub-envs spread over several plants (domain randomisation): sub-env ``k`` simulates plant ``k mod P``.
+
+    Each plant is a :class:`MujocoBatch` of its own model (``mujoco.batch.Batch`` steps one model); this class
+    routes the batch interface — ``reset``, ``step``, ``joints``, ``settled_joints``, ``get_state`` /
+    ``set_state``, ``data`` — to them by sub-env index, so the vector env above sees one batch. Interleaving
+    (rather than blocks) keeps the plants mixed in any prefix of the sub-envs.
+
+    Args:
+        backends: One :class:`MujocoBackend` per plant (same arm, control period and joint speeds).
+        num_envs: N ≥ P.
+        nthread: As :class:`MujocoBatch`, for each plant's batch.
+    """
+
+    name = "mujoco"
+
+    def __init__(self, backends: Sequence[MujocoBackend], num_envs: int, nthread: int = 0):
+        plants = len(backends)
+        if plants < 1 or num_envs < plants:
+            raise ValueError(f"num_envs = {num_envs} must be >= the number of plants ({plants}) and there must be one")
+        self.num_envs = int(num_envs)
+        #: Sub-env indices of each plant, (n_p,) each.
+        self.members = [np.arange(p, self.num_envs, plants) for p in range(plants)]
+        self.parts = [MujocoBatch(b, len(m), nthread=nthread) for b, m in zip(backends, self.members)]
+        self._plant = np.arange(self.num_envs) % plants  # sub-env -> plant
+        self._local = np.arange(self.num_envs) // plants  # sub-env -> its row in the plant's batch
+
+    def _split(self, idx: np.ndarray | None):
+        """Per plant: (its batch, the plant's members among ``idx``, their local rows); all if ``idx`` is None."""
+        if idx is None:
+            for part, members in zip(self.parts, self.members):
+                yield part, members, None
+            return
+        idx = np.asarray(idx, dtype=np.int64)
+        for p, part in enumerate(self.parts):
+            mine = idx[self._plant[idx] == p]
+            if len(mine):
+                yield part, mine, self._local[mine]
+
+    def reset(self, idx: np.ndarray, q: np.ndarray) -> None:
+        """As :meth:`MujocoBatch.reset`: simulations ``idx`` (k,) at rest at ``q`` (4, k)."""
+        idx = np.asarray(idx, dtype=np.int64)
+        column = {int(k): j for j, k in enumerate(idx)}
+        for part, mine, local in self._split(idx):
+            part.reset(local, q[:, [column[int(k)] for k in mine]])
+
+    def step(self, action: np.ndarray, idx: np.ndarray | None = None) -> None:
+        """As :meth:`MujocoBatch.step`: ``action`` (4, N) for all sub-envs, simulations ``idx`` stepped."""
+        for part, mine, local in self._split(idx):
+            if idx is None:
+                part.step(action[:, mine])
+            else:
+                sub = np.zeros((N_JOINTS, part.num_envs))
+                sub[:, local] = action[:, mine]
+                part.step(sub, local)
+
+    def joints(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Joints (4, N) [rad, mm, rad, mm], as :meth:`MujocoBatch.joints`."""
+        q = np.empty((N_JOINTS, self.num_envs)) if out is None else out
+        for part, members in zip(self.parts, self.members):
+            q[:, members] = part.joints()
+        return q
+
+    def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """As :meth:`MujocoBatch.settled_joints`, each plant with its own (design) sag model."""
+        q = self.joints() if q is None else q
+        out = np.empty((N_JOINTS, self.num_envs))
+        for part, members in zip(self.parts, self.members):
+            out[:, members] = part.settled_joints(q[:, members])
+        return out
+
+    def data(self, k: int) -> mujoco.MjData:
+        """Sub-env ``k``'s MjData (a copy)."""
+        return self.parts[int(self._plant[k])].data(int(self._local[k]))
+
+    def get_state(self) -> dict[str, dict[str, np.ndarray]]:
+        """``{"plant<p>": that plant's MujocoBatch.get_state()}``."""
+        return {f"plant{p}": part.get_state() for p, part in enumerate(self.parts)}
+
+    def set_state(self, state: dict[str, dict[str, np.ndarray]]) -> None:
+        """Restore :meth:`get_state`."""
+        for p, part in enumerate(self.parts):
+            part.set_state(state[f"plant{p}"])
 
 
 # ============================================================================================== rendering
