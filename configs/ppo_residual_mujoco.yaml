@@ -1,6 +1,7 @@
 # Residual learning on the paper's IK closed loop steered by the servo targets (agents/residual.py): the env takes
 # clip(paper_ik_servo + 0.25 * policy); the policy sees the expert's action and starts as it (output layer at 0),
-# so no imitation; the deviation is paid 4x. Otherwise configs/ppo.yaml's recipe on backend mujoco.
+# so no imitation; the deviation is paid 10x and the exploration noise is 10x smaller than configs/ppo.yaml's
+# (log_std -2.5 -> -4.5). Otherwise configs/ppo.yaml's recipe on backend mujoco, 3 M PPO steps.
 # Ships models/ppo_mujoco/ (python scripts/train.py --config configs/ppo_residual_mujoco.yaml, seed 0).
 # Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
@@ -10,7 +11,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
   reward_weights:                 # sph4_env.task.RewardWeights
-    deviation: 4.0                # per mm from the segment, per step: 4x the default, the residual's one job (docs/experiments.md)
+    deviation: 10.0               # per mm from the segment, per step: 10x the default, the residual's one job (docs/experiments.md)
     singular: 1.0
     limit: 1.0
     action: 0.01
@@ -47,8 +48,8 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
   vf_net_arch: null                # the critic's hidden layers; null = net_arch
   activation: tanh
-  log_std_init: -1.5              # of the residual, which moves at most 0.25 of the full action
-  log_std_final: -3.5             # ceiling on log_std, falling linearly from log_std_init to this (std 0.03); null = none
+  log_std_init: -2.5              # of the residual: a correction of tenths of a mm needs little noise
+  log_std_final: -4.5             # ceiling on log_std, falling linearly from log_std_init to this; null = none
   ortho_init: true
   fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
   joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
