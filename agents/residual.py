@@ -35,7 +35,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 from agents.imitation import BatchExpert, ClosedLoopExpert
 
 __all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "extra_inputs", "residual_space",
-           "servo_error", "zero_actor_output"]
+           "servo_error", "single_env_inputs", "zero_actor_output"]
 
 #: The experts a residual policy can sit on (the names ``policy.residual`` takes).
 RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo")
@@ -65,6 +65,17 @@ def servo_error(settled: np.ndarray, q: np.ndarray, step_size) -> np.ndarray:
     d = np.asarray(settled, np.float64) - np.asarray(q, np.float64)
     d[..., 0] = np.mod(d[..., 0] + np.pi, 2.0 * np.pi) - np.pi
     return (d / np.asarray(step_size, np.float64)).astype(np.float32)
+
+
+def single_env_inputs(expert: ClosedLoopExpert, env: gym.Env, settled: bool) -> tuple[np.ndarray, np.ndarray]:
+    """One env's expert action (4,) float64 and the residual policy's extra inputs (4 or 8,) float32: the action,
+    then with ``settled`` (a ``paper_ik_servo`` policy) the servo error. ``expert`` has been reset on ``env``'s task."""
+    u = env.unwrapped
+    state = u.settled_joints if settled else u.joints
+    action = np.asarray(expert.act(state), dtype=np.float64)
+    if not settled:
+        return action, action.astype(np.float32)
+    return action, np.concatenate([action.astype(np.float32), servo_error(state, u.joints, u.params.step_size)])
 
 
 def residual_space(space: spaces.Box, extra: int = 4) -> spaces.Box:
@@ -128,22 +139,16 @@ class ResidualVecEnv(VecEnvWrapper):
                 self.singles[k].reset(self.envs[k])
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
-        if self.native is not None:
-            q = self.native.q
-            state = self.native.settled_q if self.settled else q
-            step_size = self.native.params.step_size
-        else:
-            q = np.stack([env.unwrapped.joints for env in self.envs])
-            state = np.stack([env.unwrapped.settled_joints for env in self.envs]) if self.settled else q
-            step_size = self.envs[0].unwrapped.params.step_size
-        if self.native is not None:
-            action = self.batch.act(state)
-        else:
-            action = np.stack([e.act(s) for e, s in zip(self.singles, state)])
-        self._expert_action = np.asarray(action, dtype=np.float64)
+        if self.native is None:
+            pairs = [single_env_inputs(e, env, self.settled) for e, env in zip(self.singles, self.envs)]
+            self._expert_action = np.stack([action for action, _ in pairs])
+            return np.concatenate([obs, np.stack([inputs for _, inputs in pairs])], axis=1)
+        q = self.native.q
+        state = self.native.settled_q if self.settled else q
+        self._expert_action = np.asarray(self.batch.act(state), dtype=np.float64)
         parts = [obs, self._expert_action.astype(np.float32)]
         if self.settled:
-            parts.append(servo_error(state, q, step_size))
+            parts.append(servo_error(state, q, self.native.params.step_size))
         return np.concatenate(parts, axis=1)
 
     def reset(self) -> VecEnvObs:
@@ -182,13 +187,8 @@ class ResidualWrapper(gym.Wrapper):
         self._expert_action = np.zeros(4)
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
-        u = self.env.unwrapped
-        state = u.settled_joints if self.settled else u.joints
-        self._expert_action = np.asarray(self.expert.act(state), dtype=np.float64)
-        parts = [obs, self._expert_action.astype(np.float32)]
-        if self.settled:
-            parts.append(servo_error(state, u.joints, u.params.step_size))
-        return np.concatenate(parts)
+        self._expert_action, inputs = single_env_inputs(self.expert, self.env, self.settled)
+        return np.concatenate([obs, inputs])
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)

@@ -184,30 +184,24 @@ class ModelAgent:
 
             self._expert = ClosedLoopExpert()
             self._expert.reset(env)
-            self._expert_state = TRACKER_STATE[self.residual]
 
-    def normalize(self, obs: np.ndarray, *expert_inputs: np.ndarray) -> np.ndarray:
+    def normalize(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
         """The policy's input for a raw observation (..., 24): features appended, a residual policy's expert inputs
-        after them (its action, any servo error: :mod:`agents.residual`), then VecNormalize's."""
+        after them (its action, any servo error: :func:`agents.residual.single_env_inputs`), then VecNormalize's."""
         if self.features.enabled:
             obs = self.features(obs)
-        if expert_inputs:
-            obs = np.concatenate([obs, *(x.astype(np.float32) for x in expert_inputs)], axis=-1)
+        if expert_inputs is not None:
+            obs = np.concatenate([obs, expert_inputs.astype(np.float32)], axis=-1)
         return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
 
     def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
         if self.residual is None:
             action, _ = self.model.predict(self.normalize(obs), deterministic=True)
             return action
-        from agents.residual import combine, servo_error
+        from agents.residual import combine, single_env_inputs
 
-        u = env.unwrapped
-        state = getattr(u, self._expert_state)
-        expert_action = self._expert.act(state)
-        inputs = [expert_action]
-        if self.residual == "paper_ik_servo":
-            inputs.append(servo_error(state, u.joints, u.params.step_size))
-        residual, _ = self.model.predict(self.normalize(obs, *inputs), deterministic=True)
+        expert_action, inputs = single_env_inputs(self._expert, env, self.residual == "paper_ik_servo")
+        residual, _ = self.model.predict(self.normalize(obs, inputs), deterministic=True)
         return combine(expert_action, residual, self.residual_scale)
 
 
