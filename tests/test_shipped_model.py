@@ -1,6 +1,6 @@
-"""The trained model shipped under models/: scripts/evaluate.py --model works on it right after install, and
-it reproduces the default run's own evaluation (models/ppo_analytic/eval/episodes.csv) on the paper's cases;
-evaluating it again never replaces that committed report."""
+"""The trained models shipped under models/ (ppo_analytic: the main job's; ppo_mujoco: the residual policy on
+MuJoCo): scripts/evaluate.py --model works on each right after install, and reproduces the run's own evaluation
+(models/<name>/eval/episodes.csv) on the paper's cases; evaluating it again never replaces that committed report."""
 
 from __future__ import annotations
 
@@ -15,32 +15,38 @@ import pytest
 from agents.evaluation import PAPER_CASES
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "models" / "ppo_analytic"
-MODEL = SHIPPED / "ppo_analytic.zip"
+SHIPPED_MODELS = ("ppo_analytic", "ppo_mujoco")
 
 
-def test_the_shipped_folder_is_complete():
-    for name in ("ppo_analytic.zip", "vecnormalize.pkl", "config.yaml", "README.md", "eval/eval.md",
+@pytest.fixture(params=SHIPPED_MODELS)
+def name(request) -> str:
+    return request.param
+
+
+def test_the_shipped_folder_is_complete(name):
+    shipped = ROOT / "models" / name
+    for file in (f"{name}.zip", "vecnormalize.pkl", "config.yaml", "README.md", "eval/eval.md",
                  "eval/episodes.csv", "summary.json"):
-        assert (SHIPPED / name).is_file(), name
-    assert MODEL.stat().st_size < 2_000_000  # a small zip
+        assert (shipped / file).is_file(), file
+    assert (shipped / f"{name}.zip").stat().st_size < 2_000_000  # a small zip
 
 
-def test_evaluate_the_shipped_model_reproduces_its_recorded_episodes(tmp_path):
+def test_evaluate_the_shipped_model_reproduces_its_recorded_episodes(tmp_path, name):
+    shipped, model = ROOT / "models" / name, ROOT / "models" / name / f"{name}.zip"
     tasks = tmp_path / "paper.json"
     tasks.write_text(json.dumps([dict(c) for c in PAPER_CASES]))
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "evaluate.py"), "--model", str(MODEL), "--tasks",
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "evaluate.py"), "--model", str(model), "--tasks",
                            str(tasks), "--agents", "--out", str(tmp_path / "eval"), "--no-plots", "--json"],
                           capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
-    metrics = result["agents"]["ppo_analytic"]  # a model is named by its file's stem
+    metrics = result["agents"][name]  # a model is named by its file's stem
     assert set(metrics) >= {"success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm",
                             "min_singular_distance", "limit_contacts", "max_joint_step", "episode_length"}
-    with open(SHIPPED / "eval" / "episodes.csv", newline="") as f:  # the paper's cases are tasks 0 and 1
+    with open(shipped / "eval" / "episodes.csv", newline="") as f:  # the paper's cases are tasks 0 and 1
         recorded = [r for r in csv.DictReader(f) if r["agent"] == "model" and int(r["task"]) < 2]
     with open(tmp_path / "eval" / "episodes.csv", newline="") as f:
-        now = [r for r in csv.DictReader(f) if r["agent"] == "ppo_analytic"]
+        now = [r for r in csv.DictReader(f) if r["agent"] == name]
     assert len(recorded) == len(now) == 2
     for old, new in zip(recorded, now):
         assert old["success"] == new["success"] and old["length"] == new["length"]
@@ -57,7 +63,7 @@ def test_evaluating_the_shipped_model_keeps_its_committed_report(tmp_path):
     from agents.evaluation import evaluate
 
     copy = tmp_path / "ppo_analytic"
-    shutil.copytree(SHIPPED, copy)
+    shutil.copytree(ROOT / "models" / "ppo_analytic", copy)
     before = {p.name: p.read_bytes() for p in (copy / "eval").iterdir()}
     with pytest.warns(UserWarning, match="already holds a report"):
         result = evaluate([copy / "ppo_analytic.zip"], [], tasks=[dict(PAPER_CASES[0])], plots=False)
