@@ -5,9 +5,11 @@
   :class:`~sph4_env.arm.ArmSpec`, driven by integrated-velocity servos (masses, gravity, servo lag).
 
 A single-env backend (:func:`make_backend`) has ``reset(q)``, ``advance(action) -> (q, tip)`` (the step),
-``joints()``, ``targets()`` (where the actions have commanded the joints), ``make_renderer()`` and
-``draw(renderer, line_start, line_end, trace)``. A batch backend (:func:`make_batch`) steps N of them as rows:
-``reset(idx, q)``, ``step(action, idx)``, ``joints(out=None)``, ``get_state()`` and ``set_state(state)``.
+``joints()``, ``targets()`` (where the actions have commanded the joints), ``settled_joints()`` (where the
+joints come to rest if the commands stop), ``make_renderer()`` and ``draw(renderer, line_start, line_end,
+trace)``. A batch backend (:func:`make_batch`) steps N of them as rows: ``reset(idx, q)``, ``step(action, idx)``,
+``joints(out=None)``, ``settled_joints(q=None)``, ``get_state()`` and ``set_state(state)``; with
+``plant_variants`` (MuJoCo) the rows run on several models (:class:`~.mujoco.MujocoMixture`).
 
 MuJoCo is imported only when a MuJoCo backend is made: ``import sph4_env`` must not pay for (or require) it.
 """

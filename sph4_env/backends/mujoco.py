@@ -397,8 +397,8 @@ class GravitySag:
     ``load / kp`` below (or beside) its target: 1.45 mm on q2, configuration-dependent on q3 and q4. The loads
     of this arm are exactly ``C · [1, cos q3, sin q3, q4 cos q3, q4 sin q3]`` (q1 turns about the vertical and
     q2 slides along it, so neither changes them; every centre of mass sits at a fixed point of the elevation
-    frame, the rod's shifted by q4). ``C`` is fitted once to MuJoCo's own ``qfrc_bias`` on a grid and checked on
-    random configurations, so a model whose loads leave that basis fails here instead of compensating wrongly.
+    frame, the rod's shifted by q4). ``C`` is fitted once to MuJoCo's own ``qfrc_bias`` at 64 random configurations
+    and checked at 32 more, so a model whose loads leave that basis fails here instead of compensating wrongly.
     It is the servo's sag: a joint resting on a mechanical stop has part of its load carried by the stop.
 
     Args:
@@ -415,7 +415,7 @@ class GravitySag:
         lo = np.where(arm.continuous, -math.pi, arm.lower)
         hi = np.where(arm.continuous, math.pi, arm.upper)
 
-        def loads(q: np.ndarray) -> np.ndarray:  # (k, 4) internal -> (k, 4) internal units (N·m, N/mm·mm...)
+        def loads(q: np.ndarray) -> np.ndarray:  # joints (k, 4) [rad, mm] -> gravity loads (k, 4) [N m, N]
             out = np.empty_like(q)
             for k, qk in enumerate(q):
                 data.qpos[:] = qk * _TO_SI
