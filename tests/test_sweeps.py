@@ -3,6 +3,7 @@ hand computations."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -104,3 +105,29 @@ def test_the_probability_of_improvement_by_hand():
     from scipy.stats import mannwhitneyu
 
     assert probability_of_improvement(a, b)[0] == pytest.approx(mannwhitneyu(a, b).statistic / 1600)
+
+
+def test_the_report_has_the_issues_shape_and_the_hand_computed_statistics(tmp_path):
+    from agents.sweeps.report import TrialResult, summarize, write_report
+
+    base, variant = {}, {"policy.residual_scale": 0.1}
+    success = {0: 0.98, 1: 0.96, 2: 1.0}
+    trials = [TrialResult(base, s, {"success_rate": success[s], "mean_deviation_mm": 0.1 * (s + 1),
+                                    "wall_seconds": 100.0 + s}) for s in (2, 0, 1)]
+    trials += [TrialResult(variant, s, {"success_rate": 0.9, "mean_deviation_mm": 0.5, "wall_seconds": 90.0})
+               for s in (0, 1, 2)]
+    report = summarize(trials, trials_completed_now=4)
+    assert report["trials_completed_now"] == 4 and [c["overrides"] for c in report["configs"]] == [base, variant]
+    first = report["configs"][0]
+    assert first["seeds"] == [0, 1, 2]  # sorted by seed
+    m = first["metrics"]["success_rate"]
+    assert m["values"] == [0.98, 0.96, 1.0] and m["iqm"] == pytest.approx(0.98)  # seeds 0, 1, 2; trimmed mean of 3
+    assert m["ci_low"] <= m["iqm"] <= m["ci_high"]
+    assert set(first["metrics"]) == {"success_rate", "mean_deviation_mm", "wall_seconds"}  # only what trials have
+    poi = report["configs"][1]["probability_of_improvement"]
+    assert poi["value"] == 0.0 and poi["over"] == "base"  # 0.9 < every base seed
+    files = write_report(report, tmp_path / "sweep", title="test sweep")
+    assert json.loads(files["json"].read_text()) == json.loads(json.dumps(report))
+    text = files["markdown"].read_text()
+    assert "## policy.residual_scale=0.1" in text and "Probability of improvement over base" in text
+    assert files["plot"].stat().st_size > 1000
