@@ -31,10 +31,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from agents.errors import ConfigError, UserError
-from agents.training.config import Config, load_config
+from agents.training.config import Config, load_config, read_yaml
 
 __all__ = ["DISTRIBUTIONS", "METRICS", "SweepError", "SweepSpec", "configuration_label", "load_sweep", "nested_overrides",
            "parse_sweep"]
@@ -116,14 +114,7 @@ def load_sweep(path: str | os.PathLike) -> SweepSpec:
         SweepError: a missing file, one that is not YAML or not a mapping, and every error of :func:`parse_sweep`.
     """
     path = Path(path)
-    try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except FileNotFoundError:
-        raise SweepError(f"sweep file {path} does not exist") from None
-    except yaml.YAMLError as err:
-        raise SweepError(f"sweep file {path} is not valid YAML: {str(err).splitlines()[0]}") from None
-    return parse_sweep(data, path)
+    return parse_sweep(read_yaml(path, "sweep file", SweepError), path)
 
 
 def parse_sweep(data: Any, path: str | os.PathLike) -> SweepSpec:

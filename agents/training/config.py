@@ -428,6 +428,17 @@ def _check(cfg: Config) -> None:
                       stacklevel=4)
 
 
+def read_yaml(path: str | os.PathLike, kind: str, error: type[Exception] = ConfigError) -> Any:
+    """The YAML document at ``path``; a missing file or bad YAML raises ``error`` naming the ``kind`` of file."""
+    try:
+        with open(path) as f:
+            return yaml.safe_load(f)
+    except FileNotFoundError:
+        raise error(f"{kind} {path} does not exist") from None
+    except yaml.YAMLError as err:
+        raise error(f"{kind} {path} is not valid YAML: {str(err).splitlines()[0]}") from None
+
+
 def load_config(path: str | os.PathLike | None = None, overrides: Mapping | None = None) -> Config:
     """Defaults <- the YAML file at ``path`` (default ``configs/ppo.yaml``) <- ``overrides`` (same shape).
 
@@ -435,13 +446,7 @@ def load_config(path: str | os.PathLike | None = None, overrides: Mapping | None
         ConfigError: a file that is missing or not YAML, and every error of :func:`config_from_dict`.
     """
     path = Path(path) if path is not None else DEFAULT_CONFIG
-    try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"config file {path} does not exist") from None
-    except yaml.YAMLError as err:
-        raise ConfigError(f"config file {path} is not valid YAML: {str(err).splitlines()[0]}") from None
+    data = read_yaml(path, "config file", ConfigError)
     try:
         cfg = config_from_dict(data)
     except ConfigError as e:
