@@ -77,16 +77,21 @@ def load_tasks(path: str | os.PathLike) -> list[dict]:
     return tasks
 
 
+def _planning(env_kwargs: Mapping | None) -> tuple:
+    """The arm and ``n_div`` the env plans tasks with, from its settings (defaults where they are not given)."""
+    env_kwargs = env_kwargs or {}
+    dist = env_kwargs.get("task_distribution") or {}
+    n_div = dist.n_div if isinstance(dist, TaskDistribution) else TaskDistribution(**dist).n_div
+    return env_kwargs.get("arm") or PAPER_ARM, n_div
+
+
 def check_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> None:
     """Plan every task as the env will (``reset(options=task)``), before any agent runs.
 
     Raises:
         TaskFileError: naming the first task whose joints are outside the limits or that cannot be planned.
     """
-    env_kwargs = env_kwargs or {}
-    dist = env_kwargs.get("task_distribution") or {}
-    n_div = dist.n_div if isinstance(dist, TaskDistribution) else TaskDistribution(**dist).n_div
-    spec = env_kwargs.get("arm") or PAPER_ARM
+    spec, n_div = _planning(env_kwargs)
     for i, task in enumerate(tasks):
         try:
             pinned_task(task["q_initial"], task["q_goal"], spec=spec, n_div=n_div)
@@ -98,10 +103,7 @@ def trackable_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> lis
     """The tasks whose whole segment can be followed on the start's branch (:func:`sph4_env.task.trackable`, on the
     task as planned: a re-planned start counts), in order: the benchmark set of ``evaluate.py --trackable-only``
     (``--n-tasks 400 --seed 99`` keeps 386 of 402)."""
-    env_kwargs = env_kwargs or {}
-    dist = env_kwargs.get("task_distribution") or {}
-    n_div = dist.n_div if isinstance(dist, TaskDistribution) else TaskDistribution(**dist).n_div
-    spec = env_kwargs.get("arm") or PAPER_ARM
+    spec, n_div = _planning(env_kwargs)
     planned = [pinned_task(t["q_initial"], t["q_goal"], spec=spec, n_div=n_div) for t in tasks]
     keep = trackable(np.array([p.q_initial for p in planned]).reshape(-1, 4),
                      np.array([p.start for p in planned]).reshape(-1, 3),

@@ -360,14 +360,19 @@ def _check_plant_variants(cfg: Config) -> None:
     if not variants or len(variants) > cfg.train.n_envs:
         raise ConfigError(f"config key train.plant_variants has {len(variants)} plants; needs 1 to train.n_envs = "
                           f"{cfg.train.n_envs}")
-    from sph4_env.backends.mujoco import MujocoBackend
-
     base = cfg.env.mujoco_options or {}
     for i, variant in enumerate(variants):
-        try:
-            MujocoBackend.from_options(PAPER_ARM, cfg.env.control_period, cfg.env.joint_speeds, {**base, **variant})
-        except (TypeError, ValueError) as err:
-            raise ConfigError(f"config key train.plant_variants[{i}] = {variant!r}: {err}") from None
+        _check_mujoco_options(cfg, {**base, **variant}, f"train.plant_variants[{i}] = {variant!r}")
+
+
+def _check_mujoco_options(cfg: Config, options: Mapping, key: str) -> None:
+    """Build the model of ``options`` now, so a bad option is a ConfigError naming ``key`` before any env exists."""
+    from sph4_env.backends.mujoco import MujocoBackend
+
+    try:
+        MujocoBackend.from_options(PAPER_ARM, cfg.env.control_period, cfg.env.joint_speeds, options)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"config key {key}: {err}") from None
 
 
 def _check(cfg: Config) -> None:
@@ -393,12 +398,7 @@ def _check(cfg: Config) -> None:
         raise ConfigError("config key policy.residual needs train.subproc = false (the expert reads the native "
                           "batched env)")
     if cfg.env.mujoco_options and cfg.env.backend == "mujoco":  # a bad option now, not when the envs are built
-        from sph4_env.backends.mujoco import MujocoBackend
-
-        try:
-            MujocoBackend.from_options(PAPER_ARM, cfg.env.control_period, cfg.env.joint_speeds, cfg.env.mujoco_options)
-        except (TypeError, ValueError) as err:
-            raise ConfigError(f"config key env.mujoco_options = {cfg.env.mujoco_options!r}: {err}") from None
+        _check_mujoco_options(cfg, cfg.env.mujoco_options, f"env.mujoco_options = {cfg.env.mujoco_options!r}")
     if cfg.train.plant_variants is not None:
         _check_plant_variants(cfg)
     if cfg.policy.null_features and not cfg.policy.joint_features:
