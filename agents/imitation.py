@@ -54,6 +54,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -238,6 +239,35 @@ class BatchExpert:
     def act(self, q: np.ndarray) -> np.ndarray:
         """Labels (N, 4) in [-1, 1] for the joints ``q`` (N, 4)."""
         return self._law.act_normalized(q) if self.expert == "clik" else self._law.act(q)
+
+    def get_state(self) -> dict:
+        """The law's per-env state (copies), for a checkpoint: every numpy array of the law and of the
+        ``agents`` objects it holds (its fallback), which is all that its :meth:`reset` and ``act`` change.
+        Not a deepcopy or a pickle of the law: it holds the singular catalogue's generated functions, which
+        neither copies."""
+        return _array_state(self._law)
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state` (the law must be of the same expert and size)."""
+        _set_array_state(self._law, state)
+
+
+def _array_state(obj: Any) -> dict:
+    out: dict[str, Any] = {}
+    for name, value in vars(obj).items():
+        if isinstance(value, np.ndarray):
+            out[name] = value.copy()
+        elif type(value).__module__.startswith("agents.") and hasattr(value, "__dict__"):
+            out[name] = _array_state(value)
+    return out
+
+
+def _set_array_state(obj: Any, state: dict) -> None:
+    for name, value in state.items():
+        if isinstance(value, dict):
+            _set_array_state(getattr(obj, name), value)
+        else:
+            setattr(obj, name, value.copy())
 
 
 def _rollout(venv, expert: BatchExpert, n_episodes: int, seed: int, features: PolicyFeatures | None,

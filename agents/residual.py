@@ -131,6 +131,18 @@ class ResidualVecEnv(VecEnvWrapper):
             raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
         self._expert_action = np.zeros((self.num_envs, 4))
 
+    def get_wrapper_state(self) -> dict:
+        """The expert's state and its last action (copies), for a checkpoint: a resumed run's first step must
+        add the policy's action to the same expert action (:mod:`agents.training.checkpoints`)."""
+        if self.native is None:  # (only the training env, always native when checkpointed, has to resume)
+            raise ValueError("ResidualVecEnv keeps a checkpointable state under the native batched env only")
+        return {"expert_action": self._expert_action.copy(), "expert": self.batch.get_state()}
+
+    def set_wrapper_state(self, state: dict) -> None:
+        """Restore :meth:`get_wrapper_state`."""
+        self._expert_action = state["expert_action"].copy()
+        self.batch.set_state(state["expert"])
+
     def _reset_experts(self, idx) -> None:
         if self.native is not None:
             self.batch.reset(self.native, idx)

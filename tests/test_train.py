@@ -80,13 +80,15 @@ class _Interrupt:
         return Interrupt()
 
 
-@pytest.mark.parametrize("backend", ["analytic", "mujoco"])
-def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path, backend):
+@pytest.mark.parametrize(("backend", "residual"), [("analytic", None), ("mujoco", None), ("analytic", "paper_ik"),
+                                                   ("mujoco", "paper_ik_servo")])
+def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path, backend, residual):
     """Ctrl-C in the middle of a rollout, --resume to the same total: bit-identical policy, optimizer and stats.
 
-    MuJoCo included: the native vector env's get_state/set_state carries the simulations' state."""
+    MuJoCo included: the native vector env's get_state/set_state carries the simulations' state; a residual
+    policy's expert (its per-env state and last action) is in the checkpoint too."""
     cfg = tiny_config(train={"total_timesteps": 2048, "checkpoint_freq": 10**9}, normalize={"norm_reward": True},
-                      env={"backend": backend})
+                      env={"backend": backend}, policy={"residual": residual})
     straight = tmp_path / "straight"
     train.train(cfg, straight)
 

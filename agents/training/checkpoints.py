@@ -45,13 +45,26 @@ _FILES = ("model.zip", "vecnormalize.pkl", "state.pkl")
 
 
 # ============================================================================= state outside the model
+def _stateful_wrappers(vecnorm: VecNormalize) -> list:
+    """The VecEnv wrappers between VecNormalize and the native env that keep state of their own (they have
+    ``get_wrapper_state`` / ``set_wrapper_state``: the residual policy's expert, :class:`agents.residual.ResidualVecEnv`)."""
+    found, venv = [], vecnorm.venv
+    while venv is not None:
+        if hasattr(venv, "get_wrapper_state"):
+            found.append(venv)
+        venv = getattr(venv, "venv", None)
+    return found
+
+
 def env_state(vecnorm: VecNormalize) -> dict:
     """Everything outside the model that the next rollout depends on (copies): VecNormalize's running return,
-    VecMonitor's episode counters and the native vector env's state (``None`` under a ``SubprocVecEnv``)."""
+    VecMonitor's episode counters, the native vector env's state (``None`` under a ``SubprocVecEnv``) and the
+    state of the wrappers that keep one (:func:`_stateful_wrappers`)."""
     adapter = find_native(vecnorm)
     return {"returns": vecnorm.returns.copy(),
             "monitor": {k: copy.deepcopy(getattr(vecnorm.venv, k)) for k in _MONITOR_STATE},
-            "vec_env": adapter.native.get_state() if adapter is not None else None}
+            "vec_env": adapter.native.get_state() if adapter is not None else None,
+            "wrappers": [w.get_wrapper_state() for w in _stateful_wrappers(vecnorm)]}
 
 
 def set_env_state(vecnorm: VecNormalize, state: dict) -> bool:
@@ -64,6 +77,12 @@ def set_env_state(vecnorm: VecNormalize, state: dict) -> bool:
         return False
     adapter.native.set_state(state["vec_env"])
     adapter.continue_stream()  # the adapter must not re-seed on a reset: the stream continues
+    wrappers = _stateful_wrappers(vecnorm)
+    saved = state.get("wrappers")  # (absent in checkpoints written before wrappers kept state)
+    if saved is None or len(saved) != len(wrappers):
+        return False
+    for wrapper, wrapper_state in zip(wrappers, saved):
+        wrapper.set_wrapper_state(wrapper_state)
     return True
 
 
