@@ -5,8 +5,11 @@ A sweep file is YAML with these keys (only ``base`` is required)::
     base: configs/ppo.yaml          # a training config, relative to the sweep file (or absolute)
     set:                            # overrides of every trial, config keys as --set names them
       train.total_timesteps: 2000000
-    grid:                           # config key -> list of values; the Cartesian product is the set of
-      policy.residual_scale: [0.1, 0.25]   # configurations (no grid: one configuration)
+    variants:                       # optional: named sets of overrides, a grid axis of its own ("variant")
+      dagger-of-clik: {}
+      from-scratch: {bc.enabled: false, dagger.enabled: false}
+    grid:                           # config key -> list of values; the Cartesian product (with the variants)
+      policy.residual_scale: [0.1, 0.25]   # is the set of configurations (neither: one configuration)
       env.reward_weights.deviation: [1.0, 4.0]
     seeds: [0, 1, 2, 3, 4]          # train.seed of the trials of every configuration (default [0])
     search:                         # optional: config key -> distribution, sampled by Tune's Optuna search
@@ -14,6 +17,9 @@ A sweep file is YAML with these keys (only ``base`` is required)::
     num_samples: 8                  # with search: sampled configurations
     metric: mean_deviation_mm       # with search: the final evaluation's metric to optimise ...
     mode: min                       # ... and whether lower (min) or higher (max) is better
+
+A search samples its own configurations: it excludes ``grid`` and ``variants``. Every trial's config must keep
+``eval.final`` on: its final evaluation is what the sweep reports.
 
 Config keys are ``SECTION.KEY`` (``SECTION.KEY.FIELD`` for one field of ``env.reward_weights`` or
 ``env.task_distribution``), exactly as ``scripts/train.py --set`` takes them. Unknown keys, unknown config
@@ -34,14 +40,16 @@ from typing import Any
 from agents.errors import ConfigError, UserError
 from agents.training.config import Config, load_config, read_yaml
 
-__all__ = ["DISTRIBUTIONS", "METRICS", "SweepError", "SweepSpec", "configuration_label", "load_sweep", "nested_overrides",
+__all__ = ["DISTRIBUTIONS", "METRICS", "VARIANT", "SweepError", "SweepSpec", "configuration_label", "load_sweep", "nested_overrides",
            "parse_sweep"]
 
 #: The search distributions and their arguments: ``{name: [args]}`` in the sweep file.
 DISTRIBUTIONS = {"uniform": 2, "loguniform": 2, "randint": 2, "choice": None}
 #: The final evaluation's metrics a search can optimise (agents.evaluation's, the model's row).
 METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "episode_length")
-_KEYS = ("base", "set", "grid", "seeds", "search", "num_samples", "metric", "mode")
+_KEYS = ("base", "set", "variants", "grid", "seeds", "search", "num_samples", "metric", "mode")
+#: The pseudo-key of a configuration that names its variant (config keys have a dot; this has none).
+VARIANT = "variant"
 
 
 class SweepError(UserError, ValueError):
@@ -56,6 +64,7 @@ class SweepSpec:
         path: The sweep file.
         base: The training config every trial starts from.
         set: ``{config key: value}`` for every trial.
+        variants: ``{name: {config key: value}}``; the configurations' ``"variant"`` axis, before the grid.
         grid: ``{config key: [values]}``; :meth:`configurations` is their Cartesian product.
         seeds: ``train.seed`` of each configuration's trials.
         search: ``{config key: {distribution: args}}`` (empty: no search).
@@ -66,6 +75,7 @@ class SweepSpec:
     path: Path
     base: Path
     set: dict[str, Any] = field(default_factory=dict)
+    variants: dict[str, dict[str, Any]] = field(default_factory=dict)
     grid: dict[str, list] = field(default_factory=dict)
     seeds: list[int] = field(default_factory=lambda: [0])
     search: dict[str, dict[str, list]] = field(default_factory=dict)
@@ -74,15 +84,22 @@ class SweepSpec:
     mode: str | None = None
 
     def configurations(self) -> list[dict[str, Any]]:
-        """The grid's configurations, ``[{config key: value}]`` in the file's key order (one empty dict without a
-        grid); the ``set`` keys are not repeated in them."""
-        keys = list(self.grid)
-        return [dict(zip(keys, values)) for values in itertools.product(*(self.grid[k] for k in keys))]
+        """The configurations, ``[{"variant": name, config key: value}]``: the variants (if any) crossed with the
+        grid, in the file's order (one empty dict with neither); the ``set`` keys are not repeated in them."""
+        axes = ({VARIANT: list(self.variants)} if self.variants else {}) | self.grid
+        return [dict(zip(axes, values)) for values in itertools.product(*axes.values())]
+
+    def flat_overrides(self, configuration: Mapping[str, Any], seed: int) -> dict[str, Any]:
+        """``{config key: value}`` of one trial: ``set``, then its variant's overrides, then its grid values, then
+        ``train.seed``."""
+        grid = {k: v for k, v in configuration.items() if k != VARIANT}
+        variant = self.variants[configuration[VARIANT]] if VARIANT in configuration else {}
+        return {**self.set, **variant, **grid, "train.seed": seed}
 
     def overrides(self, configuration: Mapping[str, Any], seed: int) -> dict:
-        """The override mapping of one trial (``set``, then the configuration, then ``train.seed``), in the shape
-        :func:`agents.training.load_config` takes."""
-        return nested_overrides({**self.set, **configuration, "train.seed": seed})
+        """The override mapping of one trial (:meth:`flat_overrides`) in the shape :func:`agents.training.load_config`
+        takes."""
+        return nested_overrides(self.flat_overrides(configuration, seed))
 
     def config(self, configuration: Mapping[str, Any], seed: int) -> Config:
         """One trial's full training config."""
@@ -138,6 +155,12 @@ def parse_sweep(data: Any, path: str | os.PathLike) -> SweepSpec:
     if not base.is_absolute():
         base = (path.parent / base) if (path.parent / base).is_file() else base  # beside the file, else the cwd
     set_ = _mapping(data, "set", path)
+    variants = _mapping(data, "variants", path)
+    for name, overrides in variants.items():
+        if not isinstance(name, str) or not name or not isinstance(overrides or {}, Mapping):
+            raise SweepError(f"sweep file {path}: variants must map a name to a mapping of config keys, got "
+                             f"{name!r}: {overrides!r}")
+    variants = {name: dict(overrides or {}) for name, overrides in variants.items()}
     grid = _mapping(data, "grid", path)
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
@@ -149,11 +172,16 @@ def parse_sweep(data: Any, path: str | os.PathLike) -> SweepSpec:
     if len(set(seeds)) != len(seeds):
         raise SweepError(f"sweep file {path}: seeds {seeds} repeat a seed")
     search = {key: _distribution(key, spec, path) for key, spec in _mapping(data, "search", path).items()}
-    both = sorted((set(set_) | set(search)) & set(grid)) or sorted(set(set_) & set(search))
+    if search and (grid or variants):
+        raise SweepError(f"sweep file {path}: search samples its own configurations: drop grid and variants, or "
+                         "the search")
+    variant_keys = {k for overrides in variants.values() for k in overrides}
+    groups = [set(set_), variant_keys, set(grid), set(search)]
+    both = sorted({k for i, a in enumerate(groups) for b in groups[i + 1:] for k in a & b})
     if both:
-        raise SweepError(f"sweep file {path}: config key {both[0]} is given twice (set, grid and search exclude "
-                         "each other)")
-    if "train.seed" in {*set_, *grid, *search}:
+        raise SweepError(f"sweep file {path}: config key {both[0]} is given twice (set, variants, grid and search "
+                         "exclude each other)")
+    if "train.seed" in {*set_, *variant_keys, *grid, *search}:
         raise SweepError(f"sweep file {path}: train.seed is the sweep's own (use seeds: [...])")
     num_samples, metric, mode = data.get("num_samples"), data.get("metric"), data.get("mode")
     if search:
@@ -165,7 +193,7 @@ def parse_sweep(data: Any, path: str | os.PathLike) -> SweepSpec:
             raise SweepError(f"sweep file {path}: search needs mode: min or max, got {mode!r}")
     elif any(v is not None for v in (num_samples, metric, mode)):
         raise SweepError(f"sweep file {path}: num_samples, metric and mode belong to a search; there is none")
-    spec = SweepSpec(path=path, base=base, set=dict(set_), grid={k: list(v) for k, v in grid.items()},
+    spec = SweepSpec(path=path, base=base, set=dict(set_), variants=variants, grid={k: list(v) for k, v in grid.items()},
                      seeds=list(seeds), search=search, num_samples=num_samples if search else 1,
                      metric=metric, mode=mode)
     _check_configs(spec)
@@ -204,11 +232,14 @@ def _check_configs(spec: SweepSpec) -> None:
                    for ends in itertools.product(*(next(iter(d.values())) for d in spec.search.values()))]
     for configuration in spec.configurations():
         for sample in samples:
+            where = f" (configuration {_label({**configuration, **sample})})" if configuration or sample else ""
             try:
-                spec.config({**configuration, **sample}, spec.seeds[0])
+                cfg = spec.config({**configuration, **sample}, spec.seeds[0])
             except ConfigError as err:
-                where = f" (configuration {_label({**configuration, **sample})})" if configuration or sample else ""
                 raise SweepError(f"sweep file {spec.path}{where}: {err}") from None
+            if not cfg.eval.final:
+                raise SweepError(f"sweep file {spec.path}{where}: eval.final is off, but a trial reports its final "
+                                 "evaluation (set eval.final: true)")
 
 
 def _label(configuration: Mapping[str, Any]) -> str:

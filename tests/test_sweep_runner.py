@@ -1,0 +1,161 @@
+"""The sweep runner end to end on a local Ray (issue 16): a two-seed sweep of tiny trainings, its report against the
+trials' own summaries and a hand computation, resume after an interrupt (simulated and by a real SIGINT), a
+search, and the command line's one-line refusals."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from agents.sweeps import init_ray, read_trials, run_sweep, trial_folder, trial_state
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = str(ROOT / "configs" / "ppo_residual.yaml")
+# A training of seconds: no imitation (the residual recipe), 2048 steps, a checkpoint every 1024, 2 final tasks.
+TINY = {"train.total_timesteps": 2048, "train.n_envs": 4, "ppo.n_steps": 128, "ppo.batch_size": 128,
+        "train.checkpoint_freq": 1024, "eval.freq": 0, "eval.final_n_tasks": 2, "eval.final_plots": False,
+        "eval.final_baselines": []}
+VARIANTS = {"scale-0.1": {}, "scale-0.05": {"policy.residual_scale": 0.05}}
+
+
+def write_sweep(folder: Path, **content) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "sweep.yaml"
+    path.write_text(yaml.safe_dump({"base": BASE, "set": TINY, **content}, sort_keys=False))
+    return path
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    import ray
+
+    init_ray()  # one Ray for the module's sweeps (run_sweep leaves a Ray it did not start running)
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def finished(local_ray, tmp_path_factory) -> tuple[Path, dict]:
+    root = tmp_path_factory.mktemp("sweep")
+    report = run_sweep(write_sweep(root / "files", variants=VARIANTS, seeds=[0, 1]), root / "out", progress=None)
+    return root / "out", report
+
+
+def model_metrics(folder: Path) -> dict:
+    return json.loads((folder / "summary.json").read_text())["final_eval"]["model"]
+
+
+def test_a_two_seed_sweep_reports_each_trials_own_final_evaluation(finished):
+    out, report = finished
+    assert report == json.loads((out / "report.json").read_text())
+    assert report["trials_completed_now"] == 4 and [c["label"] for c in report["configs"]] == [
+        "variant='scale-0.1'", "variant='scale-0.05'"]
+    for entry, variant in zip(report["configs"], VARIANTS):
+        assert entry["seeds"] == [0, 1] and entry["overrides"] == {"variant": variant}
+        folders = [trial_folder(out, {"variant": variant}, s) for s in (0, 1)]
+        configs = [yaml.safe_load((f / "config.yaml").read_text()) for f in folders]
+        assert [c["train"]["seed"] for c in configs] == [0, 1]
+        assert configs[0]["policy"]["residual_scale"] == (0.05 if variant == "scale-0.05" else 0.1)
+        for name in ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "episode_length"):
+            m = entry["metrics"][name]
+            assert m["values"] == [model_metrics(f)[name] for f in folders]
+            assert m["iqm"] == pytest.approx(np.mean(m["values"]))  # two values: nothing to trim
+            assert m["ci_low"] <= m["iqm"] <= m["ci_high"]
+        walls = [sum(json.loads((f / "trial.json").read_text())["segments_seconds"]) for f in folders]
+        assert entry["metrics"]["wall_seconds"]["values"] == walls and min(walls) > 0
+    x, y = (c["metrics"]["success_rate"]["values"] for c in report["configs"])
+    pairs = [(a > b) + 0.5 * (a == b) for a in x for b in y]
+    poi = report["configs"][1]["probability_of_improvement"]
+    assert poi["value"] == pytest.approx(np.mean(pairs)) and poi["over"] == "variant='scale-0.1'"
+    assert "## variant='scale-0.05'" in (out / "report.md").read_text() and (out / "report.png").stat().st_size > 1000
+    assert "scipy.stats.bootstrap" in report["statistics"]
+
+
+def test_resume_runs_only_what_is_missing_and_an_interrupted_trial_from_its_checkpoint(finished, tmp_path):
+    original, _ = finished
+    out = tmp_path / "out"
+    shutil.copytree(original, out)
+    interrupted = trial_folder(out, {"variant": "scale-0.05"}, 1)
+    (interrupted / "summary.json").unlink()  # as if killed after its 1024-step checkpoint
+    shutil.rmtree(interrupted / "checkpoints" / "000000002048")
+    (interrupted / "checkpoints" / "latest").write_text("000000001024\n")
+    lost = trial_folder(out, {"variant": "scale-0.1"}, 0)
+    shutil.rmtree(lost)  # as if killed before its first checkpoint
+    kept = [trial_folder(out, {"variant": v}, s) for v, s in (("scale-0.1", 1), ("scale-0.05", 0))]
+    stamps = [(f / "summary.json").stat().st_mtime_ns for f in kept]
+    assert trial_state(interrupted).status == "interrupted" and not lost.exists()
+
+    report = run_sweep(None, out, resume=True, progress=None)
+    assert report["trials_completed_now"] == 2
+    assert [(f / "summary.json").stat().st_mtime_ns for f in kept] == stamps  # not run again
+    assert json.loads((interrupted / "summary.json").read_text())["resumed_from"] == 1024
+    assert len(json.loads((interrupted / "trial.json").read_text())["segments_seconds"]) == 2
+    for folder in (interrupted, lost):  # resumed or rerun, each equals the uninterrupted run (CPU: bit for bit)
+        assert model_metrics(folder) == model_metrics(original / "trials" / folder.name), folder.name
+    again = run_sweep(None, out, resume=True, progress=None)  # nothing left: Ray is not even needed
+    assert again["trials_completed_now"] == 0 and again["configs"] == report["configs"]
+
+
+def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, tmp_path):
+    sweep = write_sweep(tmp_path / "files", set={**TINY, "train.total_timesteps": 8192}, seeds=[0])
+    out = tmp_path / "out"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "sweep.py"), str(sweep), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env)
+    deadline = time.time() + 120
+    while not list(out.glob("trials/*/checkpoints/latest")) and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr[-2000:]
+    assert f"finish with --resume {out}" in stderr
+    (state,) = read_trials(out)
+    assert state.status == "interrupted"
+    stopped_at = int((state.folder / "checkpoints" / "latest").read_text())
+    assert 0 < stopped_at < 8192
+
+    report = run_sweep(None, out, resume=True, progress=None)
+    assert report["trials_completed_now"] == 1
+    summary = json.loads((state.folder / "summary.json").read_text())
+    assert summary["resumed_from"] == stopped_at and summary["num_timesteps"] == 8192
+
+
+def test_a_search_samples_its_configurations_with_optuna_and_names_the_best(local_ray, tmp_path):
+    sweep = write_sweep(tmp_path / "files", seeds=[0], num_samples=2, metric="mean_deviation_mm", mode="min",
+                        search={"ppo.learning_rate": {"loguniform": [1e-5, 1e-3]},
+                                "policy.residual_scale": {"choice": [0.05, 0.1]}})
+    report = run_sweep(sweep, tmp_path / "out", progress=None)
+    assert len(report["configs"]) == 2 and report["trials_completed_now"] == 2
+    for entry in report["configs"]:
+        assert 1e-5 <= entry["overrides"]["ppo.learning_rate"] <= 1e-3
+        assert entry["overrides"]["policy.residual_scale"] in (0.05, 0.1)
+    best = min(report["configs"], key=lambda c: c["metrics"]["mean_deviation_mm"]["iqm"])
+    assert report["search"]["best"]["label"] == best["label"]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["bad.yaml"], "sweep.py: error: sweep file bad.yaml: unknown key 'sedes'"),
+    (["--resume", "."], "not a sweep folder (it has no sweep.yaml)"),
+    ([], "name a sweep file"),
+    (["good.yaml", "--out", "taken"], "holds a sweep already: --resume"),
+    (["good.yaml", "--max-concurrent", "0"], "max_concurrent = 0 must be >= 1"),
+])
+def test_the_command_line_refuses_mistakes_with_one_line_before_any_trial(tmp_path, args, message):
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump({"base": BASE, "sedes": [0]}))
+    (tmp_path / "good.yaml").write_text(yaml.safe_dump({"base": BASE}))
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "taken" / "sweep.yaml").write_text("base: x\n")
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep.py"), *args], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120, check=False)
+    assert done.returncode == 2 and message in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    assert not (tmp_path / "sweeps").exists()
