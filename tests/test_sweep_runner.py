@@ -79,6 +79,8 @@ def test_a_two_seed_sweep_reports_each_trials_own_final_evaluation(finished):
     assert poi["value"] == pytest.approx(np.mean(pairs)) and poi["over"] == "variant='scale-0.1'"
     assert "## variant='scale-0.05'" in (out / "report.md").read_text() and (out / "report.png").stat().st_size > 1000
     assert "scipy.stats.bootstrap" in report["statistics"]
+    (call,) = report["sweep"]["calls"]
+    assert call["trials_completed"] == 4 and call["wall_seconds"] > 0 and report["sweep"]["trials_done"] == 4
 
 
 def test_resume_runs_only_what_is_missing_and_an_interrupted_trial_from_its_checkpoint(finished, tmp_path):
@@ -104,6 +106,7 @@ def test_resume_runs_only_what_is_missing_and_an_interrupted_trial_from_its_chec
         assert model_metrics(folder) == model_metrics(original / "trials" / folder.name), folder.name
     again = run_sweep(None, out, resume=True, progress=None)  # nothing left: Ray is not even needed
     assert again["trials_completed_now"] == 0 and again["configs"] == report["configs"]
+    assert [c["trials_completed"] for c in again["sweep"]["calls"]] == [4, 2, 0]  # the sweep's history
 
 
 def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, tmp_path):

@@ -45,8 +45,28 @@ def test_a_grid_expands_to_its_cartesian_product_and_each_trial_to_its_config(tm
     assert load_sweep(sweep(tmp_path)).configurations() == [{}]
 
 
+def test_variants_are_a_grid_axis_of_named_override_sets(tmp_path):
+    spec = load_sweep(sweep(tmp_path, set={"train.total_timesteps": 1000}, seeds=[1],
+                            variants={"expert": {}, "scratch": {"policy.residual": None, "policy.residual_scale": 0.5}},
+                            grid={"ppo.n_epochs": [2, 5]}))
+    configurations = spec.configurations()
+    assert configurations == [{"variant": v, "ppo.n_epochs": n} for v in ("expert", "scratch") for n in (2, 5)]
+    assert spec.flat_overrides(configurations[3], 1) == {"train.total_timesteps": 1000, "policy.residual": None,
+                                                         "policy.residual_scale": 0.5, "ppo.n_epochs": 5,
+                                                         "train.seed": 1}
+    cfg = spec.config(configurations[3], 1)
+    assert (cfg.policy.residual, cfg.policy.residual_scale, cfg.ppo.n_epochs) == (None, 0.5, 5)
+    assert spec.config(configurations[0], 1).policy.residual == "paper_ik"  # the base's
+    assert configuration_label(configurations[1]) == "variant='expert', ppo.n_epochs=5"
+
+
 @pytest.mark.parametrize(("content", "message"), [
-    ({"grdi": {}}, r"unknown key 'grdi' \(valid: \['base', 'set', 'grid'"),
+    ({"grdi": {}}, r"unknown key 'grdi' \(valid: \['base', 'set', 'variants', 'grid'"),
+    ({"variants": {"a": {"ppo.n_epochs": 3}}, "grid": {"ppo.n_epochs": [3, 4]}}, "config key ppo.n_epochs is given twice"),
+    ({"variants": {"a": [1]}}, "variants must map a name to a mapping of config keys"),
+    ({"variants": {"a": {}}, "search": {"ppo.learning_rate": {"uniform": [1e-5, 1e-3]}}, "num_samples": 2,
+      "metric": "success_rate", "mode": "max"}, "search samples its own configurations: drop grid and variants"),
+    ({"variants": {"quiet": {"eval.final": False}}}, r"configuration variant='quiet'\): eval.final is off"),
     ({"grid": {"ppo.learnin_rate": [1e-4]}}, r"configuration ppo.learnin_rate=0.0001\): .*unknown config key ppo.learnin_rate"),
     ({"grid": {"ppo.learning_rate": [1e-4, -1.0]}}, r"configuration ppo.learning_rate=-1.0\): .*outside the allowed range"),
     ({"grid": {"ppo.learning_rate": []}}, "grid.ppo.learning_rate must be a non-empty list"),
@@ -126,6 +146,10 @@ def test_the_report_has_the_issues_shape_and_the_hand_computed_statistics(tmp_pa
     assert set(first["metrics"]) == {"success_rate", "mean_deviation_mm", "wall_seconds"}  # only what trials have
     poi = report["configs"][1]["probability_of_improvement"]
     assert poi["value"] == 0.0 and poi["over"] == "base"  # 0.9 < every base seed
+    later = report["configs"][1]["metrics"]
+    assert later["mean_deviation_mm"]["improvement_over_first"]["value"] == 0.0  # 0.5 mm > 0.1, 0.2, 0.3: worse
+    assert later["wall_seconds"]["improvement_over_first"]["value"] == 1.0  # 90 s < 100, 101, 102 s: lower is better
+    assert "improvement_over_first" not in first["metrics"]["success_rate"]
     files = write_report(report, tmp_path / "sweep", title="test sweep")
     assert json.loads(files["json"].read_text()) == json.loads(json.dumps(report))
     text = files["markdown"].read_text()

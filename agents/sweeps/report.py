@@ -3,7 +3,7 @@ and each configuration's probability of improvement over the first on success ra
 
 :func:`summarize` turns finished trials into the ``report.json`` object; :func:`write_report` writes
 ``report.json``, ``report.md`` and ``report.png`` (one panel per metric: IQM and interval per configuration, the
-seeds as dots) into the sweep folder, each atomically.
+seeds as grey dots) into the sweep folder, each atomically.
 """
 
 from __future__ import annotations
@@ -46,7 +46,9 @@ def summarize(trials: Sequence[TrialResult], *, trials_completed_now: int, stati
 
     Configurations keep the order of their first trial; a metric some trial lacks is left out of its
     configuration. ``probability_of_improvement`` (configurations after the first): ``{"metric": "success_rate",
-    "over": label of the first, "value", "ci_low", "ci_high"}``.
+    "over": label of the first, "value", "ci_low", "ci_high"}``; and every metric of those configurations has
+    ``"improvement_over_first": {"value", "ci_low", "ci_high"}``, the same on that metric (lower is better for
+    :data:`LOWER_IS_BETTER`).
     """
     groups: dict[str, list[TrialResult]] = {}
     for trial in trials:
@@ -65,11 +67,15 @@ def summarize(trials: Sequence[TrialResult], *, trials_completed_now: int, stati
         configs.append(entry)
     first = configs[0] if configs else None
     for entry in configs[1:]:
-        if "success_rate" in entry["metrics"] and "success_rate" in first["metrics"]:
-            p, low, high = probability_of_improvement(entry["metrics"]["success_rate"]["values"],
-                                                      first["metrics"]["success_rate"]["values"], reps=reps, seed=seed)
-            entry["probability_of_improvement"] = {"metric": "success_rate", "over": first["label"], "value": p,
-                                                   "ci_low": low, "ci_high": high}
+        for name, m in entry["metrics"].items():
+            if name in first["metrics"]:
+                p, low, high = probability_of_improvement(m["values"], first["metrics"][name]["values"],
+                                                          higher_is_better=name not in LOWER_IS_BETTER, reps=reps,
+                                                          seed=seed)
+                m["improvement_over_first"] = {"value": p, "ci_low": low, "ci_high": high}
+        if "improvement_over_first" in entry["metrics"].get("success_rate", {}):
+            entry["probability_of_improvement"] = {"metric": "success_rate", "over": first["label"],
+                                                   **entry["metrics"]["success_rate"]["improvement_over_first"]}
     return {"configs": configs, "trials_completed_now": int(trials_completed_now), "confidence": CONFIDENCE,
             "statistics": statistics}
 
@@ -79,11 +85,17 @@ def _markdown(report: Mapping, title: str) -> str:
              (f"IQM (interquartile mean) over seeds with its {report['confidence']:.0%} bootstrap interval "
               f"({report['statistics']}); trials completed in this call: {report['trials_completed_now']}."), ""]
     for entry in report["configs"]:
-        lines += [f"## {entry['label']}", "", f"seeds: {', '.join(map(str, entry['seeds']))}", "",
-                  "| metric | per seed | IQM | 95 % CI |", "|---|---|---|---|"]
+        later = entry is not report["configs"][0]
+        head = "| metric | per seed | IQM | 95 % CI |" + (" P(better than the first) [95 % CI] |" if later else "")
+        lines += [f"## {entry['label']}", "", f"seeds: {', '.join(map(str, entry['seeds']))}", "", head,
+                  "|---|---|---|---|" + ("---|" if later else "")]
         for name, m in entry["metrics"].items():
             values = ", ".join(f"{v:.4g}" for v in m["values"])
-            lines.append(f"| {name} | {values} | {m['iqm']:.4g} | [{m['ci_low']:.4g}, {m['ci_high']:.4g}] |")
+            row = f"| {name} | {values} | {m['iqm']:.4g} | [{m['ci_low']:.4g}, {m['ci_high']:.4g}] |"
+            poi_m = m.get("improvement_over_first")
+            if later:
+                row += f" {poi_m['value']:.2f} [{poi_m['ci_low']:.2f}, {poi_m['ci_high']:.2f}] |" if poi_m else " — |"
+            lines.append(row)
         poi = entry.get("probability_of_improvement")
         if poi:
             lines += ["", (f"Probability of improvement over {poi['over']} on {poi['metric']}: {poi['value']:.3f} "
@@ -101,19 +113,27 @@ def _plot(report: Mapping, path: Path, title: str) -> Path:
     from agents.evaluation.report import save_png
 
     names = [n for n in REPORT_METRICS if any(n in e["metrics"] for e in report["configs"])]
-    fig, axes = plt.subplots(1, max(len(names), 1), figsize=(3.2 * max(len(names), 1), 3.6), squeeze=False)
     labels = [e["label"] for e in report["configs"]]
-    for ax, name in zip(axes[0], names):
-        for k, entry in enumerate(report["configs"]):
+    cols = min(3, max(len(names), 1))
+    rows = -(-max(len(names), 1) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, (0.9 + 0.35 * len(labels)) * rows + 0.6),
+                             squeeze=False)
+    for k, ax in enumerate(axes.flat):
+        if k >= len(names):
+            ax.set_visible(False)
+            continue
+        name = names[k]
+        for i, entry in enumerate(report["configs"]):
             m = entry["metrics"].get(name)
             if m is None:
                 continue
-            ax.errorbar([m["iqm"]], [k], xerr=[[m["iqm"] - m["ci_low"]], [m["ci_high"] - m["iqm"]]], fmt="o",
+            ax.errorbar([m["iqm"]], [i], xerr=[[m["iqm"] - m["ci_low"]], [m["ci_high"] - m["iqm"]]], fmt="o",
                         color="C0", capsize=3)
-            ax.plot(m["values"], [k] * len(m["values"]), ".", color="0.5", ms=4)
+            ax.plot(m["values"], [i] * len(m["values"]), ".", color="0.5", ms=4)
         ax.set_title(name + (" (lower better)" if name in LOWER_IS_BETTER else ""), fontsize=9)
+        ax.set_ylim(len(labels) - 0.5, -0.5)  # the first configuration on top
         ax.set_yticks(range(len(labels)))
-        ax.set_yticklabels(labels if ax is axes[0][0] else [""] * len(labels), fontsize=7)
+        ax.set_yticklabels(labels if k % cols == 0 else [""] * len(labels), fontsize=7)
         ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

@@ -10,6 +10,7 @@ The sweep folder::
     sweep.yaml, base.yaml     the sweep as run: its file (``base: base.yaml``) and the resolved base config
     trials/<hash>-seed<s>/    one training run folder per trial, plus trial.json (agents.sweeps.trials)
     tune/                     Ray Tune's experiment state and trial logs, one experiment per call
+    calls.json                each call: start, parallelism, wall time of its Tune experiments, trials finished
     report.json, report.md, report.png
 
 Local by default (``ray.init()`` on this machine: as many trials at once as its CPUs hold, each reserving
@@ -29,6 +30,7 @@ resume from their checkpoints.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import os
@@ -44,9 +46,12 @@ from agents.errors import UserError
 from agents.sweeps.report import summarize, write_report
 from agents.sweeps.spec import SweepError, SweepSpec, configuration_label, load_sweep
 from agents.sweeps.trials import STOP_FILE, TRIALS, read_trials, run_trial, trial_folder, trial_of, trial_state
+from sph4_env.files import atomic_write_text
 
 __all__ = ["STATISTICS", "SweepInterrupted", "SweepTrialsFailed", "init_ray", "run_sweep"]
 
+#: The sweep folder's record of the calls that worked on it.
+CALLS = "calls.json"
 #: Where the statistics come from (the report says it): see agents.sweeps.stats for why not rliable.
 STATISTICS = "scipy.stats.bootstrap, percentile intervals over seeds; rliable 1.2 does not import beside pandas 3"
 
@@ -94,6 +99,7 @@ def run_sweep(sweep: str | os.PathLike | SweepSpec | None, out: str | os.PathLik
     (out / STOP_FILE).unlink(missing_ok=True)
 
     done_before = {s.folder for s in read_trials(out) if s.status == "done"}
+    started = datetime.now(UTC).isoformat(timespec="seconds")
     runner = _TuneRun(ray, tune, address, spec, out, cpus_per_trial, max_concurrent, say)
     try:
         if spec.search:
@@ -106,9 +112,12 @@ def run_sweep(sweep: str | os.PathLike | SweepSpec | None, out: str | os.PathLik
     done = [s for s in states if s.status == "done"]
     report = summarize([s.result for s in _in_spec_order(spec, done)],
                        trials_completed_now=len({s.folder for s in done} - done_before), statistics=STATISTICS)
+    calls = _record_call(out, {"started": started, "wall_seconds": runner.wall,
+                               "trials_completed": report["trials_completed_now"], "max_concurrent": max_concurrent,
+                               "cpus_per_trial": cpus_per_trial, "address": address or "local",
+                               "interrupted": runner.interrupted, "failed": len(runner.failed)})
     report["sweep"] = {"file": str(out / "sweep.yaml"), "trials": runner.total, "trials_done": len(done),
-                       "wall_seconds_this_call": runner.wall, "max_concurrent": max_concurrent,
-                       "cpus_per_trial": cpus_per_trial, "address": address or "local"}
+                       "wall_seconds": sum(c["wall_seconds"] for c in calls), "calls": calls}
     if spec.search:
         report["search"] = {"metric": spec.metric, "mode": spec.mode, "num_samples": spec.num_samples,
                             "best": _best(report, spec)}
@@ -119,6 +128,19 @@ def run_sweep(sweep: str | os.PathLike | SweepSpec | None, out: str | os.PathLik
         raise SweepTrialsFailed(f"{len(runner.failed)} trial(s) failed ({'; '.join(runner.failed)}); the report has "
                                 f"the others; --resume {out} runs the failed ones again")
     return report
+
+
+def _record_call(out: Path, call: dict) -> list[dict]:
+    """Append this call to ``out/calls.json`` (the sweep's history: when, how parallel, how long the Tune
+    experiments ran, what they finished) and return the whole history."""
+    path = out / CALLS
+    try:
+        calls = json.loads(path.read_text())
+    except (OSError, ValueError):
+        calls = []
+    calls.append(call)
+    atomic_write_text(path, json.dumps(calls, indent=2) + "\n")
+    return calls
 
 
 def _prepare(sweep: str | os.PathLike | SweepSpec | None, out: Path, resume: bool) -> SweepSpec:
@@ -145,7 +167,7 @@ def _prepare(sweep: str | os.PathLike | SweepSpec | None, out: Path, resume: boo
     if spec.search:
         content |= {"num_samples": spec.num_samples, "metric": spec.metric, "mode": spec.mode}
     text = f"# {spec.path} as run, {datetime.now(UTC):%Y-%m-%d %H:%M} UTC (base: {spec.base})\n"
-    own.write_text(text + yaml.safe_dump({k: v for k, v in content.items() if v}, sort_keys=False))
+    atomic_write_text(own, text + yaml.safe_dump({k: v for k, v in content.items() if v}, sort_keys=False))
     return load_sweep(own)
 
 
