@@ -152,6 +152,7 @@ def test_a_search_samples_its_configurations_with_optuna_and_names_the_best(loca
     ([], "name a sweep file"),
     (["good.yaml", "--out", "taken"], "holds a sweep already: --resume"),
     (["good.yaml", "--max-concurrent", "0"], "max_concurrent = 0 must be >= 1"),
+    (["good.yaml", "--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster there"),
 ])
 def test_the_command_line_refuses_mistakes_with_one_line_before_any_trial(tmp_path, args, message):
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump({"base": BASE, "sedes": [0]}))

@@ -35,6 +35,7 @@ import logging
 import math
 import os
 import signal
+import socket
 import time
 from collections.abc import Callable, Mapping
 from datetime import UTC, datetime
@@ -93,6 +94,10 @@ def run_sweep(sweep: str | os.PathLike | SweepSpec | None, out: str | os.PathLik
         from ray import tune
     except ImportError:
         raise UserError("a sweep runs on Ray Tune: pip install -e '.[sweep]'") from None
+    joined = False
+    if address is not None and not ray.is_initialized():  # a cluster that is not there fails before any file
+        init_ray(address)
+        joined = True
     out = Path(out).absolute()
     spec = _prepare(sweep, out, resume)
     say = progress or (lambda line: None)
@@ -101,6 +106,7 @@ def run_sweep(sweep: str | os.PathLike | SweepSpec | None, out: str | os.PathLik
     done_before = {s.folder for s in read_trials(out) if s.status == "done"}
     started = datetime.now(UTC).isoformat(timespec="seconds")
     runner = _TuneRun(ray, tune, address, spec, out, cpus_per_trial, max_concurrent, say)
+    runner.started_ray = joined
     try:
         if spec.search:
             runner.search()
@@ -177,6 +183,13 @@ def init_ray(address: str | None = None) -> None:
     is running; call it first to keep one Ray across several sweeps (then shut it down yourself)."""
     import ray
 
+    host, colon, port = (address or "").rpartition(":")
+    if colon and host and port.isdigit() and "://" not in address:  # Ray would wait minutes on a closed port
+        try:
+            socket.create_connection((host, int(port)), timeout=5).close()
+        except OSError as err:
+            raise UserError(f"--address {address}: no Ray cluster there ({err}); start one with "
+                            "`ray start --head --port PORT`") from None
     # Trials must run in the caller's working directory (relative paths of a config), not Tune's trial folder.
     env = {"RAY_CHDIR_TO_TRIAL_DIR": "0"}
     os.environ.update(env)
