@@ -84,6 +84,13 @@ def _markdown(report: Mapping, title: str) -> str:
     lines = [f"# {title}", "",
              (f"IQM (interquartile mean) over seeds with its {report['confidence']:.0%} bootstrap interval "
               f"({report['statistics']}); trials completed in this call: {report['trials_completed_now']}."), ""]
+    for call in report.get("sweep", {}).get("calls", []):  # (run_sweep adds the sweep's history)
+        at_once = call["max_concurrent"] or "as many as the CPUs hold"
+        lines.append(f"- call at {call['started']}: {call['trials_completed']} trial(s) finished in "
+                     f"{call['wall_seconds']:.0f} s of Tune experiments, {at_once} at once, {call['cpus_per_trial']:g} "
+                     f"CPU(s) per trial, Ray {call['address']}" + (", interrupted" if call["interrupted"] else ""))
+    if report.get("sweep", {}).get("calls"):
+        lines.append("")
     for entry in report["configs"]:
         later = entry is not report["configs"][0]
         head = "| metric | per seed | IQM | 95 % CI |" + (" P(better than the first) [95 % CI] |" if later else "")
