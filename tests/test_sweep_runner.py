@@ -77,7 +77,9 @@ def test_a_two_seed_sweep_reports_each_trials_own_final_evaluation(finished):
     pairs = [(a > b) + 0.5 * (a == b) for a in x for b in y]
     poi = report["configs"][1]["probability_of_improvement"]
     assert poi["value"] == pytest.approx(np.mean(pairs)) and poi["over"] == "variant='scale-0.1'"
-    assert "## variant='scale-0.05'" in (out / "report.md").read_text() and (out / "report.png").stat().st_size > 1000
+    markdown = (out / "report.md").read_text()
+    assert "## variant='scale-0.05'" in markdown and "- call at " in markdown and "4 trial(s) finished" in markdown
+    assert (out / "report.png").stat().st_size > 1000
     assert "scipy.stats.bootstrap" in report["statistics"]
     (call,) = report["sweep"]["calls"]
     assert call["trials_completed"] == 4 and call["wall_seconds"] > 0 and report["sweep"]["trials_done"] == 4
