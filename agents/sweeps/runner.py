@@ -290,6 +290,9 @@ class _TuneRun:
             init_ray(self.address)
             self.started_ray = True
         logging.getLogger("ray.tune.tune").addFilter(_no_restore_hint)  # (adding it again changes nothing)
+        # Tune's newer console output prints its config box and a TensorBoard hint even at verbose=0; the classic
+        # one is silent there, and the progress callback below prints one line per trial instead.
+        os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
         stop_file = self.out / STOP_FILE
         callback = _progress_callback(self.tune, self.say, stop_file, self)
         run_config = self.tune.RunConfig(name=f"{datetime.now(UTC):%Y%m%d-%H%M%S}", storage_path=str(self.out / "tune"),
