@@ -46,7 +46,16 @@ import yaml
 from agents.errors import UserError
 from agents.sweeps.report import summarize, write_report
 from agents.sweeps.spec import SweepError, SweepSpec, configuration_label, load_sweep
-from agents.sweeps.trials import STOP_FILE, TRIALS, read_trials, run_trial, trial_folder, trial_of, trial_state
+from agents.sweeps.trials import (
+    STOP_FILE,
+    TRIALS,
+    read_json,
+    read_trials,
+    run_trial,
+    trial_folder,
+    trial_of,
+    trial_state,
+)
 from sph4_env.files import atomic_write_text
 
 __all__ = ["STATISTICS", "SweepInterrupted", "SweepTrialsFailed", "init_ray", "run_sweep"]
@@ -140,10 +149,7 @@ def _record_call(out: Path, call: dict) -> list[dict]:
     """Append this call to ``out/calls.json`` (the sweep's history: when, how parallel, how long the Tune
     experiments ran, what they finished) and return the whole history."""
     path = out / CALLS
-    try:
-        calls = json.loads(path.read_text())
-    except (OSError, ValueError):
-        calls = []
+    calls = read_json(path) or []
     calls.append(call)
     atomic_write_text(path, json.dumps(calls, indent=2) + "\n")
     return calls

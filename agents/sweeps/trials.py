@@ -33,8 +33,8 @@ from agents.sweeps.report import TrialResult
 from agents.sweeps.spec import METRICS, SweepSpec, configuration_label, nested_overrides
 from sph4_env.files import atomic_write_text
 
-__all__ = ["STOP_FILE", "TRIALS", "TrialState", "plain", "read_trials", "run_trial", "trial_folder", "trial_of",
-           "trial_state"]
+__all__ = ["STOP_FILE", "TRIALS", "TrialState", "plain", "read_json", "read_trials", "run_trial", "trial_folder",
+           "trial_of", "trial_state"]
 
 #: The sweep folder's subfolder of trial folders, and its stop request.
 TRIALS, STOP_FILE = "trials", "STOP"
@@ -72,8 +72,8 @@ class TrialState:
 def trial_state(folder: str | Path) -> TrialState:
     """Read a trial folder (see the module docstring); never raises for a half-written one (it is ``"new"``)."""
     folder = Path(folder)
-    info = _read_json(folder / "trial.json") or {}
-    summary = _read_json(folder / "summary.json") or {}
+    info = read_json(folder / "trial.json") or {}
+    summary = read_json(folder / "summary.json") or {}
     model = (summary.get("final_eval") or {}).get("model")
     if info and model:
         metrics = {name: float(model[name]) for name in METRICS if name in model}
@@ -91,7 +91,8 @@ def read_trials(out: str | Path) -> list[TrialState]:
     return sorted((s for s in states if s.info), key=lambda s: (s.info.get("created", ""), s.folder.name))
 
 
-def _read_json(path: Path) -> dict | None:
+def read_json(path: Path) -> Any:
+    """The JSON document at ``path``, or ``None`` if it is missing or cut short (a file being written)."""
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError):
