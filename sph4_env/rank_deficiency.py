@@ -197,9 +197,18 @@ class _Model:
             else:
                 names += [f"P_{i}", f"K_{i}"]
         names += [f"A_{k}" for k in range(len(self.params))]
+        # Irrational numbers in Φ (sin(7π/18), √3: a joint of a larger model substituted at such an angle)
+        # become constant generators N_k with 50-digit values, handled like a joint fixed at an irrational
+        # angle (KS/KC): zero tests at 50 digits, never an exact rational approximation.
+        jac = sp.Matrix(phi).jacobian([jl.symbol for jl in active])
+        jac_entries = [[sp.expand(sp.expand_trig(jac[r, c])) for r in range(self.rows)] for c in range(len(active))]
+        numbers = sorted({a for col in jac_entries for e in col for a in e.atoms(sp.Function, sp.Pow, sp.NumberSymbol)
+                          if a.is_number and not a.is_Rational}, key=sp.default_sort_key)
+        names += [f"N_{k}" for k in range(len(numbers))]
         self.R, *gens = ring(names, sp.QQ, sp.polys.orderings.lex)
         g = dict(zip(names, gens))
         self.param_gens = [g[f"A_{k}"] for k in range(len(self.params))]
+        self.numbers = {g[f"N_{k}"]: mpmath.mpf(sp.N(a, _PREC)) for k, a in enumerate(numbers)}
         self.circles = []
         for i, jl in enumerate(active):
             if jl.revolute:
@@ -231,12 +240,13 @@ class _Model:
                 sym_map[jl.symbol] = sp.Symbol(f"P_{i}")
         for k, p in enumerate(self.params):
             sym_map[p] = sp.Symbol(f"A_{k}")
-        jac = sp.Matrix(phi).jacobian([jl.symbol for jl in active])
+        for k, a in enumerate(numbers):
+            sym_map[a] = sp.Symbol(f"N_{k}")
         self.columns = []
         for c in range(len(active)):
             col = []
             for r in range(self.rows):
-                e = sp.expand(sp.expand_trig(jac[r, c])).xreplace(sym_map)
+                e = jac_entries[c][r].xreplace(sym_map)
                 # Kept raw (not reduced modulo C² + S² = 1): determinants of raw entries keep the
                 # product structure that factorisation needs; reduction comes after, factor by factor.
                 col.append(self.R.from_expr(e) if e != 0 else self.R.zero)
@@ -884,7 +894,7 @@ class _Solver:
 
     def limit_branch(self, combo: Sequence[tuple[int, bool]]) -> _Branch:
         """Root branch with the given joints held at their (upper if flag else lower) limits."""
-        br = _Branch(frozenset(i for i, _ in combo), {}, {}, {}, [])
+        br = _Branch(frozenset(i for i, _ in combo), {}, dict(self.model.numbers), {}, [])
         for i, upper in combo:
             jl = self.model.joints[i]
             value = jl.upper if upper else jl.lower
@@ -908,7 +918,7 @@ def _analyse(phi: Sequence, joints: Sequence[sp.Symbol], limits: Mapping | None)
     systems = 0
 
     if n < m:  # fewer joints than coordinates: rank < m everywhere
-        raw.append((1, _Branch(frozenset(), {}, {}, {}, [])))
+        raw.append((1, _Branch(frozenset(), {}, dict(model.numbers), {}, [])))
     else:
         for k in range(n - m + 1):  # k joints at limits, n - k >= m free
             for subset in itertools.combinations(limited, k):
