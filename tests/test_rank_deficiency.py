@@ -10,7 +10,7 @@ import pytest
 import sympy as sp
 
 from sph4_env.rank_deficiency import analyse
-from sph4_env.reference_models import anthropomorphic_arm, fingertip_7dof, planar_two_link
+from sph4_env.reference_models import anthropomorphic_arm, planar_two_link
 from sph4_env.singular import find_singular_sets
 
 
@@ -57,6 +57,24 @@ def test_anthropomorphic_arm_elbow_and_shoulder():
     assert np.allclose(ratios, ratios[0])
 
 
+def test_irrational_numbers_in_phi():
+    """Numbers such as √3 or sin(7π/18) in Φ (a larger model's joint substituted at such an angle) are
+    handled at 50 digits: the anthropomorphic arm with a2 = √3, a3 = cos(π/9) gives the elbow sets and the
+    shoulder relation, as the symbolic arm does at those lengths."""
+    phi, (t1, t2, t3), limits = anthropomorphic_arm()
+    a2, a3 = sp.symbols("a2 a3", positive=True)
+    numeric = [e.subs({a2: sp.sqrt(3), a3: sp.cos(sp.pi / 9)}) for e in phi]
+    sets = find_singular_sets(numeric, [t1, t2, t3], limits)
+    assert _constant_sets(sets) == {(("theta3", 0.0),), (("theta3", math.pi),)}
+    (shoulder,) = [s for s in sets if s.relations]
+    (rel,) = shoulder.relations
+    expected = math.sqrt(3) * sp.cos(t2) + math.cos(math.pi / 9) * sp.cos(t2 + t3)
+    f = sp.lambdify((t2, t3), rel / expected)
+    rng = np.random.default_rng(1)
+    ratios = [f(*rng.uniform(-3, 3, 2)) for _ in range(20)]
+    assert np.allclose(ratios, ratios[0], rtol=1e-9)
+
+
 def test_inert_joint_is_left_out():
     x, y, z, w = sp.symbols("x y z w")
     result = analyse([x, y, z], [x, y, z, w], {x: (0, 1), y: (0, 1), z: (0, 1), w: (0, 1)})
@@ -81,8 +99,8 @@ def test_bad_input(phi, joints, limits, match):
 
 # ------------------------------------------------------------------ the second seed's 7-DOF model
 @pytest.fixture(scope="module")
-def fingertip():
-    return analyse(*fingertip_7dof())
+def fingertip(fingertip_analysis):
+    return fingertip_analysis
 
 
 def _has(sets, wanted: dict, type_: int | None = None) -> bool:
