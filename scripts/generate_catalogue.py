@@ -1,21 +1,40 @@
-"""Regenerate the shipped singular-set catalogue of the paper's arm (sph4_env/data/singular_catalogue.json).
+"""Regenerate the shipped symbolic data: the paper arm's singular-set catalogue and the second seed's envelope sets.
 
-Run after changing the analysis (sph4_env/rank_deficiency.py) or the paper arm's numbers
-(sph4_env/arm.py); tests/test_singular.py fails until the shipped file matches a fresh derivation.
+Writes sph4_env/data/singular_catalogue.json (the spherical arm, a few seconds) and
+sph4_env/data/envelope_7dof.json (the 7-DOF fingertip model's singular sets, its outer-boundary patches and
+each patch's sweep sets, ~80 s). Run after changing the analysis (sph4_env/rank_deficiency.py), the paper
+arm's numbers (sph4_env/arm.py) or the envelope's sampling (sph4_env/envelope.py); tests/test_singular.py and
+tests/test_envelope.py fail until the shipped files match a fresh derivation.
 
-    python scripts/generate_catalogue.py
+    python scripts/generate_catalogue.py                # both
+    python scripts/generate_catalogue.py --only arm     # or: --only envelope
 """
 
 from __future__ import annotations
+
+import argparse
 
 from sph4_env.singular import catalogue, write_shipped_catalogue
 
 
 def main() -> None:
-    path = write_shipped_catalogue()
-    catalogue.cache_clear()
-    cat = catalogue()
-    print(f"wrote {path}: {len(cat)} sets, {len(cat.minimal_sets())} not implied by another")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--only", choices=("arm", "envelope"), help="regenerate one file only")
+    args = parser.parse_args()
+    if args.only in (None, "arm"):
+        path = write_shipped_catalogue()
+        catalogue.cache_clear()
+        cat = catalogue()
+        print(f"wrote {path}: {len(cat)} sets, {len(cat.minimal_sets())} not implied by another")
+    if args.only in (None, "envelope"):
+        from sph4_env.envelope import envelope_data, write_shipped_envelope_data
+
+        path = write_shipped_envelope_data()
+        envelope_data.cache_clear()
+        data = envelope_data()
+        print(f"wrote {path}: {len(data.sets)} sets ({len(data.minimal())} not implied), {len(data.patches)} "
+              f"outer-boundary patches swept into {sum(len(v) for v in data.sweep.values())} sweep sets "
+              f"({data.seconds['fingertip_analysis']:g} s + {data.seconds['sweep_analyses']:g} s of analysis)")
 
 
 if __name__ == "__main__":
