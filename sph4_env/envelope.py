@@ -36,6 +36,17 @@ The pipeline (second seed, sections 4–5):
 
 Lengths are in the units of eq. 26 (the seed names none; upper arm 20, forearm 15, hand 10), angles in
 radians unless a name says degrees. ``scripts/plot_envelope.py`` draws all of it.
+
+Reconstructed from the OCR'd seed (each checked in ``tests/test_envelope.py``):
+
+* eq. 26's first row: the sign inside its s8 term (see :func:`~sph4_env.reference_models.fingertip_7dof`);
+* the worked sweep of section 5: the printed patch [35 cos u cos v, 35 cos u sin v, 35 sin v] and the
+  Jacobian printed beside it agree with each other, but from them the rank condition cannot give ζ4 or ζ5;
+  the patch is the hemisphere [35 cos u cos v, 35 sin u cos v, 35 sin v] (y's u and v exchanged, and with
+  them row 2's u and v entries of the Jacobian), and its "−θ ≤ v" is 0 ≤ v (v = 0 in ζ6 can only be a
+  limit): with both, the analysis gives ζ1 … ζ6;
+* the translations' range: the seed gives none for the 9-DOF model but its example's ±1.5
+  (``SWEEP_LIMIT``).
 """
 
 from __future__ import annotations

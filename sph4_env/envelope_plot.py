@@ -54,9 +54,10 @@ PATCH_COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", 
 class EnvelopePlotOptions:
     """The drawing's sizes on top of the computation's (:class:`~sph4_env.envelope.EnvelopeOptions`)."""
 
-    dpi: int = 110
-    boundary_points: int = 30_000  # boundary samples drawn in a 3-D envelope panel
-    slab_points: int = 40_000  # cloud points drawn per cross-section
+    dpi: int = 80
+    boundary_points: int = 15_000  # boundary samples drawn in a 3-D envelope panel
+    slab_points: int = 20_000  # cloud points drawn per cross-section
+    trace_points: int = 25_000  # trace points drawn per cross-section and singularity type
     elev: float = 22.0
     azim: float = -58.0
 
@@ -186,7 +187,7 @@ def draw_envelope(env: Envelope, val: Validation, path: Path, opts: EnvelopePlot
         types = np.array([env.samples.sets[o].type for o in section.owners])
         for t in sorted(set(types)):
             sel = types == t
-            tr = section.points[sel][_subsample(int(sel.sum()), 60_000, rng)]
+            tr = section.points[sel][_subsample(int(sel.sum()), opts.trace_points, rng)]
             ax.scatter(tr[:, 0], tr[:, 1], s=0.25, color=plt.get_cmap(TYPE_COLORMAPS.get(t, "viridis"))(0.35),
                        alpha=0.6, rasterized=True, label=f"traces of type-{t} surfaces")
         line = _closed(env.profiles[z])
@@ -275,7 +276,9 @@ def _markdown(report: dict) -> str:
         out += ["", (f"**Outer boundary**: {len(r['patches'])} patches (a greedy cover of the direction bins by "
                      f"constant-coordinate sets; boundary bins whose maximum no patch attains in the bin or a "
                      f"neighbour: {r['bins_not_covered_by_patches']}):"), ""]
-        out += ["| patch | set | share of directions |", "|---|---|---|"]
+        out.append("| patch | set | share of the direction bins in which it attains the boundary (patches "
+                   "meeting at an edge share bins) |")
+        out.append("|---|---|---|")
         for p in r["patches"][:12]:
             ident = f"#{p['set']}" + (f" × sweep set #{p['sweep_set']}" if p["sweep_set"] is not None else "")
             out.append(f"| {ident} | {p['label']} | {100 * p['solid_angle_fraction']:.2f} % |")

@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -178,3 +181,32 @@ def test_envelope_against_monte_carlo(which, small):
         assert top.fixed == {"q6": 0.0, "q7": 0.0, "q8": 0.0} and env.boundary.patches[0].solid_angle_fraction > 0.5
         np.testing.assert_allclose(val.planes[0].envelope, 45.0, atol=0.05)
         np.testing.assert_allclose(val.planes[1].envelope, math.sqrt(45**2 - 20**2), atol=0.05)
+
+
+def test_plot_envelope_writes_images_and_report(tmp_path, small):
+    from sph4_env.envelope_plot import EnvelopePlotOptions, plot_envelope
+
+    report = plot_envelope(tmp_path / "out", small, EnvelopePlotOptions(dpi=40, boundary_points=3000, slab_points=3000))
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == ["envelope.json", "envelope.md", "envelope_7dof.png", "envelope_7dof_surfaces.png",
+                     "envelope_9dof.png"]  # and no temporary file left behind
+    for name in names[2:]:
+        assert (tmp_path / "out" / name).read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+    assert json.loads((tmp_path / "out" / "envelope.json").read_text()) == json.loads(json.dumps(report))
+    seven = report["models"]["7-DOF"]
+    assert seven["patches"][0]["label"] == "q6 = 0, q7 = 0, q8 = 0" and seven["outside"] == 0
+    assert [p["z"] for p in seven["planes"]] == [0.0, 20.0]
+    assert "| z = 20 |" in (tmp_path / "out" / "envelope.md").read_text()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--cloud", "0"], "positive whole count"),
+    (["--plane-cloud", "lots"], "expected a count"),
+    (["--planes", "0", "0"], "distinct heights"),
+])
+def test_plot_envelope_cli_refuses_bad_input(tmp_path, args, message):
+    script = Path(__file__).resolve().parents[1] / "scripts" / "plot_envelope.py"
+    proc = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "out"), *args], capture_output=True,
+                          text=True, timeout=60, check=False)
+    assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
