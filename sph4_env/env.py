@@ -82,9 +82,12 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     are :class:`~sph4_env.params.EnvParams`' (``env.unwrapped.params.reach`` is R).
 
     With ``observation_mode="goal"`` the space is a ``Dict`` with ``observation`` (the 24 values),
-    ``achieved_goal`` (tip / R) and ``desired_goal`` (goal / R), and :meth:`compute_reward` recomputes the
-    reward for any goal from ``achieved_goal``, ``desired_goal`` and ``info["line_start"]`` (vectorized),
-    as SB3's HER needs.
+    ``achieved_goal`` = [tip, segment start] / R and ``desired_goal`` = [goal, segment start] / R (6 values
+    each: the goal is the segment, and the start travels with it so that a relabelled goal — a later
+    ``achieved_goal`` of the same episode — still names the line to follow), and :meth:`compute_reward`
+    recomputes the reward for any goal from the two goals alone (vectorized; ``info`` is not read), as
+    SB3's ``HerReplayBuffer`` with its defaults (no info dicts kept) and Gymnasium-Robotics' ``GoalEnv``
+    expect. ``info["line_start"]`` (mm) is still there.
 
     ## Rewards
     ``r = −w_dev·deviation_mm − w_sing·singular_penalty − w_lim·limit_penalty − w_act·mean(a²)
@@ -175,7 +178,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         if observation_mode == "vector":
             self.observation_space = vector
         else:
-            goal = spaces.Box(-1.0, 1.0, (3,), np.float32)
+            goal = spaces.Box(-1.0, 1.0, (6,), np.float32)  # [point, segment start] / R
             self.observation_space = spaces.Dict({"observation": vector, "achieved_goal": goal, "desired_goal": goal})
 
         self.task: Task | None = None
@@ -336,9 +339,12 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         }
         if self.observation_mode == "goal":
             r = self.params.reach
+            a = self._a
             obs = {"observation": obs,
-                   "achieved_goal": np.array([tip[0] / r, tip[1] / r, tip[2] / r], dtype=np.float32),
-                   "desired_goal": np.array([self._b[0] / r, self._b[1] / r, self._b[2] / r], dtype=np.float32)}
+                   "achieved_goal": np.array([tip[0] / r, tip[1] / r, tip[2] / r, a[0] / r, a[1] / r, a[2] / r],
+                                             dtype=np.float32),
+                   "desired_goal": np.array([self._b[0] / r, self._b[1] / r, self._b[2] / r, a[0] / r, a[1] / r,
+                                             a[2] / r], dtype=np.float32)}
         return obs, info
 
 
@@ -355,31 +361,37 @@ class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
             raise ValueError("Sph4StraightPathGoalEnv needs observation_mode='goal'")
         super().__init__(**kwargs)
 
-    def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
-        """The reward of ``observation_mode="goal"``, for any goal (vectorized; what HER relabels with).
+    def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """The reward of ``observation_mode="goal"``, for any goal, from the goals alone (vectorized).
 
         ``r = −w_dev·deviation_mm − dist_mm / length_mm + w_succ·[dist ≤ success_tolerance]``: the
-        deviation of the tip from the line from ``info["line_start"]`` to the (possibly relabelled) goal,
-        its distance to that goal relative to the line's length, and the success bonus.
+        deviation of the tip from the line from the desired goal's segment start to its point, the tip's
+        distance to that point relative to the line's length, and the success bonus. What HER relabels
+        with: a relabelled ``desired_goal`` is a later ``achieved_goal`` of the episode, whose start is the
+        episode's, so the reward is that of the same line ending at the relabelled point.
 
         Args:
-            achieved_goal, desired_goal: (..., 3) tip and goal scaled by 1/R, as in the observation.
-            info: one info dict or a sequence of them (one per row), each with ``line_start`` (3,) in mm.
+            achieved_goal: (..., 6) [tip, segment start] / R, as in the observation.
+            desired_goal: (..., 6) [goal, segment start] / R.
+            info: ignored (accepted for the ``GoalEnv`` signature; SB3's HER passes a list of dicts, or
+                nothing useful when it keeps none).
         Returns:
             (...) float64 rewards.
         """
         reach = self.params.reach
-        achieved = np.asarray(achieved_goal, dtype=np.float64) * reach
-        desired = np.asarray(desired_goal, dtype=np.float64) * reach
-        if isinstance(info, dict):
-            start = np.asarray(info["line_start"], dtype=np.float64)
-        else:
-            start = np.array([i["line_start"] for i in info], dtype=np.float64).reshape(achieved.shape)
-        axis = desired - start
+        achieved = np.asarray(achieved_goal, dtype=np.float64)
+        desired = np.asarray(desired_goal, dtype=np.float64)
+        if achieved.shape[-1:] != (6,) or desired.shape[-1:] != (6,):
+            raise ValueError(f"achieved_goal and desired_goal must end in 6 values ([point, segment start] / R), "
+                             f"got shapes {achieved.shape} and {desired.shape}")
+        tip = achieved[..., :3] * reach
+        goal = desired[..., :3] * reach
+        start = desired[..., 3:] * reach
+        axis = goal - start
         length2 = np.maximum(np.sum(axis * axis, axis=-1), 1e-12)
-        t = np.clip(np.sum((achieved - start) * axis, axis=-1) / length2, 0.0, 1.0)
-        deviation = np.linalg.norm(achieved - (start + t[..., None] * axis), axis=-1)
-        dist = np.linalg.norm(desired - achieved, axis=-1)
+        t = np.clip(np.sum((tip - start) * axis, axis=-1) / length2, 0.0, 1.0)
+        deviation = np.linalg.norm(tip - (start + t[..., None] * axis), axis=-1)
+        dist = np.linalg.norm(goal - tip, axis=-1)
         w = self.weights
         return -w.deviation * deviation - dist / np.sqrt(length2) + w.success * (dist <= self.success_tolerance)
 

@@ -146,11 +146,11 @@ def test_one_parameter_object_feeds_every_consumer():
     assert env.params.reach == arm.d1 + arm.d4 + arm.upper[1] + arm.upper[3] == 860.0
     features = PolicyFeatures(joint=True, params=env.params)
     assert features.joint_step == env.params.step_size
-    goal = np.array([0.1, 0.2, 0.3])
-    info = {"line_start": (0.0, 0.0, 300.0)}
-    x = np.array([1.0, 0.0, 0.0]) / env.params.reach  # 1 mm along x, in goal units
-    reward_in = env.compute_reward(goal + 2.9 * x, goal, info)
-    reward_out = env.compute_reward(goal + 3.1 * x, goal, info)
+    start = np.array([0.0, 0.0, 300.0]) / env.params.reach
+    goal = np.r_[0.1, 0.2, 0.3, start]  # [point, segment start] / R
+    x = np.r_[1.0, 0.0, 0.0, 0.0, 0.0, 0.0] / env.params.reach  # 1 mm along x, in goal units
+    reward_in = env.compute_reward(goal + 2.9 * x, goal, {})
+    reward_out = env.compute_reward(goal + 3.1 * x, goal, {})
     assert reward_in - reward_out > env.params.reward_weights.success - 1.0  # the 3 mm ball of these params
     with pytest.raises(TypeError, match=r"unknown env parameter\(s\) \['speed'\]"):
         EnvParams.from_kwargs(speed=1.0)

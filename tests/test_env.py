@@ -158,13 +158,19 @@ def test_infeasible_pinned_segment_says_why():
 
 def test_goal_mode_compute_reward_matches_step_reward():
     env = gym.make("Sph4StraightPath-v0", observation_mode="goal")
-    env.reset(seed=8)
+    obs, info = env.reset(seed=8)
     u = env.unwrapped
+    reach = u.params.reach
+    np.testing.assert_allclose(obs["achieved_goal"][3:] * reach, info["line_start"], atol=1e-3)  # mm, float32
+    np.testing.assert_allclose(obs["desired_goal"][3:], obs["achieved_goal"][3:])
     for _ in range(20):
         obs, r, _term, _trunc, info = env.step(env.action_space.sample())
-        assert r == pytest.approx(float(u.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)))
-    batch = u.compute_reward(np.stack([obs["achieved_goal"]] * 5), np.stack([obs["desired_goal"]] * 5), [info] * 5)
+        # from the goals alone: no info (SB3's HerReplayBuffer keeps none by default)
+        assert r == pytest.approx(float(u.compute_reward(obs["achieved_goal"], obs["desired_goal"], None)))
+    batch = u.compute_reward(np.stack([obs["achieved_goal"]] * 5), np.stack([obs["desired_goal"]] * 5), [{}] * 5)
     assert batch.shape == (5,) and np.allclose(batch, r)
+    with pytest.raises(ValueError, match=r"must end in 6 values"):
+        u.compute_reward(obs["achieved_goal"][:3], obs["desired_goal"][:3], None)
 
 
 def test_rgb_array_renders_the_arm_headless():
