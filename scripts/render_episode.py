@@ -1,50 +1,104 @@
-"""Drive the geometric expert through Sph4StraightPath-v0 on a task and save frames (PNG) of the episode.
+"""Run one episode of any agent or trained model on a task and save it as an MP4 and/or PNG frames.
 
-    python scripts/render_episode.py --out frames/ [--q-initial 100 120 110 30 --q-goal 10 40 -15 120]
+    python scripts/render_episode.py --video case0.mp4                                  # the geometric expert
+    python scripts/render_episode.py --agent models/ppo_mujoco/ppo_mujoco.zip --video mujoco.mp4
+    python scripts/render_episode.py --agent paper_ik --backend mujoco --case 1 --video ik.mp4
+    python scripts/render_episode.py --out frames/ --every 5 --q-initial 100 120 110 30 --q-goal 10 40 -15 120
 
-Writes ``frame_XXXX.png`` every ``--every`` steps plus ``last.png``, and prints the tracking figures.
-Needs matplotlib (``pip install "sph4-env[plot]"``) only to write PNGs; the frames come from the env.
+--agent is a baseline (geometric, clik, paper_ik, paper_ik_servo) or a model zip of a training run (its run
+config's env settings are used, its backend unless --backend names one). The task is a paper case (--case,
+default 0) or --q-initial/--q-goal (paper units: degrees and mm). --video writes an MP4 through Gymnasium's
+RecordVideo (needs the video extra: pip install "sph4-env[video]"); --out writes frame_XXXX.png every --every
+steps plus last.png (needs matplotlib: the plot extra). Without either, frames go to frames/. Prints the
+episode's tracking figures.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
 
-import gymnasium as gym
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
-import sph4_env  # noqa: F401 - registers the env
-from agents.geometric import PlanFollower
+from agents.cli import ArgumentParser
+from agents.evaluation import BASELINES, PAPER_CASES, build_agents, make_eval_env, record_video, run_episode
+from agents.evaluation.trackers import read_run_config
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--q-initial", nargs=4, type=float, default=[100, 120, 110, 30], metavar="Q")
-    parser.add_argument("--q-goal", nargs=4, type=float, default=[10, 40, -15, 120], metavar="Q")
-    parser.add_argument("--out", type=Path, default=Path("frames"))
-    parser.add_argument("--every", type=int, default=5, help="save every N-th frame")
-    args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
-    env = gym.make("Sph4StraightPath-v0", render_mode="rgb_array")
-    env.reset(seed=0, options={"q_initial": args.q_initial, "q_goal": args.q_goal})
-    u = env.unwrapped
-    follower = PlanFollower(u.task.plan, u.joint_speeds, u.control_period)
-    deviations, step = [], 0
-    while True:
-        _, _, term, trunc, info = env.step(follower.act(u.joints))
-        deviations.append(info["deviation_mm"])
-        step += 1
-        if step % args.every == 0:
-            plt.imsave(args.out / f"frame_{step:04d}.png", env.render())
-        if term or trunc:
-            break
-    plt.imsave(args.out / "last.png", env.render())
-    print(f"{step} steps, success={info['is_success']}, mean deviation {sum(deviations) / len(deviations):.2f} mm, "
-          f"max {max(deviations):.2f} mm; frames in {args.out}/")
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    parser = ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--agent", default="geometric",
+                        help=f"a baseline ({', '.join(BASELINES)}) or a trained model's .zip (default geometric)")
+    parser.add_argument("--backend", choices=("analytic", "mujoco"), help="default: the model's, else analytic")
+    parser.add_argument("--case", type=int, choices=range(len(PAPER_CASES)), default=0, help="paper case (default 0)")
+    parser.add_argument("--q-initial", nargs=4, type=float, metavar="Q", help="task start, paper units (with --q-goal)")
+    parser.add_argument("--q-goal", nargs=4, type=float, metavar="Q", help="task end, paper units")
+    parser.add_argument("--video", type=Path, help="write the episode as this .mp4")
+    parser.add_argument("--out", type=Path, help="folder for PNG frames")
+    parser.add_argument("--every", type=int, default=5, help="save every N-th frame (with --out)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the env's reset")
+    args = parser.parse_args(argv)
+    if (args.q_initial is None) != (args.q_goal is None):
+        parser.error("--q-initial and --q-goal go together")
+    if args.video is not None and args.video.suffix.lower() != ".mp4":
+        parser.error(f"--video {args.video} must end in .mp4")
+    if args.every < 1:
+        parser.error(f"--every {args.every} must be >= 1")
+    is_model = args.agent.endswith(".zip")
+    if not is_model and args.agent not in BASELINES:
+        parser.error(f"--agent {args.agent!r} is neither a baseline ({', '.join(BASELINES)}) nor a model .zip")
+    if is_model and not Path(args.agent).is_file():
+        parser.error(f"--agent {args.agent}: no such model file")
+    if args.video is None and args.out is None:
+        args.out = Path("frames")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> dict:
+    args = parse_args(argv)
+    is_model = args.agent.endswith(".zip")
+    (agent,) = build_agents([args.agent] if is_model else [], [] if is_model else [args.agent])
+    env_kwargs = dict((read_run_config(args.agent) or {}).get("env") or {}) if is_model else {}
+    task = (PAPER_CASES[args.case] if args.q_initial is None
+            else {"q_initial": list(args.q_initial), "q_goal": list(args.q_goal)})
+    env = make_eval_env({**env_kwargs, "render_mode": "rgb_array"}, args.backend)
+    try:
+        if args.video is not None:
+            path, record = record_video(env, agent, task, args.video, seed=args.seed)
+            print(f"wrote {path}")
+        if args.out is not None:
+            record = _frames(env, agent, task, args.out, args.every, args.seed)
+            print(f"wrote frames to {args.out}/")
+    finally:
+        env.close()
+    print(f"{agent.name} on {env.unwrapped.backend}: {record.length} steps, success={record.success}, mean deviation "
+          f"{record.mean_deviation_mm:.2f} mm, largest {record.max_deviation_mm:.2f} mm")
+    return {"length": record.length, "success": record.success, "mean_deviation_mm": record.mean_deviation_mm}
+
+
+def _frames(env, agent, task, out: Path, every: int, seed: int):
+    """PNG frames every ``every`` steps and ``last.png``, from a wrapper around the episode runner's env."""
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+
+    class Frames(gym.Wrapper):
+        steps = 0
+
+        def step(self, action):
+            result = self.env.step(action)
+            self.steps += 1
+            if self.steps % every == 0:
+                plt.imsave(out / f"frame_{self.steps:04d}.png", self.env.render())
+            return result
+
+    framed = Frames(env)
+    record = run_episode(framed, agent, task, seed=seed)
+    plt.imsave(out / "last.png", env.render())
+    return record
 
 
 if __name__ == "__main__":

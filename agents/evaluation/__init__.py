@@ -13,11 +13,12 @@ run folders). ``scripts/evaluate.py`` and ``scripts/plot_learning_curves.py`` ar
 """
 
 from agents.evaluation.episodes import METRICS, EpisodeRecord, make_eval_env, run_agents, run_episode, summarize
-from agents.evaluation.report import plot_case, report_folder, write_report
+from agents.evaluation.report import plot_case, record_video, report_folder, write_report
 from agents.evaluation.runner import evaluate
 from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks, load_tasks
 from agents.evaluation.trackers import BASELINES, DEFAULT_BASELINES, ClikAgent, GeometricAgent, ModelAgent, build_agents
 
 __all__ = ["BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "METRICS", "PAPER_CASES", "ClikAgent", "EpisodeRecord",
            "GeometricAgent", "ModelAgent", "build_agents", "check_tasks", "default_tasks", "evaluate", "load_tasks",
-           "make_eval_env", "plot_case", "report_folder", "run_agents", "run_episode", "summarize", "write_report"]
+           "make_eval_env", "plot_case", "record_video", "report_folder", "run_agents", "run_episode", "summarize",
+           "write_report"]

@@ -1,7 +1,8 @@
 """The evaluation report: ``eval.md`` (a markdown table), ``eval.csv`` (one row per agent), ``episodes.csv`` (one
 row per agent and episode), and PNG plots of one task (``path_3d.png``: each agent's tip path against the
-segment; ``deviation.png`` and ``singular_distance.png`` over time), and GIFs of an episode
-(:func:`animate_episode`). Every file is written atomically.
+segment; ``deviation.png`` and ``singular_distance.png`` over time), GIFs of an episode
+(:func:`animate_episode`) and MP4s of one through Gymnasium's ``RecordVideo`` (:func:`record_video`). Every
+file is written atomically.
 
 A report folder is never overwritten silently: :func:`report_folder` refuses a folder that holds a report
 unless asked to replace it (``force``), and picks a fresh one (``eval-2``, ``eval-3``, ...) for the default.
@@ -22,7 +23,8 @@ from agents.errors import ReportExistsError
 from agents.evaluation.episodes import METRICS, EpisodeRecord
 from sph4_env.files import atomic_path, atomic_write_text
 
-__all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "report_folder", "write_report"]
+__all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "record_video", "report_folder",
+           "write_report"]
 
 #: The files that make a report folder (the plots are optional).
 REPORT_FILES = ("eval.md", "eval.csv", "episodes.csv")
@@ -153,6 +155,48 @@ def animate_episode(env, agent, task: Mapping, path: str | os.PathLike, *, seed:
     with atomic_path(path) as tmp:
         iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=duration_ms, loop=0)
     return path
+
+
+def record_video(env, agent, task: Mapping, path: str | os.PathLike, *, seed: int | None = None):
+    """An MP4 of one episode of ``agent`` on ``task`` (paper units) through Gymnasium's ``RecordVideo``.
+
+    ``env`` must have ``render_mode="rgb_array"`` (either backend); the video plays at the env's control rate
+    (its ``metadata["render_fps"]``). ``RecordVideo`` writes through moviepy, the ``video`` extra
+    (``pip install "sph4-env[video]"``, i.e. ``gymnasium[other]``). The file is written into a fresh folder
+    beside ``path`` and moved onto it, so ``path`` is never half written. Returns ``(path, EpisodeRecord)``.
+
+    Raises:
+        ValueError: ``path`` does not end in ``.mp4``.
+        ImportError: moviepy is missing (the message names the extra).
+    """
+    import shutil
+    import tempfile
+
+    from gymnasium.wrappers import RecordVideo
+
+    from agents.evaluation.episodes import run_episode
+
+    path = Path(path)
+    if path.suffix.lower() != ".mp4":
+        raise ValueError(f"video path {str(path)!r} must end in .mp4")
+    try:
+        import moviepy  # noqa: F401 -- RecordVideo imports it only when the episode ends
+    except ImportError as exc:
+        raise ImportError('videos need moviepy: pip install "sph4-env[video]" (gymnasium[other])') from exc
+    path.parent.mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix=f".{path.stem}-", dir=path.parent))
+    try:
+        videos = folder / "videos"  # created by RecordVideo (an existing folder makes it warn)
+        recorder = RecordVideo(env, str(videos), episode_trigger=lambda episode: episode == 0, name_prefix="episode",
+                               disable_logger=True)
+        record = run_episode(recorder, agent, task, seed=seed)
+        if recorder.recording:
+            recorder.stop_recording()
+        (video,) = videos.glob("*.mp4")
+        os.replace(video, path)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return path, record
 
 
 def save_png(fig, path: str | os.PathLike, dpi: int = 100) -> Path:
