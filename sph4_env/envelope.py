@@ -473,8 +473,9 @@ def sample_set(pmap: PositionMap, s: SurfaceSet, *, base: Mapping[str, float] | 
 class DirectionBins:
     """Equi-angular cube-map bins of directions: 6·n² bins of about 90°/n, no crowding at the poles.
 
-    :meth:`index` maps points (N, 3) to bin numbers (N,); :meth:`neighbours` lists, per bin, the bins whose
-    centres lie within 1.5 bin widths (used to compare a point with its bin's surroundings).
+    :meth:`index` maps points (N, 3) to bin numbers (N,); :attr:`neighbours` lists, per bin, the bins around
+    it, across cube faces too (about 9, centres within 2 bin widths; used to compare a point with its bin's
+    surroundings).
     """
 
     def __init__(self, n: int = 96):
