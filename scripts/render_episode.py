@@ -8,7 +8,7 @@
 --agent is a baseline (geometric, clik, paper_ik, paper_ik_servo) or a model zip of a training run (its run
 config's env settings are used, its backend unless --backend names one). The task is a paper case (--case,
 default 0) or --q-initial/--q-goal (paper units: degrees and mm). --video writes an MP4 through Gymnasium's
-RecordVideo (needs the video extra: pip install "sph4-env[video]"); --out writes frame_XXXX.png every --every
+RecordVideo (needs the train and video extras: pip install "sph4-env[train,video]"); --out writes frame_XXXX.png every --every
 steps plus last.png (needs matplotlib: the plot extra). Without either, frames go to frames/. Prints the
 episode's tracking figures.
 """
