@@ -43,6 +43,23 @@ ppo:                              # stable_baselines3.PPO
   target_kl: 0.03                 # stops an update's epochs early
   learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
 
+offpolicy:                        # SAC / TD3 / TQC only (train.algo; configs/sac.yaml): not read by PPO
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: null
+  n_quantiles: 25
+  top_quantiles_to_drop_per_net: 2
+  action_noise_std: 0.1
+  policy_delay: 2
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]
   vf_net_arch: null                # the critic's hidden layers; null = net_arch
@@ -63,6 +80,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
+  algo: ppo                       # ppo | sac | td3 | tqc (agents/algorithms.py)
   total_timesteps: 6500000         # PPO's env steps, after about 0.21 M of imitation
   n_envs: 256
   seed: 0

@@ -1,6 +1,7 @@
-"""Train PPO (stable-baselines3) on ``Sph4StraightPath-v0``, warm-started by imitating an expert (or not).
+"""Train PPO (warm-started by imitating an expert, or not), SAC, TD3 or TQC on ``Sph4StraightPath-v0``.
 
     python scripts/train.py                                   # configs/ppo.yaml: DAgger of CLIK, then PPO
+    python scripts/train.py --algo sac                        # configs/sac.yaml (td3.yaml, tqc.yaml alike)
     python scripts/train.py --config configs/ppo_scratch.yaml # PPO from scratch (or --no-imitation)
     python scripts/train.py --config configs/ppo_mujoco.yaml  # the same on the MuJoCo backend
     python scripts/train.py --dagger --expert geometric --total-timesteps 4.67e6 --out runs/dagger-geo
@@ -8,7 +9,8 @@
     python scripts/train.py --resume runs/ppo-0               # continue from the last checkpoint
 
 The command line of :mod:`agents.training` (config keys, run folder, checkpoints and resume are documented
-there). The flags are shorthands for config keys: ``--total-timesteps``, ``--seed``, ``--backend``,
+there). The flags are shorthands for config keys: ``--algo`` (``train.algo``; without ``--config`` it also
+picks ``configs/<algo>.yaml``), ``--total-timesteps``, ``--seed``, ``--backend``,
 ``--n-envs``, ``--device``, ``--bc`` / ``--dagger`` / ``--no-imitation``, ``--expert``, and ``--set
 SECTION.KEY=VALUE`` for any key (VALUE parsed as YAML; ``SECTION.KEY.FIELD=VALUE`` sets one field of
 ``env.reward_weights`` or ``env.task_distribution``). A mistake in any of them is one line on stderr and exit
@@ -22,6 +24,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from agents.algorithms import ALGORITHMS
 from agents.cli import ArgumentParser, main_guard
 from agents.errors import ConfigError
 from agents.imitation import EXPERTS
@@ -37,8 +40,10 @@ from agents.training import (
 
 
 def build_parser() -> ArgumentParser:
-    p = ArgumentParser(prog="train.py", description="Train PPO on Sph4StraightPath-v0 (see agents.training). "
-                       "SECURITY: --resume unpickles the run's files: only resume runs you trust.")
+    p = ArgumentParser(prog="train.py", description="Train PPO, SAC, TD3 or TQC on Sph4StraightPath-v0 (see "
+                       "agents.training). SECURITY: --resume unpickles the run's files: only resume runs you trust.")
+    p.add_argument("--algo", choices=ALGORITHMS, default=None,
+                   help="train.algo; without --config, configs/<algo>.yaml (default ppo)")
     p.add_argument("--config", type=Path, default=None, help=f"YAML config (default {DEFAULT_CONFIG.name})")
     p.add_argument("--total-timesteps", type=float, default=None, help="PPO's env steps (train.total_timesteps)")
     p.add_argument("--seed", type=int, default=None, help="train.seed")
@@ -65,11 +70,17 @@ def main(argv: Sequence[str] | None = None) -> TrainResult:
                                        n_envs=args.n_envs, device=args.device, backend=args.backend, bc=args.bc,
                                        dagger=args.dagger, expert=args.expert, no_imitation=args.no_imitation)
         if args.resume is not None:
-            if args.config is not None or args.out is not None:
-                raise ConfigError("--resume takes the run's own config and folder: drop --config / --out")
+            if args.config is not None or args.out is not None or args.algo is not None:
+                raise ConfigError("--resume takes the run's own config, algorithm and folder: drop --config / "
+                                  "--algo / --out")
             return train(resume_config(args.resume, overrides), args.resume, resume=True)
-        cfg = load_config(args.config, overrides)
-        return train(cfg, args.out or default_run_folder(cfg, args.config))
+        config = args.config
+        if args.algo is not None:
+            overrides.setdefault("train", {})["algo"] = args.algo
+            if config is None:
+                config = DEFAULT_CONFIG.parent / f"{args.algo}.yaml"
+        cfg = load_config(config, overrides)
+        return train(cfg, args.out or default_run_folder(cfg, config))
 
 
 if __name__ == "__main__":

@@ -123,7 +123,8 @@ def read_run_config(model_path: str | os.PathLike) -> dict | None:
 
 
 class ModelAgent:
-    """An SB3 PPO model with the VecNormalize statistics and config saved beside it (deterministic actions).
+    """A trained model (PPO, SAC, TD3 or TQC: its run config's ``train.algo``) with the VecNormalize statistics
+    and config saved beside it (deterministic actions).
 
     Args:
         path: The model zip.
@@ -138,14 +139,16 @@ class ModelAgent:
     """
 
     def __init__(self, path: str | os.PathLike, name: str | None = None, device: str = "cpu"):
-        from stable_baselines3 import PPO
+        from agents.algorithms import algorithm_class, algorithm_of_run
 
         path = Path(path)
         if not path.is_file():
             raise RunFolderError(f"model {path} does not exist")
         self.path = path
         self.name = name or path.stem
-        self.model = PPO.load(path, device=device)
+        #: The algorithm that trained it (ppo where the config predates the key or there is none).
+        self.algo = algorithm_of_run(read_run_config(path))
+        self.model = algorithm_class(self.algo).load(path, device=device)
         stats = path.parent / "vecnormalize.pkl"
         self.vecnormalize = None  # a VecNormalize without its venv: normalize_obs works on arrays
         if stats.is_file():

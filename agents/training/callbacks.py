@@ -26,9 +26,12 @@ class CheckpointCallback(BaseCallback):
         keep: Checkpoints kept on disk.
     """
 
-    def __init__(self, run: Path, vecnorm: VecNormalize, freq: int, keep: int):
+    def __init__(self, run: Path, vecnorm: VecNormalize, freq: int, keep: int, snapshots: bool = True):
         super().__init__()
         self.run, self.vecnorm, self.freq, self.keep = Path(run), vecnorm, freq, keep
+        #: Keep an in-memory snapshot at every rollout start (PPO). Off-policy algorithms start a "rollout"
+        #: every train_freq steps and carry a replay buffer: no snapshots, Ctrl-C saves the state as it is.
+        self.snapshots = snapshots
         self.snapshot: Snapshot | None = None
         self.last_saved: int | None = None
 
@@ -36,7 +39,8 @@ class CheckpointCallback(BaseCallback):
         self.last_saved = self.model.num_timesteps
 
     def _on_rollout_start(self) -> None:
-        self.snapshot = Snapshot(self.model, self.vecnorm)
+        if self.snapshots:
+            self.snapshot = Snapshot(self.model, self.vecnorm)
         if self.model.num_timesteps // self.freq > self.last_saved // self.freq:  # at multiples of freq
             save_checkpoint(self.run, self.model, self.vecnorm, self.keep)
             self.last_saved = self.model.num_timesteps
@@ -111,7 +115,7 @@ class LogStdCeiling(BaseCallback):
 
 
 class ProgressCallback(BaseCallback):
-    """PPO's env steps towards ``total`` with rate and ETA (:class:`~agents.progress.Progress`), updated at
+    """The algorithm's env steps towards ``total`` with rate and ETA (:class:`~agents.progress.Progress`), updated at
     every rollout's end; a resumed run counts from where it resumed."""
 
     def __init__(self, total: int, desc: str = "PPO"):

@@ -31,6 +31,7 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
+from agents.algorithms import OFF_POLICY, algorithm_class
 from agents.errors import RunFolderError
 from agents.sb3 import find_native
 from sph4_env.files import atomic_path, atomic_write_bytes, atomic_write_text
@@ -42,6 +43,7 @@ _MONITOR_STATE = ("episode_returns", "episode_lengths", "episode_count")
 _MODEL_STATE = ("num_timesteps", "_n_updates", "_episode_num", "_current_progress_remaining", "_last_obs",
                 "_last_episode_starts", "_last_original_obs", "ep_info_buffer", "ep_success_buffer")
 _FILES = ("model.zip", "vecnormalize.pkl", "state.pkl")
+REPLAY_BUFFER = "replay_buffer.pkl"  # off-policy runs' checkpoints also have it
 
 
 # ============================================================================= state outside the model
@@ -138,9 +140,16 @@ def save_pair(folder: Path, model, vecnorm: VecNormalize, extra: dict | None = N
 
 
 def save_checkpoint(run: Path, model: PPO, vecnorm: VecNormalize, keep: int) -> Path:
-    """A complete checkpoint ``checkpoints/<steps>/`` and then the ``latest`` marker; prunes all but ``keep``."""
+    """A complete checkpoint ``checkpoints/<steps>/`` and then the ``latest`` marker; prunes all but ``keep``.
+
+    An off-policy model's replay buffer goes in as ``replay_buffer.pkl`` (written before the others: a
+    checkpoint without it is not complete for such a run).
+    """
     root = Path(run) / "checkpoints"
     name = f"{model.num_timesteps:012d}"
+    if getattr(model, "replay_buffer", None) is not None:
+        with atomic_path(root / name / REPLAY_BUFFER) as tmp:  # the temporary name ends in .pkl, as SB3 wants
+            model.save_replay_buffer(tmp)
     save_pair(root / name, model, vecnorm, {"env": env_state(vecnorm), "rng": rng_state(),
                                             "num_timesteps": model.num_timesteps})
     if (Path(run) / "config.yaml").is_file():  # a checkpoint is also a model folder the evaluation can load
@@ -153,7 +162,7 @@ def save_checkpoint(run: Path, model: PPO, vecnorm: VecNormalize, keep: int) -> 
     return root / name
 
 
-def _candidates(run: Path) -> list[Path]:
+def _candidates(run: Path, files: tuple[str, ...] = _FILES) -> list[Path]:
     """Checkpoint folders to try, best first: the one ``latest`` names, then the others newest first."""
     root = Path(run) / "checkpoints"
     folders = sorted((p for p in root.iterdir() if p.is_dir() and p.name.isdigit()), reverse=True) \
@@ -163,7 +172,7 @@ def _candidates(run: Path) -> list[Path]:
     if marker.is_file():
         named = root / marker.read_text().strip()
         folders = [named] + [p for p in folders if p != named]
-    complete = [p for p in folders if p.name.isdigit() and all((p / f).is_file() for f in _FILES)]
+    complete = [p for p in folders if p.name.isdigit() and all((p / f).is_file() for f in files)]
     if named is not None and named not in complete:
         warnings.warn(f"checkpoint {named} named by {marker} lacks a file; trying older ones", stacklevel=3)
     return complete
@@ -191,8 +200,10 @@ class Checkpoint:
     state: dict[str, Any]
 
 
-def load_latest(run: Path, venv, device: str = "cpu") -> Checkpoint:
+def load_latest(run: Path, venv, device: str = "cpu", algo: str = "ppo") -> Checkpoint:
     """Load the newest checkpoint that reads back, onto ``venv`` (the run's env under its VecNormalize).
+
+    ``algo`` (``train.algo``) picks the class; an off-policy checkpoint needs its replay buffer too.
 
     A checkpoint whose files cannot be read is skipped with a warning naming it and the error, and the one
     before it is tried (``train.keep_checkpoints`` are kept).
@@ -200,14 +211,17 @@ def load_latest(run: Path, venv, device: str = "cpu") -> Checkpoint:
     Raises:
         RunFolderError: if no checkpoint is complete, or none of them can be read.
     """
-    candidates = _candidates(run)
+    files = _FILES + ((REPLAY_BUFFER,) if algo in OFF_POLICY else ())
+    candidates = _candidates(run, files)
     if not candidates:
-        raise RunFolderError(f"{run} has no complete checkpoint (checkpoints/<steps>/ with {', '.join(_FILES)})")
+        raise RunFolderError(f"{run} has no complete checkpoint (checkpoints/<steps>/ with {', '.join(files)})")
     failures = []
     for folder in candidates:
         try:
             vecnorm = VecNormalize.load(str(folder / "vecnormalize.pkl"), venv)
-            model = PPO.load(folder / "model.zip", env=vecnorm, device=device, force_reset=False)
+            model = algorithm_class(algo).load(folder / "model.zip", env=vecnorm, device=device, force_reset=False)
+            if algo in OFF_POLICY:
+                model.load_replay_buffer(folder / REPLAY_BUFFER)
             with open(folder / "state.pkl", "rb") as f:
                 state = pickle.load(f)
         except Exception as err:  # noqa: BLE001 - any unreadable file (zip, pickle, torch): try the older one

@@ -1,8 +1,9 @@
 """A training run's config: sections of dataclasses, loaded from YAML and checked key by key and value by value.
 
 Every hyperparameter is a field below; its default is the default, and ``configs/ppo.yaml`` lists all of
-them. A YAML file is a mapping of sections (``env``, ``ppo``, ``policy``, ``normalize``, ``train``,
-``eval``, ``bc``, ``dagger``); keys left out take the defaults; a partial ``env.reward_weights`` or
+them. A YAML file is a mapping of sections (``env``, ``ppo``, ``offpolicy``, ``policy``, ``normalize``,
+``train``, ``eval``, ``bc``, ``dagger``; ``train.algo`` picks PPO or SAC / TD3 / TQC, which read ``offpolicy``
+instead of ``ppo``); keys left out take the defaults; a partial ``env.reward_weights`` or
 ``env.task_distribution`` is merged into the defaults. Overrides (``--set SECTION.KEY=VALUE``, VALUE parsed as
 YAML; ``SECTION.KEY.FIELD=VALUE`` for one field of a mapping key) have the same shape.
 
@@ -30,6 +31,7 @@ from typing import Any
 
 import yaml
 
+from agents.algorithms import ALGORITHMS, OFF_POLICY
 from agents.clik import ClikConfig
 from agents.errors import ConfigError
 from agents.evaluation.trackers import BASELINES
@@ -135,6 +137,33 @@ class PPOConfig:
 
 
 @dataclass
+class OffPolicyConfig:
+    """Arguments of SAC, TD3 and TQC (``train.algo``: sac | td3 | tqc); each takes the keys it knows.
+
+    Common: learning_rate, buffer_size, learning_starts, batch_size, tau, gamma, train_freq (env steps per
+    sub-env between updates), gradient_steps (per update). SAC and TQC: ent_coef (null = "auto", learned),
+    TQC also n_quantiles and top_quantiles_to_drop_per_net. TD3: action_noise_std (Gaussian exploration noise, in
+    units of the action range), policy_delay, target_policy_noise, target_noise_clip.
+    """
+
+    learning_rate: float = _f(3e-4, **POSITIVE)
+    buffer_size: int = _f(300_000, **AT_LEAST_ONE)
+    learning_starts: int = _f(5_000, **NON_NEGATIVE)
+    batch_size: int = _f(256, **AT_LEAST_ONE)
+    tau: float = _f(0.005, **UNIT)
+    gamma: float = _f(0.99, **UNIT)
+    train_freq: int = _f(1, **AT_LEAST_ONE)
+    gradient_steps: int = _f(1, **AT_LEAST_ONE)
+    ent_coef: float | None = _f(None, **POSITIVE)
+    n_quantiles: int = _f(25, **AT_LEAST_ONE)
+    top_quantiles_to_drop_per_net: int = _f(2, **NON_NEGATIVE)
+    action_noise_std: float = _f(0.1, **NON_NEGATIVE)
+    policy_delay: int = _f(2, **AT_LEAST_ONE)
+    target_policy_noise: float = _f(0.2, **NON_NEGATIVE)
+    target_noise_clip: float = _f(0.5, **NON_NEGATIVE)
+
+
+@dataclass
 class PolicyConfig:
     """``MlpPolicy`` shape (separate actor and critic MLPs: ``net_arch``, and ``vf_net_arch`` for the critic if set)
     and the policy's extra inputs."""
@@ -172,6 +201,7 @@ class NormalizeConfig:
 
 @dataclass
 class TrainSection:
+    algo: str = "ppo"  # ppo | sac | td3 | tqc (agents.algorithms); the off-policy ones read the offpolicy section
     total_timesteps: int = _f(6_500_000, **AT_LEAST_ONE)  # PPO's env steps (imitation's come on top)
     n_envs: int = _f(256, **AT_LEAST_ONE)
     seed: int = _f(0, **SEED)
@@ -244,6 +274,7 @@ class Config:
 
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    offpolicy: OffPolicyConfig = field(default_factory=OffPolicyConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     normalize: NormalizeConfig = field(default_factory=NormalizeConfig)
     train: TrainSection = field(default_factory=TrainSection)
@@ -388,6 +419,15 @@ def _check(cfg: Config) -> None:
         EnvParams(**env)
     except ValueError as err:
         raise ConfigError(f"config key env.{err}") from None
+    if cfg.train.algo not in ALGORITHMS:
+        raise ConfigError(f"config key train.algo = {cfg.train.algo!r} is not one of {', '.join(ALGORITHMS)}")
+    if cfg.train.algo in OFF_POLICY:
+        ppo_only = {"bc.enabled": cfg.bc.enabled, "dagger.enabled": cfg.dagger.enabled,
+                    "policy.residual": cfg.policy.residual, "policy.log_std_final": cfg.policy.log_std_final}
+        bad = [f"{k} = {v!r}" for k, v in ppo_only.items() if v not in (False, None)]
+        if bad:
+            raise ConfigError(f"config key train.algo = {cfg.train.algo!r} needs {', '.join(bad)} off (false / "
+                              "null): the imitation warm start, the residual policy and the log_std ceiling are PPO's")
     if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
         raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
                           "clone); to train from scratch set both false (--no-imitation)")
@@ -407,10 +447,11 @@ def _check(cfg: Config) -> None:
         ClikConfig(null_gain=cfg.bc.clik_null_gain, limit_weight=cfg.bc.clik_limit_weight)
     except ValueError as err:
         raise ConfigError(f"config key bc.clik_{err}") from None
-    if cfg.ppo.normalize_advantage and cfg.ppo.batch_size < 2:  # SB3 asserts it: advantages need a spread
+    ppo = cfg.train.algo == "ppo"  # the ppo section's checks matter only when PPO runs
+    if ppo and cfg.ppo.normalize_advantage and cfg.ppo.batch_size < 2:  # SB3 asserts it: advantages need a spread
         raise ConfigError(f"config key ppo.batch_size = {cfg.ppo.batch_size} must be >= 2 with "
                           "ppo.normalize_advantage = true")
-    if cfg.ppo.n_steps * cfg.train.n_envs < 2:
+    if ppo and cfg.ppo.n_steps * cfg.train.n_envs < 2:
         raise ConfigError(f"config keys ppo.n_steps = {cfg.ppo.n_steps} and train.n_envs = {cfg.train.n_envs} "
                           "make a rollout of one step; PPO needs at least 2")
     device = cfg.train.device
@@ -422,7 +463,7 @@ def _check(cfg: Config) -> None:
         except (RuntimeError, TypeError):
             raise ConfigError(f"config key train.device = {device!r} is not a torch device "
                               "(e.g. 'cpu', 'cuda', 'cuda:1', or 'auto')") from None
-    if (cfg.ppo.n_steps * cfg.train.n_envs) % cfg.ppo.batch_size:
+    if ppo and (cfg.ppo.n_steps * cfg.train.n_envs) % cfg.ppo.batch_size:
         warnings.warn(f"ppo.batch_size {cfg.ppo.batch_size} does not divide the rollout "
                       f"(n_steps {cfg.ppo.n_steps} * n_envs {cfg.train.n_envs}): the last minibatch is truncated",
                       stacklevel=4)

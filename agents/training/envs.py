@@ -27,6 +27,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
 import sph4_env  # noqa: F401 - registers the env
+from agents.algorithms import OFF_POLICY
 from agents.features import PolicyFeatures, PolicyFeaturesWrapper
 from agents.residual import ResidualVecEnv
 from agents.sb3 import PolicyFeaturesVecEnv, SB3VecEnv
@@ -51,6 +52,11 @@ class TaskCycle(gym.Wrapper):
         task = self.tasks[self.index % len(self.tasks)]
         self.index += 1
         return self.env.reset(seed=seed, options=task)
+
+
+def discount(cfg: Config) -> float:
+    """The run's discount factor: the algorithm's own (ppo.gamma or offpolicy.gamma); VecNormalize's returns use it."""
+    return cfg.offpolicy.gamma if cfg.train.algo in OFF_POLICY else cfg.ppo.gamma
 
 
 def policy_features(cfg: Config) -> PolicyFeatures:
@@ -93,7 +99,7 @@ def make_train_env(cfg: Config) -> VecNormalize:
     if cfg.policy.residual is not None:
         venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
     return VecNormalize(VecMonitor(venv), norm_obs=cfg.normalize.norm_obs, norm_reward=cfg.normalize.norm_reward,
-                        clip_obs=cfg.normalize.clip_obs, clip_reward=cfg.normalize.clip_reward, gamma=cfg.ppo.gamma)
+                        clip_obs=cfg.normalize.clip_obs, clip_reward=cfg.normalize.clip_reward, gamma=discount(cfg))
 
 
 def validation_tasks(cfg: Config) -> list[dict]:
@@ -115,4 +121,4 @@ def make_validation_env(cfg: Config) -> VecNormalize:
         venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
     venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
     return VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
-                        clip_obs=cfg.normalize.clip_obs, gamma=cfg.ppo.gamma)
+                        clip_obs=cfg.normalize.clip_obs, gamma=discount(cfg))

@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
@@ -41,6 +42,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, Logger, configure
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
+from agents.algorithms import OFF_POLICY, algorithm_class
 from agents.errors import ConfigError, RunFolderError
 from agents.residual import zero_actor_output
 from agents.training.callbacks import CheckpointCallback, LogStdCeiling, ProgressCallback, SaveBest, ValidationCallback
@@ -72,9 +74,11 @@ class TrainResult:
         return self.run / "model.zip"
 
 
-def build_model(cfg: Config, vecnorm: VecNormalize) -> PPO:
-    """The PPO model of ``cfg`` on the training env (not trained)."""
+def build_model(cfg: Config, vecnorm: VecNormalize):
+    """The model of ``cfg`` (``train.algo``: PPO, SAC, TD3 or TQC) on the training env (not trained)."""
     activation = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}[cfg.policy.activation]
+    if cfg.train.algo in OFF_POLICY:
+        return _build_off_policy(cfg, vecnorm, activation)
     net_arch = list(cfg.policy.net_arch)
     if cfg.policy.vf_net_arch is not None:
         net_arch = {"pi": net_arch, "vf": list(cfg.policy.vf_net_arch)}
@@ -89,6 +93,31 @@ def build_model(cfg: Config, vecnorm: VecNormalize) -> PPO:
     if cfg.policy.residual is not None:  # the residual policy starts as its expert
         zero_actor_output(model.policy)
     return model
+
+
+def _build_off_policy(cfg: Config, vecnorm: VecNormalize, activation):
+    """SAC / TD3 / TQC with the offpolicy section's arguments (each algorithm takes the ones it knows)."""
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    op, algo = cfg.offpolicy, cfg.train.algo
+    kwargs = {"learning_rate": op.learning_rate, "buffer_size": op.buffer_size, "learning_starts": op.learning_starts,
+              "batch_size": op.batch_size, "tau": op.tau, "gamma": op.gamma, "train_freq": op.train_freq,
+              "gradient_steps": op.gradient_steps}
+    policy_kwargs = {"net_arch": list(cfg.policy.net_arch), "activation_fn": activation}
+    if algo in ("sac", "tqc"):
+        kwargs["ent_coef"] = "auto" if op.ent_coef is None else op.ent_coef
+        policy_kwargs["log_std_init"] = cfg.policy.log_std_init
+    if algo == "tqc":
+        kwargs["top_quantiles_to_drop_per_net"] = op.top_quantiles_to_drop_per_net
+        policy_kwargs["n_quantiles"] = op.n_quantiles
+    if algo == "td3":
+        n_actions = vecnorm.action_space.shape[0]
+        kwargs.update(policy_delay=op.policy_delay, target_policy_noise=op.target_policy_noise,
+                      target_noise_clip=op.target_noise_clip,
+                      action_noise=NormalActionNoise(np.zeros(n_actions), op.action_noise_std * np.ones(n_actions))
+                      if op.action_noise_std > 0 else None)
+    return algorithm_class(algo)("MlpPolicy", vecnorm, seed=cfg.train.seed, device=cfg.train.device, verbose=0,
+                                 policy_kwargs=policy_kwargs, **kwargs)
 
 
 def default_run_folder(cfg: Config, config_path: str | os.PathLike | None = None, root: Path = Path("runs")) -> Path:
@@ -168,7 +197,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
     vecnorm = make_train_env(cfg)
     env_restored = True
     if resume:
-        ckpt = load_latest(run, vecnorm.venv, device=cfg.train.device)
+        ckpt = load_latest(run, vecnorm.venv, device=cfg.train.device, algo=cfg.train.algo)
         model, vecnorm = ckpt.model, ckpt.vecnorm
         env_restored = set_env_state(vecnorm, ckpt.state["env"])
         if not env_restored:  # e.g. SubprocVecEnv: the episodes restart, seeded from the step count
@@ -184,7 +213,8 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
     if not resume and cfg.bc.enabled:  # (dagger.enabled needs bc.enabled: the config checks it)
         summary["imitation"] = pretrain(model, vecnorm, cfg, logger)
 
-    ckpt_cb = CheckpointCallback(run, vecnorm, cfg.train.checkpoint_freq, cfg.train.keep_checkpoints)
+    ckpt_cb = CheckpointCallback(run, vecnorm, cfg.train.checkpoint_freq, cfg.train.keep_checkpoints,
+                                 snapshots=cfg.train.algo not in OFF_POLICY)
     cbs: list[BaseCallback] = [ckpt_cb]
     if cfg.policy.log_std_final is not None:
         cbs.insert(0, LogStdCeiling(cfg.policy.log_std_init, cfg.policy.log_std_final, cfg.train.total_timesteps))
@@ -194,7 +224,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
                                       deterministic=True, verbose=0,
                                       callback_on_new_best=SaveBest(run / "best", vecnorm)))
     if cfg.train.progress_bar:
-        cbs.append(ProgressCallback(cfg.train.total_timesteps))
+        cbs.append(ProgressCallback(cfg.train.total_timesteps, desc=cfg.train.algo.upper()))
     cbs.extend(callbacks)
     remaining = cfg.train.total_timesteps - model.num_timesteps
     start_steps, t0 = model.num_timesteps, time.time()
@@ -203,8 +233,11 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
             model.learn(total_timesteps=remaining, callback=cbs, log_interval=cfg.train.log_interval,
                         reset_num_timesteps=False)
     except KeyboardInterrupt:
-        if ckpt_cb.snapshot is not None:
-            ckpt_cb.snapshot.restore(model, vecnorm)
+        if ckpt_cb.snapshot is not None or not ckpt_cb.snapshots:
+            if ckpt_cb.snapshot is not None:  # PPO: back to the interrupted rollout's start
+                ckpt_cb.snapshot.restore(model, vecnorm)
+            # Off-policy: the state as it is (a replay buffer is too large to copy at every update); the
+            # resumed run goes on from here, not bit for bit with an uninterrupted one.
             where = save_checkpoint(run, model, vecnorm, cfg.train.keep_checkpoints)
             save_pair(run, model, vecnorm)
             print(f"\ninterrupted: checkpoint at {model.num_timesteps} steps in {where}; "
