@@ -1,4 +1,5 @@
-"""Training as a library: PPO on ``Sph4StraightPath-v0``, warm-started by imitating an expert (or not).
+"""Training as a library: PPO on ``Sph4StraightPath-v0``, warm-started by imitating an expert (or not), or SAC,
+TD3, TQC (``train.algo``; :mod:`agents.algorithms`).
 
     from agents.training import Config, load_config, train
 

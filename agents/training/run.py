@@ -1,11 +1,13 @@
-"""One training run: the model, the warm start, PPO with its callbacks, the final report, into a run folder.
+"""One training run: the model, the warm start, PPO (or SAC / TD3 / TQC) with its callbacks, the final report,
+into a run folder.
 
 Run folder (``train(config, out=...)``; ``scripts/train.py`` picks ``runs/<config stem>-<seed>``)::
 
     config.yaml            the resolved config
     model.zip              final (or interrupted) model   } a pair: load both (the evaluation does)
     vecnormalize.pkl       its normalisation statistics   }
-    checkpoints/<steps>/   model.zip, vecnormalize.pkl, state.pkl (env state, RNG states)
+    checkpoints/<steps>/   model.zip, vecnormalize.pkl, state.pkl (env state, RNG states); replay_buffer.pkl
+                           for the off-policy algorithms
     checkpoints/latest     name of the last *complete* checkpoint (written last, atomically)
     best/                  model.zip + vecnormalize.pkl of the best validation reward
     progress.csv, events.out.tfevents.*   SB3 logs (CSV, TensorBoard)
