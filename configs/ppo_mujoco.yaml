@@ -60,6 +60,9 @@ offpolicy:                        # SAC / TD3 / TQC only (train.algo; configs/sa
   policy_delay: 2
   target_policy_noise: 0.2
   target_noise_clip: 0.5
+  her: false                      # goal mode + HerReplayBuffer (configs/sac_her.yaml)
+  her_n_sampled_goal: 4           # relabelled goals per real one
+  her_goal_selection_strategy: future   # future | final | episode
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [128, 128]

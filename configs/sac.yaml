@@ -58,6 +58,9 @@ offpolicy:                        # stable_baselines3 SAC / TD3, sb3_contrib TQC
   policy_delay: 2
   target_policy_noise: 0.2
   target_noise_clip: 0.5
+  her: false                      # goal mode + HerReplayBuffer (configs/sac_her.yaml)
+  her_n_sampled_goal: 4           # relabelled goals per real one
+  her_goal_selection_strategy: future   # future | final | episode
 
 policy:                           # MlpPolicy: separate actor and critic MLPs
   net_arch: [256, 256]

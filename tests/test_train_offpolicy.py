@@ -99,3 +99,29 @@ def test_train_script_algo_flag_picks_the_config(tmp_path):
     refused = subprocess.run([sys.executable, str(script), "--resume", str(out), "--algo", "td3"],
                              capture_output=True, text=True, timeout=60, check=False)
     assert refused.returncode == 2 and "drop --config / --algo / --out" in refused.stderr
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "tqc"])
+def test_goal_mode_with_her_trains_checkpoints_resumes_and_reports(tmp_path, algo):
+    cfg = _cfg(algo, train={"total_timesteps": 400, "n_envs": 2, "checkpoint_freq": 200},
+               env={"max_episode_steps": 40}, offpolicy={"learning_starts": 150, "her": True},
+               normalize={"norm_reward": False},
+               policy={"fine_features_mm": 0.0, "joint_features": False, "null_features": False},
+               eval={"freq": 200, "n_tasks": 2, "final": True, "final_n_tasks": 2, "final_plots": False,
+                     "final_baselines": []})
+    run = tmp_path / algo
+    result = train.train(cfg, run)
+    assert result.summary["num_timesteps"] == 400 and set(result.summary["final_eval"]) == {"model"}
+    agent = ModelAgent(run / "model.zip")  # a Dict-observation policy, acting in the vector-mode evaluation env
+    assert agent.goal_mode and agent.algo == algo
+    resumed = train.train(train.resume_config(run, {"train": {"total_timesteps": 600}}), run, resume=True)
+    assert resumed.summary["resumed_from"] == 400 and resumed.summary["num_timesteps"] == 600
+    # single goal envs under a DummyVecEnv: the episodes restart on resume (as with train.subproc)
+    assert resumed.summary["env_state_restored"] is False
+
+
+def test_her_needs_an_off_policy_algorithm_and_no_features():
+    with pytest.raises(ConfigError, match="offpolicy.her = true needs an off-policy train.algo"):
+        tiny_config(offpolicy={"her": True})
+    with pytest.raises(ConfigError, match=r"offpolicy.her = true needs policy.fine_features_mm = 20.0"):
+        _cfg("sac", offpolicy={"her": True})

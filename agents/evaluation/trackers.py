@@ -147,8 +147,16 @@ class ModelAgent:
         self.path = path
         self.name = name or path.stem
         #: The algorithm that trained it (ppo where the config predates the key or there is none).
-        self.algo = algorithm_of_run(read_run_config(path))
-        self.model = algorithm_class(self.algo).load(path, device=device)
+        run_cfg = read_run_config(path) or {}
+        self.algo = algorithm_of_run(run_cfg)
+        custom = None
+        if (run_cfg.get("offpolicy") or {}).get("her"):
+            # A HER model builds its replay buffer on load, which needs the training env: for acting, a
+            # one-transition plain buffer instead (the policy is all that is used).
+            from stable_baselines3.common.buffers import DictReplayBuffer
+
+            custom = {"replay_buffer_class": DictReplayBuffer, "replay_buffer_kwargs": {}, "buffer_size": 1}
+        self.model = algorithm_class(self.algo).load(path, device=device, custom_objects=custom)
         stats = path.parent / "vecnormalize.pkl"
         self.vecnormalize = None  # a VecNormalize without its venv: normalize_obs works on arrays
         if stats.is_file():
@@ -157,8 +165,10 @@ class ModelAgent:
         else:
             warnings.warn(f"{stats} not found: {path} is evaluated on raw observations", stacklevel=2)
         self.features = PolicyFeatures()
-        n_obs = self.model.observation_space.shape[0]
-        run_cfg = read_run_config(path) or {}
+        space = self.model.observation_space
+        #: Trained in goal mode (HER): the policy takes the Dict observation, built here from the env's state.
+        self.goal_mode = hasattr(space, "spaces")
+        n_obs = (space["observation"] if self.goal_mode else space).shape[0]
         policy_cfg = run_cfg.get("policy") or {}
         #: The residual policy's expert and scale (agents.residual), from the config; None: a plain policy.
         self.residual, self.residual_scale = policy_cfg.get("residual"), float(policy_cfg.get("residual_scale") or 0.0)
@@ -188,6 +198,17 @@ class ModelAgent:
             self._expert = ClosedLoopExpert()
             self._expert.reset(env)
 
+    def _goal_observation(self, obs: np.ndarray, env: gym.Env) -> dict:
+        """The goal-mode observation of a vector-mode env's state: ``obs`` and [tip | goal, start] / R (its
+        VecNormalize normalises the ``observation`` key only)."""
+        u = env.unwrapped
+        reach = u.params.reach
+        start = np.asarray(u.task.start, dtype=np.float64)
+        data = {"observation": np.asarray(obs, dtype=np.float32),
+                "achieved_goal": (np.r_[np.asarray(u.tip, dtype=np.float64), start] / reach).astype(np.float32),
+                "desired_goal": (np.r_[np.asarray(u.task.end, dtype=np.float64), start] / reach).astype(np.float32)}
+        return data if self.vecnormalize is None else self.vecnormalize.normalize_obs(data)
+
     def normalize(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
         """The policy's input for a raw observation (..., 24): features appended, a residual policy's expert inputs
         after them (its action, any servo error: :func:`agents.residual.single_env_inputs`), then VecNormalize's."""
@@ -198,6 +219,9 @@ class ModelAgent:
         return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
 
     def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        if self.goal_mode:
+            action, _ = self.model.predict(self._goal_observation(obs, env), deterministic=True)
+            return action
         if self.residual is None:
             action, _ = self.model.predict(self.normalize(obs), deterministic=True)
             return action

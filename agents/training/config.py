@@ -161,6 +161,11 @@ class OffPolicyConfig:
     policy_delay: int = _f(2, **AT_LEAST_ONE)
     target_policy_noise: float = _f(0.2, **NON_NEGATIVE)
     target_noise_clip: float = _f(0.5, **NON_NEGATIVE)
+    #: Goal mode + hindsight experience replay (SB3's HerReplayBuffer, MultiInputPolicy): the env's
+    #: observation_mode "goal", single envs under a DummyVecEnv, no policy features.
+    her: bool = False
+    her_n_sampled_goal: int = _f(4, **AT_LEAST_ONE)
+    her_goal_selection_strategy: str = "future"  # future | final | episode
 
 
 @dataclass
@@ -428,6 +433,21 @@ def _check(cfg: Config) -> None:
         if bad:
             raise ConfigError(f"config key train.algo = {cfg.train.algo!r} needs {', '.join(bad)} off (false / "
                               "null): the imitation warm start, the residual policy and the log_std ceiling are PPO's")
+    if cfg.offpolicy.her:
+        if cfg.train.algo not in OFF_POLICY:
+            raise ConfigError(f"config key offpolicy.her = true needs an off-policy train.algo (sac, td3, tqc), "
+                              f"got {cfg.train.algo!r}")
+        strategies = ("future", "final", "episode")
+        if cfg.offpolicy.her_goal_selection_strategy not in strategies:
+            raise ConfigError(f"config key offpolicy.her_goal_selection_strategy = "
+                              f"{cfg.offpolicy.her_goal_selection_strategy!r} is not one of {', '.join(strategies)}")
+        extras = {"policy.fine_features_mm": cfg.policy.fine_features_mm, "policy.joint_features":
+                  cfg.policy.joint_features, "policy.null_features": cfg.policy.null_features,
+                  "train.subproc": cfg.train.subproc, "train.plant_variants": cfg.train.plant_variants}
+        bad = [f"{k} = {v!r}" for k, v in extras.items() if v not in (False, None, 0, 0.0)]
+        if bad:
+            raise ConfigError(f"config key offpolicy.her = true needs {', '.join(bad)} off (0 / false / null): goal "
+                              "mode trains single goal envs on their own observations")
     if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
         raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
                           "clone); to train from scratch set both false (--no-imitation)")

@@ -88,6 +88,10 @@ def make_train_env(cfg: Config) -> VecNormalize:
     """``VecNormalize(VecMonitor([PolicyFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
     kw = env_kwargs(cfg, training=True)
     n, seed = cfg.train.n_envs, cfg.train.seed
+    if cfg.offpolicy.her:  # goal mode: HER relabels through each env's compute_reward
+        venv = DummyVecEnv([lambda: _single_env({**kw, "observation_mode": "goal"}) for _ in range(n)])
+        venv.seed(seed)
+        return _normalize(cfg, VecMonitor(venv))
     if cfg.train.subproc and cfg.env.backend == "mujoco":
         venv = SubprocVecEnv([lambda: _single_env(kw) for _ in range(n)])
         venv.seed(seed)
@@ -98,8 +102,16 @@ def make_train_env(cfg: Config) -> VecNormalize:
         venv = PolicyFeaturesVecEnv(venv, features)
     if cfg.policy.residual is not None:
         venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
-    return VecNormalize(VecMonitor(venv), norm_obs=cfg.normalize.norm_obs, norm_reward=cfg.normalize.norm_reward,
-                        clip_obs=cfg.normalize.clip_obs, clip_reward=cfg.normalize.clip_reward, gamma=discount(cfg))
+    return _normalize(cfg, VecMonitor(venv))
+
+
+def _normalize(cfg: Config, venv, training: bool = True) -> VecNormalize:
+    """VecNormalize with the config's settings; in goal mode only the ``observation`` key is normalised (the
+    goals stay in the units compute_reward reads)."""
+    keys = ["observation"] if cfg.offpolicy.her else None
+    return VecNormalize(venv, training=training, norm_obs=cfg.normalize.norm_obs,
+                        norm_reward=cfg.normalize.norm_reward if training else False, clip_obs=cfg.normalize.clip_obs,
+                        clip_reward=cfg.normalize.clip_reward, gamma=discount(cfg), norm_obs_keys=keys)
 
 
 def validation_tasks(cfg: Config) -> list[dict]:
@@ -114,11 +126,12 @@ def make_validation_env(cfg: Config) -> VecNormalize:
     ``VecNormalize(training=False)`` (synced by EvalCallback)."""
     tasks = validation_tasks(cfg)
     env_kw, features = env_kwargs(cfg), policy_features(cfg)
+    if cfg.offpolicy.her:
+        env_kw = {**env_kw, "observation_mode": "goal"}
     venv = DummyVecEnv([lambda task=task: TaskCycle(_single_env(env_kw), [task]) for task in tasks])
     if features.enabled:
         venv = PolicyFeaturesVecEnv(venv, features)
     if cfg.policy.residual is not None:
         venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
     venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
-    return VecNormalize(venv, training=False, norm_obs=cfg.normalize.norm_obs, norm_reward=False,
-                        clip_obs=cfg.normalize.clip_obs, gamma=discount(cfg))
+    return _normalize(cfg, venv, training=False)

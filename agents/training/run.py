@@ -118,7 +118,15 @@ def _build_off_policy(cfg: Config, vecnorm: VecNormalize, activation):
                       target_noise_clip=op.target_noise_clip,
                       action_noise=NormalActionNoise(np.zeros(n_actions), op.action_noise_std * np.ones(n_actions))
                       if op.action_noise_std > 0 else None)
-    return algorithm_class(algo)("MlpPolicy", vecnorm, seed=cfg.train.seed, device=cfg.train.device, verbose=0,
+    policy = "MlpPolicy"
+    if op.her:  # goal mode: a Dict observation, relabelled through the envs' compute_reward
+        from stable_baselines3 import HerReplayBuffer
+
+        policy = "MultiInputPolicy"
+        kwargs.update(replay_buffer_class=HerReplayBuffer,
+                      replay_buffer_kwargs={"n_sampled_goal": op.her_n_sampled_goal,
+                                            "goal_selection_strategy": op.her_goal_selection_strategy})
+    return algorithm_class(algo)(policy, vecnorm, seed=cfg.train.seed, device=cfg.train.device, verbose=0,
                                  policy_kwargs=policy_kwargs, **kwargs)
 
 
