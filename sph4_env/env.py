@@ -296,6 +296,15 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         steers by; the joints themselves on the analytic backend."""
         return self.simulation.settled_joints()
 
+    def goals(self) -> tuple[np.ndarray, np.ndarray]:
+        """Goal mode's ``achieved_goal`` [tip, segment start] / R and ``desired_goal`` [goal, segment start] / R,
+        (6,) float32 each, of the current state; in either observation mode (a goal-mode policy evaluated in a
+        vector-mode env builds its input with it)."""
+        r, a, b, tip = self.params.reach, self._a, self._b, self._tip_mm
+        achieved = np.array([tip[0] / r, tip[1] / r, tip[2] / r, a[0] / r, a[1] / r, a[2] / r], dtype=np.float32)
+        desired = np.array([b[0] / r, b[1] / r, b[2] / r, a[0] / r, a[1] / r, a[2] / r], dtype=np.float32)
+        return achieved, desired
+
     @property
     def tip(self) -> np.ndarray:
         """The tip (3,) mm after the last reset or step (a copy; the same as ``info["ee_position_mm"]``)."""
@@ -338,13 +347,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
             "line_start": self._line_start,
         }
         if self.observation_mode == "goal":
-            r = self.params.reach
-            a = self._a
-            obs = {"observation": obs,
-                   "achieved_goal": np.array([tip[0] / r, tip[1] / r, tip[2] / r, a[0] / r, a[1] / r, a[2] / r],
-                                             dtype=np.float32),
-                   "desired_goal": np.array([self._b[0] / r, self._b[1] / r, self._b[2] / r, a[0] / r, a[1] / r,
-                                             a[2] / r], dtype=np.float32)}
+            achieved, desired = self.goals()
+            obs = {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
         return obs, info
 
 

@@ -443,13 +443,16 @@ def sample_set(pmap: PositionMap, s: SurfaceSet, *, base: Mapping[str, float] | 
     dimension left. ``base`` fixes further joints (the patch's, for a sweep set) before the set's own.
     """
     rng = rng or np.random.default_rng(s.index)
-    fixed = {**(base or {}), **s.fixed}
     cols = [pmap.column(n) for n in s.free]
     lo, hi = pmap.lower[cols], pmap.upper[cols]
+    template = _template(pmap, {**(base or {}), **s.fixed}, cols, lo, hi)
+    missing = [n for n, v in zip(pmap.names, template) if np.isnan(v)]
+    if missing:
+        raise ValueError(f"set #{s.index}: joints {missing} are neither fixed nor free")
     k = len(cols)
     if s.constant:
         if k:
-            sizes = _grid_sizes(pmap, _template(pmap, fixed, cols, lo, hi), cols, density, rng)
+            sizes = _grid_sizes(pmap, template, cols, density, rng)
             axes = [np.linspace(a, b, n) for a, b, n in zip(lo, hi, sizes)]
             x = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, k)
         else:
@@ -458,14 +461,8 @@ def sample_set(pmap: PositionMap, s: SurfaceSet, *, base: Mapping[str, float] | 
         dim = max(k - len(s.relations), 1)
         m = round(min(4000 * dim, 12_000) * density)
         x = _gauss_newton(_relation_function(s.numpy), lo + (hi - lo) * rng.random((m, k)), lo, hi)
-    q = np.empty((len(x), len(pmap.names)))
-    q[:] = np.nan
-    for name, value in fixed.items():
-        q[:, pmap.column(name)] = value
+    q = np.repeat(template[None], len(x), axis=0)
     q[:, cols] = x
-    missing = [n for n, col in zip(pmap.names, q[0]) if np.isnan(col)] if len(q) else []
-    if missing:
-        raise ValueError(f"set #{s.index}: joints {missing} are neither fixed nor free")
     return q
 
 
@@ -564,9 +561,10 @@ class SetSamples:
         return (np.concatenate(pts), np.concatenate(own)) if pts else (np.zeros((0, 3)), np.zeros(0, int))
 
 
-def _farthest(bins: DirectionBins, points: np.ndarray) -> np.ndarray:
-    radius = np.full(bins.size, -np.inf)
-    np.maximum.at(radius, bins.index(points), np.linalg.norm(points, axis=1))
+def _bin_maxima(size: int, bins_of: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(size,) the largest of ``radii`` per bin number in ``bins_of`` (-inf where a bin has none)."""
+    radius = np.full(size, -np.inf)
+    np.maximum.at(radius, bins_of, radii)
     return radius
 
 
@@ -585,7 +583,7 @@ def sample_sets(pmap: PositionMap, sets: Sequence[SurfaceSet], *, base: Mapping[
     joints = [sample_set(pmap, s, base=base.get(i), density=coarse) for i, s in enumerate(sets)]
     positions = [pmap.position(q) if len(q) else np.zeros((0, 3)) for q in joints]
     all_points = np.concatenate([p for p in positions if len(p)])
-    radius = bins.dilate(_farthest(bins, all_points))
+    radius = bins.dilate(_bin_maxima(bins.size, bins.index(all_points), np.linalg.norm(all_points, axis=1)))
     reach = float(np.linalg.norm(all_points, axis=1).max())
     refined = np.zeros(len(sets), dtype=bool)
     for i, p in enumerate(positions):
@@ -650,8 +648,7 @@ def outer_boundary(samples: SetSamples, bins: DirectionBins | None = None) -> Bo
     points, owners = samples.stacked()
     r = np.linalg.norm(points, axis=1)
     b = bins.index(points)
-    radius = np.full(bins.size, -np.inf)
-    np.maximum.at(radius, b, r)
+    radius = _bin_maxima(bins.size, b, r)
     reach = float(r.max())
     on = r >= radius[b] - ON_BOUNDARY_REL * reach
     # Which (set, bin) pairs attain the maximum, as one sorted array of unique pairs per set.

@@ -41,7 +41,7 @@ def test_relabelled_reward_is_the_step_reward_of_that_goal(backend):
         obs, _r, terminated, truncated, _info = env.step(a)
         actions.append(a)
         achieved.append(obs["achieved_goal"])
-        joints.append(np.array(u._q))
+        joints.append(u.joints)
         if terminated or truncated:
             break
     checked = 0

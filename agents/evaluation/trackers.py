@@ -201,12 +201,8 @@ class ModelAgent:
     def _goal_observation(self, obs: np.ndarray, env: gym.Env) -> dict:
         """The goal-mode observation of a vector-mode env's state: ``obs`` and [tip | goal, start] / R (its
         VecNormalize normalises the ``observation`` key only)."""
-        u = env.unwrapped
-        reach = u.params.reach
-        start = np.asarray(u.task.start, dtype=np.float64)
-        data = {"observation": np.asarray(obs, dtype=np.float32),
-                "achieved_goal": (np.r_[np.asarray(u.tip, dtype=np.float64), start] / reach).astype(np.float32),
-                "desired_goal": (np.r_[np.asarray(u.task.end, dtype=np.float64), start] / reach).astype(np.float32)}
+        achieved, desired = env.unwrapped.goals()
+        data = {"observation": np.asarray(obs, dtype=np.float32), "achieved_goal": achieved, "desired_goal": desired}
         return data if self.vecnormalize is None else self.vecnormalize.normalize_obs(data)
 
     def normalize(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
