@@ -57,3 +57,29 @@ def test_bad_folders_are_clear_errors(tmp_path):
     empty = write_run(tmp_path / "empty", [])
     with pytest.raises(RunDataError, match="no validation rows"):
         curves.read_curve(empty)
+
+
+def test_run_points_interpolate_the_logged_elapsed_time_at_each_kept_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps({"num_timesteps": 4000, "train_seconds": 50.0,
+                                                  "imitation": {"bc/seconds": 7.0}}))
+    with open(run / "progress.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, ["time/total_timesteps", "time/time_elapsed", "eval/success_rate"])
+        w.writeheader()
+        w.writerow({"time/total_timesteps": 1000, "time/time_elapsed": 10})
+        w.writerow({"time/total_timesteps": 1500, "eval/success_rate": 0.5})  # a validation row: no time
+        w.writerow({"time/total_timesteps": 3000, "time/time_elapsed": 40})
+    for steps in (500, 2000, 3000, 4000):  # 4000 = the end: the final model stands for it
+        (run / "checkpoints" / f"{steps:012d}").mkdir(parents=True)
+        for name in ("model.zip", "config.yaml"):
+            (run / "checkpoints" / f"{steps:012d}" / name).write_text("x")
+    (run / "checkpoints" / f"{6000:012d}").mkdir()  # incomplete: no model
+    points = curves.run_points(run)
+    assert [(s, m.relative_to(run).as_posix()) for s, _, m in points] == [
+        (500, "checkpoints/000000000500/model.zip"), (2000, "checkpoints/000000002000/model.zip"),
+        (3000, "checkpoints/000000003000/model.zip"), (4000, "model.zip")]
+    # 7 s of imitation + 0..10 s over 0..1000 steps, 10..40 s over 1000..3000, 40..50 s over 3000..4000
+    assert [w for _, w, _ in points] == pytest.approx([7 + 5, 7 + 25, 7 + 40, 7 + 50])
+    with pytest.raises(RunFolderError, match="summary.json does not exist"):
+        curves.run_points(tmp_path / "nothing")

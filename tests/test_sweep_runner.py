@@ -165,3 +165,94 @@ def test_the_command_line_refuses_mistakes_with_one_line_before_any_trial(tmp_pa
                           cwd=tmp_path, timeout=120, check=False)
     assert done.returncode == 2 and message in done.stderr and done.stderr.count("\n") == 1, done.stderr
     assert not (tmp_path / "sweeps").exists()
+
+
+# --- agents.sweeps.compare (issue 18): configurations compared across sweeps ---------------------------------------
+
+def test_time_to_quality_is_the_first_point_within_the_slack_of_the_final_success():
+    from agents.sweeps.compare import time_to_quality
+
+    points = [{"steps": s, "wall_s": w, "success_rate": r} for s, w, r in
+              ((100, 1.0, 0.10), (200, 2.0, 0.50), (300, 3.0, 0.49), (400, 4.0, 0.505))]
+    assert time_to_quality(points, 0.02) == {"steps_to_quality": 200, "wall_s_to_quality": 2.0, "still_rising": False}
+    assert time_to_quality(points, 0.0) == {"steps_to_quality": 400, "wall_s_to_quality": 4.0, "still_rising": True}
+    rising = [*points[:2], {"steps": 300, "wall_s": 3.0, "success_rate": 0.9}]
+    assert time_to_quality(rising, 0.02) == {"steps_to_quality": 300, "wall_s_to_quality": 3.0, "still_rising": True}
+    assert time_to_quality(points[:1])["still_rising"] is False
+    with pytest.raises(ValueError, match="slack 1.5 must be in"):
+        time_to_quality(points, 1.5)
+
+
+def test_compare_sweeps_evaluates_each_trial_along_the_run_and_on_held_out_tasks(finished, tmp_path, monkeypatch):
+    from agents.evaluation import runner
+    from agents.evaluation.tasks import default_tasks, trackable_tasks
+    from agents.sweeps import iqm, probability_of_improvement
+    from agents.sweeps.compare import compare_sweeps, time_to_quality, write_comparison
+
+    original, _ = finished
+    out = tmp_path / "sweep_a"
+    shutil.copytree(original, out)
+    kwargs = {"suite_tasks": 2, "suite_seed": 2024, "held_out_tasks": 6, "held_out_seed": 99, "progress": None}
+    comparison = compare_sweeps([out], **kwargs)
+    assert [c["label"] for c in comparison["configs"]] == ["scale-0.1", "scale-0.05"]
+    assert len(comparison["trials"]) == 4
+    env = yaml.safe_load((trial_folder(out, {"variant": "scale-0.1"}, 0) / "config.yaml").read_text())["env"]
+    n_held = len(trackable_tasks(default_tasks(99, 6, env), env))
+    for trial in comparison["trials"]:
+        folder = Path(trial["folder"])
+        summary = json.loads((folder / "summary.json").read_text())
+        assert [p["steps"] for p in trial["points"]] == [1024, 2048]  # the kept checkpoint, then the end
+        assert 0 < trial["points"][0]["wall_s"] <= trial["points"][1]["wall_s"] == summary["train_seconds"]
+        for name, value in model_metrics(folder).items():  # the end on the suite = the trial's own final evaluation
+            if name in trial["points"][-1]:
+                assert trial["points"][-1][name] == pytest.approx(value), name
+        direct = runner.evaluate([folder / "checkpoints" / "000000001024" / "model.zip"], [], n_tasks=2, seed=2024,
+                                 plots=False, out=tmp_path / "direct", force=True)["agents"]["model"]
+        assert trial["points"][0]["success_rate"] == direct["success_rate"]
+        assert trial["points"][0]["mean_deviation_mm"] == pytest.approx(direct["mean_deviation_mm"])
+        assert trial["held_out_n_tasks"] == n_held
+        assert {k: trial[k] for k in ("steps_to_quality", "wall_s_to_quality", "still_rising")} == \
+            time_to_quality(trial["points"], 0.02)
+    for config in comparison["configs"]:
+        runs = sorted((t for t in comparison["trials"] if t["label"] == config["label"]), key=lambda t: t["seed"])
+        assert config["seeds"] == [t["seed"] for t in runs] == [0, 1]
+        m = config["metrics"]["held_out/mean_deviation_mm"]
+        assert m["values"] == [t["held_out"]["mean_deviation_mm"] for t in runs]
+        assert m["iqm"] == pytest.approx(iqm(m["values"])) and m["ci_low"] <= m["iqm"] <= m["ci_high"]
+        assert config["metrics"]["wall_s_to_quality"]["values"] == [t["wall_s_to_quality"] for t in runs]
+    first, second = (c["metrics"]["suite/success_rate"]["values"] for c in comparison["configs"])
+    poi = comparison["configs"][1]["metrics"]["suite/success_rate"]["improvement_over_first"]
+    assert poi["value"] == pytest.approx(probability_of_improvement(second, first)[0])
+    best = max(comparison["configs"], key=lambda c: c["metrics"]["held_out/success_rate"]["iqm"])["label"]
+    assert comparison["best"]["held_out/success_rate"] == best
+
+    def no_evaluation(*args, **kw):
+        raise AssertionError("a cached evaluation was run again")
+
+    monkeypatch.setattr(runner, "evaluate", no_evaluation)
+    assert compare_sweeps([out], **kwargs) == comparison  # every evaluation read back from the trial folders
+    files = write_comparison(comparison, tmp_path / "report")
+    assert json.loads(files["json"].read_text()) == json.loads(json.dumps(comparison))
+    markdown = files["markdown"].read_text()
+    assert "| scale-0.05 | 2 |" in markdown and "## Time to final quality" in markdown
+    assert files["plot"].stat().st_size > 10_000
+
+    twin = tmp_path / "sweep_b"  # the same labels in two sweeps: the folder's name goes in front
+    shutil.copytree(out, twin)
+    labels = [c["label"] for c in compare_sweeps([out, twin], **kwargs)["configs"]]
+    assert labels == ["sweep_a/scale-0.1", "sweep_a/scale-0.05", "sweep_b/scale-0.1", "sweep_b/scale-0.05"]
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["."], "compare_algorithms.py: error: . is not a sweep folder (it has no sweep.yaml)"),
+    (["empty"], "empty has no finished trial: finish it first"),
+    ([".", "--slack", "1.5"], "--slack 1.5 must be in [0, 1)"),
+    ([".", "--held-out-tasks", "0"], "--held-out-tasks 0 must be >= 1"),
+])
+def test_the_comparison_command_line_refuses_mistakes_with_one_line(tmp_path, args, message):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "sweep.yaml").write_text("base: x\n")
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "compare_algorithms.py"), *args],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False)
+    assert done.returncode == 2 and message in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    assert not (tmp_path / "comparison").exists()

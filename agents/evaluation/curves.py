@@ -16,12 +16,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from agents.errors import RunDataError, RunFolderError
 from agents.evaluation.report import save_png
 
-__all__ = ["COLUMNS", "Curve", "first_reach", "plot", "plot_time_to_quality", "reach_table", "read_curve",
-           "suite_over_time"]
+__all__ = ["COLUMNS", "SUITE_METRICS", "Curve", "first_reach", "plot", "plot_time_to_quality", "reach_table",
+           "read_curve", "run_points", "suite_over_time"]
 
+#: The suite's metrics that :func:`suite_over_time` reports at each point.
+SUITE_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "episode_length")
 COLUMNS = {"success": "eval/success_rate", "deviation": "eval/mean_deviation_mm", "length": "eval/mean_ep_length"}
 
 
@@ -118,17 +122,18 @@ def reach_table(curves: Sequence[Curve], reach: float) -> tuple[list[dict], str]
     return rows, "\n".join(lines)
 
 
-def suite_over_time(run: Path, *, n_tasks: int = 50, seed: int = 2024) -> list[dict]:
-    """The evaluation suite's success and deviation at every checkpoint kept in a run folder, and at its end,
-    against the wall seconds of the run at that point (imitation included, the final report excluded).
+def run_points(run: Path) -> list[tuple[int, float, Path]]:
+    """Every checkpoint kept in a finished run folder, and its final model, as ``(env steps, wall s, model.zip)``,
+    in order of steps.
 
-    A checkpoint's wall time is the imitation's seconds (``summary.json``) plus PPO's ``time/time_elapsed`` at the
-    logged step nearest below it (``progress.csv``); the final model's is imitation plus ``train_seconds``.
-    Keep the checkpoints (``train.keep_checkpoints``) of a run meant for this. Returns rows of ``steps``
-    (PPO's), ``wall_s``, and the suite's ``success_rate``, ``mean_deviation_mm``, ``max_deviation_mm``.
+    A checkpoint's wall time is the imitation's seconds (``summary.json``) plus the algorithm's
+    ``time/time_elapsed`` (``progress.csv``) interpolated linearly at its step between the logged steps, 0 s at
+    step 0 and ``train_seconds`` at the end; the final model's is imitation plus ``train_seconds``. (A resumed
+    run's elapsed time restarts with each segment: its checkpoints' times are not meaningful.) Env steps are the algorithm's (``num_timesteps``; imitation's are not counted).
+
+    Raises:
+        RunFolderError: not a finished run folder (no ``summary.json``).
     """
-    from agents.evaluation.runner import evaluate
-
     run = Path(run)
     summary_path = run / "summary.json"
     if not summary_path.is_file():
@@ -142,17 +147,30 @@ def suite_over_time(run: Path, *, n_tasks: int = 50, seed: int = 2024) -> list[d
                 elapsed.append((float(row["time/total_timesteps"]), float(row["time/time_elapsed"])))
     points = [(int(p.name), p / "model.zip") for p in sorted((run / "checkpoints").glob("[0-9]*"))
               if (p / "model.zip").is_file() and (p / "config.yaml").is_file()]
-    points = [(s, m) for s, m in points if s < summary["num_timesteps"]]
+    # Interpolated between the logged steps (0 s at step 0, train_seconds at the end): a checkpoint falls between
+    # log dumps, and a short run may dump nothing before its end.
+    end, train_s = int(summary["num_timesteps"]), float(summary["train_seconds"])
+    logged = sorted({0.0: 0.0, **{e: t for e, t in elapsed if 0 < e < end}, float(end): train_s}.items())
+    rows = [(s, imitation + float(np.interp(s, *zip(*logged))), m) for s, m in sorted(points) if s < end]
+    return [*rows, (end, imitation + train_s, run / "model.zip")]
+
+
+def suite_over_time(run: Path, *, n_tasks: int = 50, seed: int = 2024) -> list[dict]:
+    """The evaluation suite's success and deviation at every checkpoint kept in a run folder, and at its end,
+    against the wall seconds of the run at that point (:func:`run_points`: imitation included, the final report
+    excluded).
+
+    Keep the checkpoints (``train.keep_checkpoints``) of a run meant for this. Returns rows of ``steps``
+    (the algorithm's), ``wall_s``, and the suite's ``success_rate``, ``mean_deviation_mm``, ``max_deviation_mm``,
+    ``final_error_mm``, ``episode_length``.
+    """
+    from agents.evaluation.runner import evaluate
+
     rows = []
-    for steps, model in [*points, (summary["num_timesteps"], run / "model.zip")]:
-        if model.parent == run:
-            wall = imitation + float(summary["train_seconds"])
-        else:
-            wall = imitation + max([t for s, t in elapsed if s <= steps] or [0.0])
+    for steps, wall, model in run_points(run):
         metrics = evaluate([model], [], n_tasks=n_tasks, seed=seed, plots=False, force=True,
-                           out=run / "time_to_quality" / f"{steps:012d}")["agents"]["model"]
-        rows.append({"steps": steps, "wall_s": wall, **{k: metrics[k] for k in
-                                                         ("success_rate", "mean_deviation_mm", "max_deviation_mm")}})
+                           out=Path(run) / "time_to_quality" / f"{steps:012d}")["agents"]["model"]
+        rows.append({"steps": steps, "wall_s": wall, **{k: metrics[k] for k in SUITE_METRICS}})
     return rows
 
 
