@@ -54,6 +54,7 @@ offpolicy:                        # SAC / TD3 / TQC only (train.algo; configs/sa
   train_freq: 1
   gradient_steps: 1
   ent_coef: null
+  target_entropy: null            # SAC, TQC: the entropy "auto" tunes to (nats); null = -dim(action) = -4
   n_quantiles: 25
   top_quantiles_to_drop_per_net: 2
   action_noise_std: 0.1

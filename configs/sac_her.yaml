@@ -53,6 +53,7 @@ offpolicy:                        # stable_baselines3 SAC / TD3, sb3_contrib TQC
   train_freq: 1
   gradient_steps: 2               # per update (train_freq env steps per sub-env)
   ent_coef: null                  # SAC, TQC: null = "auto"
+  target_entropy: null            # SAC, TQC: the entropy "auto" tunes to (nats); null = -dim(action) = -4
   n_quantiles: 25
   top_quantiles_to_drop_per_net: 2
   action_noise_std: 0.1           # TD3: Gaussian exploration noise, in units of the action range

@@ -83,3 +83,18 @@ def test_run_points_interpolate_the_logged_elapsed_time_at_each_kept_checkpoint(
     assert [w for _, w, _ in points] == pytest.approx([7 + 5, 7 + 25, 7 + 40, 7 + 50])
     with pytest.raises(RunFolderError, match="summary.json does not exist"):
         curves.run_points(tmp_path / "nothing")
+
+
+def test_run_points_carry_the_time_of_a_resumed_runs_earlier_segments(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps({"num_timesteps": 4000, "train_seconds": 30.0, "resumed_from": 2000}))
+    with open(run / "progress.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, ["time/total_timesteps", "time/time_elapsed"])
+        w.writeheader()
+        for steps, t in ((1000, 10), (2000, 20), (3000, 15)):  # interrupted at 2000 s, resumed: the clock restarts
+            w.writerow({"time/total_timesteps": steps, "time/time_elapsed": t})
+    (run / "checkpoints" / f"{3000:012d}").mkdir(parents=True)
+    for name in ("model.zip", "config.yaml"):
+        (run / "checkpoints" / f"{3000:012d}" / name).write_text("x")
+    assert [(s, w) for s, w, _ in curves.run_points(run)] == [(3000, pytest.approx(35.0)), (4000, pytest.approx(50.0))]

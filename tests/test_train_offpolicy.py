@@ -23,7 +23,7 @@ OFF = {"learning_starts": 200, "buffer_size": 5000, "batch_size": 64}
 
 def _cfg(algo: str, **sections):
     base = {"train": {"algo": algo, "total_timesteps": 1024, "n_envs": 4, "checkpoint_freq": 512},
-            "offpolicy": OFF, "policy": {"log_std_final": None}}
+            "offpolicy": dict(OFF), "policy": {"log_std_final": None}}
     for name, values in sections.items():
         base.setdefault(name, {}).update(values)
     return tiny_config(**base)
@@ -35,8 +35,9 @@ def _parameters(model) -> np.ndarray:
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "tqc"])
 def test_tiny_run_of_each_off_policy_algorithm(tmp_path, algo):
+    entropy = {} if algo == "td3" else {"target_entropy": -6.5}  # SAC, TQC: "auto" tunes to it
     cfg = _cfg(algo, eval={"freq": 512, "n_tasks": 2, "final": True, "final_n_tasks": 2, "final_plots": False,
-                           "final_baselines": []})
+                           "final_baselines": []}, offpolicy=entropy)
     result = train.train(cfg, tmp_path / algo)
     assert result.summary["num_timesteps"] == 1024
     ckpt = latest_checkpoint(tmp_path / algo)
@@ -45,6 +46,8 @@ def test_tiny_run_of_each_off_policy_algorithm(tmp_path, algo):
     assert set(result.summary["final_eval"]) == {"model"}  # the report loaded the model as its algorithm
     agent = ModelAgent(tmp_path / algo / "model.zip")
     assert agent.algo == algo and isinstance(agent.model, algorithm_class(algo))
+    if entropy:
+        assert agent.model.target_entropy == -6.5 and agent.model.ent_coef == "auto"
     assert "model" in (tmp_path / algo / "eval" / "eval.md").read_text()
 
 

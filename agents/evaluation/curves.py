@@ -128,8 +128,10 @@ def run_points(run: Path) -> list[tuple[int, float, Path]]:
 
     A checkpoint's wall time is the imitation's seconds (``summary.json``) plus the algorithm's
     ``time/time_elapsed`` (``progress.csv``) interpolated linearly at its step between the logged steps, 0 s at
-    step 0 and ``train_seconds`` at the end; the final model's is imitation plus ``train_seconds``. (A resumed
-    run's elapsed time restarts with each segment: its checkpoints' times are not meaningful.) Env steps are the algorithm's (``num_timesteps``; imitation's are not counted).
+    step 0 and ``train_seconds`` at the end; the final model's is imitation plus ``train_seconds``. A resumed
+    run's ``time_elapsed`` restarts with each segment (and ``train_seconds`` is its last segment's): each segment
+    starts where the logged time of the one before it ended (the seconds between a segment's last log dump and
+    its interrupt are not counted). Env steps are the algorithm's (``num_timesteps``; imitation's are not counted).
 
     Raises:
         RunFolderError: not a finished run folder (no ``summary.json``).
@@ -141,15 +143,18 @@ def run_points(run: Path) -> list[tuple[int, float, Path]]:
     summary = json.loads(summary_path.read_text())
     imitation = float((summary.get("imitation") or {}).get("bc/seconds", 0.0))
     elapsed: list[tuple[float, float]] = []
+    offset = last = 0.0  # a resumed run's time/time_elapsed restarts with each segment: carry the ones before
     with open(run / "progress.csv", newline="") as f:
         for row in csv.DictReader(f):
             if row.get("time/time_elapsed"):
-                elapsed.append((float(row["time/total_timesteps"]), float(row["time/time_elapsed"])))
+                t = float(row["time/time_elapsed"])
+                offset, last = offset + (last if t < last else 0.0), t
+                elapsed.append((float(row["time/total_timesteps"]), offset + t))
     points = [(int(p.name), p / "model.zip") for p in sorted((run / "checkpoints").glob("[0-9]*"))
               if (p / "model.zip").is_file() and (p / "config.yaml").is_file()]
     # Interpolated between the logged steps (0 s at step 0, train_seconds at the end): a checkpoint falls between
     # log dumps, and a short run may dump nothing before its end.
-    end, train_s = int(summary["num_timesteps"]), float(summary["train_seconds"])
+    end, train_s = int(summary["num_timesteps"]), offset + float(summary["train_seconds"])
     logged = sorted({0.0: 0.0, **{e: t for e, t in elapsed if 0 < e < end}, float(end): train_s}.items())
     rows = [(s, imitation + float(np.interp(s, *zip(*logged))), m) for s, m in sorted(points) if s < end]
     return [*rows, (end, imitation + train_s, run / "model.zip")]

@@ -7,7 +7,9 @@
 Modules, in data-flow order: :mod:`~agents.sweeps.spec` (the sweep file, checked before any trial),
 :mod:`~agents.sweeps.trials` (one trial: a training run in its own folder, idempotent),
 :mod:`~agents.sweeps.runner` (the Ray Tune experiments, Ctrl-C and resume), :mod:`~agents.sweeps.stats` (IQM,
-bootstrap intervals, probability of improvement) and :mod:`~agents.sweeps.report` (report.json / .md / .png).
+bootstrap intervals, probability of improvement) and :mod:`~agents.sweeps.report` (report.json / .md / .png);
+:mod:`~agents.sweeps.compare` puts the configurations of several finished sweeps side by side (the suite along
+each run, held-out tasks, time to final quality: ``scripts/compare_algorithms.py``).
 ``scripts/sweep.py`` is the command line over it. Ray is imported only when a sweep runs (the ``sweep`` extra).
 """
 

@@ -142,7 +142,7 @@ class OffPolicyConfig:
 
     Common: learning_rate, buffer_size, learning_starts, batch_size, tau, gamma, train_freq (env steps per
     sub-env between updates), gradient_steps (per update). SAC and TQC: ent_coef (null = "auto", learned),
-    TQC also n_quantiles and top_quantiles_to_drop_per_net. TD3: action_noise_std (Gaussian exploration noise, in
+    target_entropy (what "auto" tunes the policy's entropy to, in nats; null = SB3's -dim(action) = -4), TQC also n_quantiles and top_quantiles_to_drop_per_net. TD3: action_noise_std (Gaussian exploration noise, in
     units of the action range), policy_delay, target_policy_noise, target_noise_clip.
     """
 
@@ -155,6 +155,7 @@ class OffPolicyConfig:
     train_freq: int = _f(1, **AT_LEAST_ONE)
     gradient_steps: int = _f(1, **AT_LEAST_ONE)
     ent_coef: float | None = _f(None, **POSITIVE)
+    target_entropy: float | None = _f(None)
     n_quantiles: int = _f(25, **AT_LEAST_ONE)
     top_quantiles_to_drop_per_net: int = _f(2, **NON_NEGATIVE)
     action_noise_std: float = _f(0.1, **NON_NEGATIVE)

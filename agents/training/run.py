@@ -108,6 +108,7 @@ def _build_off_policy(cfg: Config, vecnorm: VecNormalize, activation):
     policy_kwargs = {"net_arch": list(cfg.policy.net_arch), "activation_fn": activation}
     if algo in ("sac", "tqc"):
         kwargs["ent_coef"] = "auto" if op.ent_coef is None else op.ent_coef
+        kwargs["target_entropy"] = "auto" if op.target_entropy is None else op.target_entropy
         policy_kwargs["log_std_init"] = cfg.policy.log_std_init
     if algo == "tqc":
         kwargs["top_quantiles_to_drop_per_net"] = op.top_quantiles_to_drop_per_net
