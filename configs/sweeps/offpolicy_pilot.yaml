@@ -8,7 +8,7 @@
 #   python scripts/sweep.py configs/sweeps/offpolicy_pilot.yaml --max-concurrent 2 --cpus-per-trial 1
 #
 # Run once and stopped early (2026-12-16): normalised rewards make it far worse. sac-normalised finished its 100 k
-# steps at 0 % success on the suite with a mean deviation of 100.9 mm (untuned SAC at 100 k: 0-2 %, 10.8-14.5 mm);
+# steps at 0 % success on the suite with a mean deviation of 100.9 mm (untuned SAC seeds 0, 1 at 100 k: 0 %, 10.8 and 14.5 mm);
 # tqc-normalised (83 k steps) and sac-normalised-entropy-10 (51 k) validated at 100.9 and 123.6 mm at 50 k. The
 # normalised rewards are ~1e-3 per step, so the entropy bonus outweighs the deviation penalty and the arm wanders.
 base: ../sac.yaml
