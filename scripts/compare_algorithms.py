@@ -32,6 +32,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
     p.add_argument("--held-out-seed", type=int, default=99, help="seed of the held-out draw")
     p.add_argument("--slack", type=float, default=0.02,
                    help="success below the final that still counts as final quality (default 0.02: 1 of 52 tasks)")
+    p.add_argument("--reach", type=float, nargs="+", default=[0.5, 0.9], metavar="LEVEL",
+                   help="suite success levels to time every run to (default 0.5 0.9)")
     p.add_argument("--no-plot", action="store_true", help="skip comparison.png")
     p.add_argument("--json", action="store_true", help="print comparison.json's content on stdout (progress on stderr)")
     args = p.parse_args(argv)
@@ -40,12 +42,15 @@ def main(argv: Sequence[str] | None = None) -> dict:
             p.error(f"--{name.replace('_', '-')} {getattr(args, name)!r} must be >= 1")
     if not 0.0 <= args.slack < 1.0:
         p.error(f"--slack {args.slack!r} must be in [0, 1)")
+    for level in args.reach:
+        if not 0.0 < level <= 1.0:
+            p.error(f"--reach {level!r} must be in (0, 1]")
     with main_guard("compare_algorithms.py"):
         redirect = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
         with redirect:
             comparison = compare_sweeps(args.sweeps, suite_tasks=args.suite_tasks, suite_seed=args.suite_seed,
                                         held_out_tasks=args.held_out_tasks, held_out_seed=args.held_out_seed,
-                                        slack=args.slack, progress=lambda line: print(line, flush=True))
+                                        slack=args.slack, reach_levels=args.reach, progress=lambda line: print(line, flush=True))
             files = write_comparison(comparison, args.out, plot=not args.no_plot)
         if args.json:
             print(json.dumps(comparison, indent=2))

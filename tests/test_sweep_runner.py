@@ -170,7 +170,7 @@ def test_the_command_line_refuses_mistakes_with_one_line_before_any_trial(tmp_pa
 # --- agents.sweeps.compare (issue 18): configurations compared across sweeps ---------------------------------------
 
 def test_time_to_quality_is_the_first_point_within_the_slack_of_the_final_success():
-    from agents.sweeps.compare import time_to_quality
+    from agents.sweeps.compare import first_reaching, time_to_quality
 
     points = [{"steps": s, "wall_s": w, "success_rate": r} for s, w, r in
               ((100, 1.0, 0.10), (200, 2.0, 0.50), (300, 3.0, 0.49), (400, 4.0, 0.505))]
@@ -179,6 +179,9 @@ def test_time_to_quality_is_the_first_point_within_the_slack_of_the_final_succes
     rising = [*points[:2], {"steps": 300, "wall_s": 3.0, "success_rate": 0.9}]
     assert time_to_quality(rising, 0.02) == {"steps_to_quality": 300, "wall_s_to_quality": 3.0, "still_rising": True}
     assert time_to_quality(points[:1])["still_rising"] is False
+    assert first_reaching(points, 0.5) == {"steps": 200, "wall_s": 2.0}
+    assert first_reaching(points, 0.1) == {"steps": 100, "wall_s": 1.0}
+    assert first_reaching(points, 0.9) == {"steps": None, "wall_s": None}
     with pytest.raises(ValueError, match="slack 1.5 must be in"):
         time_to_quality(points, 1.5)
 
@@ -187,7 +190,7 @@ def test_compare_sweeps_evaluates_each_trial_along_the_run_and_on_held_out_tasks
     from agents.evaluation import runner
     from agents.evaluation.tasks import default_tasks, trackable_tasks
     from agents.sweeps import iqm, probability_of_improvement
-    from agents.sweeps.compare import compare_sweeps, time_to_quality, write_comparison
+    from agents.sweeps.compare import compare_sweeps, first_reaching, time_to_quality, write_comparison
 
     original, _ = finished
     out = tmp_path / "sweep_a"
@@ -225,6 +228,12 @@ def test_compare_sweeps_evaluates_each_trial_along_the_run_and_on_held_out_tasks
     assert poi["value"] == pytest.approx(probability_of_improvement(second, first)[0])
     best = max(comparison["configs"], key=lambda c: c["metrics"]["held_out/success_rate"]["iqm"])["label"]
     assert comparison["best"]["held_out/success_rate"] == best
+    assert "steps_to_quality" not in comparison["best"]  # a run that never learns is at its own quality at once
+    for config in comparison["configs"]:
+        runs = [t for t in comparison["trials"] if t["label"] == config["label"]]
+        for level in ("0.5", "0.9"):
+            assert all(t["reach"][level] == first_reaching(t["points"], float(level)) for t in runs)
+            assert config["reach"][level]["seeds_reaching"] == sum(t["reach"][level]["steps"] is not None for t in runs)
 
     def no_evaluation(*args, **kw):
         raise AssertionError("a cached evaluation was run again")
@@ -248,6 +257,7 @@ def test_compare_sweeps_evaluates_each_trial_along_the_run_and_on_held_out_tasks
     (["empty"], "empty has no finished trial: finish it first"),
     ([".", "--slack", "1.5"], "--slack 1.5 must be in [0, 1)"),
     ([".", "--held-out-tasks", "0"], "--held-out-tasks 0 must be >= 1"),
+    ([".", "--reach", "0.5", "1.5"], "--reach 1.5 must be in (0, 1]"),
 ])
 def test_the_comparison_command_line_refuses_mistakes_with_one_line(tmp_path, args, message):
     (tmp_path / "empty").mkdir()
@@ -256,3 +266,22 @@ def test_the_comparison_command_line_refuses_mistakes_with_one_line(tmp_path, ar
                           capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False)
     assert done.returncode == 2 and message in done.stderr and done.stderr.count("\n") == 1, done.stderr
     assert not (tmp_path / "comparison").exists()
+
+
+def test_the_levels_are_summarised_over_the_seeds_that_reached_them():
+    from agents.sweeps import iqm
+    from agents.sweeps.compare import _summarize
+
+    def trial(label, seed, steps_to_half):
+        metrics = dict.fromkeys(("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm",
+                                 "episode_length"), 1.0)
+        return {"label": label, "seed": seed, "points": [metrics], "held_out": metrics, "steps_to_quality": 1,
+                "wall_s_to_quality": 1.0, "env_steps": 10, "train_wall_s": 2.0, "still_rising": seed == 1,
+                "reach": {"0.5": {"steps": steps_to_half, "wall_s": None if steps_to_half is None else steps_to_half / 10}}}
+
+    configs = _summarize([trial("a", 0, 100), trial("a", 1, 300), trial("a", 2, None), trial("b", 0, None)],
+                         reps=200, seed=0)
+    a, b = configs
+    assert a["reach"]["0.5"]["seeds_reaching"] == 2 and a["reach"]["0.5"]["steps"]["values"] == [100.0, 300.0]
+    assert a["reach"]["0.5"]["wall_s"]["iqm"] == pytest.approx(iqm([10.0, 30.0]))
+    assert b["reach"]["0.5"] == {"seeds_reaching": 0} and a["still_rising"] == [1]

@@ -19,10 +19,13 @@ evaluated
 
 A trial's **time to final quality** is the env steps and wall seconds of its first point whose suite success is
 at least the final model's less ``slack`` (default 0.02: one task of the 52); it is **still rising** when its
-last interval gained more than ``slack`` (more steps would likely have helped). Per configuration each metric is
-summarised over seeds as a sweep's report is (:mod:`agents.sweeps.stats`: IQM with its 95 % bootstrap interval),
-every later configuration gets its probability of improvement over the first on each metric, and ``best`` names
-the configuration with the best IQM per metric: which one wins, and where.
+last interval gained more than ``slack`` (more steps would likely have helped). A run that never learns reaches
+its own final quality at once, so configurations are also timed to common **levels** of suite success
+(``reach_levels``): the first point at or above each. Per configuration each metric is summarised over seeds as a
+sweep's report is (:mod:`agents.sweeps.stats`: IQM with its 95 % bootstrap interval), every later configuration
+gets its probability of improvement over the first on each metric, and ``best`` names the configuration with the
+best IQM per quality metric and, per level, the one every seed of which reached it in the fewest env steps and
+in the least wall time: which one wins, and where.
 
 Each evaluation is cached in the trial's folder (``comparison/<set>-<steps>/metrics.json``, written atomically
 after its report), so an interrupted comparison resumes where it stopped and a second call evaluates nothing.
@@ -45,13 +48,20 @@ from agents.sweeps.stats import CONFIDENCE, iqm, iqm_ci, probability_of_improvem
 from agents.sweeps.trials import read_json, read_trials
 from sph4_env.files import atomic_write_text
 
-__all__ = ["TIME_METRICS", "compare_sweeps", "time_to_quality", "write_comparison"]
+__all__ = ["TIME_METRICS", "compare_sweeps", "first_reaching", "time_to_quality", "write_comparison"]
 
 #: Metrics of a trial beside the suite's and the held-out tasks' (``suite/<metric>``, ``held_out/<metric>``).
 TIME_METRICS = ("steps_to_quality", "wall_s_to_quality", "env_steps", "train_wall_s")
 _LOWER = LOWER_IS_BETTER | set(TIME_METRICS)
 _NAMES = {"success_rate": "success", "mean_deviation_mm": "mean deviation mm", "max_deviation_mm": "largest deviation mm",
           "final_error_mm": "final error mm", "episode_length": "steps per episode"}
+
+
+def first_reaching(points: Sequence[Mapping[str, float]], level: float) -> dict[str, float | None]:
+    """``{"steps", "wall_s"}`` of the first of ``points`` whose ``success_rate`` is at least ``level`` (both
+    ``None`` if none is)."""
+    hit = next((p for p in points if p["success_rate"] >= level), None)
+    return {"steps": None if hit is None else int(hit["steps"]), "wall_s": None if hit is None else float(hit["wall_s"])}
 
 
 def time_to_quality(points: Sequence[Mapping[str, float]], slack: float = 0.02) -> dict[str, Any]:
@@ -107,8 +117,8 @@ def _trials(sweeps: Sequence[Path]) -> list[tuple[str, dict, Any]]:
 
 
 def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50, suite_seed: int = 2024,
-                   held_out_tasks: int = 400, held_out_seed: int = 99, slack: float = 0.02, reps: int = 2000,
-                   seed: int = 0, progress: Callable[[str], None] | None = print) -> dict:
+                   held_out_tasks: int = 400, held_out_seed: int = 99, slack: float = 0.02,
+                   reach_levels: Sequence[float] = (0.5, 0.9), reps: int = 2000, seed: int = 0, progress: Callable[[str], None] | None = print) -> dict:
     """Evaluate and summarise every finished trial of ``sweeps`` (see the module docstring).
 
     Args:
@@ -116,15 +126,18 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
         suite_tasks, suite_seed: The suite along each run (plus the paper's two cases).
         held_out_tasks, held_out_seed: The held-out draw at the end (its trackable tasks are run).
         slack: Success below the final model's that still counts as its quality (:func:`time_to_quality`).
+        reach_levels: Suite success levels each run is timed to (:func:`first_reaching`).
         reps, seed: The bootstrap's resamples and seed.
         progress: Called with one line per evaluation (``None``: quiet).
 
     Returns:
         ``{"sweeps", "suite", "held_out", "slack", "confidence", "trials": [{"label", "seed", "folder",
         "points": [{"steps", "wall_s", <suite metrics>}], "held_out": {metrics}, "held_out_n_tasks", <TIME_METRICS>,
-        "still_rising"}], "configs": [{"label", "seeds", "metrics": {"suite/<m>" | "held_out/<m>" | <time metric>:
-        {"values", "iqm", "ci_low", "ci_high", "improvement_over_first"?}}, "still_rising": [seeds]}], "best":
-        {metric: label}}``.
+        "still_rising", "reach": {level: {"steps", "wall_s"}}}], "configs": [{"label", "seeds", "metrics":
+        {"suite/<m>" | "held_out/<m>" | <time metric>: {"values", "iqm", "ci_low", "ci_high",
+        "improvement_over_first"?}}, "still_rising": [seeds], "reach": {level: {"seeds_reaching", "steps"?,
+        "wall_s"?}}}], "best": {metric: label}}`` (a level's ``steps`` and ``wall_s`` are the IQM summaries over
+        the seeds that reached it; levels are keys like ``"0.9"``).
 
     Raises:
         UserError: a folder that is not a sweep folder or holds no finished trial.
@@ -132,6 +145,11 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
     sweeps = [Path(s) for s in sweeps]
     if not sweeps:
         raise UserError("name at least one sweep folder")
+    if not 0.0 <= slack < 1.0:
+        raise UserError(f"slack {slack!r} must be in [0, 1)")
+    bad = [level for level in reach_levels if not 0.0 < level <= 1.0]
+    if bad:
+        raise UserError(f"reach level {bad[0]!r} must be in (0, 1]")
     say = progress or (lambda line: None)
     suite_tag, held_tag = f"suite{suite_tasks}-seed{suite_seed}", f"held-out{held_out_tasks}-seed{held_out_seed}"
     trials = []
@@ -149,7 +167,8 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
                  "held_out": {m: float(held_out["metrics"][m]) for m in SUITE_METRICS},
                  "held_out_n_tasks": held_out["n_tasks"],
                  "env_steps": points[-1]["steps"], "train_wall_s": points[-1]["wall_s"],
-                 **time_to_quality(points, slack)}
+                 **time_to_quality(points, slack),
+                 "reach": {f"{level:g}": first_reaching(points, level) for level in reach_levels}}
         trials.append(entry)
         say(f"[{k}/{len(found)}] {label}, seed {entry['seed']}: {len(points)} points, suite success "
             f"{points[-1]['success_rate']:.3f}, held-out {entry['held_out']['success_rate']:.3f}, final quality at "
@@ -157,9 +176,14 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
     configs = _summarize(trials, reps=reps, seed=seed)
     best = {}
     for name in configs[0]["metrics"] if configs else []:
-        if name != "env_steps":  # a budget, not an outcome
+        if name not in TIME_METRICS or name == "train_wall_s":  # time to its own quality: not a contest
             pick = min if name.split("/")[-1] in _LOWER else max
             best[name] = pick(configs, key=lambda c: c["metrics"][name]["iqm"])["label"]
+    for level in (f"{level:g}" for level in reach_levels):
+        everyone = [c for c in configs if c["reach"][level]["seeds_reaching"] == len(c["seeds"])]
+        for what in ("steps", "wall_s"):
+            if everyone:
+                best[f"reach {level}/{what}"] = min(everyone, key=lambda c: c["reach"][level][what]["iqm"])["label"]
     return {"sweeps": [str(s) for s in sweeps], "suite": {"n_tasks": suite_tasks, "seed": suite_seed},
             "held_out": {"n_tasks": held_out_tasks, "seed": held_out_seed, "trackable_only": True},
             "slack": slack, "confidence": CONFIDENCE, "trials": trials, "configs": configs, "best": best,
@@ -185,8 +209,16 @@ def _summarize(trials: Sequence[Mapping], *, reps: int, seed: int) -> list[dict]
         for name, v in values.items():
             low, high = iqm_ci(v, reps=reps, seed=seed)
             metrics[name] = {"values": v, "iqm": iqm(v), "ci_low": low, "ci_high": high}
+        reach = {}
+        for level in members[0]["reach"]:
+            hits = [t["reach"][level] for t in members if t["reach"][level]["steps"] is not None]
+            reach[level] = {"seeds_reaching": len(hits)}
+            for what in ("steps", "wall_s") if hits else ():
+                v = [float(h[what]) for h in hits]
+                low, high = iqm_ci(v, reps=reps, seed=seed)
+                reach[level][what] = {"values": v, "iqm": iqm(v), "ci_low": low, "ci_high": high}
         configs.append({"label": label, "seeds": [t["seed"] for t in members], "metrics": metrics,
-                        "still_rising": [t["seed"] for t in members if t["still_rising"]]})
+                        "still_rising": [t["seed"] for t in members if t["still_rising"]], "reach": reach})
     for entry in configs[1:]:
         for name, m in entry["metrics"].items():
             p, low, high = probability_of_improvement(m["values"], configs[0]["metrics"][name]["values"],
@@ -198,6 +230,11 @@ def _summarize(trials: Sequence[Mapping], *, reps: int, seed: int) -> list[dict]
 
 def _cell(m: Mapping, digits: int = 4) -> str:
     return f"{m['iqm']:.{digits}g} [{m['ci_low']:.{digits}g}, {m['ci_high']:.{digits}g}]"
+
+
+def _count(m: Mapping) -> str:
+    """An IQM cell of env steps or seconds: whole numbers with thousands separators."""
+    return f"{m['iqm']:,.0f} [{m['ci_low']:,.0f}, {m['ci_high']:,.0f}]"
 
 
 def _markdown(comparison: Mapping) -> str:
@@ -226,8 +263,21 @@ def _markdown(comparison: Mapping) -> str:
               ("| configuration | env steps to final quality | wall s to final quality | env steps in all | "
               "training wall s | seeds still rising at the end |"), "|---|---|---|---|---|---|"]
     for c in configs:
-        lines.append(f"| {c['label']} | " + " | ".join(_cell(c["metrics"][m]) for m in TIME_METRICS)
+        lines.append(f"| {c['label']} | " + " | ".join(_count(c["metrics"][m]) for m in TIME_METRICS)
                      + f" | {', '.join(map(str, c['still_rising'])) or 'none'} |")
+    levels = list(configs[0]["reach"]) if configs else []
+    if levels:
+        lines += ["", "## Time to common levels of suite success", "",
+                  "| configuration | " + " | ".join(f"success ≥ {lv}: seeds reaching | env steps | wall s"
+                                                    for lv in levels) + " |",
+                  "|---|" + "---|---|---|" * len(levels)]
+        for c in configs:
+            cells = []
+            for lv in levels:
+                r = c["reach"][lv]
+                cells += [f"{r['seeds_reaching']} of {len(c['seeds'])}",
+                          _count(r["steps"]) if "steps" in r else "—", _count(r["wall_s"]) if "wall_s" in r else "—"]
+            lines.append(f"| {c['label']} | " + " | ".join(cells) + " |")
     if len(configs) > 1:
         lines += ["", f"## Probability of improvement over {configs[0]['label']} [95 % CI]", "",
                   ("| configuration | suite success | held-out success | suite mean deviation | held-out mean deviation "
@@ -239,8 +289,9 @@ def _markdown(comparison: Mapping) -> str:
                 p = c["metrics"][name]["improvement_over_first"]
                 cells.append(f"{p['value']:.2f} [{p['ci_low']:.2f}, {p['ci_high']:.2f}]")
             lines.append(f"| {c['label']} | " + " | ".join(cells) + " |")
-    lines += ["", "## Best IQM per metric", ""]
-    lines += [f"- {name}: {label}" for name, label in comparison["best"].items()]
+    lines += ["", "## Which wins (best IQM per metric; per level, among configurations whose every seed reached it)",
+              "", "| metric | best |", "|---|---|"]
+    lines += [f"| {name} | {label} |" for name, label in comparison["best"].items()]
     lines += ["", "## Trials", "",
               ("| configuration | seed | env steps | training wall s | suite success | held-out success | held-out mean "
               "deviation mm | env steps to final quality | wall s to final quality | still rising |"),
