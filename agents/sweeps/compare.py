@@ -11,9 +11,10 @@ configuration's label; the sweep folder's name is put in front when two sweeps u
 evaluated
 
 * **along the run** on the suite (the paper's two cases and ``suite_tasks`` sampled with ``suite_seed``: by
-  default the trials' own final evaluation) at every checkpoint its folder keeps and at its end, with the wall
-  seconds of the run at each point (:func:`agents.evaluation.curves.run_points`; train the trials with
-  ``train.keep_checkpoints`` high enough to keep them all);
+  default the trials' own final evaluation) at every checkpoint its folder keeps and at its end, with the env
+  steps (the imitation's, if any, and the algorithm's) and wall seconds of the run at each point
+  (:func:`agents.evaluation.curves.run_points`; train the trials with ``train.keep_checkpoints`` high enough to
+  keep them all);
 * **at its end** on held-out tasks: ``held_out_tasks`` sampled with ``held_out_seed``, the trackable ones only
   (by default the README's 386 of 400 drawn with seed 99).
 
@@ -132,7 +133,7 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
 
     Returns:
         ``{"sweeps", "suite", "held_out", "slack", "confidence", "trials": [{"label", "seed", "folder",
-        "points": [{"steps", "wall_s", <suite metrics>}], "held_out": {metrics}, "held_out_n_tasks", <TIME_METRICS>,
+        "points": [{"steps" (imitation's included), "algorithm_steps", "wall_s", <suite metrics>}], "held_out": {metrics}, "held_out_n_tasks", <TIME_METRICS>,
         "still_rising", "reach": {level: {"steps", "wall_s"}}}], "configs": [{"label", "seeds", "metrics":
         {"suite/<m>" | "held_out/<m>" | <time metric>: {"values", "iqm", "ci_low", "ci_high",
         "improvement_over_first"?}}, "still_rising": [seeds], "reach": {level: {"seeds_reaching", "steps"?,
@@ -155,11 +156,16 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
     trials = []
     found = _trials(sweeps)
     for k, (label, configuration, state) in enumerate(found, 1):
+        # Env steps count the imitation's (demonstrations, DAgger rollouts) before the algorithm's, as the
+        # learning curves do: every env step the run consumed.
+        summary = read_json(state.folder / "summary.json") or {}
+        imitation = int((summary.get("imitation") or {}).get("imitation/env_steps", 0) or 0)
         points = []
         for steps, wall, model in run_points(state.folder):
             metrics = _evaluate_cached(model, state.folder / "comparison" / f"{suite_tag}-{steps:012d}",
                                        n_tasks=suite_tasks, seed=suite_seed)["metrics"]
-            points.append({"steps": steps, "wall_s": wall, **{m: float(metrics[m]) for m in SUITE_METRICS}})
+            points.append({"steps": steps + imitation, "algorithm_steps": steps, "wall_s": wall,
+                           **{m: float(metrics[m]) for m in SUITE_METRICS}})
         final_model = state.folder / "model.zip"
         held_out = _evaluate_cached(final_model, state.folder / "comparison" / f"{held_tag}-final",
                                     n_tasks=held_out_tasks, seed=held_out_seed, trackable_only=True)
@@ -306,7 +312,7 @@ def _markdown(comparison: Mapping) -> str:
 
 def _plot(comparison: Mapping, path: Path, dpi: int = 110) -> Path:
     """Suite success and mean deviation against wall minutes and env steps (log axes): each seed a thin line, the
-    IQM over seeds at the steps they share a thick one (at the seeds' mean wall time)."""
+    IQM over seeds at the checkpoints they share a thick one (at the seeds' mean wall time and env steps)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -320,18 +326,18 @@ def _plot(comparison: Mapping, path: Path, dpi: int = 110) -> Path:
     for k, config in enumerate(comparison["configs"]):
         color = colors[k % len(colors)]
         runs = [t for t in comparison["trials"] if t["label"] == config["label"]]
-        shared = sorted(set.intersection(*({p["steps"] for p in t["points"]} for t in runs)))
+        shared = sorted(set.intersection(*({p["algorithm_steps"] for p in t["points"]} for t in runs)))
         for row, metric in enumerate(("success_rate", "mean_deviation_mm")):
             for col, x_of in enumerate((lambda p: p["wall_s"] / 60.0, lambda p: p["steps"])):
                 ax = axes[row, col]
                 for t in runs:
                     ax.plot([x_of(p) for p in t["points"]], [p[metric] for p in t["points"]], "-", lw=0.7,
                             alpha=0.45, color=color)
-                at = [[next(p for p in t["points"] if p["steps"] == s) for t in runs] for s in shared]
+                at = [[next(p for p in t["points"] if p["algorithm_steps"] == s) for t in runs] for s in shared]
                 ax.plot([float(np.mean([x_of(p) for p in ps])) for ps in at], [iqm([p[metric] for p in ps]) for ps in at],
                         "o-", lw=2.0, ms=4, color=color, label=f"{config['label']} (IQM of {len(runs)})")
     for row, ylabel in enumerate(("suite success rate", "suite mean deviation [mm]")):
-        for col, xlabel in enumerate(("wall time of the run [min] (imitation included)", "env steps (the algorithm's)")):
+        for col, xlabel in enumerate(("wall time of the run [min] (imitation included)", "env steps (imitation included)")):
             ax = axes[row, col]
             ax.set_xscale("log")
             if row == 1:
