@@ -287,11 +287,11 @@ def _markdown(comparison: Mapping) -> str:
     if len(configs) > 1:
         lines += ["", f"## Probability of improvement over {configs[0]['label']} [95 % CI]", "",
                   ("| configuration | suite success | held-out success | suite mean deviation | held-out mean deviation "
-                  "| wall s to final quality | env steps to final quality |"), "|---|---|---|---|---|---|---|"]
-        for c in configs[1:]:
+                  "| held-out largest deviation |"), "|---|---|---|---|---|---|"]
+        for c in configs[1:]:  # quality only (every metric's is in the JSON): a run's time to its own quality is no contest
             cells = []
             for name in ("suite/success_rate", "held_out/success_rate", "suite/mean_deviation_mm",
-                         "held_out/mean_deviation_mm", "wall_s_to_quality", "steps_to_quality"):
+                         "held_out/mean_deviation_mm", "held_out/max_deviation_mm"):
                 p = c["metrics"][name]["improvement_over_first"]
                 cells.append(f"{p['value']:.2f} [{p['ci_low']:.2f}, {p['ci_high']:.2f}]")
             lines.append(f"| {c['label']} | " + " | ".join(cells) + " |")
