@@ -182,7 +182,7 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
     configs = _summarize(trials, reps=reps, seed=seed)
     best = {}
     for name in configs[0]["metrics"] if configs else []:
-        if name not in TIME_METRICS or name == "train_wall_s":  # time to its own quality: not a contest
+        if name not in TIME_METRICS:  # a budget, or the time to its own quality: no contest
             pick = min if name.split("/")[-1] in _LOWER else max
             best[name] = pick(configs, key=lambda c: c["metrics"][name]["iqm"])["label"]
     for level in (f"{level:g}" for level in reach_levels):
