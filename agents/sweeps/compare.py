@@ -29,7 +29,8 @@ best IQM per quality metric and, per level, the one every seed of which reached 
 in the least wall time: which one wins, and where.
 
 Each evaluation is cached in the trial's folder (``comparison/<set>-<steps>/metrics.json``, written atomically
-after its report), so an interrupted comparison resumes where it stopped and a second call evaluates nothing.
+after its report), so an interrupted comparison resumes where it stopped and a second call evaluates nothing; a
+trial trained further (``train.py --resume`` with more steps) gets its new points evaluated.
 SECURITY: the trials' models and checkpoints are unpickled: only compare sweeps you trust.
 """
 
@@ -167,7 +168,7 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
             points.append({"steps": steps + imitation, "algorithm_steps": steps, "wall_s": wall,
                            **{m: float(metrics[m]) for m in SUITE_METRICS}})
         final_model = state.folder / "model.zip"
-        held_out = _evaluate_cached(final_model, state.folder / "comparison" / f"{held_tag}-final",
+        held_out = _evaluate_cached(final_model, state.folder / "comparison" / f"{held_tag}-{points[-1]['algorithm_steps']:012d}",
                                     n_tasks=held_out_tasks, seed=held_out_seed, trackable_only=True)
         entry = {"label": label, "seed": state.result.seed, "folder": str(state.folder), "points": points,
                  "held_out": {m: float(held_out["metrics"][m]) for m in SUITE_METRICS},
