@@ -120,7 +120,8 @@ def _trials(sweeps: Sequence[Path]) -> list[tuple[str, dict, Any]]:
 
 def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50, suite_seed: int = 2024,
                    held_out_tasks: int = 400, held_out_seed: int = 99, slack: float = 0.02,
-                   reach_levels: Sequence[float] = (0.5, 0.9), reps: int = 2000, seed: int = 0, progress: Callable[[str], None] | None = print) -> dict:
+                   reach_levels: Sequence[float] = (0.5, 0.9), reps: int = 2000, seed: int = 0,
+                   progress: Callable[[str], None] | None = print) -> dict:
     """Evaluate and summarise every finished trial of ``sweeps`` (see the module docstring).
 
     Args:
@@ -134,8 +135,9 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
 
     Returns:
         ``{"sweeps", "suite", "held_out", "slack", "confidence", "trials": [{"label", "seed", "folder",
-        "points": [{"steps" (imitation's included), "algorithm_steps", "wall_s", <suite metrics>}], "held_out": {metrics}, "held_out_n_tasks", <TIME_METRICS>,
-        "still_rising", "reach": {level: {"steps", "wall_s"}}}], "configs": [{"label", "seeds", "metrics":
+        "points": [{"steps" (imitation's included), "algorithm_steps", "wall_s", <suite metrics>}], "held_out":
+        {metrics}, "held_out_n_tasks", <TIME_METRICS>, "still_rising", "reach": {level: {"steps", "wall_s"}}}],
+        "configs": [{"label", "seeds", "metrics":
         {"suite/<m>" | "held_out/<m>" | <time metric>: {"values", "iqm", "ci_low", "ci_high",
         "improvement_over_first"?}}, "still_rising": [seeds], "reach": {level: {"seeds_reaching", "steps"?,
         "wall_s"?}}}], "best": {metric: label}}`` (a level's ``steps`` and ``wall_s`` are the IQM summaries over
@@ -208,7 +210,6 @@ def _summarize(trials: Sequence[Mapping], *, reps: int, seed: int) -> list[dict]
         for t in members:
             for m in SUITE_METRICS:
                 values.setdefault(f"suite/{m}", []).append(t["points"][-1][m])
-            for m in SUITE_METRICS:
                 values.setdefault(f"held_out/{m}", []).append(t["held_out"][m])
             for m in TIME_METRICS:
                 values.setdefault(m, []).append(float(t[m]))

@@ -142,7 +142,8 @@ class OffPolicyConfig:
 
     Common: learning_rate, buffer_size, learning_starts, batch_size, tau, gamma, train_freq (env steps per
     sub-env between updates), gradient_steps (per update). SAC and TQC: ent_coef (null = "auto", learned),
-    target_entropy (what "auto" tunes the policy's entropy to, in nats; null = SB3's -dim(action) = -4), TQC also n_quantiles and top_quantiles_to_drop_per_net. TD3: action_noise_std (Gaussian exploration noise, in
+    target_entropy (what "auto" tunes the policy's entropy to, in nats; null = SB3's -dim(action) = -4); TQC
+    also n_quantiles and top_quantiles_to_drop_per_net. TD3: action_noise_std (Gaussian exploration noise, in
     units of the action range), policy_delay, target_policy_noise, target_noise_clip.
     """
 
