@@ -1,7 +1,7 @@
 """The paper's geometric method as trackers and experts: its open-loop plan, and the same IK closed loop.
 
 **The open-loop plan** (:class:`GeometricExpert`, :class:`PlanFollower`, :class:`GeometricBatch`). The expert
-plans once per task (:func:`sph4_env.geometric.plan`) and then answers, for *any* current joint state —
+plans once per task (:func:`sph4_env.planner.plan`) and then answers, for *any* current joint state —
 including states the plan itself never visits, as DAgger needs — "which plan point comes next?": the tip is
 projected onto the task's original segment, and the target is the joints of the first plan point beyond that
 progress. So an expert label always points further along the line, never back.
@@ -70,7 +70,7 @@ from numpy.typing import ArrayLike
 
 from agents.clik import ClikBatch, ClikConfig
 from sph4_env.arm import N_JOINTS, PAPER_ARM, ArmSpec, short_way
-from sph4_env.geometric import Plan, plan, plan_batch
+from sph4_env.planner import Plan, plan, plan_batch
 from sph4_env.kinematics import forward
 
 __all__ = ["MODES", "ClosedLoopTracker", "GeometricBatch", "GeometricExpert", "PlanFollower", "closed_loop_tracker"]
@@ -122,7 +122,7 @@ class PlanFollower:
     env's tracking of the paper's plan is checked.
 
     Args:
-        expert_plan: a :class:`~sph4_env.geometric.Plan` (e.g. ``env.unwrapped.task.plan``).
+        expert_plan: a :class:`~sph4_env.planner.Plan` (e.g. ``env.unwrapped.task.plan``).
         joint_speeds: (4,) maximum joint speeds of the env (rad/s, mm/s).
         control_period: the env's control period, s.
     """

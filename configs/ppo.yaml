@@ -9,7 +9,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
   control_period: 0.05            # s
   joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
   success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
-  reward_weights:                 # sph4_env.task.RewardWeights
+  reward_weights:                 # sph4_env.reward.RewardWeights
     deviation: 1.0                # per mm from the segment, per step (why these weights: docs/experiments.md)
     singular: 1.0
     limit: 1.0
@@ -18,7 +18,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     success: 100.0
     singular_margin: 0.05
     limit_margin: 0.02
-  task_distribution:              # sph4_env.task.TaskDistribution
+  task_distribution:              # sph4_env.tasks.TaskDistribution
     lower: null                   # [deg, mm, deg, mm]; null = the arm's limits
     upper: null
     min_length_mm: 50.0

@@ -26,7 +26,7 @@ Parts (``--only``):
   configuration and on a batch (``--batch``, 100 000 by default).
 * ``singular`` — :meth:`~sph4_env.singular.Catalogue.distance` on one configuration and on a batch, and
   :meth:`~sph4_env.singular.Catalogue.distance_single` (the env's per-step path).
-* ``generator`` — the paper's geometric path generator (``sph4_env.geometric.plan_batch``) against the
+* ``generator`` — the paper's geometric path generator (``sph4_env.planner.plan_batch``) against the
   Robotics Toolbox for Python solving the same Cartesian path points with Levenberg–Marquardt IK
   (``ikine_LM`` in Python, ``ik_LM`` in C++), in points per second. Needs the ``bench`` extra
   (``pip install -e .[bench]``); without it the RTB figures are ``null`` and the part says so.
@@ -68,7 +68,7 @@ import numpy as np
 
 from sph4_env import kinematics
 from sph4_env.arm import PAPER_ARM, ArmSpec
-from sph4_env.robotics_toolbox import (
+from sph4_env.analysis.robotics_toolbox import (
     M_PER_MM,
     RTB_POSITION_MASK,
     RTB_TIP_TOL_MM,
@@ -267,7 +267,7 @@ def bench_generator(ctx: Context) -> list[Figure]:
     Without roboticstoolbox-python the generator figures are still measured and every RTB figure is
     ``None`` (JSON ``null``), with a line on stderr saying why.
     """
-    from sph4_env.geometric import plan_batch  # imported here: the other parts do not need it
+    from sph4_env.planner import plan_batch  # imported here: the other parts do not need it
 
     spec, n_div = ctx.spec, GENERATOR_N_DIV
     n_points = n_div + 1

@@ -27,7 +27,7 @@ def main() -> None:
         cat = catalogue()
         print(f"wrote {path}: {len(cat)} sets, {len(cat.minimal_sets())} not implied by another")
     if args.only in (None, "envelope"):
-        from sph4_env.envelope import envelope_data, write_shipped_envelope_data
+        from sph4_env.analysis.envelope import envelope_data, write_shipped_envelope_data
 
         path = write_shipped_envelope_data()
         envelope_data.cache_clear()

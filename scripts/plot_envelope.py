@@ -3,8 +3,8 @@
     python scripts/plot_envelope.py --out docs/envelope
     python scripts/plot_envelope.py --out /tmp/env --cloud 4000000 --plane-cloud 40000000
 
-The command line of :func:`sph4_env.envelope_plot.plot_envelope` (what each image shows is documented
-there, the method in :mod:`sph4_env.envelope`). Writes envelope_7dof_surfaces.png, envelope_7dof.png,
+The command line of :func:`sph4_env.plots.envelope.plot_envelope` (what each image shows is documented
+there, the method in :mod:`sph4_env.analysis.envelope`). Writes envelope_7dof_surfaces.png, envelope_7dof.png,
 envelope_9dof.png, envelope.md and envelope.json into --out and prints the validation figures. The
 symbolic part (the singular sets and the sweep's) is read from the package's shipped data; regenerate it
 with ``python scripts/generate_catalogue.py``.
@@ -16,8 +16,8 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from sph4_env.envelope import EnvelopeOptions
-from sph4_env.envelope_plot import EnvelopePlotOptions, plot_envelope
+from sph4_env.analysis.envelope import EnvelopeOptions
+from sph4_env.plots.envelope import EnvelopePlotOptions, plot_envelope
 
 
 def _count(text: str) -> int:

@@ -2,8 +2,8 @@
 
     python scripts/plot_workspace.py --out workspace.png --samples 200000 --dpi 120
 
-The command line of :func:`sph4_env.workspace_plot.plot_workspace` (what each panel shows is documented
-there); the flags are the fields of :class:`~sph4_env.workspace_plot.WorkspacePlotOptions`.
+The command line of :func:`sph4_env.plots.workspace.plot_workspace` (what each panel shows is documented
+there); the flags are the fields of :class:`~sph4_env.plots.workspace.WorkspacePlotOptions`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from sph4_env.workspace_plot import WorkspacePlotOptions, plot_workspace
+from sph4_env.plots.workspace import WorkspacePlotOptions, plot_workspace
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:

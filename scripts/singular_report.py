@@ -13,9 +13,9 @@ import argparse
 import time
 from collections import Counter
 
-from sph4_env import reference_models
-from sph4_env.rank_deficiency import analyse
-from sph4_env.singular import arm_model
+from sph4_env.analysis import reference_models
+from sph4_env.analysis.rank_deficiency import analyse
+from sph4_env.analysis.catalogue import arm_model
 
 MODELS = {
     "spherical_arm": arm_model,

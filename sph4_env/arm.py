@@ -1,4 +1,4 @@
-"""The arm: one frozen description of the 4-DOF spherical manipulator of the seed paper.
+"""The arm: one frozen description of the 4-DOF spherical manipulator of the straight-path paper.
 
 Joints (paper, Fig. 1 and Table 1):
 
@@ -44,6 +44,7 @@ DEFAULT_JOINT_SPEEDS: tuple[float, float, float, float] = (math.radians(90.0), 2
 # Joints whose values lie within this distance (rad or mm) outside a limit are accepted as at the limit:
 # round-off from a conversion degrees -> radians must not make a printed configuration "out of range".
 LIMIT_TOLERANCE = 1e-9
+_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,17 @@ class ArmSpec:
         return _readonly(self.upper_array - self.lower_array)
 
     @cached_property
+    def joint_ranges(self) -> tuple[float, float, float, float]:
+        """``upper − lower`` per joint as plain floats [rad, mm, rad, mm] (the scalar kernels' copy of
+        :attr:`range_array`)."""
+        return tuple(hi - lo for lo, hi in zip(self.lower, self.upper))
+
+    @cached_property
+    def limited_joints(self) -> tuple[int, ...]:
+        """Indices of the joints with mechanical stops (q2, q3, q4 for the paper's arm; not the continuous q1)."""
+        return tuple(j for j, c in enumerate(self.continuous) if not c)
+
+    @cached_property
     def limited_mask(self) -> np.ndarray:
         """``True`` for joints with mechanical stops (all but the continuous ones), shape (4,)."""
         return _readonly(~np.array(self.continuous))
@@ -174,6 +186,19 @@ class ArmSpec:
         for i in np.flatnonzero(self.continuous):
             q[..., i] = self.lower[i] + np.mod(q[..., i] - self.lower[i], 2 * math.pi)
         return q
+
+    def wrap_rows(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`wrap` in place on joint rows (4, N) (the vector env's layout); returns ``q``."""
+        for i in np.flatnonzero(self.continuous):
+            q[i] = self.lower[i] + np.mod(q[i] - self.lower[i], 2 * math.pi)
+        return q
+
+    def wrap_joint(self, joint: int, value):
+        """One continuous joint's angle (rad; a plain float or an array) wrapped into ``[lower, lower + 2π)``:
+        :meth:`wrap` for one joint, for the step paths (on a plain float no numpy call, which costs more than
+        the step's arithmetic; Python's ``%`` and ``np.mod`` give the same bits)."""
+        lo = self.lower[joint]
+        return lo + (value - lo) % _TWO_PI
 
     def validate_joints(self, q: np.ndarray, *, name: str = "q", check_limits: bool = True) -> np.ndarray:
         """Check a joint array (..., 4) in internal units and return it as float64.

@@ -18,27 +18,27 @@ from .params import (
     BACKENDS,
     DEFAULT_CONTROL_PERIOD,
     DEFAULT_SUCCESS_TOLERANCE,
+    GOAL,
     OBS,
     OBS_SIZE,
     EnvParams,
     EnvParamsView,
     action_space,
+    goal_space,
     observation_space,
     observe_single,
+    step_info,
 )
-from .singular import catalogue
-from .task import (
+from .reward import (
     REWARD_TERMS,
     RewardWeights,
-    Task,
-    TaskBatch,
-    TaskDistribution,
-    pinned_options,
-    pinned_task,
+    goal_reward,
     reward_terms_single,
-    sample_task_batch,
     segment_state_single,
+    total_reward,
 )
+from .singular import catalogue
+from .tasks import Task, TaskBatch, TaskDistribution, pinned_options, pinned_task, sample_task_batch
 
 __all__ = ["BACKENDS", "DEFAULT_CONTROL_PERIOD", "DEFAULT_JOINT_SPEEDS", "DEFAULT_SUCCESS_TOLERANCE", "OBS",
            "OBS_SIZE", "Sph4StraightPathEnv", "Sph4StraightPathGoalEnv", "make_env"]
@@ -91,18 +91,18 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
 
     ## Rewards
     ``r = −w_dev·deviation_mm − w_sing·singular_penalty − w_lim·limit_penalty − w_act·mean(a²)
-    + w_prog·Δprogress + w_succ·[success]`` with the weights of :class:`~sph4_env.task.RewardWeights`.
-    Every term is reported in ``info["reward_terms"]`` (signed, summing to the reward); also
-    ``info["deviation_mm"]``, ``info["singular_distance"]``, ``info["is_success"]``,
-    ``info["ee_position_mm"]`` (the tip, after ``reset`` too), ``info["progress"]``, ``info["line_start"]``
-    and ``info["task"]`` (paper units).
+    + w_prog·Δprogress + w_succ·[success]`` with the weights of :class:`~sph4_env.reward.RewardWeights`
+    (:mod:`sph4_env.reward`). Every term is reported in ``info["reward_terms"]`` (signed, summing to the
+    reward); also ``info["deviation_mm"]``, ``info["singular_distance"]``, ``info["is_success"]``,
+    ``info["ee_position_mm"]`` (the tip, after ``reset`` too), ``info["progress"]`` and ``info["line_start"]``
+    (the segment's start, mm). The task itself is ``env.unwrapped.task`` (:class:`~sph4_env.tasks.Task`).
 
     ## Starting State
     A task sampled from the env's RNG among configuration pairs the paper's geometric generator can plan
-    (:class:`~sph4_env.task.TaskDistribution`); if the plan was re-planned, its start is the episode's. About
+    (:class:`~sph4_env.tasks.TaskDistribution`); if the plan was re-planned, its start is the episode's. About
     3 % of them cannot be followed along the segment at all (a point of it is out of reach on the branch the
     arm starts on, and the branch changes only on the z-axis); ``task_distribution={"trackable_only": True}``
-    leaves those out (:func:`~sph4_env.task.trackable`).
+    leaves those out (:func:`~sph4_env.reachability.trackable`).
     ``reset(options={"q_initial": [q1°, q2 mm, q3°, q4 mm], "q_goal": [...]})`` pins a task (paper units),
     so the paper's cases are episodes; a task that cannot be planned is a ``ValueError`` saying why.
 
@@ -178,8 +178,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         if observation_mode == "vector":
             self.observation_space = vector
         else:
-            goal = spaces.Box(-1.0, 1.0, (6,), np.float32)  # [point, segment start] / R
-            self.observation_space = spaces.Dict({"observation": vector, "achieved_goal": goal, "desired_goal": goal})
+            self.observation_space = spaces.Dict({"observation": vector, "achieved_goal": goal_space(),
+                                                  "desired_goal": goal_space()})
 
         self.task: Task | None = None
         self._q: list[float] = self.simulation.joints().tolist()
@@ -233,16 +233,15 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         sing = self.catalogue.distance_single(q, check=False)  # q is finite: the action was checked
         p = self.params
         success = goal_dist <= p.success_tolerance
-        terms = reward_terms_single(p, q, a, dev, sing, progress - self._progress, success)
+        terms = reward_terms_single(p.reward_weights, p.arm, q, a, dev, sing, progress - self._progress, success)
         self._progress = progress
         self._prev_action = a
         self._trace.append(tip)
         obs, info = self._observe(tip, dev, dv, g, goal_dist, sing, terms, success)
         if self.observation_mode == "goal":
             reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))  # GoalEnv only
-        else:  # the terms in REWARD_TERMS order (a plain sum: this runs every step)
-            reward = (terms["deviation"] + terms["singular"] + terms["limit"] + terms["action"] + terms["progress"]
-                      + terms["success"])
+        else:
+            reward = total_reward(terms)
         if self.render_mode == "human":
             self.render()
         return obs, reward, bool(success), False, info
@@ -300,9 +299,12 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         """Goal mode's ``achieved_goal`` [tip, segment start] / R and ``desired_goal`` [goal, segment start] / R,
         (6,) float32 each, of the current state; in either observation mode (a goal-mode policy evaluated in a
         vector-mode env builds its input with it)."""
-        r, a, b, tip = self.params.reach, self._a, self._b, self._tip_mm
-        achieved = np.array([tip[0] / r, tip[1] / r, tip[2] / r, a[0] / r, a[1] / r, a[2] / r], dtype=np.float32)
-        desired = np.array([b[0] / r, b[1] / r, b[2] / r, a[0] / r, a[1] / r, a[2] / r], dtype=np.float32)
+        r = self.params.reach
+        achieved = np.empty(GOAL.size, dtype=np.float32)
+        desired = np.empty(GOAL.size, dtype=np.float32)
+        achieved[GOAL.point] = [c / r for c in self._tip_mm]
+        desired[GOAL.point] = [c / r for c in self._b]
+        achieved[GOAL.segment_start] = desired[GOAL.segment_start] = [c / r for c in self._a]
         return achieved, desired
 
     @property
@@ -337,15 +339,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self._tip_mm = tip
         obs = observe_single(self.params, self._q, tip, dv, g, self._u, self._progress, goal_dist, sing,
                              self._prev_action)
-        info = {
-            "reward_terms": terms,
-            "deviation_mm": dev,
-            "singular_distance": sing,
-            "is_success": bool(success),
-            "ee_position_mm": np.array(tip),
-            "progress": self._progress,
-            "line_start": self._line_start,
-        }
+        info = step_info(terms, dev, sing, bool(success), np.array(tip), self._progress)
+        info["line_start"] = self._line_start
         if self.observation_mode == "goal":
             achieved, desired = self.goals()
             obs = {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
@@ -368,14 +363,13 @@ class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
     def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
         """The reward of ``observation_mode="goal"``, for any goal, from the goals alone (vectorized).
 
-        ``r = −w_dev·deviation_mm − dist_mm / length_mm + w_succ·[dist ≤ success_tolerance]``: the
-        deviation of the tip from the line from the desired goal's segment start to its point, the tip's
-        distance to that point relative to the line's length, and the success bonus. What HER relabels
-        with: a relabelled ``desired_goal`` is a later ``achieved_goal`` of the episode, whose start is the
-        episode's, so the reward is that of the same line ending at the relabelled point.
+        :func:`sph4_env.reward.goal_reward` of the tip (``achieved_goal``), the goal point and the segment start
+        (``desired_goal``): what HER relabels with. A relabelled ``desired_goal`` is a later ``achieved_goal``
+        of the episode, whose start is the episode's, so the reward is that of the same line ending at the
+        relabelled point.
 
         Args:
-            achieved_goal: (..., 6) [tip, segment start] / R, as in the observation.
+            achieved_goal: (..., 6) [tip, segment start] / R, as in the observation (:data:`~sph4_env.params.GOAL`).
             desired_goal: (..., 6) [goal, segment start] / R.
             info: ignored (accepted for the ``GoalEnv`` signature; SB3's HER passes a list of dicts, or
                 nothing useful when it keeps none).
@@ -385,19 +379,11 @@ class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
         reach = self.params.reach
         achieved = np.asarray(achieved_goal, dtype=np.float64)
         desired = np.asarray(desired_goal, dtype=np.float64)
-        if achieved.shape[-1:] != (6,) or desired.shape[-1:] != (6,):
-            raise ValueError(f"achieved_goal and desired_goal must end in 6 values ([point, segment start] / R), "
-                             f"got shapes {achieved.shape} and {desired.shape}")
-        tip = achieved[..., :3] * reach
-        goal = desired[..., :3] * reach
-        start = desired[..., 3:] * reach
-        axis = goal - start
-        length2 = np.maximum(np.sum(axis * axis, axis=-1), 1e-12)
-        t = np.clip(np.sum((tip - start) * axis, axis=-1) / length2, 0.0, 1.0)
-        deviation = np.linalg.norm(tip - (start + t[..., None] * axis), axis=-1)
-        dist = np.linalg.norm(goal - tip, axis=-1)
-        w = self.weights
-        return -w.deviation * deviation - dist / np.sqrt(length2) + w.success * (dist <= self.success_tolerance)
+        if achieved.shape[-1:] != (GOAL.size,) or desired.shape[-1:] != (GOAL.size,):
+            raise ValueError(f"achieved_goal and desired_goal must end in {GOAL.size} values ([point, segment start] "
+                             f"/ R), got shapes {achieved.shape} and {desired.shape}")
+        return goal_reward(self.weights, self.success_tolerance, achieved[..., GOAL.point] * reach,
+                           desired[..., GOAL.point] * reach, desired[..., GOAL.segment_start] * reach)
 
 
 def make_env(**kwargs) -> Sph4StraightPathEnv:

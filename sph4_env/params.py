@@ -12,6 +12,8 @@ env's ``step``) and :func:`observe_batch` (numpy rows of N sub-envs, the vector 
 CartPole keeps its scalar and vectorized physics: a numpy call on a 4-vector costs about what the whole
 scalar step does. ``tests/test_contract.py`` checks that both give the same values entry by entry.
 
+Both envs also build their ``info`` with the one function :func:`step_info`.
+
 Units: joints [rad, mm, rad, mm], lengths mm, times s.
 """
 
@@ -27,10 +29,12 @@ import numpy as np
 from gymnasium import spaces
 
 from .arm import DEFAULT_JOINT_SPEEDS, N_JOINTS, PAPER_ARM, ArmSpec
-from .task import RewardWeights, TaskDistribution
+from .reward import RewardWeights
+from .tasks import TaskDistribution
 
-__all__ = ["BACKENDS", "DEFAULT_CONTROL_PERIOD", "DEFAULT_SUCCESS_TOLERANCE", "OBS", "OBS_SIZE", "EnvParams",
-           "EnvParamsView", "ObservationLayout", "action_space", "observation_space", "observe_batch", "observe_single"]
+__all__ = ["BACKENDS", "DEFAULT_CONTROL_PERIOD", "DEFAULT_SUCCESS_TOLERANCE", "GOAL", "OBS", "OBS_SIZE", "EnvParams",
+           "EnvParamsView", "GoalLayout", "ObservationLayout", "action_space", "goal_space", "observation_space",
+           "observe_batch", "observe_single", "step_info"]
 
 DEFAULT_CONTROL_PERIOD = 0.05  # s
 DEFAULT_SUCCESS_TOLERANCE = 2.0  # mm
@@ -75,6 +79,22 @@ OBS = ObservationLayout()
 OBS_SIZE = OBS.size
 
 
+class GoalLayout:
+    """Where each point sits in goal mode's ``achieved_goal`` and ``desired_goal`` (6 values each, / R).
+
+    ``point`` is the tip (``achieved_goal``) or the segment's end (``desired_goal``); ``segment_start`` travels
+    with both, so that a relabelled goal still names the line to follow.
+    """
+
+    point = slice(0, 3)
+    segment_start = slice(3, 6)
+    size = 6
+
+
+#: The goal layout of ``observation_mode="goal"``.
+GOAL = GoalLayout()
+
+
 def action_space() -> spaces.Box:
     """The env's action space (a new object): joint-velocity commands as fractions of the joint speeds."""
     return spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float32)
@@ -83,6 +103,11 @@ def action_space() -> spaces.Box:
 def observation_space() -> spaces.Box:
     """The env's observation space (a new object) in ``observation_mode="vector"``: :data:`OBS`, bounded."""
     return spaces.Box(-1.0, 1.0, (OBS_SIZE,), np.float32)
+
+
+def goal_space() -> spaces.Box:
+    """The space of ``achieved_goal`` and ``desired_goal`` (a new object): :data:`GOAL`, bounded."""
+    return spaces.Box(-1.0, 1.0, (GOAL.size,), np.float32)
 
 
 def _positive_finite(name: str, value, unit: str) -> float:
@@ -102,11 +127,11 @@ class EnvParams:
     Args:
         backend: ``"analytic"`` or ``"mujoco"``.
         arm: The arm.
-        reward_weights: :class:`~sph4_env.task.RewardWeights` (or a dict of its fields).
+        reward_weights: :class:`~sph4_env.reward.RewardWeights` (or a dict of its fields).
         control_period: Seconds per env step (> 0).
         joint_speeds: What a full action (±1) commands, (4,) [rad/s, mm/s, rad/s, mm/s], each > 0.
         success_tolerance: Success ball around the goal, mm (> 0).
-        task_distribution: :class:`~sph4_env.task.TaskDistribution` (or a dict of its fields), checked
+        task_distribution: :class:`~sph4_env.tasks.TaskDistribution` (or a dict of its fields), checked
             against the arm's limits.
         mujoco_options: ``backend="mujoco"`` only: ``timestep`` and fields of
             :class:`~sph4_env.backends.mujoco.MujocoParams` (checked when the backend is built).
@@ -189,21 +214,6 @@ class EnvParams:
         return 2.0 * math.sqrt(3.0) * self.reach
 
     @cached_property
-    def joint_ranges(self) -> tuple[float, float, float, float]:
-        """``upper − lower`` per joint [rad, mm, rad, mm]."""
-        return tuple(h - lo for lo, h in zip(self.arm.lower, self.arm.upper))
-
-    @cached_property
-    def limited(self) -> tuple[bool, bool, bool, bool]:
-        """Per joint: it has mechanical stops (q2, q3, q4; not the continuous q1)."""
-        return tuple(not c for c in self.arm.continuous)
-
-    @cached_property
-    def limited_joints(self) -> tuple[int, ...]:
-        """Indices of the joints with mechanical stops."""
-        return tuple(j for j, limited in enumerate(self.limited) if limited)
-
-    @cached_property
     def soft_limits(self) -> bool:
         """Whether joints may pass a stop slightly (MuJoCo's soft constraints): the observation clamps them."""
         return self.backend == "mujoco"
@@ -261,7 +271,7 @@ def observe_single(p: EnvParams, q: Sequence[float], tip: Sequence[float], devia
         (3,) mm; direction: the segment's unit vector (3,); progress t; goal_distance mm; singular_distance
         (normalized); previous_action (4,).
     """
-    lo, rng, r, two_r = p.arm.lower, p.joint_ranges, p.reach, p.two_reach
+    lo, rng, r, two_r = p.arm.lower, p.arm.joint_ranges, p.reach, p.two_reach
     n2 = 2.0 * (q[1] - lo[1]) / rng[1] - 1.0
     n3 = 2.0 * (q[2] - lo[2]) / rng[2] - 1.0
     n4 = 2.0 * (q[3] - lo[3]) / rng[3] - 1.0
@@ -289,7 +299,7 @@ def observe_batch(p: EnvParams, q: np.ndarray, tip: Sequence[np.ndarray], deviat
         q: joints (4, N); tip, deviation, goal: 3 arrays (N,) each, mm (as :func:`observe_single`);
         direction (3, N); progress, goal_distance, singular_distance (N,); previous_action (4, N).
     """
-    lo, rng, r, two_r = p.arm.lower, p.joint_ranges, p.reach, p.two_reach
+    lo, rng, r, two_r = p.arm.lower, p.arm.joint_ranges, p.reach, p.two_reach
     rows = np.empty((OBS_SIZE, q.shape[1]), dtype=np.float32)  # filled row by row (contiguous), then .T
     rows[OBS.sin_cos_q1.start] = np.sin(q[0])
     rows[OBS.sin_cos_q1.start + 1] = np.cos(q[0])
@@ -307,3 +317,20 @@ def observe_batch(p: EnvParams, q: np.ndarray, tip: Sequence[np.ndarray], deviat
     rows[OBS.singular_distance] = np.minimum(singular_distance, 1.0)
     rows[OBS.previous_action] = previous_action
     return np.ascontiguousarray(rows.T)
+
+
+def step_info(terms: dict, deviation, singular_distance, success, tip, progress) -> dict:
+    """The ``info`` of a reset or a step, for one env (floats) or N sub-envs (arrays (N,), the tip (N, 3)).
+
+    Keys: ``reward_terms`` (signed, summing to the reward), ``deviation_mm``, ``singular_distance``,
+    ``is_success``, ``ee_position_mm`` (the tip, mm) and ``progress``. The single env adds ``line_start``; the
+    vector env adds Gymnasium's ``_key`` masks.
+    """
+    return {
+        "reward_terms": terms,
+        "deviation_mm": deviation,
+        "singular_distance": singular_distance,
+        "is_success": success,
+        "ee_position_mm": tip,
+        "progress": progress,
+    }

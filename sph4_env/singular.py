@@ -1,15 +1,11 @@
-"""Singular sets of the spherical arm: the generic exact analysis, the arm's catalogue, and proximity.
+"""The arm's singular sets at run time: the catalogue and the proximity measure the env's reward reads.
 
-Three layers, in data-flow order:
-
-1. :func:`find_singular_sets` — the generic rank-deficiency analysis (Abdel-Malek; second seed) for any
-   position map Φ(q) given as sympy expressions. The engine is :mod:`sph4_env.rank_deficiency`, whose
-   docstring explains the algorithm.
-2. :class:`Catalogue` — the analysis applied to the arm of an :class:`~sph4_env.arm.ArmSpec`. For the
-   paper's arm it is shipped as data (``sph4_env/data/singular_catalogue.json``, written by
-   ``scripts/generate_catalogue.py`` and checked by a test that regenerates it), so nothing at run time
-   needs sympy; any other spec is analysed on first use and cached.
-3. :meth:`Catalogue.distance` — a vectorized, normalized distance from joint vectors to the nearest
+1. :class:`Catalogue` — the exact rank-deficiency analysis (Abdel-Malek's method, the reach-envelope paper;
+   :mod:`sph4_env.analysis`) applied to the arm of an :class:`~sph4_env.arm.ArmSpec`. For the paper's arm it
+   is shipped as data (``sph4_env/data/singular_catalogue.json``, written by ``scripts/generate_catalogue.py``
+   and checked by a test that regenerates it), so nothing at run time needs sympy; any other spec is analysed
+   on first use (:func:`derive_catalogue`, which needs sympy) and cached.
+2. :meth:`Catalogue.distance` — a vectorized, normalized distance from joint vectors to the nearest
    catalogued set, cheap enough for ``env.step``.
 
 The proximity metric. Every set of the arm's catalogue fixes some joints to constants and leaves the
@@ -51,10 +47,8 @@ __all__ = [
     "PAPER_SETS",
     "Catalogue",
     "CatalogueSet",
-    "arm_model",
     "catalogue",
     "derive_catalogue",
-    "find_singular_sets",
 ]
 
 CATALOGUE_FILE = "singular_catalogue.json"
@@ -81,66 +75,13 @@ PAPER_SETS: dict[str, dict[str, float]] = {
 PAPER_TYPES: dict[str, int] = {"p1": 2, "p2": 2, **{f"p{i}": 3 for i in range(3, 15)}}
 
 
-# ============================================================================================ generic API
-def find_singular_sets(phi: Sequence, joints: Sequence, limits: Mapping | None = None) -> list:
-    """Every singular set of a position map Φ(q) with joint limits, by Jacobian rank deficiency.
-
-    Args:
-        phi: The position vector Φ(q) as a sequence of sympy expressions (usually three: x, y, z; a
-            planar arm may give two). Revolute joints enter through ``sin``/``cos`` of the joint symbol
-            (sums such as ``cos(q2 + q3)`` and multiples such as ``sin(2*q)`` are expanded); prismatic
-            joints enter polynomially. Other free symbols are parameters (link lengths), assumed generic.
-        joints: The joint symbols, in order.
-        limits: Joint symbol -> ``(lower, upper)`` (radians for revolute joints; floats that are exact
-            multiples of π are recognised as such), or ``None`` / absent for an unlimited or continuous
-            joint (it is never held at a limit; its solutions are reported in (−π, π]).
-
-    Returns:
-        A list of :class:`~sph4_env.rank_deficiency.SingularSet`, each with ``.type`` (1, 2 or 3),
-        ``.fixed`` (joint symbol -> sympy number or float), ``.at_limit``, ``.relations``, ``.free`` and
-        ``.implied_by`` (index of a reported set with fewer constraints that contains it, else ``None``).
-        Sorted by type, then by the number of constraints.
-
-    Raises:
-        ValueError: for empty ``phi``, repeated or non-Symbol joints, limits naming non-joints, empty
-            ranges, or joints inside trigonometric arguments other than the joint itself.
-
-    Joints that do not appear in ``phi`` are left out (their Jacobian column is zero); use
-    :func:`sph4_env.rank_deficiency.analyse` to get them listed with run statistics.
-    """
-    from .rank_deficiency import analyse  # sympy only when an analysis is actually run
-
-    return analyse(phi, joints, limits).sets
-
-
-# ============================================================================================ the arm
-def arm_model(spec: ArmSpec = PAPER_ARM):
-    """The arm's Φ(q) (eq. 19) as sympy expressions with exact numbers, its joint symbols and limits.
-
-    Lengths become rationals and angle limits exact multiples of π where they are (−75° -> −5π/12).
-    Continuous joints get ``None`` (no limit to hold them at).
-    """
-    import sympy as sp
-
-    from .rank_deficiency import _exact
-
-    q1, q2, q3, q4 = joints = sp.symbols(" ".join(JOINT_NAMES), real=True)
-    d1, d4 = (sp.nsimplify(v, rational=True) for v in (spec.d1, spec.d4))
-    reach = q4 + d4
-    phi = [reach * sp.cos(q1) * sp.cos(q3), reach * sp.sin(q1) * sp.cos(q3), reach * sp.sin(q3) + q2 + d1]
-    limits = {
-        j: None if spec.continuous[i] else (_exact(spec.lower[i]), _exact(spec.upper[i]))
-        for i, j in enumerate(joints)
-    }
-    return phi, list(joints), limits
-
-
+# ============================================================================================ the arm's sets
 @dataclass(frozen=True)
 class CatalogueSet:
     """One singular set of the arm, in internal units.
 
     Attributes:
-        type: 1, 2 or 3 (see :mod:`sph4_env.rank_deficiency`).
+        type: 1, 2 or 3 (see :mod:`sph4_env.analysis.rank_deficiency`).
         fixed: Joint index (0-based) -> value, rad for revolute joints and mm for prismatic ones.
         exact: Joint name -> exact value as sympy prints it (``'pi/2'``, ``'400'``), for provenance.
         paper: The paper's label (``'p1'`` … ``'p14'``) when the set is one the paper lists, else ``None``.
@@ -301,17 +242,12 @@ def _straight_line_min(pairs: Sequence[tuple[int, float, float, bool]], set_pair
 
 
 def derive_catalogue(spec: ArmSpec = PAPER_ARM) -> Catalogue:
-    """Run the exact analysis on the arm of ``spec`` (needs sympy; about a tenth of a second)."""
-    phi, joints, limits = arm_model(spec)
-    found = find_singular_sets(phi, joints, limits)
-    index = {j: i for i, j in enumerate(joints)}
-    sets = []
-    for s in found:
-        fixed = {index[j]: float(v) for j, v in s.fixed.items()}
-        if s.relations:  # the arm's sets are all constant-coordinate ones; anything else is a new finding
-            raise RuntimeError(f"unexpected relation set for the arm: {s.describe()}")
-        sets.append(CatalogueSet(s.type, fixed, {str(j): str(v) for j, v in s.fixed.items()},
-                                 _paper_label(fixed), s.implied_by, tuple(index[j] for j in s.at_limit)))
+    """Run the exact analysis on the arm of ``spec`` (needs sympy; about a tenth of a
+    second): :func:`sph4_env.analysis.catalogue.arm_singular_sets` as a :class:`Catalogue`."""
+    from .analysis.catalogue import arm_singular_sets  # sympy only when an analysis is actually run
+
+    sets = [CatalogueSet(s.type, s.fixed, s.exact, _paper_label(s.fixed), s.implied_by, s.at_limit)
+            for s in arm_singular_sets(spec)]
     return Catalogue(spec, sets)
 
 

@@ -27,24 +27,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from .arm import N_JOINTS
 from .backends import make_batch
 from .kinematics import forward_rows
-from .params import (
-    EnvParams,
-    EnvParamsView,
-    action_space,
-    observation_space,
-    observe_batch,
-)
+from .params import EnvParams, EnvParamsView, action_space, observation_space, observe_batch, step_info
+from .reward import REWARD_TERMS, reward_terms_batch, segment_state_batch, total_reward
 from .singular import catalogue
-from .task import (
-    REWARD_TERMS,
-    Task,
-    TaskBatch,
-    pinned_options,
-    pinned_task,
-    reward_terms_batch,
-    sample_task_batch,
-    segment_state_batch,
-)
+from .tasks import Task, TaskBatch, pinned_options, pinned_task, sample_task_batch
 
 __all__ = ["Sph4StraightPathVectorEnv", "make_vector_env"]
 
@@ -167,9 +153,9 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         sing = self.singular_distance()
         dev, prog, goal_dist = self._measure()
         success = goal_dist <= self.params.success_tolerance
-        terms = reward_terms_batch(self.params, q, a, dev, sing, prog - self._progress, success)
-        reward = (terms["deviation"] + terms["singular"] + terms["limit"] + terms["action"] + terms["progress"]
-                  + terms["success"])  # REWARD_TERMS in order
+        p = self.params
+        terms = reward_terms_batch(p.reward_weights, p.arm, q, a, dev, sing, prog - self._progress, success)
+        reward = total_reward(terms)
         if everyone:
             self._progress, self._prev_action = prog, a
         else:
@@ -317,15 +303,12 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                              self._goal_dist, sing, self._prev_action)
 
     def _info(self, dev, sing, terms, success) -> dict:
+        """:func:`~sph4_env.params.step_info` of every sub-env, with Gymnasium's ``_key`` masks (all set)."""
+        info = step_info(terms, dev, sing, np.asarray(success, dtype=bool), np.stack(self._tip, axis=1),
+                         self._progress.copy())
         on = np.ones(self.num_envs, dtype=bool)
-        return {
-            "deviation_mm": dev, "_deviation_mm": on,
-            "singular_distance": sing, "_singular_distance": on,
-            "is_success": np.asarray(success, dtype=bool), "_is_success": on,
-            "ee_position_mm": np.stack(self._tip, axis=1), "_ee_position_mm": on,
-            "progress": self._progress.copy(), "_progress": on,
-            "reward_terms": terms, "_reward_terms": on,
-        }
+        info.update({f"_{key}": on for key in list(info)})
+        return info
 
 
 def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **kwargs):

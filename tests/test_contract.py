@@ -21,7 +21,7 @@ import sph4_env  # noqa: F401 - registers the env
 from sph4_env.arm import PAPER_ARM
 from sph4_env.kinematics import forward, forward_single
 from sph4_env.params import OBS, OBS_SIZE, EnvParams, observe_batch, observe_single
-from sph4_env.task import (
+from sph4_env.reward import (
     REWARD_TERMS,
     reward_terms_batch,
     reward_terms_single,
@@ -65,8 +65,8 @@ def test_scalar_and_batched_kernels_agree(backend):
     dev_b, dv_b, prog_b, g_b, dist_b = segment_state_batch(tip_rows, s["start"].T, s["direction"].T, s["end"].T,
                                                            s["length"])
     success_b = dist_b <= 400.0  # both outcomes occur
-    terms_b = reward_terms_batch(p, s["q"].T, s["action"].T, dev_b, s["singular"], prog_b - s["previous_progress"],
-                                 success_b)
+    terms_b = reward_terms_batch(p.reward_weights, p.arm, s["q"].T, s["action"].T, dev_b, s["singular"],
+                                 prog_b - s["previous_progress"], success_b)
     obs_b = observe_batch(p, s["q"].T, tuple(tip_rows), dv_b, g_b, s["direction"].T, prog_b, dist_b, s["singular"],
                           s["previous_action"].T)
     assert 0 < success_b.mean() < 1 and (terms_b["limit"] < 0).any() and (terms_b["singular"] < 0).any()
@@ -79,8 +79,9 @@ def test_scalar_and_batched_kernels_agree(backend):
             assert a == pytest.approx(b, rel=1e-12, abs=1e-9)
         np.testing.assert_allclose(dv, [v[k] for v in dv_b], rtol=0, atol=1e-9)
         np.testing.assert_allclose(g, [v[k] for v in g_b], rtol=0, atol=1e-9)
-        terms = reward_terms_single(p, s["q"][k].tolist(), s["action"][k].tolist(), dev, float(s["singular"][k]),
-                                    prog - float(s["previous_progress"][k]), bool(success_b[k]))
+        terms = reward_terms_single(p.reward_weights, p.arm, s["q"][k].tolist(), s["action"][k].tolist(), dev,
+                                    float(s["singular"][k]), prog - float(s["previous_progress"][k]),
+                                    bool(success_b[k]))
         assert list(terms) == list(REWARD_TERMS)
         for name in REWARD_TERMS:
             assert terms[name] == pytest.approx(terms_b[name][k], rel=1e-12, abs=1e-9), (k, name)

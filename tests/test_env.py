@@ -144,7 +144,7 @@ def test_bad_reset_options(options, match):
 
 def test_infeasible_pinned_segment_says_why():
     from sph4_env.arm import PAPER_ARM, ArmSpec
-    from sph4_env.geometric import plan_batch
+    from sph4_env.planner import plan_batch
 
     rng = np.random.default_rng(2)
     q_i = rng.uniform(PAPER_ARM.lower_array, PAPER_ARM.upper_array, (3000, 4))

@@ -109,7 +109,7 @@ def test_mujoco_options_change_the_model_and_bad_ones_are_errors():
         b.reset(np.array([0.0, 100.0, 0.0, 100.0]))
         for _ in range(6):
             b.step(np.array([1.0, 0.0, 0.0, 1.0]))
-        assert (b.targets(wrap=False) - b.joints(wrap=False))[3] == pytest.approx(gap_mm, rel=0.05)
+        assert (b.raw_targets() - b.raw_joints())[3] == pytest.approx(gap_mm, rel=0.05)
     with pytest.raises(ValueError, match=r"unknown mujoco_options \['stiffness'\]"):
         gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"stiffness": 1.0})
     with pytest.raises(ValueError, match="need backend='mujoco'"):

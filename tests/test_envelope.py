@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from sph4_env import envelope as E
-from sph4_env.singular import find_singular_sets
+from sph4_env.analysis import envelope as E
+from sph4_env.analysis.catalogue import find_singular_sets
 
 q1, q2, u, v = sp.symbols("q1 q2 u v", real=True)
 PI = sp.pi
@@ -184,7 +184,7 @@ def test_envelope_against_monte_carlo(which, small):
 
 
 def test_plot_envelope_writes_images_and_report(tmp_path, small):
-    from sph4_env.envelope_plot import EnvelopePlotOptions, plot_envelope
+    from sph4_env.plots.envelope import EnvelopePlotOptions, plot_envelope
 
     report = plot_envelope(tmp_path / "out", small, EnvelopePlotOptions(dpi=40, boundary_points=3000, slab_points=3000))
     names = sorted(p.name for p in (tmp_path / "out").iterdir())

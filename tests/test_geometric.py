@@ -13,7 +13,7 @@ import pytest
 
 from agents.geometric import GeometricExpert
 from sph4_env.arm import PAPER_ARM, ArmSpec
-from sph4_env.geometric import plan, plan_batch, plan_report
+from sph4_env.planner import plan, plan_batch, plan_report
 from sph4_env.kinematics import forward
 
 P = ArmSpec.from_paper_joints
@@ -146,7 +146,7 @@ def test_bad_input(q_i, q_g, n, match):
 
 
 def test_cli_json_schema_and_printed_case():
-    out = subprocess.run([sys.executable, "-m", "sph4_env.geometric", "--q-initial", "100", "120", "110", "30",
+    out = subprocess.run([sys.executable, "-m", "sph4_env.planner", "--q-initial", "100", "120", "110", "30",
                           "--q-goal", "10", "40", "-15", "120", "--n-div", "10", "--json"],
                          capture_output=True, text=True, check=True).stdout
     data = json.loads(out)
@@ -160,7 +160,7 @@ def test_cli_json_schema_and_printed_case():
 
 
 def test_cli_rejects_bad_input_with_message():
-    res = subprocess.run([sys.executable, "-m", "sph4_env.geometric", "--q-initial", "0", "0", "200", "0",
+    res = subprocess.run([sys.executable, "-m", "sph4_env.planner", "--q-initial", "0", "0", "200", "0",
                           "--q-goal", "0", "0", "0", "0", "--n-div", "3"], capture_output=True, text=True, check=False)
     assert res.returncode == 2 and "q3 = 200° is outside the allowed range [-75°, 180°]" in res.stderr
 

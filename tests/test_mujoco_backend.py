@@ -159,14 +159,14 @@ def test_targets_integrate_the_velocity_commands():
     a = np.array([1.0, -0.5, 0.25, 1.0])
     b.step(a)
     step = a * np.asarray(DEFAULT_JOINT_SPEEDS) * b.control_period
-    np.testing.assert_allclose(b.targets(wrap=False), q0 + step, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.raw_targets(), q0 + step, rtol=0, atol=1e-9)
     for _ in range(9):
         b.step(a)
-    np.testing.assert_allclose(b.targets(wrap=False), q0 + 10 * step, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.raw_targets(), q0 + 10 * step, rtol=0, atol=1e-9)
     # q1 target and angle are unwrapped inside; joints()/targets() report them in [lower, lower + 2π)
-    assert b.targets(wrap=False)[0] > 2 * math.pi and b.joints(wrap=False)[0] > 2 * math.pi
+    assert b.raw_targets()[0] > 2 * math.pi and b.raw_joints()[0] > 2 * math.pi
     assert 0.0 <= b.joints()[0] < 2 * math.pi and 0.0 <= b.targets()[0] < 2 * math.pi
-    assert b.joints()[0] == pytest.approx(b.joints(wrap=False)[0] - 2 * math.pi, abs=1e-12)
+    assert b.joints()[0] == pytest.approx(b.raw_joints()[0] - 2 * math.pi, abs=1e-12)
     # the tip site is current after a step (mj_step leaves kinematics one substep behind)
     np.testing.assert_allclose(b.tip(), forward(b.joints()), rtol=0, atol=1e-9)
 
@@ -253,7 +253,7 @@ def test_servo_tracks_a_ramp_with_the_designed_lag():
     tau = b.params.servo_lag
     for _ in range(6):  # 0.3 s at full speed: transients have died out
         b.step(np.array([1.0, 0.0, 0.0, 1.0]))
-    lag = b.targets(wrap=False) - b.joints(wrap=False)
+    lag = b.raw_targets() - b.raw_joints()
     # measured after the substep that moved the target: (τ - dt)·v at steady state (no gravity on q1, q4 here)
     expected = (tau - b.timestep) * np.asarray(DEFAULT_JOINT_SPEEDS)
     assert lag[0] == pytest.approx(expected[0], rel=0.05)
@@ -268,7 +268,7 @@ def test_servo_settles_on_its_target_with_a_small_gravity_sag():
         b.step(np.array([0.5, 0.5, 0.0, 0.5]))
     for _ in range(30):
         b.step(np.zeros(4))
-    err = b.targets(wrap=False) - b.joints(wrap=False)
+    err = b.raw_targets() - b.raw_joints()
     assert abs(err[0]) < 1e-9  # no gravity load about the vertical q1 axis
     # q2 carries carriage, arm and rod (1.8 kg): it sags below its target by load / kp (hand computed)
     load = 9.81 * (DEFAULT_PARAMS.carriage_mass + DEFAULT_PARAMS.arm_mass + DEFAULT_PARAMS.rod_mass)  # N

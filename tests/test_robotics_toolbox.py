@@ -1,4 +1,4 @@
-"""The Robotics Toolbox model of the arm (sph4_env.robotics_toolbox, the reference of scripts/bench.py's part
+"""The Robotics Toolbox model of the arm (sph4_env.analysis.robotics_toolbox, the reference of scripts/bench.py's part
 ``generator``): built from the ArmSpec, its fkine equals :func:`sph4_env.kinematics.forward`, its position-only IK
 lands on the point, and the bench part reports its figures, or ``null`` for them when roboticstoolbox-python is
 absent.

@@ -15,11 +15,11 @@ import sympy as sp
 
 from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.kinematics import jacobian
+from sph4_env.analysis.catalogue import arm_model
 from sph4_env.singular import (
     CATALOGUE_FILE,
     PAPER_SETS,
     PAPER_TYPES,
-    arm_model,
     catalogue,
     derive_catalogue,
 )

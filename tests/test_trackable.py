@@ -1,4 +1,4 @@
-"""sph4_env.task.trackable: which sampled segments can be followed at all (checked by brute force)."""
+"""sph4_env.reachability.trackable: which sampled segments can be followed at all (checked by brute force)."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,8 @@ import pytest
 from agents.evaluation import default_tasks
 from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.kinematics import forward
-from sph4_env.task import TaskDistribution, pinned_task, reachable_on_branch, sample_task_batch, trackable
+from sph4_env.reachability import reachable_on_branch, trackable
+from sph4_env.tasks import TaskDistribution, pinned_task, sample_task_batch
 
 
 def _brute_force_reachable(points, back, n_q2=801):

@@ -2,7 +2,7 @@
 
 The default suite is the paper's two printed cases, ([100, 120, 110, 30] -> [10, 40, -15, 120] and
 [300, 0, 80, 30] -> [47, 400, -75, 100]), followed by ``n_tasks`` tasks of
-:func:`sph4_env.task.sample_tasks` drawn with ``seed`` from the env's task box. A task file is a JSON list of
+:func:`sph4_env.tasks.sample_tasks` drawn with ``seed`` from the env's task box. A task file is a JSON list of
 ``{"q_initial": [q1 deg, q2 mm, q3 deg, q4 mm], "q_goal": [...]}``. Paper units throughout.
 """
 
@@ -17,7 +17,8 @@ import numpy as np
 
 from agents.errors import TaskFileError
 from sph4_env.arm import PAPER_ARM
-from sph4_env.task import TaskDistribution, pinned_task, sample_tasks, trackable
+from sph4_env.reachability import trackable
+from sph4_env.tasks import TaskDistribution, pinned_task, sample_tasks
 
 __all__ = ["DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES", "check_tasks", "default_tasks", "load_tasks",
            "trackable_tasks"]
@@ -100,7 +101,7 @@ def check_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> None:
 
 
 def trackable_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> list[dict]:
-    """The tasks whose whole segment can be followed on the start's branch (:func:`sph4_env.task.trackable`, on the
+    """The tasks whose whole segment can be followed on the start's branch (:func:`sph4_env.reachability.trackable`, on the
     task as planned: a re-planned start counts), in order: the benchmark set of ``evaluate.py --trackable-only``
     (``--n-tasks 400 --seed 99`` keeps 386 of 402)."""
     spec, n_div = _planning(env_kwargs)

@@ -40,7 +40,8 @@ from agents.residual import RESIDUAL_EXPERTS
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
 from sph4_env.files import atomic_write_text
 from sph4_env.params import BACKENDS, EnvParams
-from sph4_env.task import RewardWeights, TaskDistribution
+from sph4_env.reward import RewardWeights
+from sph4_env.tasks import TaskDistribution
 
 __all__ = ["BASELINES", "DEFAULT_CONFIG", "RESUME_MUTABLE", "BCSection", "Config", "ConfigError", "DaggerSection",
            "EnvConfig", "EvalSection", "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection",
@@ -95,8 +96,8 @@ SEED = {"low": 0, "high": _SEED_MAX}
 class EnvConfig:
     """Keyword arguments of ``Sph4StraightPath-v0`` (see its docstring), plus the episode length.
 
-    ``reward_weights`` and ``task_distribution`` are the fields of :class:`~sph4_env.task.RewardWeights` and
-    :class:`~sph4_env.task.TaskDistribution`; the training defaults differ from the env's (the README's
+    ``reward_weights`` and ``task_distribution`` are the fields of :class:`~sph4_env.reward.RewardWeights` and
+    :class:`~sph4_env.tasks.TaskDistribution`; the training defaults differ from the env's (the README's
     "default recipe" says why).
     """
 

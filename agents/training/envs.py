@@ -33,7 +33,7 @@ from agents.residual import ResidualVecEnv
 from agents.sb3 import PolicyFeaturesVecEnv, SB3VecEnv
 from agents.training.config import Config, env_kwargs
 from sph4_env import ENV_ID
-from sph4_env.task import TaskDistribution, sample_tasks
+from sph4_env.tasks import TaskDistribution, sample_tasks
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 __all__ = ["TaskCycle", "make_imitation_env", "make_single_env", "make_train_env", "make_validation_env",

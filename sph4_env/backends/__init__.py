@@ -4,12 +4,10 @@
 * :mod:`sph4_env.backends.mujoco`: the arm as a MuJoCo model built with ``mujoco.MjSpec`` from the
   :class:`~sph4_env.arm.ArmSpec`, driven by integrated-velocity servos (masses, gravity, servo lag).
 
-A single-env backend (:func:`make_backend`) has ``reset(q)``, ``advance(action) -> (q, tip)`` (the step),
-``joints()``, ``targets()`` (where the actions have commanded the joints), ``settled_joints()`` (where the
-joints come to rest if the commands stop), ``make_renderer()`` and ``draw(renderer, line_start, line_end,
-trace)``. A batch backend (:func:`make_batch`) steps N of them as rows: ``reset(idx, q)``, ``step(action, idx)``,
-``joints(out=None)``, ``settled_joints(q=None)``, ``get_state()`` and ``set_state(state)``; with
-``plant_variants`` (MuJoCo) the rows run on several models (:class:`~.mujoco.MujocoMixture`).
+:class:`Backend` is the single env's interface (:func:`make_backend`), :class:`BatchBackend` the vector env's
+(:func:`make_batch`: N arms as rows; with ``plant_variants`` on MuJoCo the rows run on several models,
+:class:`~.mujoco.MujocoMixture`). Both backends implement both with the same signatures
+(``tests/test_backends.py`` checks it); a backend may add its own methods (MuJoCo's ``raw_joints``, ``tip``).
 
 MuJoCo is imported only when a MuJoCo backend is made: ``import sph4_env`` must not pay for (or require) it.
 """
@@ -17,18 +15,79 @@ MuJoCo is imported only when a MuJoCo backend is made: ``import sph4_env`` must 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
+import numpy as np
+
+from ..arm import ArmSpec
 from .analytic import AnalyticBackend, AnalyticBatch
 
 if TYPE_CHECKING:
     from ..params import EnvParams
-    from .mujoco import MujocoBackend, MujocoBatch, MujocoMixture
 
-__all__ = ["AnalyticBackend", "AnalyticBatch", "make_backend", "make_batch"]
+__all__ = ["AnalyticBackend", "AnalyticBatch", "Backend", "BatchBackend", "make_backend", "make_batch"]
 
 
-def make_backend(params: EnvParams) -> AnalyticBackend | MujocoBackend:
+@runtime_checkable
+class Backend(Protocol):
+    """One simulated arm, stepped by the single env. Units: joints [rad, mm, rad, mm], Cartesian mm."""
+
+    #: ``"analytic"`` or ``"mujoco"``.
+    name: str
+    arm: ArmSpec
+
+    def reset(self, q: Sequence[float]) -> None:
+        """Put the arm at rest at ``q`` (4,), inside the joint box."""
+
+    def advance(self, action: list[float]) -> tuple[list[float], tuple[float, float, float]]:
+        """One control period under ``action``: 4 finite plain floats in [-1, 1], fractions of the joint speeds
+        (checked by the caller). Returns ``(q, tip)`` after the step as plain floats, q1 wrapped; new objects."""
+
+    def joints(self) -> np.ndarray:
+        """The joints (4,), q1 wrapped into its range; a new array."""
+
+    def targets(self) -> np.ndarray:
+        """Where the actions so far have commanded the joints (4,) (MuJoCo's servo targets); a new array."""
+
+    def settled_joints(self) -> np.ndarray:
+        """Where the joints come to rest if the commands stop now (4,); a new array."""
+
+    def make_renderer(self) -> Any:
+        """A renderer for :meth:`draw` (the backend's own kind)."""
+
+    def draw(self, renderer: Any, line_start: Sequence[float], line_end: Sequence[float],
+             trace: np.ndarray) -> np.ndarray:
+        """An RGB frame (H, W, 3) uint8 of the current state with the segment and the tip's trace (K, 3), mm."""
+
+
+@runtime_checkable
+class BatchBackend(Protocol):
+    """N simulated arms stepped together by the vector env, state as rows (joint, N)."""
+
+    name: str
+    num_envs: int
+
+    def reset(self, idx: np.ndarray, q: np.ndarray) -> None:
+        """Put arms ``idx`` (k,) at rest at ``q`` (4, k), inside the joint box."""
+
+    def step(self, action: np.ndarray, idx: np.ndarray | None = None) -> None:
+        """One control period for arms ``idx`` (all if None) under ``action`` (4, N) in [-1, 1]."""
+
+    def joints(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The joints (4, N), q1 wrapped: a new array, or written into ``out``."""
+
+    def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """Where the joints come to rest if the commands stop now (4, N), given the joints ``q`` (4, N; default:
+        read now); a new array."""
+
+    def get_state(self) -> dict:
+        """Copies of everything the next steps depend on (picklable)."""
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state` of a batch built alike."""
+
+
+def make_backend(params: EnvParams) -> Backend:
     """The single-env backend of ``params.backend``."""
     if params.backend == "analytic":
         return AnalyticBackend(params.arm, params.step_size)
@@ -38,8 +97,7 @@ def make_backend(params: EnvParams) -> AnalyticBackend | MujocoBackend:
                                       params.mujoco_options)
 
 
-def make_batch(params: EnvParams, num_envs: int, plant_variants: Sequence[Mapping] | None = None
-               ) -> AnalyticBatch | MujocoBatch | MujocoMixture:
+def make_batch(params: EnvParams, num_envs: int, plant_variants: Sequence[Mapping] | None = None) -> BatchBackend:
     """The batch backend of ``params.backend`` for ``num_envs`` sub-envs (MuJoCo: one ``mujoco.batch.Batch``).
 
     ``plant_variants`` (MuJoCo only): a list of ``mujoco_options`` dicts, each merged over ``params.mujoco_options``;

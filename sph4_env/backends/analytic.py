@@ -10,7 +10,6 @@ Units: joints [rad, mm, rad, mm], tip mm.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -19,9 +18,6 @@ from ..arm import N_JOINTS, ArmSpec
 from ..kinematics import forward_single
 
 __all__ = ["AnalyticBackend", "AnalyticBatch"]
-
-_TWO_PI = 2.0 * math.pi
-
 
 class AnalyticBackend:
     """One arm, integrated exactly.
@@ -49,12 +45,12 @@ class AnalyticBackend:
         Returns ``(q, tip)``: the joints after the step [rad, mm, rad, mm] and the tip (mm), new objects.
         """
         new_q = []
-        for x, v, (step, lo, hi, limited) in zip(self._q, action, self._joints):
+        for j, (x, v, (step, lo, hi, limited)) in enumerate(zip(self._q, action, self._joints)):
             x += v * step
             if limited:  # mechanical stop
                 x = lo if x < lo else (hi if x > hi else x)  # noqa: FURB136 - a builtin call costs more
             else:
-                x = lo + (x - lo) % _TWO_PI
+                x = self.arm.wrap_joint(j, x)
             new_q.append(x)
         self._q = new_q
         return new_q, forward_single(new_q, self.arm)  # a new list every step: the caller may keep it
@@ -117,7 +113,7 @@ class AnalyticBatch:
             if self._limited[j]:  # mechanical stop
                 np.clip(x, self._lo[j], self._hi[j], out=x)
             else:
-                x = self._lo[j] + np.mod(x - self._lo[j], _TWO_PI)
+                x = self.arm.wrap_joint(j, x)
             q[j] = x if mask is None else np.where(mask, x, q[j])
 
     def joints(self, out: np.ndarray | None = None) -> np.ndarray:

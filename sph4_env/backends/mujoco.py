@@ -519,7 +519,6 @@ class MujocoBackend:
         self._ctrl_scale = self.joint_speeds * _TO_SI  # action -> ctrl (rad/s, m/s)
         self._ctrl_scale_list = self._ctrl_scale.tolist()
         self._from_si_list = _FROM_SI.tolist()
-        self._lo_list = [float(v) for v in arm.lower]
         self._site = self.model.site(TIP_SITE).id
         self._lo = np.asarray(arm.lower)
         self._hi = np.asarray(arm.upper)
@@ -612,36 +611,31 @@ class MujocoBackend:
             raise RuntimeError(f"MuJoCo simulation diverged (bad qacc at t = {d.time:.4f} s); call reset()")
         q = [v * f for v, f in zip(d.qpos.tolist(), self._from_si_list)]
         for i in self._wrap:
-            lo = self._lo_list[i]
-            q[i] = lo + (q[i] - lo) % (2.0 * math.pi)
+            q[i] = self.arm.wrap_joint(i, q[i])
         x, y, z = d.site_xpos[self._site].tolist()
         return q, (x * 1e3, y * 1e3, z * 1e3)
 
     # ------------------------------------------------------------------ state
-    def joints(self, wrap: bool = True) -> np.ndarray:
-        """Joint positions (4,) float64 [rad, mm, rad, mm], a new array.
+    def joints(self) -> np.ndarray:
+        """Joint positions (4,) float64 [rad, mm, rad, mm], continuous joints (q1) wrapped into
+        ``[lower, lower + 2π)`` as the analytic backend reports them; a new array."""
+        return self.arm.wrap(self.raw_joints())
 
-        With ``wrap`` (default) continuous joints (q1) are wrapped into ``[lower, lower + 2π)``, as the
-        analytic backend reports them; ``wrap=False`` gives MuJoCo's unwrapped angle (compare it with
-        ``targets(wrap=False)``).
-        """
-        q = self.data.qpos[:N_JOINTS] * _FROM_SI
-        if wrap:
-            for i in self._wrap:
-                q[i] = self._lo[i] + (q[i] - self._lo[i]) % (2.0 * math.pi)
-        return q
+    def raw_joints(self) -> np.ndarray:
+        """:meth:`joints` with MuJoCo's unwrapped hinge angle for q1 (compare it with :meth:`raw_targets`)."""
+        return self.data.qpos[:N_JOINTS] * _FROM_SI
 
     def joint_velocities(self) -> np.ndarray:
         """Joint velocities (4,) float64 [rad/s, mm/s, rad/s, mm/s], a new array."""
         return self.data.qvel[:N_JOINTS] * _FROM_SI
 
-    def targets(self, wrap: bool = True) -> np.ndarray:
-        """Servo position targets (4,) float64 [rad, mm, rad, mm], a new array (``wrap`` as in :meth:`joints`)."""
-        q = self.data.act[:N_JOINTS] * _FROM_SI
-        if wrap:
-            for i in self._wrap:
-                q[i] = self._lo[i] + (q[i] - self._lo[i]) % (2.0 * math.pi)
-        return q
+    def targets(self) -> np.ndarray:
+        """Servo position targets (4,) float64 [rad, mm, rad, mm], q1 wrapped as in :meth:`joints`; a new array."""
+        return self.arm.wrap(self.raw_targets())
+
+    def raw_targets(self) -> np.ndarray:
+        """:meth:`targets` with q1 unwrapped (MuJoCo's own value)."""
+        return self.data.act[:N_JOINTS] * _FROM_SI
 
     def settled_joints(self) -> np.ndarray:
         """Where the joints come to rest if the commands stop now (4,) [rad, mm, rad, mm]: the servo targets less
@@ -706,11 +700,11 @@ class MujocoBatch:
         self._qpos = self._batch.bind("qpos")  # (N, 4) live views of the simulations' rows
         self._act = self._batch.bind("act")
         self._ctrl = self._batch.bind("ctrl")
-        self._ctrl_scale = backend._ctrl_scale[:, None]  # (4, 1): action fraction -> ctrl (rad/s, m/s)
+        self.arm = backend.arm
+        self._ctrl_scale = backend.ctrl_scale[:, None]  # (4, 1): action fraction -> ctrl (rad/s, m/s)
         self._lo = np.asarray(backend.arm.lower)[:, None]
         self._hi = np.asarray(backend.arm.upper)[:, None]
-        self._limited = np.array([not c for c in backend.arm.continuous])
-        self._wrap = [i for i in range(N_JOINTS) if backend.arm.continuous[i]]
+        self._limited = np.asarray(backend.arm.limited_mask)
         self.gravity_sag = backend.gravity_sag
 
     def reset(self, idx: np.ndarray, q: np.ndarray) -> None:
@@ -743,9 +737,7 @@ class MujocoBatch:
     def joints(self, out: np.ndarray | None = None) -> np.ndarray:
         """Joints (4, N) [rad, mm, rad, mm], q1 wrapped as :meth:`MujocoBackend.joints`: a new array, or
         written into ``out``."""
-        q = self._qpos.T * _FROM_SI[:, None]
-        for i in self._wrap:
-            q[i] = self._lo[i, 0] + np.mod(q[i] - self._lo[i, 0], 2.0 * math.pi)
+        q = self.arm.wrap_rows(self._qpos.T * _FROM_SI[:, None])
         if out is None:
             return q
         out[...] = q
@@ -756,9 +748,7 @@ class MujocoBatch:
         at the joints ``q`` (4, N; default: read now), as :meth:`MujocoBackend.settled_joints`. A new array."""
         if q is None:
             q = self.joints()
-        target = self._act.T * _FROM_SI[:, None]
-        for i in self._wrap:
-            target[i] = self._lo[i, 0] + np.mod(target[i] - self._lo[i, 0], 2.0 * math.pi)
+        target = self.arm.wrap_rows(self._act.T * _FROM_SI[:, None])
         return target - self.gravity_sag(q)
 
     def data(self, k: int) -> mujoco.MjData:

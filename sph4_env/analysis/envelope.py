@@ -3,8 +3,8 @@ cross-sections, the 9-DOF sweep along the shoulder's two translations, and their
 
 The pipeline (second seed, sections 4–5):
 
-1. **Singular sets of Φ** (eq. 26, :func:`sph4_env.reference_models.fingertip_7dof`) from the generic
-   rank-deficiency analysis (:func:`sph4_env.rank_deficiency.analyse`). It takes ~40 s of sympy, so the
+1. **Singular sets of Φ** (eq. 26, :func:`sph4_env.analysis.reference_models.fingertip_7dof`) from the generic
+   rank-deficiency analysis (:func:`sph4_env.analysis.rank_deficiency.analyse`). It takes ~40 s of sympy, so the
    sets are shipped in ``sph4_env/data/envelope_7dof.json`` (written by ``scripts/generate_catalogue.py``,
    checked against a fresh derivation by ``tests/test_envelope.py``), as the spherical arm's catalogue is.
 2. **Singular surfaces**: each non-implied set substituted into Φ (eq. 13), its free joints sampled over
@@ -39,7 +39,7 @@ radians unless a name says degrees. ``scripts/plot_envelope.py`` draws all of it
 
 Reconstructed from the OCR'd seed (each checked in ``tests/test_envelope.py``):
 
-* eq. 26's first row: the sign inside its s8 term (see :func:`~sph4_env.reference_models.fingertip_7dof`);
+* eq. 26's first row: the sign inside its s8 term (see :func:`~sph4_env.analysis.reference_models.fingertip_7dof`);
 * the worked sweep of section 5: the printed patch [35 cos u cos v, 35 cos u sin v, 35 sin v] and the
   Jacobian printed beside it agree with each other, but from them the rank condition cannot give ζ4 or ζ5;
   the patch is the hemisphere [35 cos u cos v, 35 sin u cos v, 35 sin v] (y's u and v exchanged, and with
@@ -117,7 +117,7 @@ class SurfaceSet:
 
     Attributes:
         index: Position in the analysis' list of sets (what ``implied_by`` refers to).
-        type: 1, 2 or 3 (:class:`sph4_env.rank_deficiency.SingularSet`).
+        type: 1, 2 or 3 (:class:`sph4_env.analysis.rank_deficiency.SingularSet`).
         fixed: Joint name -> value (rad or length units) for every joint constant on the set.
         exact: Joint name -> the value as sympy text (``-11*pi/18``), for labels and closed forms.
         at_limit: The joints held at a limit.
@@ -241,7 +241,7 @@ def fingertip_map() -> PositionMap:
     """Eq. 26 as numpy, over q3…q8 (q9 does not move the fingertip), with the seed's ranges of motion."""
     import sympy as sp
 
-    from sph4_env.reference_models import fingertip_7dof
+    from sph4_env.analysis.reference_models import fingertip_7dof
 
     phi, joints, limits = fingertip_7dof()
     active = [j for j in joints if any(e.has(j) for e in phi)]
@@ -277,8 +277,8 @@ def sweep_map(limit: float = SWEEP_LIMIT) -> PositionMap:
 
 # ============================================================================================ symbolic part
 def _analyse_fingertip():
-    from sph4_env.rank_deficiency import analyse
-    from sph4_env.reference_models import fingertip_7dof
+    from sph4_env.analysis.rank_deficiency import analyse
+    from sph4_env.analysis.reference_models import fingertip_7dof
 
     return analyse(*fingertip_7dof())
 
@@ -287,13 +287,13 @@ def sweep_sets(patch: SurfaceSet, limit: float = SWEEP_LIMIT) -> list[SurfaceSet
     """The singular sets of the sweep Γ(p) = Φ_i(û) + [q1, q2, 0] of one constant-coordinate patch.
 
     Φ_i is eq. 26 with the patch's fixed joints substituted (exactly), û its free joints with their
-    ranges, q1, q2 in ±``limit``; Γ goes to the generic :func:`sph4_env.singular.find_singular_sets`.
+    ranges, q1, q2 in ±``limit``; Γ goes to the generic :func:`sph4_env.analysis.catalogue.find_singular_sets`.
     The returned sets are over the joints (q1, q2, *û); their ``fixed`` does not repeat the patch's.
     """
     import sympy as sp
 
-    from sph4_env.reference_models import fingertip_7dof
-    from sph4_env.singular import find_singular_sets
+    from sph4_env.analysis.reference_models import fingertip_7dof
+    from sph4_env.analysis.catalogue import find_singular_sets
 
     if not patch.constant:
         raise ValueError(f"set #{patch.index} has relations among its free joints; only a patch Φ_i(û) "
@@ -314,7 +314,7 @@ def sweep_sets(patch: SurfaceSet, limit: float = SWEEP_LIMIT) -> list[SurfaceSet
 def derive_envelope_data(sweep_limit: float = SWEEP_LIMIT, analysis=None) -> EnvelopeData:
     """Run the symbolic part afresh: the 7-DOF analysis, its outer patches, and each patch's sweep (~80 s).
 
-    ``analysis``: a :class:`~sph4_env.rank_deficiency.Analysis` of ``fingertip_7dof()`` already at hand
+    ``analysis``: a :class:`~sph4_env.analysis.rank_deficiency.Analysis` of ``fingertip_7dof()`` already at hand
     (the tests share one), else it is run here (~45 s).
     """
     start = time.perf_counter()
@@ -342,7 +342,7 @@ def envelope_data() -> EnvelopeData:
 
 def write_shipped_envelope_data(path: Path | None = None) -> Path:
     """Derive the envelope's symbolic part and write it (atomically) where the package reads it."""
-    path = path or Path(__file__).parent / "data" / ENVELOPE_FILE
+    path = path or Path(__file__).parents[1] / "data" / ENVELOPE_FILE
     return atomic_write_text(path, json.dumps(derive_envelope_data().to_json(), indent=1) + "\n")
 
 

@@ -1,6 +1,6 @@
 """Exact singular sets of a position map Φ(q) with joint limits (Abdel-Malek's rank-deficiency method).
 
-This is the generic engine behind :func:`sph4_env.singular.find_singular_sets`; it knows nothing about
+This is the generic engine behind :func:`sph4_env.analysis.catalogue.find_singular_sets`; it knows nothing about
 the spherical arm. The method (second seed, section 3; first seed, eq. 15–17):
 
 * **Type 1** — no joint held at a limit: every m×m minor of the m×n Jacobian Φ_q vanishes
@@ -61,7 +61,7 @@ import numpy as np
 import sympy as sp
 from sympy.polys.rings import ring
 
-__all__ = ["Analysis", "SingularSet", "analyse"]
+__all__ = ["Analysis", "SingularSet", "analyse", "exact_number"]
 
 _PREC = 50  # decimal digits for every non-rational constant
 _ZERO = mpmath.mpf("1e-30")  # |value| below this (relative) counts as zero at _PREC digits
@@ -132,7 +132,7 @@ class _Joint:
     upper_f: float | None = None
 
 
-def _exact(value) -> sp.Expr:
+def exact_number(value) -> sp.Expr:
     """Sympify a limit; floats become rationals or rational multiples of π where they are exactly that."""
     value = sp.sympify(value)
     if value.is_Float:
@@ -179,7 +179,7 @@ class _Model:
             if lim is None:
                 jl = _Joint(j, revolute, None, None)
             else:
-                lo, hi = (_exact(v) for v in lim)
+                lo, hi = (exact_number(v) for v in lim)
                 if not float(lo) < float(hi):
                     raise ValueError(f"joint {j}: limits ({lo}, {hi}) must satisfy lower < upper")
                 jl = _Joint(j, revolute, lo, hi, float(lo), float(hi))
@@ -904,7 +904,7 @@ class _Solver:
 
 
 def analyse(phi: Sequence, joints: Sequence[sp.Symbol], limits: Mapping | None = None) -> Analysis:
-    """Run the complete type 1/2/3 analysis; see :func:`sph4_env.singular.find_singular_sets`."""
+    """Run the complete type 1/2/3 analysis; see :func:`sph4_env.analysis.catalogue.find_singular_sets`."""
     with mpmath.workdps(_PREC):  # local precision: the caller's mpmath context is left as it was
         return _analyse(phi, joints, limits)
 

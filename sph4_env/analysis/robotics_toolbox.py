@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from . import kinematics
-from .arm import PAPER_ARM, REVOLUTE, ArmSpec
+from .. import kinematics
+from ..arm import PAPER_ARM, REVOLUTE, ArmSpec
 
 __all__ = ["M_PER_MM", "RTB_POSITION_MASK", "RTB_TIP_TOL_MM", "rtb_fkine_mm", "rtb_joint_scale", "rtb_model"]
 

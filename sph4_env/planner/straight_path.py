@@ -1,4 +1,4 @@
-"""The paper's geometric straight-path generator (first seed, eq. 21–34), batched.
+"""The paper's geometric straight-path generator (the straight-path paper, eq. 21–34), batched.
 
 Given an initial and a goal configuration, the generator divides the Cartesian segment from
 ``FK(q_initial)`` to ``FK(q_goal)`` into ``n_div`` steps and computes the joints at each of the
@@ -51,22 +51,19 @@ Reconstructions (the OCR'd copy is garbled in eq. 25, 27, 29, 31, 32 and in the 
   there (or the next point's for the first), so that a point on the axis adds no spurious turn.
 
 Units: joint vectors are internal ``[q1 rad, q2 mm, q3 rad, q4 mm]``; Cartesian mm. The CLI
-(``python -m sph4_env.geometric``) speaks the paper's units (degrees for q1, q3).
+(``python -m sph4_env.planner``) speaks the paper's units (degrees for q1, q3).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .arm import JOINT_NAMES, LIMIT_TOLERANCE, PAPER_ARM, REVOLUTE, ArmSpec, short_way
-from .kinematics import forward
+from ..arm import JOINT_NAMES, LIMIT_TOLERANCE, PAPER_ARM, REVOLUTE, ArmSpec, short_way
+from ..kinematics import forward
 
 __all__ = ["BatchPlan", "Plan", "plan", "plan_batch", "plan_report"]
 
@@ -361,7 +358,7 @@ def plan_report(p: Plan, *, spec: ArmSpec = PAPER_ARM, substeps: int = 50) -> di
     the tip from the segment when the joints move linearly between consecutive points, ``substeps`` per
     interval).
     """
-    from .singular import catalogue  # the catalogue is only needed for the report
+    from ..singular import catalogue  # the catalogue is only needed for the report
 
     q = p.q
     steps = np.diff(q, axis=0)
@@ -412,50 +409,3 @@ def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndar
     ab = b - a
     t = np.clip(((p - a) @ ab) / float(ab @ ab), 0.0, 1.0)
     return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
-
-
-# ============================================================================================ CLI
-def _format_table(p: Plan) -> str:
-    head = ["x_p", "y_p", "z_p", "q1(deg)", "q2(mm)", "q3(deg)", "q4(mm)", "x_t", "y_t", "z_t"]
-    lines = ["  ".join(f"{h:>10}" for h in head)]
-    for r in p.rows_paper_units():
-        vals = [r["x"], r["y"], r["z"], r["q1"], r["q2"], r["q3"], r["q4"], r["xt"], r["yt"], r["zt"]]
-        lines.append("  ".join(f"{v:10.4f}" for v in vals))
-    q_i = ArmSpec.to_paper_units(p.q_initial)
-    lines.append(f"q_initial used = [{q_i[0]:.4f}° {q_i[1]:.4f} {q_i[2]:.4f}° {q_i[3]:.4f}]; "
-                 + (f"re-planned, q3_new = {math.degrees(p.q3_new):.4f}°" if p.replanned else "not re-planned"))
-    lines.append("feasible" if p.feasible else f"NOT FEASIBLE: {p.reason}")
-    return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m sph4_env.geometric",
-        description="The paper's geometric straight-path generator (degrees for q1, q3; mm for q2, q4).",
-    )
-    parser.add_argument("--q-initial", nargs=4, type=float, required=True, metavar=("Q1", "Q2", "Q3", "Q4"))
-    parser.add_argument("--q-goal", nargs=4, type=float, required=True, metavar=("Q1", "Q2", "Q3", "Q4"))
-    parser.add_argument("--n-div", type=int, required=True, help="number of subintervals n_d (>= 1)")
-    parser.add_argument("--json", action="store_true", help="print the plan as JSON")
-    parser.add_argument("--report", action="store_true", help="add what the plan does to a real arm")
-    args = parser.parse_args(argv)
-    try:
-        p = plan(ArmSpec.from_paper_joints(args.q_initial), ArmSpec.from_paper_joints(args.q_goal), args.n_div)
-    except ValueError as err:
-        parser.error(str(err))
-    report = plan_report(p) if args.report else None
-    if args.json:
-        out = p.to_json()
-        if report is not None:
-            out["report"] = report
-        json.dump(out, sys.stdout, indent=1)
-        sys.stdout.write("\n")
-    else:
-        print(_format_table(p))
-        if report is not None:
-            print(json.dumps(report, indent=1))
-    return 0 if p.feasible else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

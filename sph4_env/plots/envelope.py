@@ -1,4 +1,4 @@
-"""Draw and report the second seed's reach envelope (its Figures 6, 7–8 and 11) from :mod:`sph4_env.envelope`.
+"""Draw and report the second seed's reach envelope (its Figures 6, 7–8 and 11) from :mod:`sph4_env.analysis.envelope`.
 
 :func:`plot_envelope` computes the 7-DOF and 9-DOF envelopes, checks both against Monte-Carlo clouds, and
 writes into one folder:
@@ -30,7 +30,7 @@ matplotlib.use("Agg")  # before pyplot: headless
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sph4_env.envelope import (
+from sph4_env.analysis.envelope import (
     Envelope,
     EnvelopeOptions,
     Validation,
@@ -52,7 +52,7 @@ PATCH_COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", 
 
 @dataclass(frozen=True)
 class EnvelopePlotOptions:
-    """The drawing's sizes on top of the computation's (:class:`~sph4_env.envelope.EnvelopeOptions`)."""
+    """The drawing's sizes on top of the computation's (:class:`~sph4_env.analysis.envelope.EnvelopeOptions`)."""
 
     dpi: int = 80
     boundary_points: int = 15_000  # boundary samples drawn in a 3-D envelope panel

@@ -1,4 +1,4 @@
-"""Position maps from the seed papers, as inputs for :func:`sph4_env.singular.find_singular_sets`.
+"""Position maps from the seed papers, as inputs for :func:`sph4_env.analysis.catalogue.find_singular_sets`.
 
 Each function returns ``(phi, joints, limits)``: sympy expressions, joint symbols and the limit mapping
 the generic analysis takes. They exist to test that the analysis is generic (nothing in it knows these
