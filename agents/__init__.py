@@ -1,11 +1,16 @@
-"""Trackers for the sph4 straight-path task and the learning around them.
+"""Trackers for the sph4 straight-path task and the learning around them, in data-flow order.
 
-* Experts and baselines: :mod:`agents.geometric` (the paper's plan as an expert), :mod:`agents.clik`
-  (closed-loop inverse kinematics).
-* Learning: :mod:`agents.features` (the policy's extra inputs), :mod:`agents.sb3` (stable-baselines3 glue),
-  :mod:`agents.imitation` (BC, DAgger), :mod:`agents.training` (``train(config, out)``) and
-  :mod:`agents.evaluation` (``evaluate(models, baselines, ...)``).
-* :mod:`agents.errors` and :mod:`agents.cli`: what a user's mistake raises, and how the scripts report it.
+* :mod:`agents.trackers`: every classical tracker behind one batched interface (``geometric``, ``clik``,
+  ``paper_ik``, ``paper_ik_servo``; :func:`~agents.trackers.make_tracker` by name).
+* The policy's input: :mod:`agents.features` (extra inputs), :mod:`agents.residual` (a residual policy on a
+  tracker), :mod:`agents.policy_input` (the two chained, as training and evaluation both build them).
+* Learning: :mod:`agents.sb3` (stable-baselines3 glue), :mod:`agents.algorithms` (PPO, SAC, TD3, TQC),
+  :mod:`agents.imitation` (BC, DAgger), :mod:`agents.training` (``train(config, out)``).
+* Measuring: :mod:`agents.evaluation` (``evaluate(models, baselines, ...)``) and :mod:`agents.sweeps`
+  (configurations × seeds on Ray Tune, with the statistics).
+* :mod:`agents.errors`, :mod:`agents.cli` and :mod:`agents.progress`: what a user's mistake raises, how the
+  scripts report it, and how long jobs show progress.
 
-The import name ``agents`` is also the OpenAI Agents SDK's; the two cannot share an environment.
+The import name ``agents`` is also that of other projects (the OpenAI Agents SDK, any local ``agents/``
+package): use a virtual environment of its own for this project.
 """

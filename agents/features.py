@@ -24,7 +24,7 @@ linearization a CLIK controller uses; the policy is free to use it or not.
 
 **Null-space feature** (``null_space``, 4 values): the self-motion that centres the limited joints, the
 action ``â · clip(s / 2, -1, 1)`` with ``â = m̃ / max|m̃|``, ``m̃ = W⁻¹ m`` the null direction of J
-(:func:`agents.clik.null_direction`, ``m = (0, −r, cos q3, r sin q3)``) in action units, and ``s`` the slope of the
+(:func:`sph4_env.kinematics.null_direction`, ``m = (0, −r, cos q3, r sin q3)``) in action units, and ``s`` the slope of the
 centring objective ``c = −Σ n_j²`` (``n_j`` = q2, q3, q4 mapped to [-1, 1]) along the unit null direction in
 n-coordinates (``|s| = 2`` for one joint on its stop with the null motion along it alone). The tip does not
 move to first order. With one redundant joint, greedy solutions can drive q2 or q4 onto a stop from which
@@ -42,8 +42,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.clik import null_direction
-from sph4_env.kinematics import jacobian
+from sph4_env.kinematics import jacobian, null_direction
 from sph4_env.params import OBS, EnvParams
 
 __all__ = ["JOINT_DAMPING_MM", "PolicyFeatures", "PolicyFeaturesWrapper"]

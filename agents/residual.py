@@ -1,10 +1,9 @@
 """Residual learning on top of the paper's IK closed loop (Silver et al. 2018, "Residual policy learning";
 Johannink et al. 2019, "Residual reinforcement learning for robot control").
 
-The env is driven by ``clip(expert + scale · policy, -1, 1)``: the closed-loop tracker
-(:class:`agents.geometric.ClosedLoopTracker`, with :func:`agents.geometric.closed_loop_tracker`'s default
-fallback) proposes an action, the policy adds a correction of at most
-``scale`` of the full range per joint, and the policy sees the expert's action as four more inputs (appended
+The env is driven by ``clip(expert + scale · policy, -1, 1)``: the closed-loop tracker (``paper_ik`` or
+``paper_ik_servo`` of :mod:`agents.trackers`, with its default CLIK fallback) proposes an action, the policy adds
+a correction of at most ``scale`` of the full range per joint, and the policy sees the expert's action as four more inputs (appended
 after the policy features). With the actor's output layer started at zero (:func:`zero_actor_output`) the
 learner *is* the expert at the start, deterministically; PPO can then only learn what the expert gets wrong —
 under dynamics its lag and sag, which a kinematic tracker cannot see.
@@ -12,10 +11,10 @@ under dynamics its lag and sag, which a kinematic tracker cannot see.
 * :class:`ResidualVecEnv`: the SB3 ``VecEnvWrapper`` of the training env (the native batched env, one batched
   expert) and of the validation env (a ``DummyVecEnv``, an expert per env).
 * :class:`ResidualWrapper`: the ``gymnasium.Wrapper`` of one env, for using a residual policy outside SB3's
-  VecEnvs. The evaluation's :class:`agents.evaluation.trackers.ModelAgent` adds the expert itself.
+  VecEnvs. The evaluation's :class:`agents.evaluation.agents.ModelAgent` adds the expert itself.
 
 The expert is ``paper_ik`` (the tracker steered by the measured joints) or ``paper_ik_servo`` (steered by where the
-joints settle: MuJoCo's servo targets less the model's gravity sag; see :mod:`agents.evaluation.trackers`). Both
+joints settle: MuJoCo's servo targets less the model's gravity sag; see :mod:`agents.trackers`). Both
 are the same function on the analytic backend. A ``paper_ik_servo`` policy also sees the servo state its expert
 steers by: ``(settled − measured joints) / step_size`` (:func:`servo_error`, four more inputs after the expert's
 action; zeros on the analytic backend), the lag and sag a correction has to lead.
@@ -32,10 +31,11 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-from agents.imitation import BatchExpert, ClosedLoopExpert
+from agents.trackers import EnvTracker, make_tracker
+from sph4_env.arm import short_way
 
-__all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "extra_inputs", "residual_space",
-           "servo_error", "single_env_inputs", "zero_actor_output"]
+__all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "expert_inputs", "extra_inputs",
+           "residual_space", "servo_error", "single_env_inputs", "zero_actor_output"]
 
 #: The experts a residual policy can sit on (the names ``policy.residual`` takes).
 RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo")
@@ -63,19 +63,27 @@ def servo_error(settled: np.ndarray, q: np.ndarray, step_size) -> np.ndarray:
     """``(settled − q) / step_size`` (..., 4), float32: where the joints will rest against where they are, in full-action
     steps (q1's difference wrapped into [-π, π)). About ``(lag − dt) · speed + sag``: up to ~0.6 step at full speed."""
     d = np.asarray(settled, np.float64) - np.asarray(q, np.float64)
-    d[..., 0] = np.mod(d[..., 0] + np.pi, 2.0 * np.pi) - np.pi
+    d[..., 0] = short_way(d[..., 0])
     return (d / np.asarray(step_size, np.float64)).astype(np.float32)
 
 
-def single_env_inputs(expert: ClosedLoopExpert, env: gym.Env, settled: bool) -> tuple[np.ndarray, np.ndarray]:
-    """One env's expert action (4,) float64 and the residual policy's extra inputs (4 or 8,) float32: the action,
-    then with ``settled`` (a ``paper_ik_servo`` policy) the servo error. ``expert`` has been reset on ``env``'s task."""
-    u = env.unwrapped
-    state = u.settled_joints if settled else u.joints
-    action = np.asarray(expert.act(state), dtype=np.float64)
+def expert_inputs(action: np.ndarray, state: np.ndarray, q: np.ndarray, settled: bool, step_size) -> np.ndarray:
+    """The residual policy's extra inputs (..., 4 or 8) float32 from its expert's ``action`` (..., 4): the action,
+    then with ``settled`` (a ``paper_ik_servo`` policy) the servo error of the joint ``state`` its expert steered by
+    against the measured joints ``q``."""
     if not settled:
-        return action, action.astype(np.float32)
-    return action, np.concatenate([action.astype(np.float32), servo_error(state, u.joints, u.params.step_size)])
+        return action.astype(np.float32)
+    return np.concatenate([action.astype(np.float32), servo_error(state, q, step_size)], axis=-1)
+
+
+def single_env_inputs(expert: EnvTracker, env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
+    """One env's expert action (4,) float64 and the residual policy's extra inputs (4 or 8,) float32
+    (:func:`expert_inputs`). ``expert`` has been reset on ``env``'s task."""
+    state = expert.joint_state(env)
+    action = np.asarray(expert.act(None, env), dtype=np.float64)
+    u = env.unwrapped
+    return action, expert_inputs(action, state, u.joints, expert.tracker.steers_by == "settled_joints",
+                                 u.params.step_size)
 
 
 def residual_space(space: spaces.Box, extra: int = 4) -> spaces.Box:
@@ -123,10 +131,10 @@ class ResidualVecEnv(VecEnvWrapper):
             inner = inner.venv
         if adapter is not None:
             self.native = adapter.native
-            self.batch = BatchExpert("geometric", self.native)
+            self.batch = make_tracker(expert, self.native.params, self.native.num_envs)
         elif isinstance(inner, DummyVecEnv):
             self.native, self.envs = None, inner.envs
-            self.singles = [ClosedLoopExpert() for _ in self.envs]
+            self.singles = [EnvTracker(expert) for _ in self.envs]
         else:
             raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
         self._expert_action = np.zeros((self.num_envs, 4))
@@ -145,23 +153,21 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def _reset_experts(self, idx) -> None:
         if self.native is not None:
-            self.batch.reset(self.native, idx)
+            self.batch.reset_from(self.native, idx)
         else:
             for k in idx:
                 self.singles[k].reset(self.envs[k])
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
         if self.native is None:
-            pairs = [single_env_inputs(e, env, self.settled) for e, env in zip(self.singles, self.envs)]
+            pairs = [single_env_inputs(e, env) for e, env in zip(self.singles, self.envs)]
             self._expert_action = np.stack([action for action, _ in pairs])
             return np.concatenate([obs, np.stack([inputs for _, inputs in pairs])], axis=1)
-        q = self.native.q
-        state = self.native.settled_q if self.settled else q
+        state = getattr(self.native, self.batch.steers_by)
         self._expert_action = np.asarray(self.batch.act(state), dtype=np.float64)
-        parts = [obs, self._expert_action.astype(np.float32)]
-        if self.settled:
-            parts.append(servo_error(state, q, self.native.params.step_size))
-        return np.concatenate(parts, axis=1)
+        inputs = expert_inputs(self._expert_action, state, self.native.joints, self.settled,
+                               self.native.params.step_size)
+        return np.concatenate([obs, inputs], axis=1)
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
@@ -195,11 +201,11 @@ class ResidualWrapper(gym.Wrapper):
         self.settled = expert == "paper_ik_servo"
         self.observation_space = residual_space(env.observation_space, extra_inputs(expert))
         self.scale = float(scale)
-        self.expert = ClosedLoopExpert()
+        self.expert = EnvTracker(expert)
         self._expert_action = np.zeros(4)
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
-        self._expert_action, inputs = single_env_inputs(self.expert, self.env, self.settled)
+        self._expert_action, inputs = single_env_inputs(self.expert, self.env)
         return np.concatenate([obs, inputs])
 
     def reset(self, **kwargs):

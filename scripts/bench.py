@@ -67,7 +67,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from sph4_env import kinematics
-from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.analysis.robotics_toolbox import (
     M_PER_MM,
     RTB_POSITION_MASK,
@@ -76,6 +75,7 @@ from sph4_env.analysis.robotics_toolbox import (
     rtb_joint_scale,
     rtb_model,
 )
+from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.singular import catalogue
 
 
@@ -857,23 +857,24 @@ TRACKER_N = 256
 
 def bench_trackers(ctx: Context) -> list[Figure]:
     """The batched experts per arm and step, on ``TRACKER_N`` sub-envs of the native vector env mid-episode
-    (reset, then 5 steps of the tracker): the paper's IK closed loop (:class:`agents.geometric.ClosedLoopTracker`,
-    its scan, bisection and choice) and the CLIK law (:class:`agents.clik.ClikBatch`, the default imitation
+    (reset, then 5 steps of the tracker): the paper's IK closed loop (:class:`agents.trackers.paper_ik.ClosedLoopTracker`,
+    its scan, bisection and choice) and the CLIK law (:class:`agents.trackers.clik.ClikBatch`, the default imitation
     expert), against one native vector-env step of the same N."""
     import gymnasium as gym
 
-    from agents.imitation import BatchExpert
+    from agents.imitation import expert_tracker
 
     n = TRACKER_N
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     native = venv.unwrapped
-    experts = {name: BatchExpert(name, native, {"null_gain": 2.0, "limit_weight": 5.0}) for name in ("geometric", "clik")}
+    experts = {name: expert_tracker(name, native.params, n, {"null_gain": 2.0, "limit_weight": 5.0})
+               for name in ("geometric", "clik")}
     for expert in experts.values():
-        expert.reset(native, range(n))
+        expert.reset_from(native, range(n))
     for _ in range(5):
-        venv.step(experts["geometric"].act(native.q))
-    q = native.q.copy()
+        venv.step(experts["geometric"].act(native.joints))
+    q = native.joints.copy()
     per_arm = {name: time_us(ctx, lambda e=e: e.act(q), per=n) for name, e in experts.items()}
     action = experts["clik"].act(q).astype(np.float32)
     step_us = time_us(ctx, lambda: venv.step(action), per=n)  # auto-resets included, as in bench_vector

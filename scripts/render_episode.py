@@ -21,7 +21,7 @@ from pathlib import Path
 
 from agents.cli import ArgumentParser
 from agents.evaluation import BASELINES, PAPER_CASES, build_agents, make_eval_env, record_video, run_episode
-from agents.evaluation.trackers import read_run_config
+from agents.evaluation.agents import read_run_config
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:

@@ -14,8 +14,8 @@ import time
 from collections import Counter
 
 from sph4_env.analysis import reference_models
-from sph4_env.analysis.rank_deficiency import analyse
 from sph4_env.analysis.catalogue import arm_model
+from sph4_env.analysis.rank_deficiency import analyse
 
 MODELS = {
     "spherical_arm": arm_model,

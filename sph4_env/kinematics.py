@@ -58,6 +58,7 @@ __all__ = [
     "jacobian",
     "manipulability",
     "min_singular_value",
+    "null_direction",
     "unreachable_reason",
 ]
 
@@ -333,6 +334,30 @@ def manipulability(q: ArrayLike, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:
     c3, s3 = np.cos(q[..., 2]), np.sin(q[..., 2])
     r2 = r * r
     return np.abs(r * c3) * np.sqrt(r2 * (1.0 + s3 * s3) + c3 * c3)
+
+
+def null_direction(q: ArrayLike, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:
+    """A vector spanning the null space of the position Jacobian, ``m = (0, −r, cos q3, r sin q3)``.
+
+    Derivation: the null vector of a 3×4 matrix is its generalized cross product
+    ``n_j = (−1)ʲ det(J without column j)``; the minors of eq. 20 (see
+    :func:`manipulability`) give ``n = r c3 · (0, −r, c3, r s3)``. Dividing by ``r c3``
+    leaves a vector that is smooth and nonzero wherever ``r > 0`` (its norm is ≥ r ≥ d4), also at ``q3 = 90°`` where
+    it is one of the two null directions (the other is q1 alone).
+
+    Args:
+        q: Joints (..., 4) [rad, mm, rad, mm]; any finite values.
+
+    Returns:
+        Array (..., 4) in the joints' units per unit of the free parameter (``J @ m = 0``).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    r = q[..., 3] + spec.d4
+    out = np.zeros(q.shape)
+    out[..., 1] = -r
+    out[..., 2] = np.cos(q[..., 2])
+    out[..., 3] = r * np.sin(q[..., 2])
+    return out
 
 
 def min_singular_value(q: ArrayLike, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:

@@ -279,6 +279,8 @@ def observe_single(p: EnvParams, q: Sequence[float], tip: Sequence[float], devia
         n2 = -1.0 if n2 < -1.0 else min(n2, 1.0)
         n3 = -1.0 if n3 < -1.0 else min(n3, 1.0)
         n4 = -1.0 if n4 < -1.0 else min(n4, 1.0)
+    # One literal in OBS order: a write per named slice would cost more than the rest of the step.
+    # tests/test_contract.py checks it entry by entry against observe_batch, which fills by name.
     return np.array([
         math.sin(q[0]), math.cos(q[0]), n2, n3, n4,
         tip[0] / r, tip[1] / r, tip[2] / r,

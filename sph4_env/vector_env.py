@@ -221,15 +221,19 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self.simulation.set_state(state["simulation"])
 
     @property
-    def q(self) -> np.ndarray:
-        """Joints of every sub-env, (N, 4) internal units (a copy)."""
+    def joints(self) -> np.ndarray:
+        """Joints of every sub-env, (N, 4) internal units (a copy): measured on the MuJoCo backend."""
         return self._q.T.copy()
 
     @property
-    def settled_q(self) -> np.ndarray:
+    def settled_joints(self) -> np.ndarray:
         """Where every sub-env's joints come to rest if the commands stop now, (N, 4) internal units: MuJoCo's servo
         targets less their gravity sag (``MujocoBatch.settled_joints``), the joints on the analytic backend."""
         return self.simulation.settled_joints(self._q).T.copy()
+
+    #: Former names of :attr:`joints` and :attr:`settled_joints` (deprecated, removed in 0.3).
+    q = joints
+    settled_q = settled_joints
 
     @property
     def progress(self) -> np.ndarray:

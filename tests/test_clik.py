@@ -10,19 +10,19 @@ import math
 import numpy as np
 import pytest
 
-from agents.clik import (
+from agents.trackers.clik import (
     COINCIDENT_TOL,
     METHODS,
     ClikBatch,
     ClikConfig,
     ClikController,
     SegmentReference,
-    null_direction,
     segment_deviation,
     track,
 )
 from sph4_env import kinematics as kin
 from sph4_env.arm import PAPER_ARM, ArmSpec
+from sph4_env.kinematics import null_direction
 from sph4_env.singular import catalogue
 
 DEG = math.pi / 180
@@ -442,7 +442,7 @@ def test_projection_reference_speed_brakes_to_the_goal():
     for s, off, speed in ((0.0, 3.0, 100.0), (150.0, -2.0, 100.0), (195.0, 1.0, math.sqrt(2 * 200 * 5.0)),
                           (199.0, 0.0, 10.0), (230.0, 0.0, 0.0)):
         x = ref.x_start + s * ref.direction + np.array([0.0, off, 0.0])
-        x_d, v_d = ctrl._projected_reference(x)
+        x_d, v_d = ctrl.projected_reference(x)
         np.testing.assert_allclose(x_d, ref.x_start + min(s, ref.length) * ref.direction, atol=1e-12)
         np.testing.assert_allclose(v_d, speed * ref.direction, atol=1e-12)
 

@@ -1,4 +1,4 @@
-"""The paper's IK closed loop (agents.geometric.ClosedLoopTracker): exact steps, checked against the independent
+"""The paper's IK closed loop (agents.trackers.paper_ik.ClosedLoopTracker): exact steps, checked against the independent
 inverse kinematics of sph4_env.kinematics, the corridor that keeps it out of traps, and its batched form."""
 
 import math
@@ -12,8 +12,8 @@ import sph4_env  # noqa: F401 - registers the env
 from agents import imitation as im
 from agents.evaluation.episodes import make_eval_env, run_episode
 from agents.evaluation.tasks import default_tasks
-from agents.evaluation.trackers import ClosedLoopAgent
-from agents.geometric import ClosedLoopTracker, closed_loop_tracker
+from agents.trackers import EnvTracker
+from agents.trackers.paper_ik import ClosedLoopTracker, closed_loop_tracker
 from sph4_env.arm import PAPER_ARM
 from sph4_env.kinematics import forward, inverse_position
 from sph4_env.params import EnvParams
@@ -89,10 +89,10 @@ def test_every_exact_step_ends_on_the_line_and_inside_the_speed_box():
     a, b = np.array([t.start for t in tasks]), np.array([t.end for t in tasks])
     alive, modes, successes = np.ones(n, dtype=bool), [], np.zeros(n, dtype=bool)
     while alive.any():
-        action = tracker.act(venv.q)  # clipped to [-1, 1]: a step that needed more would miss the line below
+        action = tracker.act(venv.joints)  # clipped to [-1, 1]: a step that needed more would miss the line below
         mode = tracker.mode.copy()
         _, _, term, trunc, _ = venv.step(action)
-        tip = forward(np.where(alive[:, None], venv.q, 0.0))
+        tip = forward(np.where(alive[:, None], venv.joints, 0.0))
         exact = alive & (mode < 2) & ~(term | trunc)  # (the finished ones are reset to a new task)
         assert np.all(line_distance(tip[exact], a[exact], b[exact]) < 1e-9)
         modes.extend(mode[alive].tolist())
@@ -134,7 +134,7 @@ def test_the_corridor_keeps_the_tracker_out_of_the_trap_that_greed_walks_into():
     (every side counted as connected) the same tracker descends below the pivot, ends with q3 and q4 on their
     stops and leaves the line."""
     env = make_eval_env()
-    record = run_episode(env, ClosedLoopAgent(), TRAP_TASK)
+    record = run_episode(env, EnvTracker("paper_ik"), TRAP_TASK)
     assert record.success and record.max_deviation_mm < 1e-9
 
     env.reset(options=TRAP_TASK)
@@ -158,7 +158,7 @@ def test_the_paper_cases_and_the_suite_are_tracked_exactly_where_the_line_allows
     tasks = default_tasks()
     exact_tasks = 0
     for k, task in enumerate(tasks):
-        agent = ClosedLoopAgent()
+        agent = EnvTracker("paper_ik")
         record = run_episode(env, agent, task, index=k)
         assert record.success == (k != 32), k
         if k in (0, 1):
@@ -188,20 +188,20 @@ def test_the_batched_tracker_equals_one_tracker_per_arm():
 
 
 def test_the_geometric_expert_of_imitation_is_the_closed_loop_tracker():
-    """BatchExpert("geometric") labels what ClosedLoopExpert labels in single envs, and its demonstrations on
+    """The batched "geometric" expert labels what the paper_ik tracker labels in single envs, and its demonstrations on
     the analytic backend are exact episodes of the paper's IK closed loop."""
     n = 6
     venv = Sph4StraightPathVectorEnv(n, max_episode_steps=200, autoreset_mode=AutoresetMode.SAME_STEP)
     venv.reset(seed=4)
-    batch = im.BatchExpert("geometric", venv)
-    batch.reset(venv, range(n))
-    labels = batch.act(venv.q)
+    batch = im.expert_tracker("geometric", venv.params, n)
+    batch.reset_from(venv, range(n))
+    labels = batch.act(venv.joints)
     for k in range(n):
         env = gym.make("Sph4StraightPath-v0")
         env.reset(options=venv.task(k).to_paper())
-        single = im.make_labeler("geometric")
+        single = EnvTracker("paper_ik")
         single.reset(env)
-        np.testing.assert_allclose(labels[k], single.act(env.unwrapped.joints), atol=1e-9)
+        np.testing.assert_allclose(labels[k], single.act(None, env), atol=1e-9)
     demos = im.collect_demonstrations(venv, 6, seed=4, expert="geometric")
     assert demos.successes >= 5
 

@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sph4_env  # noqa: F401 - registers the env
-from agents.geometric import PlanFollower
+from agents.trackers.plan import PlanFollower
 from sph4_env.kinematics import forward
 
 PAPER_CASE = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}

@@ -12,8 +12,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sph4_env  # noqa: F401 - registers the env
-from agents.clik import ClikConfig, ClikController
-from agents.geometric import PlanFollower
+from agents.trackers.clik import ClikConfig, ClikController
+from agents.trackers.plan import PlanFollower
 
 PAPER_CASE = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}
 

@@ -13,6 +13,7 @@ import pytest
 
 from agents import evaluation as evaluate
 from agents.evaluation.frontier import CLIK_REFERENCES, FRONTIER_METRICS, dominators, frontier_agents
+from agents.trackers import EnvTracker
 from agents.training import build_model, config_from_dict, save_config
 from agents.training.checkpoints import save_pair
 from agents.training.envs import make_train_env
@@ -42,10 +43,10 @@ def test_the_frontier_sweeps_clik_over_speeds_and_both_references():
     agents = frontier_agents((100.0, 300.0))
     assert [a.name for a in agents] == ["clik-clock-100", "clik-clock-300", "clik-projection-100",
                                         "clik-projection-300", "paper_ik"]
-    assert {a.config["reference"] for a in agents[:-1]} == set(CLIK_REFERENCES)
+    assert {a.options["reference"] for a in agents[:-1]} == set(CLIK_REFERENCES)
     assert [a.name for a in frontier_agents((100.0,), backend="mujoco")][-2:] == ["paper_ik", "paper_ik_servo"]
     with pytest.raises(ValueError, match="cartesian_speed"):
-        evaluate.ClikAgent(cartesian_speed=-1.0)
+        EnvTracker("clik", cartesian_speed=-1.0)
 
 
 @pytest.fixture(scope="module")

@@ -34,9 +34,9 @@ def test_every_sub_env_runs_its_own_plant_as_a_single_env_does():
         for k, env in enumerate(singles):
             env.step(actions[k])
     for k, env in enumerate(singles):
-        np.testing.assert_allclose(venv.q[k], env.unwrapped.joints, atol=1e-9)
-        np.testing.assert_allclose(venv.settled_q[k], env.unwrapped.settled_joints, atol=1e-9)
-    assert np.abs(venv.q[0] - venv.q[1]).max() > 0.1  # the plants differ
+        np.testing.assert_allclose(venv.joints[k], env.unwrapped.joints, atol=1e-9)
+        np.testing.assert_allclose(venv.settled_joints[k], env.unwrapped.settled_joints, atol=1e-9)
+    assert np.abs(venv.joints[0] - venv.joints[1]).max() > 0.1  # the plants differ
 
 
 def test_a_partial_step_and_a_state_round_trip():

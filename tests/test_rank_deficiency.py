@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from sph4_env.analysis.catalogue import find_singular_sets
 from sph4_env.analysis.rank_deficiency import analyse
 from sph4_env.analysis.reference_models import anthropomorphic_arm, planar_two_link
-from sph4_env.analysis.catalogue import find_singular_sets
 
 
 def _constant_sets(sets):

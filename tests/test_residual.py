@@ -9,7 +9,7 @@ from tiny_config import tiny_config
 from agents import training as train
 from agents.evaluation import evaluate
 from agents.evaluation.tasks import PAPER_CASES, default_tasks
-from agents.imitation import BatchExpert
+from agents.imitation import expert_tracker
 from agents.residual import ResidualVecEnv, combine
 from agents.sb3 import SB3VecEnv
 from agents.training.checkpoints import save_pair
@@ -29,22 +29,22 @@ def residual_config(**sections) -> train.Config:
 
 
 def test_the_wrapper_appends_the_expert_action_and_adds_the_policy_to_it():
-    """ResidualVecEnv on the native env: the last four inputs are BatchExpert('geometric')'s labels; a zero policy
+    """ResidualVecEnv on the native env: the last four inputs are the paper_ik expert's labels; a zero policy
     steps the env with exactly them; a policy action adds ``scale`` times itself, clipped to [-1, 1]."""
     n = 6
     venv = ResidualVecEnv(SB3VecEnv(n, seed=3), scale=0.5)
     obs = venv.reset()
     assert obs.shape == (n, 24 + 4) and venv.observation_space.shape == (28,)
     native = venv.native
-    reference = BatchExpert("geometric", native)
-    reference.reset(native, range(n))
+    reference = expert_tracker("geometric", native.params, n)
+    reference.reset_from(native, range(n))
     for _ in range(30):
-        np.testing.assert_allclose(obs[:, -4:], reference.act(native.q), atol=1e-6)
-        q_before = native.q.copy()
+        np.testing.assert_allclose(obs[:, -4:], reference.act(native.joints), atol=1e-6)
+        q_before = native.joints.copy()
         obs, _, dones, _ = venv.step(np.zeros((n, 4), np.float32))
         if dones.any():
-            reference.reset(native, np.flatnonzero(dones))
-        assert not np.array_equal(q_before, native.q)
+            reference.reset_from(native, np.flatnonzero(dones))
+        assert not np.array_equal(q_before, native.joints)
     assert np.allclose(combine(np.array([0.9, -0.2, 0.0, -1.0]), np.array([1.0, 1.0, 3.0, -1.0]), 0.5),
                        [1.0, 0.3, 0.5, -1.0])
 
@@ -55,10 +55,10 @@ def test_under_a_dummy_vec_env_a_zero_policy_drives_the_paper_ik_episode():
     import gymnasium as gym
 
     from agents.evaluation.episodes import make_eval_env, run_episode
-    from agents.evaluation.trackers import ClosedLoopAgent
+    from agents.trackers import EnvTracker
 
     case = dict(PAPER_CASES[0])
-    reference = run_episode(make_eval_env(), ClosedLoopAgent(), case)
+    reference = run_episode(make_eval_env(), EnvTracker("paper_ik"), case)
     venv = ResidualVecEnv(DummyVecEnv([lambda: TaskCycle(gym.make("Sph4StraightPath-v0"), [case])]), scale=0.25)
     venv.reset()
     tips = []
@@ -109,11 +109,11 @@ def test_the_single_env_wrapper_with_a_zero_policy_runs_the_paper_ik_episode():
     import gymnasium as gym
 
     from agents.evaluation.episodes import make_eval_env, run_episode
-    from agents.evaluation.trackers import ClosedLoopAgent
     from agents.residual import ResidualWrapper
+    from agents.trackers import EnvTracker
 
     case = dict(PAPER_CASES[1])
-    reference = run_episode(make_eval_env(), ClosedLoopAgent(), case)
+    reference = run_episode(make_eval_env(), EnvTracker("paper_ik"), case)
     env = ResidualWrapper(gym.make("Sph4StraightPath-v0"), scale=0.25)
     obs, _ = env.reset(options=case)
     assert obs.shape == (28,) and env.observation_space.shape == (28,)

@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sph4_env import kinematics, robotics_toolbox
+from sph4_env import kinematics
+from sph4_env.analysis import robotics_toolbox
 from sph4_env.arm import PAPER_ARM, ArmSpec
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"

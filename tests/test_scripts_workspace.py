@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from sph4_env.singular import catalogue
 from sph4_env.plots.workspace import WorkspacePlotOptions, plot_workspace
+from sph4_env.singular import catalogue
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -17,7 +17,7 @@ import pytest
 from agents.evaluation import evaluate
 from agents.evaluation.episodes import make_eval_env, run_episode
 from agents.evaluation.tasks import PAPER_CASES, default_tasks, trackable_tasks
-from agents.evaluation.trackers import ClosedLoopAgent
+from agents.trackers import EnvTracker
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 TASKS = [dict(c) for c in PAPER_CASES] + default_tasks(seed=5, n_tasks=4)[2:]
@@ -25,15 +25,15 @@ TASKS = [dict(c) for c in PAPER_CASES] + default_tasks(seed=5, n_tasks=4)[2:]
 
 def test_on_the_analytic_backend_it_is_paper_ik():
     for task in TASKS[:3]:
-        a = run_episode(make_eval_env(), ClosedLoopAgent("paper_ik"), task)
-        b = run_episode(make_eval_env(), ClosedLoopAgent("paper_ik_servo"), task)
+        a = run_episode(make_eval_env(), EnvTracker("paper_ik"), task)
+        b = run_episode(make_eval_env(), EnvTracker("paper_ik_servo"), task)
         np.testing.assert_array_equal(a.tip, b.tip)
 
 
 def test_on_mujoco_it_halves_paper_iks_deviation():
     """What the servo steering is for: the lag stays along the path and the sag is compensated."""
-    measured = [run_episode(make_eval_env(backend="mujoco"), ClosedLoopAgent("paper_ik"), t) for t in TASKS]
-    settled = [run_episode(make_eval_env(backend="mujoco"), ClosedLoopAgent("paper_ik_servo"), t) for t in TASKS]
+    measured = [run_episode(make_eval_env(backend="mujoco"), EnvTracker("paper_ik"), t) for t in TASKS]
+    settled = [run_episode(make_eval_env(backend="mujoco"), EnvTracker("paper_ik_servo"), t) for t in TASKS]
     assert all(e.success for e in settled)
     def mean(episodes):
         return np.mean([e.deviation.mean() for e in episodes])
@@ -55,10 +55,10 @@ def test_the_batch_settled_joints_are_the_single_envs():
         a = rng.uniform(-1, 1, 4)
         venv.step(np.tile(a, (3, 1)))
         single.step(a)
-    np.testing.assert_allclose(venv.settled_q, np.tile(single.unwrapped.settled_joints, (3, 1)), atol=1e-9)
+    np.testing.assert_allclose(venv.settled_joints, np.tile(single.unwrapped.settled_joints, (3, 1)), atol=1e-9)
     analytic = Sph4StraightPathVectorEnv(2)
     analytic.reset(seed=0)
-    np.testing.assert_array_equal(analytic.settled_q, analytic.q)
+    np.testing.assert_array_equal(analytic.settled_joints, analytic.joints)
 
 
 def test_trackable_only_keeps_the_followable_tasks():
@@ -97,7 +97,7 @@ def test_a_zero_residual_on_paper_ik_servo_is_its_expert_and_sees_the_servo_erro
     from agents.training.envs import TaskCycle
 
     case = dict(PAPER_CASES[1])
-    reference = run_episode(make_eval_env(backend="mujoco"), ClosedLoopAgent("paper_ik_servo"), case)
+    reference = run_episode(make_eval_env(backend="mujoco"), EnvTracker("paper_ik_servo"), case)
     env = ResidualWrapper(gym.make("Sph4StraightPath-v0", backend="mujoco"), scale=0.25, expert="paper_ik_servo")
     obs, _ = env.reset(options=case)
     assert obs.shape == env.observation_space.shape == (32,)
@@ -124,7 +124,7 @@ def test_a_zero_residual_on_paper_ik_servo_is_its_expert_and_sees_the_servo_erro
     for _ in range(3):
         obs, *_ = native.step(np.zeros((2, 4), np.float32))
     n = native.native
-    np.testing.assert_allclose(obs[:, -4:], servo_error(n.settled_q, n.q, n.params.step_size), atol=1e-6)
+    np.testing.assert_allclose(obs[:, -4:], servo_error(n.settled_joints, n.joints, n.params.step_size), atol=1e-6)
     assert np.abs(obs[:, -4:]).max() > 0.01
 
 

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from sph4_env.analysis.catalogue import arm_model
 from sph4_env.arm import PAPER_ARM, ArmSpec
 from sph4_env.kinematics import jacobian
-from sph4_env.analysis.catalogue import arm_model
 from sph4_env.singular import (
     CATALOGUE_FILE,
     PAPER_SETS,

@@ -22,7 +22,7 @@ from tiny_config import TINY, tiny_config
 from agents import imitation as im
 from agents import training as train
 from agents.errors import RunFolderError
-from agents.geometric import GeometricExpert, PlanFollower
+from agents.trackers.plan import GeometricExpert, PlanFollower, expert_action
 from agents.training.checkpoints import latest_checkpoint, load_latest
 from agents.training.envs import (
     make_imitation_env,
@@ -289,7 +289,7 @@ def test_expert_action_matches_the_plan_follower_on_its_plan():
     for _ in range(40):
         q = u.joints
         a = follower.act(q)
-        b, _ = im.expert_action(expert, q, step)
+        b, _ = expert_action(expert, q, step)
         assert np.all(np.abs(b) <= 1 + 1e-12)
         agree.append(np.allclose(a, b, atol=1e-9))
         _, _, term, _, _ = env.step(a)
@@ -298,13 +298,27 @@ def test_expert_action_matches_the_plan_follower_on_its_plan():
     assert np.mean(agree) > 0.5  # the same rule; they differ only where the progress skips a plan point
 
 
+class _ProgressLabeler:
+    """The single-arm labeler by progress: :func:`expert_action` with the episode's plan index kept."""
+
+    def __init__(self, env):
+        u = env.unwrapped
+        self.expert = GeometricExpert(u.task.q_initial, u.task.q_goal, u.task_distribution.n_div, spec=u.arm)
+        self.step_size = np.asarray(u.joint_speeds, dtype=np.float64) * u.control_period
+        self.index = 1
+
+    def act(self, q):
+        action, self.index = expert_action(self.expert, q, self.step_size, floor=self.index)
+        return action
+
+
 @pytest.mark.parametrize("follow_plan", [True, False], ids=["plan-follower", "labeler"])
 def test_the_batched_geometric_expert_equals_the_single_ones(follow_plan):
     """GeometricBatch on 12 sampled tasks, stepped in the vector env, commands what PlanFollower (follow_plan)
-    or ExpertLabeler command in 12 single envs given the same tasks, step for step until every episode ends."""
+    or the progress labeler command in 12 single envs given the same tasks, step for step until every episode ends."""
     import gymnasium as gym
 
-    from agents.geometric import GeometricBatch
+    from agents.trackers.plan import GeometricBatch
     from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
     n = 12
@@ -319,14 +333,13 @@ def test_the_batched_geometric_expert_equals_the_single_ones(follow_plan):
         if follow_plan:
             experts.append(PlanFollower(u.task.plan, u.joint_speeds, u.control_period))
         else:
-            experts.append(im.ExpertLabeler())
-            experts[-1].reset(env)
+            experts.append(_ProgressLabeler(env))
     batch = GeometricBatch(n, 20, venv.params.step_size, follow_plan=follow_plan)
     batch.reset(np.arange(n), np.array([t.q_initial for t in tasks]), np.array([t.q_goal for t in tasks]),
                 np.array([t.plan.q for t in tasks]) if follow_plan else None)
     alive = np.ones(n, dtype=bool)
     while alive.any():
-        got = batch.act(venv.q)
+        got = batch.act(venv.joints)
         for k in np.flatnonzero(alive):
             expected = experts[k].act(singles[k].unwrapped.joints)
             np.testing.assert_allclose(got[k], expected, rtol=0, atol=1e-12)
@@ -415,7 +428,7 @@ def _relabelled_dagger_episode(model, vecnorm, cfg, options):
     """One CLIK-labelled DAgger episode (seed 5, one sub-env); its first 20 labels are checked against a
     projection-reference DLS controller with ``options`` fed the same joints (replayed from the learner's
     actions in a fresh env of the same seed)."""
-    from agents.clik import ClikConfig, ClikController
+    from agents.trackers.clik import ClikConfig, ClikController
     from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
     features = policy_features(cfg)
@@ -430,7 +443,7 @@ def _relabelled_dagger_episode(model, vecnorm, cfg, options):
                                      max_joint_speed=p.joint_speeds, **options), p.arm)
     ctrl.reset(task.q_initial, task.q_goal)
     for k in range(min(len(data), 20)):
-        np.testing.assert_allclose(data.actions[k], ctrl.act_normalized(venv.q[0]), atol=1e-6)
+        np.testing.assert_allclose(data.actions[k], ctrl.act_normalized(venv.joints[0]), atol=1e-6)
         action, _ = model.policy.predict(vecnorm.normalize_obs(features(obs)), deterministic=True)
         obs, *_ = venv.step(action)
     return data
@@ -447,7 +460,7 @@ def test_clik_expert_demonstrations_and_labels(tiny_model):
     strong = _relabelled_dagger_episode(model, vecnorm, cfg, {"null_gain": 2.0, "limit_weight": 5.0})
     assert not np.allclose(strong.actions[:20], data.actions[:20])  # the options change the labels
     with pytest.raises(ValueError, match="null_gain"):
-        im.make_labeler("clik", {"null_gain": -1.0})
+        im.expert_tracker("clik", env.params, 1, {"null_gain": -1.0})
     with pytest.raises(train.ConfigError, match="bc.clik_limit_weight = -1"):
         train.load_config(overrides={"bc": {"clik_limit_weight": -1.0}})
     with pytest.raises(train.ConfigError, match="policy.null_features = true needs policy.joint_features = true"):

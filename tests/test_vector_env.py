@@ -9,6 +9,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import sph4_env  # noqa: F401 - registers the env
+from sph4_env.params import OBS
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 PAPER_CASE = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}
@@ -63,7 +64,7 @@ def test_next_step_autoreset_and_self_truncation(backend):
     assert trunc.all() and not term.any()
     obs, reward, term, trunc, _info = venv.step(zeros)  # the reset step
     assert np.all(reward == 0) and not term.any() and not trunc.any()
-    np.testing.assert_allclose(obs[:, 20:24], 0.0)  # fresh episode: no previous action
+    np.testing.assert_allclose(obs[:, OBS.previous_action], 0.0)  # fresh episode: no previous action
     assert np.all(venv.progress <= 1)
 
 
@@ -75,7 +76,7 @@ def test_same_step_autoreset_reports_final_obs():
     obs, _, _, trunc, info = venv.step(np.full((2, 4), 0.5))
     assert trunc.all() and info["_final_obs"].all()
     assert not np.allclose(info["final_obs"], obs)  # obs already belongs to the next episode
-    np.testing.assert_allclose(obs[:, 20:24], 0.0)
+    np.testing.assert_allclose(obs[:, OBS.previous_action], 0.0)
 
 
 @pytest.mark.parametrize("backend", ["analytic", "mujoco"])
@@ -99,7 +100,7 @@ def test_mujoco_sub_envs_restart_at_rest_at_their_new_task():
         venv.step(np.ones((3, 4)))
     venv.step(np.ones((3, 4)))  # NEXT_STEP: this step resets all three
     q_new = np.array([venv.task(k).q_initial for k in range(3)])
-    np.testing.assert_allclose(venv.q, q_new, atol=1e-9)
+    np.testing.assert_allclose(venv.joints, q_new, atol=1e-9)
     for k in range(3):
         data = venv.simulation.data(k)
         assert data.time == 0.0 and not data.qvel.any()
@@ -108,10 +109,10 @@ def test_mujoco_sub_envs_restart_at_rest_at_their_new_task():
 def test_bad_actions():
     venv = Sph4StraightPathVectorEnv(2)
     venv.reset(seed=0)
-    q = venv.q
+    q = venv.joints
     with pytest.raises(ValueError, match=r"actions\[1, 3\] = inf is not finite"):
         venv.step(np.array([[0, 0, 0, 0], [0, 0, 0, np.inf]], dtype=float))
-    np.testing.assert_array_equal(venv.q, q)
+    np.testing.assert_array_equal(venv.joints, q)
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((3, 4)))
     with pytest.raises(TypeError, match="unknown keyword"):

@@ -10,7 +10,8 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from agents.evaluation import PAPER_CASES, GeometricAgent, make_eval_env, record_video
+from agents.evaluation import PAPER_CASES, make_eval_env, record_video
+from agents.trackers import EnvTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,12 +39,12 @@ def test_record_video_wrapper_on_both_backends(tmp_path, backend):
 
 def test_record_video_writes_one_mp4_and_returns_the_episode(tmp_path):
     env = make_eval_env({"render_mode": "rgb_array"})
-    path, record = record_video(env, GeometricAgent(), PAPER_CASES[0], tmp_path / "case0.mp4", seed=0)
+    path, record = record_video(env, EnvTracker("geometric"), PAPER_CASES[0], tmp_path / "case0.mp4", seed=0)
     assert path == tmp_path / "case0.mp4" and _is_mp4(path)
     assert record.success and record.length > 10
     assert [p.name for p in tmp_path.iterdir()] == ["case0.mp4"]  # the temporary folder is gone
     with pytest.raises(ValueError, match=r"must end in \.mp4"):
-        record_video(env, GeometricAgent(), PAPER_CASES[0], tmp_path / "case0.gif")
+        record_video(env, EnvTracker("geometric"), PAPER_CASES[0], tmp_path / "case0.gif")
 
 
 @pytest.mark.parametrize("args", [

@@ -6,7 +6,7 @@
     result["agents"]["model"]["success_rate"]
 
 Modules, in data-flow order: :mod:`~agents.evaluation.tasks` (the default suite, task files),
-:mod:`~agents.evaluation.trackers` (the agents: models, geometric, CLIK), :mod:`~agents.evaluation.episodes`
+:mod:`~agents.evaluation.agents` (the agents: models and the baseline trackers), :mod:`~agents.evaluation.episodes`
 (the episode runner and the metrics), :mod:`~agents.evaluation.report` (tables, CSVs, plots),
 :mod:`~agents.evaluation.runner` (:func:`evaluate`), and :mod:`~agents.evaluation.curves` (learning curves of
 run folders). ``scripts/evaluate.py`` and ``scripts/plot_learning_curves.py`` are the command lines over it.
@@ -16,9 +16,8 @@ from agents.evaluation.episodes import METRICS, EpisodeRecord, make_eval_env, ru
 from agents.evaluation.report import plot_case, record_video, report_folder, write_report
 from agents.evaluation.runner import evaluate
 from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks, load_tasks
-from agents.evaluation.trackers import BASELINES, DEFAULT_BASELINES, ClikAgent, GeometricAgent, ModelAgent, build_agents
+from agents.evaluation.agents import BASELINES, DEFAULT_BASELINES, ModelAgent, build_agents
 
-__all__ = ["BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "METRICS", "PAPER_CASES", "ClikAgent", "EpisodeRecord",
-           "GeometricAgent", "ModelAgent", "build_agents", "check_tasks", "default_tasks", "evaluate", "load_tasks",
-           "make_eval_env", "plot_case", "record_video", "report_folder", "run_agents", "run_episode", "summarize",
-           "write_report"]
+__all__ = ["BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "METRICS", "PAPER_CASES", "EpisodeRecord",
+           "ModelAgent", "build_agents", "check_tasks", "default_tasks", "evaluate", "load_tasks", "make_eval_env",
+           "plot_case", "record_video", "report_folder", "run_agents", "run_episode", "summarize", "write_report"]

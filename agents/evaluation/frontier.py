@@ -17,14 +17,14 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from agents.evaluation.report import save_png
-from agents.evaluation.trackers import ClikAgent, ClosedLoopAgent
+from agents.trackers import EnvTracker
 
 __all__ = ["CLIK_REFERENCES", "FRONTIER_METRICS", "FRONTIER_SPEEDS", "dominance_labels", "dominators", "frontier_agents",
            "frontier_markdown", "frontier_points", "plot_frontier"]
 
 #: Cruise speeds of CLIK on the frontier, mm/s.
 FRONTIER_SPEEDS = (50.0, 100.0, 150.0, 200.0, 250.0, 300.0, 350.0, 400.0)
-#: CLIK's two references (see :class:`agents.clik.ClikConfig`).
+#: CLIK's two references (see :class:`agents.trackers.clik.ClikConfig`).
 CLIK_REFERENCES = ("clock", "projection")
 #: The metrics of a frontier point (besides ``agent`` and ``cartesian_speed``).
 FRONTIER_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length")
@@ -34,10 +34,10 @@ def frontier_agents(speeds: Sequence[float] = FRONTIER_SPEEDS, *, backend: str =
     """CLIK at every cruise speed (mm/s) with both references (named ``clik-<reference>-<speed>``), and the paper's
     IK closed loop; on MuJoCo also its servo-steered, gravity-compensated form (``paper_ik_servo``, the one
     model-based point: on the analytic backend it would repeat ``paper_ik``)."""
-    agents = [ClikAgent(name=f"clik-{reference}-{speed:g}", reference=reference, cartesian_speed=float(speed))
+    agents = [EnvTracker("clik", name=f"clik-{reference}-{speed:g}", reference=reference, cartesian_speed=float(speed))
               for reference in CLIK_REFERENCES for speed in speeds]
     loops = ["paper_ik"] + (["paper_ik_servo"] if backend == "mujoco" else [])
-    return [*agents, *(ClosedLoopAgent(name) for name in loops)]
+    return [*agents, *(EnvTracker(name) for name in loops)]
 
 
 def frontier_points(metrics: Mapping[str, Mapping[str, float]], agents: Sequence) -> list[dict]:
@@ -49,7 +49,7 @@ def frontier_points(metrics: Mapping[str, Mapping[str, float]], agents: Sequence
     """
     rows = []
     for agent in agents:
-        config = getattr(agent, "config", {}) if isinstance(agent, ClikAgent) else {}
+        config = agent.options if isinstance(agent, EnvTracker) and agent.tracker_name == "clik" else {}
         family = f"clik-{config['reference']}" if "reference" in config else agent.name
         rows.append({"agent": family, "cartesian_speed": config.get("cartesian_speed"),
                      **{m: float(metrics[agent.name][m]) for m in FRONTIER_METRICS}})

@@ -27,7 +27,7 @@ from agents.evaluation.tasks import (
     default_tasks,
     trackable_tasks,
 )
-from agents.evaluation.trackers import DEFAULT_BASELINES, build_agents, read_run_config
+from agents.evaluation.agents import DEFAULT_BASELINES, build_agents, read_run_config
 from sph4_env.files import atomic_write_text
 
 __all__ = ["evaluate"]
@@ -51,7 +51,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
     Args:
         models: SB3 PPO zips (each loads the ``vecnormalize.pkl`` and ``config.yaml`` beside it; unpickled:
             trusted files only).
-        baselines: Any of :data:`~agents.evaluation.trackers.BASELINES`.
+        baselines: Any of :data:`~agents.evaluation.agents.BASELINES`.
         tasks: Task dicts in paper units (:func:`~agents.evaluation.tasks.load_tasks`); default: the paper's
             two cases and ``n_tasks`` tasks sampled with ``seed``.
         backend: ``"analytic"`` or ``"mujoco"`` (default: the env settings').
@@ -135,7 +135,7 @@ def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Map
               env_kwargs: Mapping, backend: str | None, seed: int, speeds: Sequence[float], plots: bool,
               progress: bool | IO[str], backend_name: str) -> dict:
     """Run the classical frontier beside the evaluated agents; append its section to eval.md, plot it."""
-    from agents.evaluation.trackers import ModelAgent
+    from agents.evaluation.agents import ModelAgent
 
     classical = frontier_agents(speeds, backend=backend_name)
     todo = [a for a in classical if a.name not in results]

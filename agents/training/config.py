@@ -11,7 +11,7 @@ Checks, all before anything runs (:class:`~agents.errors.ConfigError`, naming th
 allowed): unknown sections and keys; types (YAML's ``1e6`` is read as a number, ``8.0`` as an int where an
 int is meant); ranges (a field's ``bounds`` metadata, e.g. ``ppo.gamma`` in [0, 1]); choices; and the
 values other libraries define — the env section through :class:`~sph4_env.params.EnvParams`, the CLIK
-expert's options through :class:`~agents.clik.ClikConfig` — so a bad value fails here, not minutes later.
+expert's options through :class:`~agents.trackers.clik.ClikConfig` — so a bad value fails here, not minutes later.
 Units: s, mm, rad.
 """
 
@@ -32,9 +32,9 @@ from typing import Any
 import yaml
 
 from agents.algorithms import ALGORITHMS, OFF_POLICY
-from agents.clik import ClikConfig
+from agents.trackers.clik import ClikConfig
 from agents.errors import ConfigError
-from agents.evaluation.trackers import BASELINES
+from agents.evaluation.agents import BASELINES
 from agents.imitation import EXPERTS
 from agents.residual import RESIDUAL_EXPERTS
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
@@ -256,7 +256,7 @@ class BCSection:
     learning_rate: float = _f(1e-3, **POSITIVE)
     loss: str = _f("mse", choices=("mse", "nll"))  # mse (mean action) | nll (log-likelihood, fits log_std too)
     log_std_floor: float = _f(-2.3)  # log(0.1): log_std is raised to at least this after imitation
-    #: The CLIK expert's redundancy resolution (agents/clik.py ClikConfig, which checks them): null-space gain
+    #: The CLIK expert's redundancy resolution (agents.trackers.clik.ClikConfig, which checks them): null-space gain
     #: k0 (s) and the weight of its joint-centring term (ClikConfig's defaults: 0.5, 1).
     clik_null_gain: float = 2.0
     clik_limit_weight: float = 5.0

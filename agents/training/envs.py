@@ -2,9 +2,9 @@
 
 * Training (:func:`make_train_env`): the native batched env through :class:`agents.sb3.SB3VecEnv` on both
   backends (MuJoCo: one ``mujoco.batch.Batch`` for all sub-envs; with ``train.subproc`` SB3's
-  ``SubprocVecEnv`` of ``gymnasium.make`` envs instead), then the policy's extra inputs
-  (:class:`agents.sb3.PolicyFeaturesVecEnv`), the residual policy's expert (:class:`agents.residual.ResidualVecEnv`,
-  with ``policy.residual``), ``VecMonitor`` and ``VecNormalize``. Its episodes end at
+  ``SubprocVecEnv`` of ``gymnasium.make`` envs instead), then the policy's input
+  (:meth:`agents.policy_input.PolicyInput.wrap`: the extra features, the residual policy's expert with
+  ``policy.residual``), ``VecMonitor`` and ``VecNormalize``. Its episodes end at
   ``train.success_tolerance``, a margin inside the benchmark's ``env.success_tolerance``.
 * Imitation (:func:`make_imitation_env`): the native vector env with ``bc.n_envs`` sub-envs and the training
   tolerance; the policy's extra inputs are applied to its observations by the rollout
@@ -29,8 +29,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 import sph4_env  # noqa: F401 - registers the env
 from agents.algorithms import OFF_POLICY
 from agents.features import PolicyFeatures, PolicyFeaturesWrapper
-from agents.residual import ResidualVecEnv
-from agents.sb3 import PolicyFeaturesVecEnv, SB3VecEnv
+from agents.policy_input import PolicyInput
+from agents.sb3 import SB3VecEnv
 from agents.training.config import Config, env_kwargs
 from sph4_env import ENV_ID
 from sph4_env.tasks import TaskDistribution, sample_tasks
@@ -61,7 +61,7 @@ def discount(cfg: Config) -> float:
 
 def policy_features(cfg: Config) -> PolicyFeatures:
     """The inputs appended to the observation for this config's policy (:mod:`agents.features`)."""
-    return PolicyFeatures.from_run_config(vars(cfg.policy), vars(cfg.env))
+    return PolicyInput.from_config(cfg).features
 
 
 def _single_env(kwargs: dict, features: PolicyFeatures | None = None) -> gym.Env:
@@ -85,7 +85,7 @@ def make_imitation_env(cfg: Config) -> Sph4StraightPathVectorEnv:
 
 
 def make_train_env(cfg: Config) -> VecNormalize:
-    """``VecNormalize(VecMonitor([PolicyFeaturesVecEnv](vec env)))`` for training, seeded with train.seed."""
+    """``VecNormalize(VecMonitor(policy input(vec env)))`` for training, seeded with train.seed."""
     kw = env_kwargs(cfg, training=True)
     n, seed = cfg.train.n_envs, cfg.train.seed
     if cfg.offpolicy.her:  # goal mode: HER relabels through each env's compute_reward
@@ -97,12 +97,7 @@ def make_train_env(cfg: Config) -> VecNormalize:
         venv.seed(seed)
     else:  # the native batched env (MuJoCo: one mujoco.batch.Batch per plant, all sub-envs in one call each)
         venv = SB3VecEnv(n, seed=seed, plant_variants=cfg.train.plant_variants, **kw)
-    features = policy_features(cfg)
-    if features.enabled:
-        venv = PolicyFeaturesVecEnv(venv, features)
-    if cfg.policy.residual is not None:
-        venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
-    return _normalize(cfg, VecMonitor(venv))
+    return _normalize(cfg, VecMonitor(PolicyInput.from_config(cfg).wrap(venv)))
 
 
 def _normalize(cfg: Config, venv, training: bool = True) -> VecNormalize:
@@ -125,13 +120,10 @@ def make_validation_env(cfg: Config) -> VecNormalize:
     """The validation tasks, one env each (a ``DummyVecEnv``: the policy acts on all of them in one batch), under
     ``VecNormalize(training=False)`` (synced by EvalCallback)."""
     tasks = validation_tasks(cfg)
-    env_kw, features = env_kwargs(cfg), policy_features(cfg)
+    env_kw = env_kwargs(cfg)
     if cfg.offpolicy.her:
         env_kw = {**env_kw, "observation_mode": "goal"}
     venv = DummyVecEnv([lambda task=task: TaskCycle(_single_env(env_kw), [task]) for task in tasks])
-    if features.enabled:
-        venv = PolicyFeaturesVecEnv(venv, features)
-    if cfg.policy.residual is not None:
-        venv = ResidualVecEnv(venv, cfg.policy.residual_scale, cfg.policy.residual)
-    venv = VecMonitor(venv)  # wrapped as the training env, level for level, so EvalCallback can sync them
+    # Wrapped as the training env, level for level, so EvalCallback can sync them.
+    venv = VecMonitor(PolicyInput.from_config(cfg).wrap(venv))
     return _normalize(cfg, venv, training=False)

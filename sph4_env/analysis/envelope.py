@@ -292,8 +292,8 @@ def sweep_sets(patch: SurfaceSet, limit: float = SWEEP_LIMIT) -> list[SurfaceSet
     """
     import sympy as sp
 
-    from sph4_env.analysis.reference_models import fingertip_7dof
     from sph4_env.analysis.catalogue import find_singular_sets
+    from sph4_env.analysis.reference_models import fingertip_7dof
 
     if not patch.constant:
         raise ValueError(f"set #{patch.index} has relations among its free joints; only a patch Φ_i(û) "

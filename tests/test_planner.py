@@ -11,10 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from agents.geometric import GeometricExpert
+from agents.trackers.plan import GeometricExpert
 from sph4_env.arm import PAPER_ARM, ArmSpec
-from sph4_env.planner import plan, plan_batch, plan_report
 from sph4_env.kinematics import forward
+from sph4_env.planner import plan, plan_batch, plan_report
 
 P = ArmSpec.from_paper_joints
 

@@ -1,10 +1,4 @@
-"""The paper's geometric method as trackers and experts: its open-loop plan, and the same IK closed loop.
-
-**The open-loop plan** (:class:`GeometricExpert`, :class:`PlanFollower`, :class:`GeometricBatch`). The expert
-plans once per task (:func:`sph4_env.planner.plan`) and then answers, for *any* current joint state —
-including states the plan itself never visits, as DAgger needs — "which plan point comes next?": the tip is
-projected onto the task's original segment, and the target is the joints of the first plan point beyond that
-progress. So an expert label always points further along the line, never back.
+"""The paper's closed-form IK closed loop: ``paper_ik`` (and ``paper_ik_servo``, steered by the settled joints).
 
 **The closed loop** (:class:`ClosedLoopTracker`). The paper's closed-form IK (eq. 23–27) applied at every
 control step, instead of once per plan point, to the farthest point of the segment that one step can reach:
@@ -52,7 +46,7 @@ corridor ahead — the way back onto a side that leads to the goal. If that does
 tip is off the line by more than a step can mend (a dynamic backend's lag, a learner's state in DAgger), or
 the side it is on is cut off from the goal already (the segment cannot be followed exactly from this start:
 the corridor is empty at t = 0 on its side) — the step is the limit-avoiding CLIK law's
-(:class:`agents.clik.ClikBatch`: damped least squares, the projection reference, the joint-centring
+(:class:`agents.trackers.clik.ClikBatch`: damped least squares, the projection reference, the joint-centring
 null-space motion), which leaves the line a little to get round the stop; the exact steps resume as soon as
 one exists. :attr:`ClosedLoopTracker.mode` says which rule moved each arm in the last step (:data:`MODES`).
 
@@ -64,176 +58,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from agents.clik import ClikBatch, ClikConfig
 from sph4_env.arm import N_JOINTS, PAPER_ARM, ArmSpec, short_way
-from sph4_env.planner import Plan, plan, plan_batch
 from sph4_env.kinematics import forward
+from sph4_env.tasks import Task
 
-__all__ = ["MODES", "ClosedLoopTracker", "GeometricBatch", "GeometricExpert", "PlanFollower", "closed_loop_tracker"]
+from .base import Tracker
+from .clik import ClikBatch, ClikConfig
 
-
-class GeometricExpert:
-    """Joint targets from the paper's plan of one task.
-
-    Args:
-        q_initial: (4,) initial configuration, internal units [rad, mm, rad, mm].
-        q_goal: (4,) goal configuration.
-        n_div: subintervals of the plan (its n_div + 1 points are the targets).
-        spec: the arm.
-
-    The segment followed is the *original* one, FK(q_initial) → FK(q_goal), also when the plan was
-    re-planned (its start then lies elsewhere): progress is measured along the task's line.
-    """
-
-    def __init__(self, q_initial: Sequence[float], q_goal: Sequence[float], n_div: int, *, spec: ArmSpec = PAPER_ARM):
-        self.spec = spec
-        self.plan: Plan = plan(q_initial, q_goal, n_div, spec=spec)
-        self.start = forward(np.asarray(q_initial, dtype=np.float64), spec=spec)
-        self.end = forward(np.asarray(q_goal, dtype=np.float64), spec=spec)
-        self._axis = self.end - self.start
-        self._length2 = float(self._axis @ self._axis)
-
-    def progress(self, q: np.ndarray) -> np.ndarray:
-        """Progress t ∈ [0, 1] of the tip's projection onto the segment, shape (...) for q (..., 4)."""
-        tip = forward(self.spec.validate_joints(q, check_limits=False), spec=self.spec)
-        return np.clip(((tip - self.start) @ self._axis) / self._length2, 0.0, 1.0)
-
-    def target_index(self, q: np.ndarray) -> np.ndarray:
-        """Index of the next plan point beyond the current progress, (...) ints in [1, n_div]."""
-        n = self.plan.n_div
-        return np.minimum(np.floor(self.progress(q) * n + 1e-9).astype(np.intp) + 1, n)
-
-    def target(self, q: np.ndarray) -> np.ndarray:
-        """Joint target (..., 4) for joint states (..., 4): the next plan point's joints."""
-        return self.plan.q[self.target_index(q)]
+__all__ = ["AXIS_TOL", "MODES", "SLACK", "ClosedLoopTracker", "PaperIKTracker", "closed_loop_tracker"]
 
 
-class PlanFollower:
-    """Drives an env through the expert's own plan, point after point (open loop in the plan's points).
-
-    Each call returns the normalized joint-velocity action that moves straight (in joint space) towards
-    the current plan point at the env's joint-speed limits, scaled down uniformly so no joint exceeds its
-    limit; once the joints are at that point it moves on to the next. Because an action that reaches a
-    point lands on it exactly, the tip passes through every plan point (to rounding), which is how the
-    env's tracking of the paper's plan is checked.
-
-    Args:
-        expert_plan: a :class:`~sph4_env.planner.Plan` (e.g. ``env.unwrapped.task.plan``).
-        joint_speeds: (4,) maximum joint speeds of the env (rad/s, mm/s).
-        control_period: the env's control period, s.
-    """
-
-    def __init__(self, expert_plan: Plan, joint_speeds: Sequence[float], control_period: float):
-        self.plan = expert_plan
-        self.step_size = np.asarray(joint_speeds, dtype=np.float64) * float(control_period)
-        self.index = 1
-
-    def act(self, q: np.ndarray) -> np.ndarray:
-        """Action (4,) in [−1, 1] for the current joints ``q`` (4,).
-
-        float64 on purpose: a float32 action would miss the plan point by ~1e-6 of a step.
-        """
-        q = np.asarray(q, dtype=np.float64)
-        n = self.plan.n_div
-        while self.index <= n and np.allclose(q, self.plan.q[self.index], rtol=0, atol=1e-12):
-            self.index += 1
-        if self.index > n:
-            return np.zeros(4, dtype=np.float32)
-        delta = self.plan.q[self.index] - q
-        delta[0] = short_way(delta[0])  # q1 turns the short way
-        action = delta / self.step_size
-        peak = np.max(np.abs(action))
-        if peak > 1.0:
-            action /= peak
-        return action
-
-
-class GeometricBatch:
-    """The geometric expert for N arms at once, in either of its two single-arm forms.
-
-    ``follow_plan=True``: :class:`PlanFollower` (the plan of the task, point after point, moving on only when
-    the joints stand on a point exactly: the analytic backend's demonstrations). ``follow_plan=False``: the
-    labeler of :func:`agents.imitation.expert_action` (the next plan point beyond the tip's progress along the
-    task's segment, never behind the episode's previous one: DAgger labels, and the expert under dynamics,
-    where the joints never stand exactly on a point). Either way the action moves straight in joint space
-    towards the target point, q1 the short way round, scaled uniformly into [-1, 1].
-
-    Args:
-        num_envs: N.
-        n_div: The plans' subintervals (``task_distribution.n_div``).
-        step_size: Joint motion of a full action in one control period (4,) [rad, mm, rad, mm].
-        follow_plan: Which form (see above).
-        spec: The arm.
-    """
-
-    def __init__(self, num_envs: int, n_div: int, step_size: Sequence[float], *, follow_plan: bool,
-                 spec: ArmSpec = PAPER_ARM):
-        self.num_envs, self.n_div, self.follow_plan, self.spec = int(num_envs), int(n_div), bool(follow_plan), spec
-        self.step_size = np.asarray(step_size, dtype=np.float64)
-        self._plan_q = np.zeros((self.num_envs, self.n_div + 1, 4))
-        self._start = np.zeros((self.num_envs, 3))
-        self._axis = np.zeros((self.num_envs, 3))
-        self._index = np.ones(self.num_envs, dtype=np.intp)
-
-    def reset(self, idx: Sequence[int], q_initial: np.ndarray, q_goal: np.ndarray,
-              plan_q: np.ndarray | None = None) -> None:
-        """New tasks for arms ``idx`` (k,): configurations (k, 4), and the plans' joints (k, n_div + 1, 4)
-        (default: planned here from ``q_initial`` and ``q_goal``, as :class:`GeometricExpert` does)."""
-        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
-        q_initial = np.asarray(q_initial, dtype=np.float64).reshape(-1, 4)
-        q_goal = np.asarray(q_goal, dtype=np.float64).reshape(-1, 4)
-        if plan_q is None:
-            plan_q = plan_batch(q_initial, q_goal, self.n_div, spec=self.spec).q
-        self._plan_q[idx] = plan_q
-        start, end = forward(q_initial, spec=self.spec), forward(q_goal, spec=self.spec)
-        self._start[idx], self._axis[idx] = start, end - start
-        self._index[idx] = 1
-
-    def act(self, q: np.ndarray) -> np.ndarray:
-        """Actions (N, 4) in [-1, 1] for the joints ``q`` (N, 4) (advances each arm's plan index)."""
-        q = np.asarray(q, dtype=np.float64)
-        rows, n = np.arange(self.num_envs), self.n_div
-        if self.follow_plan:
-            def standing_on_target() -> np.ndarray:
-                target = self._plan_q[rows, np.minimum(self._index, n)]
-                return (self._index <= n) & np.all(np.abs(q - target) <= 1e-12, axis=1)
-
-            standing = standing_on_target()
-            while standing.any():  # the joints stand on the point (to 1e-12): the next one
-                self._index += standing
-                standing = standing_on_target()
-            done = self._index > n
-            target = self._plan_q[rows, np.minimum(self._index, n)]
-            delta = target - q
-            delta[:, 0] = short_way(delta[:, 0])
-        else:
-            self._index = np.maximum(self._index, self._target_index(q))
-            delta = self.spec.joint_difference(self._plan_q[rows, self._index], q)
-            standing = (self._index < n) & np.all(np.abs(delta / self.step_size) <= 1e-9, axis=1)
-            while standing.any():  # standing on the target: the next one
-                self._index += standing
-                delta = np.where(standing[:, None], self.spec.joint_difference(self._plan_q[rows, self._index], q),
-                                 delta)
-                standing = (self._index < n) & np.all(np.abs(delta / self.step_size) <= 1e-9, axis=1)
-            done = np.zeros(self.num_envs, dtype=bool)
-        action = delta / self.step_size
-        peak = np.max(np.abs(action), axis=1, keepdims=True)
-        action = np.where(peak > 1.0, action / np.where(peak > 1.0, peak, 1.0), action)
-        return np.where(done[:, None], 0.0, action)
-
-    def _target_index(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`GeometricExpert.target_index` per arm: the next plan point beyond the tip's progress."""
-        tip = forward(q, spec=self.spec)
-        length2 = np.einsum("ni,ni->n", self._axis, self._axis)
-        progress = np.clip(np.einsum("ni,ni->n", tip - self._start, self._axis) / length2, 0.0, 1.0)
-        return np.minimum(np.floor(progress * self.n_div + 1e-9).astype(np.intp) + 1, self.n_div)
-
-
-# ============================================================================= the closed loop
 #: Slack on boxes and intervals against round-off (rad or mm); the action is clipped to [-1, 1] after it.
 SLACK = 1e-9
 #: A point closer than this to the z-axis (mm) is on it: q1 is free there.
@@ -250,7 +89,7 @@ class ClosedLoopTracker:
     Args:
         num_envs: N.
         step_size: Joint motion of a full action in one control period (4,) [rad, mm, rad, mm], each > 0.
-        fallback: The law of arms with no exact step, a :class:`~agents.clik.ClikBatch` for the same N whose
+        fallback: The law of arms with no exact step, a :class:`~agents.trackers.clik.ClikBatch` for the same N whose
             ``max_joint_speed · dt`` equals ``step_size``.
         spec: The arm.
         grid: Points of the scan along the reachable stretch (≥ 2).
@@ -534,7 +373,7 @@ class ClosedLoopTracker:
 def closed_loop_tracker(params, num_envs: int, clik_options: dict | None = None, **options) -> ClosedLoopTracker:
     """A :class:`ClosedLoopTracker` for envs of :class:`sph4_env.params.EnvParams` ``params``.
 
-    ``clik_options``: further :class:`~agents.clik.ClikConfig` fields of its fallback (default: the default
+    ``clik_options``: further :class:`~agents.trackers.clik.ClikConfig` fields of its fallback (default: the default
     recipe's CLIK expert, null-space gain 2 s and limit weight 5); ``options``: the tracker's own arguments.
     """
     config = ClikConfig(method="dls", reference="projection", dt=params.control_period,
@@ -542,3 +381,35 @@ def closed_loop_tracker(params, num_envs: int, clik_options: dict | None = None,
                         **{"null_gain": 2.0, "limit_weight": 5.0, **dict(clik_options or {})})
     return ClosedLoopTracker(num_envs, params.step_size, ClikBatch(config, num_envs, params.arm), spec=params.arm,
                              **options)
+
+
+class PaperIKTracker(Tracker):
+    """``paper_ik`` / ``paper_ik_servo``: :class:`ClosedLoopTracker` as a tracker.
+
+    ``paper_ik`` steers by the measured joints; ``paper_ik_servo`` by where they settle (``settled_joints``: under
+    MuJoCo the servo targets less the design model's static gravity sag, so the targets run the exact line, the
+    lag stays along the path and the sag is fed forward; on the analytic backend the two are the same).
+
+    Args:
+        params: The env's :class:`~sph4_env.params.EnvParams`.
+        num_envs: N.
+        name: ``"paper_ik"`` or ``"paper_ik_servo"``.
+        clik_options: Further :class:`~agents.trackers.clik.ClikConfig` fields of the CLIK fallback.
+        **options: :class:`ClosedLoopTracker`'s own arguments (``grid``, ``lookahead``, ...).
+    """
+
+    STEERS_BY: ClassVar[dict[str, str]] = {"paper_ik": "joints", "paper_ik_servo": "settled_joints"}
+
+    def __init__(self, params, num_envs: int = 1, *, name: str = "paper_ik", clik_options: dict | None = None,
+                 **options):
+        if name not in self.STEERS_BY:
+            raise ValueError(f"closed-loop tracker {name!r} is not one of {list(self.STEERS_BY)}")
+        self.name, self.steers_by, self.num_envs = name, self.STEERS_BY[name], int(num_envs)
+        self.law = closed_loop_tracker(params, self.num_envs, clik_options, **options)
+
+    def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
+        self.law.reset(idx, np.array([t.q_initial for t in tasks]).reshape(-1, 4),
+                       np.array([t.q_goal for t in tasks]).reshape(-1, 4))
+
+    def act(self, q: np.ndarray) -> np.ndarray:
+        return self.law.act(q)

@@ -1,0 +1,167 @@
+"""The agents an evaluation compares, each with ``name``, ``reset(env)`` and ``act(obs, env)``.
+
+a baseline
+    A tracker by name (:data:`BASELINES`, the trackers of :mod:`agents.trackers`: ``geometric``, ``clik``,
+    ``paper_ik``, ``paper_ik_servo``) driving the env through :class:`agents.trackers.EnvTracker`.
+a model
+    An SB3 PPO zip with the ``vecnormalize.pkl`` beside it (normalising its observations with VecNormalize's
+    own ``normalize_obs``) and the ``config.yaml`` beside it (the policy's extra inputs,
+    :meth:`agents.features.PolicyFeatures.from_run_config`, and a residual policy's expert,
+    :mod:`agents.residual`); deterministic actions (the policy's mean; a residual policy's added to its expert).
+
+SECURITY: a model zip and its ``vecnormalize.pkl`` are unpickled: only load files you trust.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+from agents.errors import RunFolderError
+from agents.features import PolicyFeatures
+from agents.policy_input import PolicyInput
+from agents.trackers import TRACKERS, EnvTracker
+from sph4_env.params import OBS_SIZE
+
+__all__ = ["BASELINES", "DEFAULT_BASELINES", "ModelAgent", "build_agents", "read_run_config"]
+
+#: The baselines an evaluation can run beside the models: the trackers (:data:`agents.trackers.TRACKERS`).
+BASELINES = TRACKERS
+#: The baselines an evaluation runs when none are named (``paper_ik_servo``, model-based, is asked for by name).
+DEFAULT_BASELINES = ("geometric", "clik", "paper_ik")
+
+
+def read_run_config(model_path: str | os.PathLike) -> dict | None:
+    """The ``config.yaml`` beside a model (a training run writes it), as a mapping; ``None`` if there is none."""
+    path = Path(model_path).parent / "config.yaml"
+    if not path.is_file():
+        return None
+    with open(path) as f:
+        return yaml.safe_load(f) or {}
+
+
+class ModelAgent:
+    """A trained model (PPO, SAC, TD3 or TQC: its run config's ``train.algo``) with the VecNormalize statistics
+    and config saved beside it (deterministic actions).
+
+    Args:
+        path: The model zip.
+        name: The agent's name in the report (default: the file's stem).
+        device: Torch device.
+
+    Raises:
+        RunFolderError: if ``path`` is not a file.
+        ValueError: if the model's input size does not match the features its config names.
+
+    SECURITY: loads ``path`` and ``vecnormalize.pkl`` with pickle; only load files you trust.
+    """
+
+    def __init__(self, path: str | os.PathLike, name: str | None = None, device: str = "cpu"):
+        from agents.algorithms import algorithm_class, algorithm_of_run
+
+        path = Path(path)
+        if not path.is_file():
+            raise RunFolderError(f"model {path} does not exist")
+        self.path = path
+        self.name = name or path.stem
+        #: The algorithm that trained it (ppo where the config predates the key or there is none).
+        run_cfg = read_run_config(path) or {}
+        self.algo = algorithm_of_run(run_cfg)
+        custom = None
+        if (run_cfg.get("offpolicy") or {}).get("her"):
+            # A HER model builds its replay buffer on load, which needs the training env: for acting, a
+            # one-transition plain buffer instead (the policy is all that is used).
+            from stable_baselines3.common.buffers import DictReplayBuffer
+
+            custom = {"replay_buffer_class": DictReplayBuffer, "replay_buffer_kwargs": {}, "buffer_size": 1}
+        self.model = algorithm_class(self.algo).load(path, device=device, custom_objects=custom)
+        stats = path.parent / "vecnormalize.pkl"
+        self.vecnormalize = None  # a VecNormalize without its venv: normalize_obs works on arrays
+        if stats.is_file():
+            with open(stats, "rb") as f:
+                self.vecnormalize = pickle.load(f)
+        else:
+            warnings.warn(f"{stats} not found: {path} is evaluated on raw observations", stacklevel=2)
+        space = self.model.observation_space
+        #: Trained in goal mode (HER): the policy takes the Dict observation, built here from the env's state.
+        self.goal_mode = hasattr(space, "spaces")
+        n_obs = (space["observation"] if self.goal_mode else space).shape[0]
+        configured = PolicyInput.from_run_config(run_cfg)
+        #: The policy's input beyond the observation (agents.policy_input): its features and residual expert, from
+        #: its config; the features only where the policy's input size says it was trained with them.
+        self.input = configured
+        if n_obs == OBS_SIZE + configured.extra:
+            self.input = PolicyInput(PolicyFeatures(), configured.residual, configured.residual_scale)
+        elif configured.size(OBS_SIZE) != n_obs:
+            raise ValueError(f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
+                             f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features / "
+                             f"policy.null_features / policy.residual add {configured.size(OBS_SIZE) - OBS_SIZE}")
+        self.features, self.residual, self.residual_scale = (self.input.features, self.input.residual,
+                                                             self.input.residual_scale)
+        self._expert = EnvTracker(self.residual) if self.residual is not None else None
+
+    @property
+    def obs_rms(self):
+        """The observation statistics (``None`` without normalisation)."""
+        vn = self.vecnormalize
+        return vn.obs_rms if vn is not None and vn.norm_obs else None
+
+    def reset(self, env: gym.Env) -> None:
+        if self._expert is not None:
+            self._expert.reset(env)
+
+    def _goal_observation(self, obs: np.ndarray, env: gym.Env) -> dict:
+        """The goal-mode observation of a vector-mode env's state: ``obs`` and [tip | goal, start] / R (its
+        VecNormalize normalises the ``observation`` key only)."""
+        achieved, desired = env.unwrapped.goals()
+        data = {"observation": np.asarray(obs, dtype=np.float32), "achieved_goal": achieved, "desired_goal": desired}
+        return data if self.vecnormalize is None else self.vecnormalize.normalize_obs(data)
+
+    def normalize(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
+        """The policy's input for a raw observation (..., 24): :meth:`PolicyInput.observe
+        <agents.policy_input.PolicyInput.observe>` (features, then a residual policy's expert inputs), then
+        VecNormalize's."""
+        obs = self.input.observe(obs, expert_inputs)
+        return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
+
+    def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:
+        if self.goal_mode:
+            action, _ = self.model.predict(self._goal_observation(obs, env), deterministic=True)
+            return action
+        if self.residual is None:
+            action, _ = self.model.predict(self.normalize(obs), deterministic=True)
+            return action
+        from agents.residual import combine, single_env_inputs
+
+        expert_action, inputs = single_env_inputs(self._expert, env)
+        residual, _ = self.model.predict(self.normalize(obs, inputs), deterministic=True)
+        return combine(expert_action, residual, self.residual_scale)
+
+
+def build_agents(models: Sequence[str | os.PathLike], baselines: Sequence[str], device: str = "cpu") -> list:
+    """Model agents (named by file stem, the parent folder prefixed on collisions), then the baselines.
+
+    Raises:
+        ValueError: an unknown baseline, or two agents with the same name.
+    """
+    paths = [Path(m) for m in models]
+    stems = [p.stem for p in paths]
+    agents = []
+    for p, stem in zip(paths, stems):
+        name = stem if stems.count(stem) == 1 else f"{p.parent.name}/{stem}"
+        agents.append(ModelAgent(p, name=name, device=device))
+    for b in baselines:
+        if b not in BASELINES:
+            raise ValueError(f"unknown agent {b!r}; baselines are {list(BASELINES)}")
+        agents.append(EnvTracker(b))
+    names = [a.name for a in agents]
+    if len(set(names)) != len(names):
+        raise ValueError(f"agent names collide: {names}")
+    return agents

@@ -1,0 +1,34 @@
+"""The trackers the project compares and imitates, behind one batched interface (:class:`Tracker`).
+
+``geometric``
+    The paper's plan of each task (:class:`~agents.trackers.plan.PlanTracker`): followed point after point on the
+    analytic backend, where the joints land on every point; under dynamics the plan point beyond the tip's
+    progress is targeted instead (servos never stand exactly on a point).
+``clik``
+    Closed-loop inverse kinematics, damped least squares (:class:`~agents.trackers.clik.ClikTracker`; the laws
+    and their options in :mod:`agents.trackers.clik`). Default reference ``"clock"`` (a trapezoidal profile at
+    100 mm/s); ``reference="projection"`` is the time-invariant law imitation learns from.
+``paper_ik``
+    The paper's closed-form IK closed loop (:class:`~agents.trackers.paper_ik.PaperIKTracker`): every step to the
+    farthest point of the segment one step can reach, exactly on the line where a step can be exact.
+``paper_ik_servo``
+    The same closed loop steered by where the joints will *settle* (``settled_joints``): a model-based classical
+    tracker under MuJoCo (it knows its own commands, the servo gains and the link masses); ``paper_ik`` on the
+    analytic backend.
+
+Every one implements :class:`~agents.trackers.base.Tracker` (N arms acting on joints: a native vector env's
+sub-envs, or one env); :func:`make_tracker` builds any of them by name for an env's parameters and N arms, and
+:class:`~agents.trackers.adapter.EnvTracker` drives one ``gymnasium`` env with one of them.
+"""
+
+from __future__ import annotations
+
+from .adapter import EnvTracker
+from .base import STEERS_BY, Tracker
+from .clik import ClikTracker
+from .factory import TRACKERS, make_tracker
+from .paper_ik import PaperIKTracker
+from .plan import PlanTracker
+
+__all__ = ["STEERS_BY", "TRACKERS", "ClikTracker", "EnvTracker", "PaperIKTracker", "PlanTracker", "Tracker",
+           "make_tracker"]

@@ -1,0 +1,30 @@
+"""The trackers by name: :data:`TRACKERS` and :func:`make_tracker` (what each one is: :mod:`agents.trackers`)."""
+
+from __future__ import annotations
+
+from .base import Tracker
+from .clik import ClikTracker
+from .paper_ik import PaperIKTracker
+from .plan import PlanTracker
+
+__all__ = ["TRACKERS", "make_tracker"]
+
+#: The trackers by name (see :mod:`agents.trackers`).
+TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo")
+
+
+def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
+    """The tracker ``name`` (one of :data:`TRACKERS`) for envs of ``params`` (:class:`~sph4_env.params.EnvParams`)
+    and ``num_envs`` arms; ``options``: its class's keyword arguments (checked there).
+
+    Raises:
+        ValueError: an unknown name, or an option outside its range (naming it).
+        TypeError: an option the tracker does not take.
+    """
+    if name == "geometric":
+        return PlanTracker(params, num_envs, **options)
+    if name == "clik":
+        return ClikTracker(params, num_envs, **options)
+    if name in PaperIKTracker.STEERS_BY:
+        return PaperIKTracker(params, num_envs, name=name, **options)
+    raise ValueError(f"unknown tracker {name!r}; trackers are {list(TRACKERS)}")
