@@ -12,11 +12,11 @@ Modules, in data-flow order: :mod:`~agents.evaluation.tasks` (the default suite,
 run folders). ``scripts/evaluate.py`` and ``scripts/plot_learning_curves.py`` are the command lines over it.
 """
 
+from agents.evaluation.agents import BASELINES, DEFAULT_BASELINES, ModelAgent, build_agents
 from agents.evaluation.episodes import METRICS, EpisodeRecord, make_eval_env, run_agents, run_episode, summarize
 from agents.evaluation.report import plot_case, record_video, report_folder, write_report
 from agents.evaluation.runner import evaluate
 from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks, load_tasks
-from agents.evaluation.agents import BASELINES, DEFAULT_BASELINES, ModelAgent, build_agents
 
 __all__ = ["BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "METRICS", "PAPER_CASES", "EpisodeRecord",
            "ModelAgent", "build_agents", "check_tasks", "default_tasks", "evaluate", "load_tasks", "make_eval_env",

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import IO
 
 from agents.errors import UserError
+from agents.evaluation.agents import DEFAULT_BASELINES, build_agents, read_run_config
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
 from agents.evaluation.frontier import (
     FRONTIER_SPEEDS,
@@ -27,7 +28,6 @@ from agents.evaluation.tasks import (
     default_tasks,
     trackable_tasks,
 )
-from agents.evaluation.agents import DEFAULT_BASELINES, build_agents, read_run_config
 from sph4_env.files import atomic_write_text
 
 __all__ = ["evaluate"]

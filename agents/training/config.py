@@ -32,11 +32,11 @@ from typing import Any
 import yaml
 
 from agents.algorithms import ALGORITHMS, OFF_POLICY
-from agents.trackers.clik import ClikConfig
 from agents.errors import ConfigError
 from agents.evaluation.agents import BASELINES
 from agents.imitation import EXPERTS
 from agents.residual import RESIDUAL_EXPERTS
+from agents.trackers.clik import ClikConfig
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
 from sph4_env.files import atomic_write_text
 from sph4_env.params import BACKENDS, EnvParams
