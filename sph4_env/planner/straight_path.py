@@ -67,7 +67,6 @@ from ..kinematics import forward
 
 __all__ = ["BatchPlan", "Plan", "plan", "plan_batch", "plan_report"]
 
-_TWO_PI = 2 * math.pi
 _AXIS_EPS = 1e-9  # mm: a point this close to the z-axis is on it (q1 undefined there)
 _COINCIDENT_EPS = 1e-9  # mm: endpoints closer than this describe no segment
 
@@ -167,8 +166,9 @@ def _joints_on_segment(q_initial: np.ndarray, q_goal: np.ndarray, n_div: int, sp
     x, y, z = points[..., 0], points[..., 1], points[..., 2]
     d = np.hypot(x, y)
 
-    # q1, eq. 23 (atan2 in [0, 2π)); on the axis keep the neighbour's value.
-    q1 = np.mod(np.arctan2(y, x), _TWO_PI)
+    # q1, eq. 23 (the quadrant rules: atan2 in q1's range, [0, 2π) for the paper's arm); on the axis keep the
+    # neighbour's value.
+    q1 = spec.wrap_joint(0, np.arctan2(y, x))
     on_axis = d < _AXIS_EPS
     if on_axis.any():
         q1 = _fill_axis(q1, on_axis)
@@ -205,7 +205,7 @@ def _joints_on_segment(q_initial: np.ndarray, q_goal: np.ndarray, n_div: int, sp
             q3[:, k] = np.where(rise_k, q3_front[:, k], q3[:, k])
 
     # Eq. 28: q1 turned by 180° wherever the arm is folded over the axis.
-    q1 = np.where(q3 > math.pi / 2, np.mod(q1 - math.pi, _TWO_PI), q1)
+    q1 = np.where(q3 > math.pi / 2, spec.wrap_joint(0, q1 - math.pi), q1)
     q = np.stack([q1, q2, q3, q4], axis=-1)
 
     # Eq. 30 preamble: the workspace-exit test.
