@@ -19,7 +19,7 @@ case. ``--json`` prints ``{"agents": {"<name>": {metric: value}}, "n_tasks", "ba
 ``frontier_mean.png`` and ``frontier_largest.png``, and adds ``"frontier": [{"agent", "cartesian_speed",
 "success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length"}]`` and ``"dominated_by"`` to the
 JSON. ``--trackable-only`` keeps the tasks that can be followed along the whole segment (the held-out benchmark:
-``--n-tasks 400 --seed 99 --trackable-only``, 386 tasks); ``--mujoco-options "{servo_lag: 0.05}"`` perturbs the
+``--n-tasks 400 --seed 99 --trackable-only``); ``--mujoco-options "{servo_lag: 0.05}"`` perturbs the
 plant for every agent. ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
 mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
 stderr and exit status 2.
@@ -80,7 +80,7 @@ def build_parser() -> ArgumentParser:
                    help="also write a GIF of each of the paper's cases per agent (case<k>_<agent>.gif; needs imageio)")
     p.add_argument("--trackable-only", action="store_true",
                    help="keep only the tasks whose whole segment can be followed on the start's branch "
-                        "(--n-tasks 400 --seed 99: 386 of 402)")
+                        "(the held-out benchmark: --n-tasks 400 --seed 99 --trackable-only)")
     p.add_argument("--mujoco-options", type=_yaml_mapping, default=None, metavar="YAML",
                    help='merged over the env\'s mujoco_options for every agent, e.g. "{servo_lag: 0.05, '
                         'plant_mass_scale: 1.5}" (a perturbed plant: sph4_env.backends.mujoco.MujocoParams)')

@@ -1,4 +1,4 @@
-"""Regenerate the shipped symbolic data: the paper arm's singular-set catalogue and the second seed's envelope sets.
+"""Regenerate the shipped symbolic data: the paper arm's singular-set catalogue and the reach-envelope paper's envelope sets.
 
 Writes sph4_env/data/singular_catalogue.json (the spherical arm, a few seconds) and
 sph4_env/data/envelope_7dof.json (the 7-DOF fingertip model's singular sets, its outer-boundary patches and

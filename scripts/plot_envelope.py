@@ -1,4 +1,4 @@
-"""Draw the second seed's reach envelope: the 7-DOF singular surfaces, outer boundary, cross-sections, the 9-DOF sweep.
+"""Draw the reach-envelope paper's envelope: the 7-DOF singular surfaces, outer boundary, cross-sections, the 9-DOF sweep.
 
     python scripts/plot_envelope.py --out docs/envelope
     python scripts/plot_envelope.py --out /tmp/env --cloud 4000000 --plane-cloud 40000000

@@ -1,10 +1,10 @@
-"""Run the generic singular-set analysis on the seed papers' models and report counts and runtime.
+"""Run the generic singular-set analysis on the source papers' models and report counts and runtime.
 
     python scripts/singular_report.py              # all models
     python scripts/singular_report.py --model fingertip_7dof --list
 
-Models: the arm of the first seed (eq. 19), the lecture's planar two-link and anthropomorphic arms, and
-the second seed's 7-DOF fingertip model (eq. 26). Nothing in the analysis knows these models.
+Models: the arm of the straight-path paper (eq. 19), the lecture's planar two-link and anthropomorphic arms, and
+the reach-envelope paper's 7-DOF fingertip model (eq. 26). Nothing in the analysis knows these models.
 """
 
 from __future__ import annotations

@@ -260,6 +260,6 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-#: The arm of the seed paper: d1 = d4 = 30 mm, 0 ≤ q1 ≤ 360° (continuous), 0 ≤ q2 ≤ 400 mm,
+#: The arm of the straight-path paper: d1 = d4 = 30 mm, 0 ≤ q1 ≤ 360° (continuous), 0 ≤ q2 ≤ 400 mm,
 #: −75° ≤ q3 ≤ 180°, 0 ≤ q4 ≤ 400 mm.
 PAPER_ARM = ArmSpec()

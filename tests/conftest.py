@@ -13,7 +13,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 @pytest.fixture(scope="session")
 def fingertip_analysis():
-    """The generic analysis of the second seed's 7-DOF model (~45 s), shared by every test that needs it."""
+    """The generic analysis of the reach-envelope paper's 7-DOF model (~45 s), shared by every test that needs it."""
     from sph4_env.analysis.rank_deficiency import analyse
     from sph4_env.analysis.reference_models import fingertip_7dof
 

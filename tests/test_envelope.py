@@ -1,7 +1,7 @@
-"""The second seed's reach envelope: its worked sweep example, the shipped symbolic part, and the 7-DOF and
+"""The reach-envelope paper's envelope: its worked sweep example, the shipped symbolic part, and the 7-DOF and
 9-DOF envelopes against Monte-Carlo clouds (at a size that fits CI; the script runs the full size).
 
-The sweep example (section 5). The seed prints the patch Φ(u, v) = [35 cos u cos v, 35 cos u sin v, 35 sin v]
+The sweep example (section 5). The paper prints the patch Φ(u, v) = [35 cos u cos v, 35 cos u sin v, 35 sin v]
 with −θ ≤ v ≤ π/2, and beside it a Jacobian ∂Γ/∂p that is that patch's Jacobian (row 2 =
 [0, 1, −35 sin u sin v, 35 cos u cos v]). With that patch the rank-deficiency analysis cannot give
 ζ4 = {u = 3π/2, q2 = −1.5} or ζ5 = {u = π/2, q2 = 1.5}: with q2 at a limit its reduced Jacobian's only
@@ -31,7 +31,7 @@ from sph4_env.analysis.catalogue import find_singular_sets
 
 q1, q2, u, v = sp.symbols("q1 q2 u v", real=True)
 PI = sp.pi
-ZETAS = {  # the seed's ζ1 … ζ6
+ZETAS = {  # the paper's ζ1 … ζ6
     "zeta1": {u: 0, v: PI / 2},
     "zeta2": {u: PI, q1: -1.5},
     "zeta3": {u: 0, q1: 1.5},
@@ -77,7 +77,7 @@ def test_sweep_example_reproduces_zetas():
 
 def test_sweep_example_envelope_holds_its_cloud():
     """The generic sampling and boundary on the swept hemisphere: no Monte-Carlo point beyond it, and its
-    boundary patches are the sets the seed lists (corners, edges, top) — not interior ones."""
+    boundary patches are the sets the paper lists (corners, edges, top) — not interior ones."""
     joints = [q1, q2, u, v]
     limits = {q1: (-1.5, 1.5), q2: (-1.5, 1.5), u: (0, 2 * math.pi), v: (0, math.pi / 2)}
     gamma = _gamma(True)

@@ -18,7 +18,7 @@ from sph4_env.planner import plan, plan_batch, plan_report
 
 P = ArmSpec.from_paper_joints
 
-# The seed's first printed case (Table 2, first block): x_p, y_p, z_p, q1, q2, q3, q4 as printed.
+# The paper's first printed case (Table 2, first block): x_p, y_p, z_p, q1, q2, q3, q4 as printed.
 CASE_A = ([100, 120, 110, 30], [10, 40, -15, 120], [
     (3.5635, -20.2094, 206.3816, 100.0000, 120, 110.0000, 30.0000),
     (17.4759, -15.6725, 188.8611, 318.1140, 112, 63.3923, 22.4118),

@@ -1,5 +1,5 @@
 """The generic rank-deficiency analysis on models it knows nothing about: the lecture's arms, a
-limited planar arm worked by hand, bad input, and the second seed's 7-DOF fingertip model."""
+limited planar arm worked by hand, bad input, and the reach-envelope paper's 7-DOF fingertip model."""
 
 from __future__ import annotations
 
@@ -97,7 +97,7 @@ def test_bad_input(phi, joints, limits, match):
         find_singular_sets(phi, joints, limits)
 
 
-# ------------------------------------------------------------------ the second seed's 7-DOF model
+# ------------------------------------------------------------------ the reach-envelope paper's 7-DOF model
 @pytest.fixture(scope="module")
 def fingertip(fingertip_analysis):
     return fingertip_analysis
@@ -114,7 +114,7 @@ def _has(sets, wanted: dict, type_: int | None = None) -> bool:
 
 
 def test_fingertip_named_sets(fingertip):
-    """The sets the seed's body text names: s1, a1, a5 (either sign of q3, see note), b1, b2, c1."""
+    """The sets the paper's body text names: s1, a1, a5 (either sign of q3, see note), b1, b2, c1."""
     pi = math.pi
     sets = fingertip.sets
     q3, q4, q5, q6, q7, q8 = sp.symbols("q3:9", real=True)

@@ -1,4 +1,4 @@
-"""The sweep runner end to end on a local Ray (issue 16): a two-seed sweep of tiny trainings, its report against the
+"""The sweep runner end to end on a local Ray: a two-seed sweep of tiny trainings, its report against the
 trials' own summaries and a hand computation, resume after an interrupt (simulated and by a real SIGINT), a
 search, and the command line's one-line refusals."""
 
@@ -167,7 +167,7 @@ def test_the_command_line_refuses_mistakes_with_one_line_before_any_trial(tmp_pa
     assert not (tmp_path / "sweeps").exists()
 
 
-# --- agents.sweeps.compare (issue 18): configurations compared across sweeps ---------------------------------------
+# --- agents.sweeps.compare: configurations compared across sweeps ---------------------------------------
 
 def test_time_to_quality_is_the_first_point_within_the_slack_of_the_final_success():
     from agents.sweeps.compare import first_reaching, time_to_quality

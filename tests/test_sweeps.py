@@ -1,4 +1,4 @@
-"""agents.sweeps (issue 16, first part): the sweep file's checks and expansion, and the seeds' statistics against
+"""agents.sweeps: the sweep file's checks and expansion, and the seeds' statistics against
 hand computations."""
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ def test_the_suites_untrackable_task_is_found_and_trackable_only_rejects_such_dr
     ok = trackable(np.array([t.q_initial for t in tasks]), np.array([t.start for t in tasks]),
                    np.array([t.end for t in tasks]))
     # task 32: goal below the lowest q3 pivot (front branch only), start on the back branch, the segment
-    # never meets the z-axis; every agent fails it (the issue 6 notes)
+    # never meets the z-axis; every agent fails it
     assert np.flatnonzero(~ok).tolist() == [32]
     plain = sample_task_batch(np.random.default_rng(5), 2000)
     assert 0.01 < 1 - trackable(plain.q_initial, plain.start, plain.end).mean() < 0.06

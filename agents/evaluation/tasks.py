@@ -101,9 +101,8 @@ def check_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> None:
 
 
 def trackable_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> list[dict]:
-    """The tasks whose whole segment can be followed on the start's branch (:func:`sph4_env.reachability.trackable`, on the
-    task as planned: a re-planned start counts), in order: the benchmark set of ``evaluate.py --trackable-only``
-    (``--n-tasks 400 --seed 99`` keeps 386 of 402)."""
+    """The tasks whose whole segment can be followed on the start's branch (:func:`sph4_env.reachability.trackable`,
+    on the task as planned: a re-planned start counts), in order: the benchmark set of ``evaluate.py --trackable-only``."""
     spec, n_div = _planning(env_kwargs)
     planned = [pinned_task(t["q_initial"], t["q_goal"], spec=spec, n_div=n_div) for t in tasks]
     keep = trackable(np.array([p.q_initial for p in planned]).reshape(-1, 4),

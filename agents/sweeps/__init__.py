@@ -1,4 +1,4 @@
-"""Sweeps over configurations and seeds on Ray Tune, with the field's statistics (issue 16).
+"""Sweeps over configurations and seeds on Ray Tune, with the field's statistics.
 
     from agents.sweeps import load_sweep, run_sweep
     report = run_sweep("configs/sweeps/recipes_analytic.yaml", "sweeps/recipes_analytic")

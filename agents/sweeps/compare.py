@@ -1,4 +1,4 @@
-"""Configurations compared across sweeps — algorithms, in issue 18 — on their final quality (the suite and
+"""Configurations compared across sweeps (algorithms, say) on their final quality (the suite and
 held-out tasks) and on the env steps and wall time each takes to reach it.
 
     from agents.sweeps.compare import compare_sweeps, write_comparison
@@ -16,7 +16,7 @@ evaluated
   (:func:`agents.evaluation.curves.run_points`; train the trials with ``train.keep_checkpoints`` high enough to
   keep them all);
 * **at its end** on held-out tasks: ``held_out_tasks`` sampled with ``held_out_seed``, the trackable ones only
-  (by default the README's 386 of 400 drawn with seed 99).
+  (by default the held-out set of the documentation: 400 drawn with seed 99).
 
 A trial's **time to final quality** is the env steps and wall seconds of its first point whose suite success is
 at least the final model's less ``slack`` (default 0.02: one task of the 52); it is **still rising** when its

@@ -97,8 +97,8 @@ class EnvConfig:
     """Keyword arguments of ``Sph4StraightPath-v0`` (see its docstring), plus the episode length.
 
     ``reward_weights`` and ``task_distribution`` are the fields of :class:`~sph4_env.reward.RewardWeights` and
-    :class:`~sph4_env.tasks.TaskDistribution`; the training defaults differ from the env's (the README's
-    "default recipe" says why).
+    :class:`~sph4_env.tasks.TaskDistribution`; the training defaults differ from the env's (the
+    documentation's training page says why).
     """
 
     backend: str = _f("analytic", choices=BACKENDS)

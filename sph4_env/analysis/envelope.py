@@ -1,7 +1,7 @@
-"""The second seed's reach envelope: the 7-DOF fingertip model's singular surfaces, its outer boundary,
+"""The reach-envelope paper's envelope: the 7-DOF fingertip model's singular surfaces, its outer boundary,
 cross-sections, the 9-DOF sweep along the shoulder's two translations, and their Monte-Carlo check.
 
-The pipeline (second seed, sections 4–5):
+The pipeline (the reach-envelope paper, sections 4–5):
 
 1. **Singular sets of Φ** (eq. 26, :func:`sph4_env.analysis.reference_models.fingertip_7dof`) from the generic
    rank-deficiency analysis (:func:`sph4_env.analysis.rank_deficiency.analyse`). It takes ~40 s of sympy, so the
@@ -34,7 +34,7 @@ The pipeline (second seed, sections 4–5):
    boundary slowly (q1 and q2 must both be near a limit while the arm is stretched), the ascent does not
    depend on luck. Neither uses the singular sets.
 
-Lengths are in the units of eq. 26 (the seed names none; upper arm 20, forearm 15, hand 10), angles in
+Lengths are in the units of eq. 26 (the paper names none; upper arm 20, forearm 15, hand 10), angles in
 radians unless a name says degrees. ``scripts/plot_envelope.py`` draws all of it.
 
 Reconstructed from the OCR'd seed (each checked in ``tests/test_envelope.py``):
@@ -45,7 +45,7 @@ Reconstructed from the OCR'd seed (each checked in ``tests/test_envelope.py``):
   the patch is the hemisphere [35 cos u cos v, 35 sin u cos v, 35 sin v] (y's u and v exchanged, and with
   them row 2's u and v entries of the Jacobian), and its "−θ ≤ v" is 0 ≤ v (v = 0 in ζ6 can only be a
   limit): with both, the analysis gives ζ1 … ζ6;
-* the translations' range: the seed gives none for the 9-DOF model but its example's ±1.5
+* the translations' range: the paper gives none for the 9-DOF model but its example's ±1.5
   (``SWEEP_LIMIT``).
 """
 
@@ -99,7 +99,7 @@ __all__ = [
 ]
 
 ENVELOPE_FILE = "envelope_7dof.json"
-#: The shoulder translations' range, ±1.5 length units: the seed's worked example of the sweep (section 5)
+#: The shoulder translations' range, ±1.5 length units: the paper's worked example of the sweep (section 5)
 #: is the only place that gives one.
 SWEEP_LIMIT = 1.5
 SWEEP_JOINTS = ("q1", "q2")
@@ -201,7 +201,7 @@ class EnvelopeData:
         return [s for s in self.sets if s.implied_by is None]
 
     def to_json(self) -> dict:
-        return {"model": "fingertip_7dof (second seed, eq. 26)", "sweep_limit": self.sweep_limit,
+        return {"model": "fingertip_7dof (the reach-envelope paper, eq. 26)", "sweep_limit": self.sweep_limit,
                 "seconds": dict(self.seconds), "sets": [s.to_json() for s in self.sets],
                 "patches": list(self.patches),
                 "sweep": {str(k): [s.to_json() for s in v] for k, v in self.sweep.items()}}
@@ -238,7 +238,7 @@ class PositionMap:
 
 @functools.cache
 def fingertip_map() -> PositionMap:
-    """Eq. 26 as numpy, over q3…q8 (q9 does not move the fingertip), with the seed's ranges of motion."""
+    """Eq. 26 as numpy, over q3…q8 (q9 does not move the fingertip), with the paper's ranges of motion."""
     import sympy as sp
 
     from sph4_env.analysis.reference_models import fingertip_7dof
@@ -863,7 +863,7 @@ def search_along_rays(pmap: PositionMap, q: np.ndarray, xy: np.ndarray, z: float
 class EnvelopeOptions:
     """Sizes of the computation and of its check (the command line's flags)."""
 
-    planes: tuple[float, ...] = (0.0, 20.0)  # cross-section heights (the seed's Figures 7–8)
+    planes: tuple[float, ...] = (0.0, 20.0)  # cross-section heights (the paper's Figures 7–8)
     rays: int = 360  # rays per cross-section plane
     ray_half_width: float = 1.0  # length units: a point counts for a ray within this of its line (both sides)
     cloud: int = 1_000_000  # joint samples of the cloud checked against the 3-D outer boundary
@@ -915,7 +915,7 @@ def _envelope(name: str, pmap: PositionMap, sets: list[SurfaceSet], base: dict, 
 
 
 def seven_dof_envelope(data: EnvelopeData | None = None, opts: EnvelopeOptions = EnvelopeOptions()) -> Envelope:
-    """The 7-DOF model's envelope from its non-implied singular sets (the seed's section 4)."""
+    """The 7-DOF model's envelope from its non-implied singular sets (the paper's section 4)."""
     sets = (data or envelope_data()).minimal()
     return _envelope("7-DOF", fingertip_map(), sets, {}, [None] * len(sets), opts)
 

@@ -1,7 +1,7 @@
 """Exact singular sets of a position map Φ(q) with joint limits (Abdel-Malek's rank-deficiency method).
 
 This is the generic engine behind :func:`sph4_env.analysis.catalogue.find_singular_sets`; it knows nothing about
-the spherical arm. The method (second seed, section 3; first seed, eq. 15–17):
+the spherical arm. The method (the reach-envelope paper, section 3; the straight-path paper, eq. 15–17):
 
 * **Type 1** — no joint held at a limit: every m×m minor of the m×n Jacobian Φ_q vanishes
   (m = len(Φ), usually 3).

@@ -1,4 +1,4 @@
-"""Position maps from the seed papers, as inputs for :func:`sph4_env.analysis.catalogue.find_singular_sets`.
+"""Position maps from the source papers, as inputs for :func:`sph4_env.analysis.catalogue.find_singular_sets`.
 
 Each function returns ``(phi, joints, limits)``: sympy expressions, joint symbols and the limit mapping
 the generic analysis takes. They exist to test that the analysis is generic (nothing in it knows these
@@ -9,7 +9,7 @@ models) and to let anyone rerun the published examples.
 * :func:`anthropomorphic_arm` — the lecture's anthropomorphic arm (wrist-point position); det J_P =
   −a2 a3 s3 (a2 c2 + a3 c23): the elbow singularity s3 = 0 and the shoulder singularity
   a2 c2 + a3 c23 = 0 (wrist on the base axis).
-* :func:`fingertip_7dof` — the second seed's 7-DOF all-revolute upper-extremity model, eq. 26, with its
+* :func:`fingertip_7dof` — the reach-envelope paper's 7-DOF all-revolute upper-extremity model, eq. 26, with its
   ranges of motion (section 4). The OCR'd copy prints the ``s8`` term of the first row as
   ``(−c3c4c6 − (c3c5s4 + s3s5)s6)s8``; it must be the q6-derivative of the bracket before it,
   ``c6(−c3c5s4 + s3s5) − c3c4s6``, i.e. ``(−c3c4c6 − (−c3c5s4 + s3s5)s6)s8`` — which is how rows two and
@@ -42,7 +42,7 @@ def anthropomorphic_arm():
 
 
 def fingertip_7dof():
-    """The second seed's eq. 26 (fingertip of the 7-DOF arm) with its ranges of motion, radians."""
+    """The reach-envelope paper's eq. 26 (fingertip of the 7-DOF arm) with its ranges of motion, radians."""
     q3, q4, q5, q6, q7, q8, q9 = joints = sp.symbols("q3:10", real=True)
     c3, c4, c5, c6, c7, c8 = (sp.cos(q) for q in joints[:6])
     s3, s4, s5, s6, s7, s8 = (sp.sin(q) for q in joints[:6])

@@ -60,16 +60,15 @@ overdamping elsewhere. Gravity sag is ``load/kp``; for a slide carrying only its
 by ``m/(m + armature)`` (≈ 1.45 mm on q2 by default). Force limits:
 ``forcerange_j = force_margin · (G_j + I_j a_j)`` with ``G_j`` the largest gravity load over the grid and
 ``a_j = 2 v_j ω / e`` (``ω = 2/τ``) the peak acceleration a continuous-time critically damped servo needs
-when a full-speed command reverses. At ``ω·dt = 0.8`` (dt = 10 ms) the discrete servo's peak force is
-larger — measured up to 2.49× that estimate on q1, 1.94× on q2 and 2.2× on q3, q4 under random ±1
-commands — so ``force_margin = 3.0`` keeps every env command, bang-bang included, clear of the limit;
-only harder demands (e.g. a slide started against a load) saturate.
+when a full-speed command reverses. At ``ω·dt = 0.8`` (dt = 10 ms) the discrete servo's peak force exceeds
+that estimate (by up to about 2.5× under random ±1 commands: the figures are in the documentation's MuJoCo
+page), so ``force_margin = 3.0`` keeps every env command, bang-bang included, clear of the limit; only harder
+demands (e.g. a slide started against a load) saturate.
 
 Timestep: 10 ms (Reacher-v5's), 5 physics steps per 0.05 s control period. The servo bandwidth is what
 bounds the timestep: the position gain is integrated explicitly, so ``ω·dt`` must stay well below 2
 (``servo_lag ≥ 2·timestep`` is enforced). Against a 0.5 ms reference with the same parameters the 10 ms
-model differs by a time shift of about ``0.8·dt`` (≈ 1.8 mm at 200 mm/s, 0.8° at 90°/s under random
-commands), 2 ms by 0.3 mm / 0.14°. ``build_model(timestep=0.002, params=MujocoParams(servo_lag=0.01))``
+model differs by a time shift of about ``0.8·dt`` (the documentation's MuJoCo page has the figures). ``build_model(timestep=0.002, params=MujocoParams(servo_lag=0.01))``
 (the env's ``mujoco_options={"timestep": 0.002, "servo_lag": 0.01}``) is the stiffer, 2.5× slower
 variant: lag 2 mm / 0.9°, sag 0.2 mm, stops passed by ≤ 0.25 mm. Soft stops: at the default a joint
 driven into a stop at full speed passes it by up to ~1.5 mm (q2 with the carriage's weight on it) or

@@ -1,10 +1,10 @@
-"""Draw and report the second seed's reach envelope (its Figures 6, 7–8 and 11) from :mod:`sph4_env.analysis.envelope`.
+"""Draw and report the reach-envelope paper's envelope (its Figures 6, 7–8 and 11) from :mod:`sph4_env.analysis.envelope`.
 
 :func:`plot_envelope` computes the 7-DOF and 9-DOF envelopes, checks both against Monte-Carlo clouds, and
 writes into one folder:
 
 * ``envelope_7dof_surfaces.png`` — the singular surfaces (each non-implied set substituted into eq. 26,
-  its free joints sampled), one 3-D panel per type, a shade per set (the seed's Figure 6);
+  its free joints sampled), one 3-D panel per type, a shade per set (the paper's Figure 6);
 * ``envelope_7dof.png`` — the outer boundary in 3-D, coloured by the patch that forms it, and the
   cross-sections at z = 0 and z = 20: every surface's trace, the boundary, the cloud's slab (Figures 7–8);
 * ``envelope_9dof.png`` — the same for the 9-DOF envelope swept along ψ(q1, q2) (Figure 11), with the
@@ -89,7 +89,7 @@ def _closed(profile: np.ndarray, z: float | None = None) -> np.ndarray:
 def surface_families(env: Envelope, count: int = 8) -> list[list[int]]:
     """The largest families of 2-parameter constant-coordinate sets (same fixed joints, same joints at limits).
 
-    A family is what the seed's Figure 6 draws in one panel (γ41–γ56: one structure, every combination of
+    A family is what the paper's Figure 6 draws in one panel (γ41–γ56: one structure, every combination of
     limits). Returns lists of positions in ``env.samples.sets``: the types in turn (1, 2, 3, 1, …), the
     largest family of each type first.
     """
@@ -143,7 +143,7 @@ def draw_surfaces(env: Envelope, path: Path, opts: EnvelopePlotOptions, rng: np.
                      f"(#{env.samples.sets[members[0]].index}…)", fontsize=9)
     sets = env.samples.sets
     counts = Counter(s.type for s in sets)
-    fig.suptitle(f"Singular surfaces of the 7-DOF fingertip model (second seed, eq. 26; its Figure 6): the "
+    fig.suptitle(f"Singular surfaces of the 7-DOF fingertip model (the reach-envelope paper, eq. 26; its Figure 6): the "
                  f"{len(families)} largest families (by type) of its {len(sets)} non-implied sets "
                  f"({', '.join(f'type {t}: {n}' for t, n in sorted(counts.items()))}), each set substituted into Φ",
                  fontsize=12)
@@ -204,7 +204,7 @@ def draw_envelope(env: Envelope, val: Validation, path: Path, opts: EnvelopePlot
         leg = ax.legend(loc="lower left", fontsize=6.5, markerscale=12, framealpha=0.8)
         for h in leg.legend_handles:
             h.set_alpha(1)
-    fig.suptitle(f"{env.name} reach envelope (second seed, {_figure_names(env)}): {len(env.boundary.patches)} "
+    fig.suptitle(f"{env.name} reach envelope (the reach-envelope paper, {_figure_names(env)}): {len(env.boundary.patches)} "
                  f"boundary patches; {val.cloud:,} Monte-Carlo fingertips, the farthest "
                  f"{val.largest_excess:+.3f} from the boundary", fontsize=12)
     _save(fig, path, opts.dpi)
@@ -261,7 +261,7 @@ def _summary(env: Envelope, val: Validation) -> dict:
 def _markdown(report: dict) -> str:
     opts = report["options"]
     symbolic = report["symbolic_seconds"]
-    out = ["# The second seed's reach envelope (scripts/plot_envelope.py)", ""]
+    out = ["# The reach-envelope paper's envelope (scripts/plot_envelope.py)", ""]
     out.append(f"Joint ranges of eq. 26 (section 4); shoulder translations q1, q2 ∈ ±{report['sweep_limit']:g} (the "
                f"worked example of section 5). Lengths in the units of eq. 26. Cloud: {opts['cloud']:,} joint vectors "
                f"uniform in the ranges (3-D check); {opts['plane_cloud']:,} more, whose points within ±{opts['slab']:g} "

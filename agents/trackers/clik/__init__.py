@@ -11,7 +11,7 @@ policy (``reset(q_initial, q_goal)``, then ``act(q)`` / ``act_normalized(q)`` on
 should be), :mod:`~agents.trackers.clik.law` (the laws, one arm and N), :mod:`~agents.trackers.clik.rollout`
 (:func:`track`), :mod:`~agents.trackers.clik.tracker` (:class:`ClikTracker`).
 
-Laws. Three classical laws of the lecture (``seeds/kinematic-singularities-lecture.md``), all acting on the
+Laws. Three classical laws of the lecture on singularities and CLIK, all acting on the
 desired tip velocity ``v = ẋ_d + K e`` with ``e = x_d − x``:
 
 ``"pinv"``
