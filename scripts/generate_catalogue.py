@@ -2,8 +2,8 @@
 
 Writes sph4_env/data/singular_catalogue.json (the spherical arm, a few seconds) and
 sph4_env/data/envelope_7dof.json (the 7-DOF fingertip model's singular sets, its outer-boundary patches and
-each patch's sweep sets, ~80 s). Run after changing the analysis (sph4_env/rank_deficiency.py), the paper
-arm's numbers (sph4_env/arm.py) or the envelope's sampling (sph4_env/envelope.py); tests/test_singular.py and
+each patch's sweep sets, ~80 s). Run after changing the analysis (sph4_env/analysis/rank_deficiency.py), the paper
+arm's numbers (sph4_env/arm.py) or the envelope's sampling (sph4_env/analysis/envelope.py); tests/test_singular.py and
 tests/test_envelope.py fail until the shipped files match a fresh derivation.
 
     python scripts/generate_catalogue.py                # both

@@ -139,7 +139,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     keyword is a ``TypeError`` listing the valid ones.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version (package 0.1.0). Package 0.2.0 moved the modules behind it (the CHANGELOG) and changed
+      nothing the env computes: the same dynamics, observation, reward and ``info`` keys for the same seed.
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}

@@ -55,7 +55,7 @@ def reachable_on_branch(points: np.ndarray, back: np.ndarray, *, spec: ArmSpec =
 def trackable(q_initial: np.ndarray, start: np.ndarray, end: np.ndarray, *, spec: ArmSpec = PAPER_ARM) -> np.ndarray:
     """Whether the segments from ``start`` to ``end`` (K, 3) mm can be followed from ``q_initial`` (K, 4): (K,) bool.
 
-    The sign of cos q3 changes only where the tip is on the z-axis (type-1 singular set, ρ = r |cos q3| with
+    The sign of cos q3 changes only where the tip is on the z-axis (type-1 singular set, ``ρ = r |cos q3|`` with
     r ≥ d4 > 0), which a sampled segment almost never meets; so every point of the segment must be reachable on
     the branch q_initial is on (:func:`reachable_on_branch`, at :data:`TRACK_POINTS` points).
     """

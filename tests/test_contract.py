@@ -1,4 +1,4 @@
-"""The env's contract (sph4_env/params.py, the scoring kernels of sph4_env/task.py): one parameter object, the
+"""The env's contract (sph4_env/params.py, the scoring kernels of sph4_env/reward.py): one parameter object, the
 observation layout, and the scalar and batched kernels against each other and against the envs.
 
 * The observation layout tiles the 24 entries exactly once.

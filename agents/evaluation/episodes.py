@@ -11,7 +11,7 @@ min_singular_distance   mean over episodes of each episode's smallest normalized
                         (:mod:`sph4_env.singular`; 0 = on a singular set)
 limit_contacts          mean over episodes of the number of steps that end with a limited joint (q2, q3, q4)
                         on one of its limits
-max_joint_step          the largest per-step joint change |q_j(k+1) - q_j(k)| over every joint, step and
+max_joint_step          the largest per-step joint change ``|q_j(k+1) - q_j(k)|`` over every joint, step and
                         episode, each joint in its paper unit (degrees for q1, q3; mm for q2, q4; q1 measured
                         the short way round). With the default speeds the env allows at most 4.5 deg / 10 mm.
 max_joint_step_ratio    the same change over the joint's largest step (joint_speed * control_period), 0..1

@@ -134,14 +134,20 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
         progress: Called with one line per evaluation (``None``: quiet).
 
     Returns:
-        ``{"sweeps", "suite", "held_out", "slack", "confidence", "trials": [{"label", "seed", "folder",
-        "points": [{"steps" (imitation's included), "algorithm_steps", "wall_s", <suite metrics>}], "held_out":
-        {metrics}, "held_out_n_tasks", <TIME_METRICS>, "still_rising", "reach": {level: {"steps", "wall_s"}}}],
-        "configs": [{"label", "seeds", "metrics":
-        {"suite/<m>" | "held_out/<m>" | <time metric>: {"values", "iqm", "ci_low", "ci_high",
-        "improvement_over_first"?}}, "still_rising": [seeds], "reach": {level: {"seeds_reaching", "steps"?,
-        "wall_s"?}}}], "best": {metric: label}}`` (a level's ``steps`` and ``wall_s`` are the IQM summaries over
-        the seeds that reached it; levels are keys like ``"0.9"``).
+        A dict (a level's ``steps`` and ``wall_s`` are the IQM summaries over the seeds that reached it; levels
+        are keys like ``"0.9"``)::
+
+            {"sweeps", "suite", "held_out", "slack", "confidence",
+             "trials": [{"label", "seed", "folder",
+                         "points": [{"steps" (imitation's included), "algorithm_steps", "wall_s", <suite metrics>}],
+                         "held_out": {metrics}, "held_out_n_tasks", <TIME_METRICS>, "still_rising",
+                         "reach": {level: {"steps", "wall_s"}}}],
+             "configs": [{"label", "seeds",
+                          "metrics": {"suite/<m>" | "held_out/<m>" | <time metric>:
+                                      {"values", "iqm", "ci_low", "ci_high", "improvement_over_first"?}},
+                          "still_rising": [seeds],
+                          "reach": {level: {"seeds_reaching", "steps"?, "wall_s"?}}}],
+             "best": {metric: label}}
 
     Raises:
         UserError: a folder that is not a sweep folder or holds no finished trial.

@@ -189,7 +189,7 @@ def expert_action(expert: GeometricExpert, q: np.ndarray, step_size: np.ndarray,
 
     The target is plan point ``max(floor, expert.target_index(q))``, moved on while the arm already stands on
     it; the action is ``(target - q) / step_size`` with q1 wrapped to (-pi, pi], scaled uniformly so the
-    largest |component| is at most 1. ``step_size`` = joint_speeds * control_period (rad, mm).
+    largest ``|component|`` is at most 1. ``step_size`` = joint_speeds * control_period (rad, mm).
 
     Returns ``(action, index)``; pass ``index`` back as ``floor`` on the next step of the same episode
     (as :class:`GeometricBatch` keeps its index): the progress-based index alone can fall back by one where the joint-space

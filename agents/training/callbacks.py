@@ -65,10 +65,7 @@ class SaveBest(BaseCallback):
 class ValidationCallback(EvalCallback):
     """SB3's ``EvalCallback`` on the validation tasks (one env each, so every evaluation runs the same tasks),
     also logging ``eval/mean_deviation_mm``, and counting its period in env steps from the run's start, so a
-    resumed run validates at the same steps as an uninterrupted one.
-
-    Args:
-        *args, **kwargs: ``EvalCallback``'s.
+    resumed run validates at the same steps as an uninterrupted one. Its arguments are ``EvalCallback``'s.
     """
 
     def __init__(self, *args, **kwargs):

@@ -287,8 +287,8 @@ def sweep_sets(patch: SurfaceSet, limit: float = SWEEP_LIMIT) -> list[SurfaceSet
     """The singular sets of the sweep Γ(p) = Φ_i(û) + [q1, q2, 0] of one constant-coordinate patch.
 
     Φ_i is eq. 26 with the patch's fixed joints substituted (exactly), û its free joints with their
-    ranges, q1, q2 in ±``limit``; Γ goes to the generic :func:`sph4_env.analysis.catalogue.find_singular_sets`.
-    The returned sets are over the joints (q1, q2, *û); their ``fixed`` does not repeat the patch's.
+    ranges, q1, q2 in ± ``limit``; Γ goes to the generic :func:`sph4_env.analysis.catalogue.find_singular_sets`.
+    The returned sets are over the joints ``(q1, q2, *û)``; their ``fixed`` does not repeat the patch's.
     """
     import sympy as sp
 
@@ -939,8 +939,8 @@ class RayComparison:
 
     Attributes:
         cloud: (rays,) the cloud's farthest point along each ray (length units).
-        largest_gap_rel: max over rays of |envelope − cloud| / reach.
-        within: Rays where |envelope − cloud| ≤ 1 % of reach.
+        largest_gap_rel: max over rays of ``|envelope − cloud|`` / reach.
+        within: Rays where ``|envelope − cloud|`` ≤ 1 % of reach.
         cloud_beyond_rel: max over rays of (cloud − envelope) / reach (> 0: the cloud reaches farther).
     """
 
