@@ -11,11 +11,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")  # autodoc imports the MuJoCo backend
 
-import sph4_env  # noqa: E402 - after the path
+import sph4_env
 
 project = "sph4-env"
 author = "The sph4-env developers"
-copyright = "2026, the sph4-env developers"  # noqa: A001 - Sphinx's name
+copyright = "2026, the sph4-env developers"
 release = version = sph4_env.__version__
 
 extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.mathjax"]
