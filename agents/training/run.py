@@ -212,7 +212,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
         model, vecnorm = ckpt.model, ckpt.vecnorm
         env_restored = set_env_state(vecnorm, ckpt.state["env"])
         if not env_restored:  # e.g. SubprocVecEnv: the episodes restart, seeded from the step count
-            model._last_obs = None
+            model._last_obs = None  # SB3 resets the env in learn() only when this is None (no public API for it)
             vecnorm.seed(cfg.train.seed + model.num_timesteps)
         set_rng_state(ckpt.state["rng"])
     else:
