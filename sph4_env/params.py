@@ -1,4 +1,4 @@
-"""The env's contract: one frozen parameter object, the observation layout, and the observation kernels.
+"""The env's contract: one frozen parameter object, the observation and goal layouts, the observation kernels, the info.
 
 :class:`EnvParams` holds everything that defines the dynamics, the observation and the reward of
 ``Sph4StraightPath-v0`` (arm, backend, control period, joint speeds, success ball, reward weights, task

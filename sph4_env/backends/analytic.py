@@ -31,8 +31,10 @@ class AnalyticBackend:
 
     def __init__(self, arm: ArmSpec, step_size: Sequence[float]):
         self.arm = arm
-        # Per joint (step, lower, upper, has stops), plain floats: the step's loop reads one tuple per joint.
-        self._joints = [(float(v), lo, hi, not c) for v, lo, hi, c in zip(step_size, arm.lower, arm.upper, arm.continuous)]
+        # Per joint (index, step, lower, upper, has stops), plain floats: the step's loop reads one tuple per joint.
+        self._joints = [(j, float(v), lo, hi, not c)
+                        for j, (v, lo, hi, c) in enumerate(zip(step_size, arm.lower, arm.upper, arm.continuous))]
+        self._wrap_joint = arm.wrap_joint  # bound once: the step calls it for q1
         self._q: list[float] = [float(v) for v in np.clip(np.zeros(N_JOINTS), arm.lower, arm.upper)]
 
     def reset(self, q: Sequence[float]) -> None:
@@ -45,12 +47,12 @@ class AnalyticBackend:
         Returns ``(q, tip)``: the joints after the step [rad, mm, rad, mm] and the tip (mm), new objects.
         """
         new_q = []
-        for j, (x, v, (step, lo, hi, limited)) in enumerate(zip(self._q, action, self._joints)):
+        for x, v, (j, step, lo, hi, limited) in zip(self._q, action, self._joints):
             x += v * step
             if limited:  # mechanical stop
                 x = lo if x < lo else (hi if x > hi else x)  # noqa: FURB136 - a builtin call costs more
             else:
-                x = self.arm.wrap_joint(j, x)
+                x = self._wrap_joint(j, x)
             new_q.append(x)
         self._q = new_q
         return new_q, forward_single(new_q, self.arm)  # a new list every step: the caller may keep it
