@@ -8,26 +8,15 @@ allowed (``train.py: error: config key ppo.gamma = 1.5 is outside the allowed ra
 
 from __future__ import annotations
 
-import argparse
 import sys
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import NoReturn
 
-from agents.errors import UserError
+from agents.errors import OutputError, UserError
+from sph4_env.cli import EXIT_USAGE, ArgumentParser
 
 __all__ = ["EXIT_USAGE", "ArgumentParser", "main_guard"]
-
-#: Exit status of a user's mistake (argparse's).
-EXIT_USAGE = 2
-
-
-class ArgumentParser(argparse.ArgumentParser):
-    """``argparse.ArgumentParser`` whose :meth:`error` prints one line (no usage block) and exits with 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
@@ -36,14 +25,14 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 @contextmanager
 def main_guard(prog: str, *, interrupt_status: int | None = 130) -> Iterator[None]:
-    """Run a script's body: a :class:`UserError` becomes ``"<prog>: error: <message>"`` on stderr and exit 2;
-    Ctrl-C exits with ``interrupt_status`` (130, as a shell reports SIGINT) without a traceback; warnings are
-    printed as one line each."""
+    """Run a script's body: a :class:`UserError` (or an :class:`~sph4_env.files.OutputError`) becomes
+    ``"<prog>: error: <message>"`` on stderr and exit 2; Ctrl-C exits with ``interrupt_status`` (130, as a shell
+    reports SIGINT) without a traceback; warnings are printed as one line each."""
     previous: Callable = warnings.showwarning
     warnings.showwarning = _one_line_warning
     try:
         yield
-    except UserError as err:
+    except (UserError, OutputError) as err:
         print(f"{prog}: error: {err}", file=sys.stderr)
         raise SystemExit(EXIT_USAGE) from None
     except KeyboardInterrupt:

@@ -2,12 +2,16 @@
 
 Library functions raise them with a message that names the value and what is allowed; the scripts print
 that message as one line on stderr and exit with status 2 (:func:`agents.cli.main_guard`), the way
-argparse treats a bad flag. Anything else is a bug and keeps its traceback.
+argparse treats a bad flag. :class:`~sph4_env.files.OutputError` (an output path in the way) is one of them,
+raised by the env package, which does not import this one. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "ReportExistsError", "RunDataError", "RunFolderError", "TaskFileError", "UserError"]
+from sph4_env.files import OutputError
+
+__all__ = ["ConfigError", "OutputError", "ReportExistsError", "RunDataError", "RunFolderError", "TaskFileError",
+           "UserError"]
 
 
 class UserError(Exception):
@@ -30,5 +34,5 @@ class RunDataError(UserError, ValueError):
     """A run folder whose files lack what was asked of them (e.g. a log without validation rows)."""
 
 
-class ReportExistsError(UserError, FileExistsError):
+class ReportExistsError(UserError, OutputError, FileExistsError):
     """An evaluation report would replace one that is already there (``--force`` allows it)."""

@@ -76,11 +76,15 @@ from sph4_env.analysis.robotics_toolbox import (
     rtb_model,
 )
 from sph4_env.arm import PAPER_ARM, ArmSpec
+from sph4_env.cli import ArgumentParser
 from sph4_env.singular import catalogue
+
+#: The longest round a flag may ask for, s (a figure is the best of --repeat rounds: minutes would add nothing).
+MAX_ROUND_SECONDS = 60.0
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = ArgumentParser(prog="bench.py", description=__doc__.split("\n")[0])
     parser.add_argument("--only", action="append", choices=sorted(PARTS), metavar="PART",
                         help=f"run only this part (repeatable); one of {', '.join(PARTS)}; default: all")
     parser.add_argument("--json", action="store_true",
@@ -94,8 +98,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--train-steps", type=int, default=262_144,
                         help="env steps of the train part's PPO measurement (whole rollouts, at least one)")
     args = parser.parse_args(argv)
-    if args.repeat < 1 or args.batch < 1 or args.train_steps < 1 or args.min_time < 0 or args.round_time < 0:
-        parser.error("--repeat, --batch and --train-steps must be >= 1, --min-time and --round-time >= 0")
+    for flag in ("repeat", "batch", "train_steps"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag.replace('_', '-')} {getattr(args, flag)} must be >= 1")
+    for flag in ("min_time", "round_time"):  # a round loops until it has run this long: inf would never end
+        value = getattr(args, flag)
+        if not (math.isfinite(value) and 0.0 <= value <= MAX_ROUND_SECONDS):
+            parser.error(f"--{flag.replace('_', '-')} {value!r} must be in [0, {MAX_ROUND_SECONDS:g}] seconds")
     return args
 
 

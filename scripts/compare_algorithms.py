@@ -6,8 +6,9 @@ env steps and wall time to reach it, with the sweeps' statistics, a table and a 
 
 The command line of :mod:`agents.sweeps.compare`: every finished trial is evaluated on the suite at each checkpoint
 it kept and at its end, and its final model on the held-out tasks (trackable ones); ``comparison.json``,
-``comparison.md`` and ``comparison.png`` go to ``--out``. Evaluations are cached in the trial folders: run it
-again after an interrupt and it goes on. SECURITY: the trials' models are unpickled: only compare sweeps you trust.
+``comparison.md`` and ``comparison.png`` go to ``--out`` (a folder that holds a comparison already only with
+``--force``). Evaluations are cached in the trial folders: run it again after an interrupt and it goes on. A sweep
+named twice is refused; what an unfinished sweep lacks is said per configuration. SECURITY: the trials' models are unpickled: only compare sweeps you trust.
 """
 
 from __future__ import annotations
@@ -19,13 +20,17 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
-from agents.sweeps.compare import compare_sweeps, write_comparison
+from agents.sweeps.compare import COMPARISON_FILES, compare_sweeps, write_comparison
+from sph4_env.files import output_folder
 
 
 def main(argv: Sequence[str] | None = None) -> dict:
-    p = ArgumentParser(prog="compare_algorithms.py", description=__doc__.split("\n\n")[0])
-    p.add_argument("sweeps", nargs="+", type=Path, metavar="SWEEP_DIR", help="finished sweep folders (scripts/sweep.py)")
+    p = ArgumentParser(prog="compare_algorithms.py", description=__doc__.split("\n\n")[0] + " SECURITY: every "
+                       "trial's checkpoints and models are unpickled: only compare sweeps you trust.")
+    p.add_argument("sweeps", nargs="+", type=Path, metavar="SWEEP_DIR",
+                   help="finished sweep folders (scripts/sweep.py); their models are UNPICKLED: trusted sweeps only")
     p.add_argument("--out", type=Path, default=Path("comparison"), help="folder of the report (default comparison/)")
+    p.add_argument("--force", action="store_true", help="replace a comparison already in --out")
     p.add_argument("--suite-tasks", type=int, default=50, help="sampled tasks of the suite, beside the paper's two")
     p.add_argument("--suite-seed", type=int, default=2024, help="seed of the suite (the trials' final evaluation's)")
     p.add_argument("--held-out-tasks", type=int, default=400, help="tasks drawn for the held-out set (trackable run)")
@@ -46,6 +51,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
         if not 0.0 < level <= 1.0:
             p.error(f"--reach {level!r} must be in (0, 1]")
     with main_guard("compare_algorithms.py"):
+        output_folder(args.out, holds=COMPARISON_FILES, force=args.force, what="a comparison")
         redirect = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
         with redirect:
             comparison = compare_sweeps(args.sweeps, suite_tasks=args.suite_tasks, suite_seed=args.suite_seed,

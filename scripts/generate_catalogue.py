@@ -12,13 +12,12 @@ tests/test_envelope.py fail until the shipped files match a fresh derivation.
 
 from __future__ import annotations
 
-import argparse
-
+from sph4_env.cli import ArgumentParser
 from sph4_env.singular import catalogue, write_shipped_catalogue
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--only", choices=("arm", "envelope"), help="regenerate one file only")
     args = parser.parse_args()
     if args.only in (None, "arm"):

@@ -7,7 +7,8 @@ The command line of :mod:`agents.evaluation.curves`: each run folder's validatio
 steps counted), plotted against env steps; a run named ``DIR=LABEL`` is labelled LABEL, else by its folder
 name. ``--reach R`` also prints, per run, the first env step at which the validation success rate reached R
 (default: the first run's final validation success rate), i.e. the figure of "reaches from-scratch PPO's final
-success in a third of its steps". The table goes to stdout; the PNG is written atomically.
+success in a third of its steps". The table goes to stdout; the PNG is written atomically (an existing one only
+with --force).
 """
 
 from __future__ import annotations
@@ -17,12 +18,14 @@ from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
 from agents.evaluation.curves import plot, reach_table, read_curve
+from sph4_env.files import output_file
 
 
 def parse_args(argv: Sequence[str] | None = None):
     p = ArgumentParser(prog="plot_learning_curves.py", description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", metavar="DIR[=LABEL]", help="scripts/train.py run folders")
     p.add_argument("--out", type=Path, default=Path("learning_curves.png"), help="PNG to write")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
     p.add_argument("--reach", type=float, default=None,
                    help="success level for the 'first step reaching' column (default: the first run's final)")
     args = p.parse_args(argv)
@@ -34,6 +37,7 @@ def parse_args(argv: Sequence[str] | None = None):
 def main(argv: Sequence[str] | None = None) -> list[dict]:
     args = parse_args(argv)
     with main_guard("plot_learning_curves.py"):
+        output_file(args.out, force=args.force)
         curves = [read_curve(Path(folder), label or None)
                   for folder, _, label in (item.partition("=") for item in args.runs)]
         reach = args.reach if args.reach is not None else curves[0].success[-1]

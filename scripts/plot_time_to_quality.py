@@ -15,16 +15,21 @@ from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
 from agents.evaluation.curves import plot_time_to_quality, suite_over_time
+from sph4_env.files import output_file
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, list[dict]]:
-    p = ArgumentParser(prog="plot_time_to_quality.py", description=__doc__.split("\n\n")[0])
-    p.add_argument("runs", nargs="+", metavar="DIR[=LABEL]", help="finished training run folders")
+    p = ArgumentParser(prog="plot_time_to_quality.py", description=__doc__.split("\n\n")[0] + " SECURITY: every "
+                       "checkpoint of the runs is unpickled: only plot runs you trust.")
+    p.add_argument("runs", nargs="+", metavar="DIR[=LABEL]",
+                   help="finished training run folders (their checkpoints are UNPICKLED: trusted runs only)")
     p.add_argument("--out", type=Path, default=Path("time_to_quality.png"), help="PNG to write")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
     p.add_argument("--n-tasks", type=int, default=50, help="sampled tasks of the suite (plus the paper's two)")
     args = p.parse_args(argv)
     result = {}
     with main_guard("plot_time_to_quality.py"):
+        output_file(args.out, force=args.force)
         for item in args.runs:
             folder, _, label = item.partition("=")
             result[label or Path(folder).name] = suite_over_time(Path(folder), n_tasks=args.n_tasks)

@@ -12,12 +12,15 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
+from sph4_env.cli import ArgumentParser
+from sph4_env.files import OutputError, output_file
 from sph4_env.plots.workspace import WorkspacePlotOptions, plot_workspace
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = ArgumentParser(prog="plot_workspace.py", description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("workspace.png"), help="PNG file to write")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out file")
     parser.add_argument("--dpi", type=int, default=110, help="resolution of the PNG")
     parser.add_argument("--samples", type=int, default=2_000_000,
                         help="random joint vectors for the workspace section (left panel)")
@@ -32,13 +35,18 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--elev", type=float, default=24.0, help="3-D view elevation, degrees")
     parser.add_argument("--azim", type=float, default=-50.0, help="3-D view azimuth, degrees")
     parser.add_argument("--seed", type=int, default=0, help="seed of the joint sampling")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    try:  # the options and the output, checked before anything is sampled
+        args.options = WorkspacePlotOptions(**{k: v for k, v in vars(args).items() if k not in ("out", "force")})
+        output_file(args.out, force=args.force)
+    except (ValueError, OutputError) as err:
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
+    return args
 
 
 def main(argv: Sequence[str] | None = None) -> Path:
     args = parse_args(argv)
-    opts = WorkspacePlotOptions(**{k: v for k, v in vars(args).items() if k != "out"})
-    return plot_workspace(args.out, opts)
+    return plot_workspace(args.out, args.options)
 
 
 if __name__ == "__main__":

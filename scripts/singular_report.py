@@ -9,13 +9,13 @@ the reach-envelope paper's 7-DOF fingertip model (eq. 26). Nothing in the analys
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections import Counter
 
 from sph4_env.analysis import reference_models
 from sph4_env.analysis.catalogue import arm_model
 from sph4_env.analysis.rank_deficiency import analyse
+from sph4_env.cli import ArgumentParser
 
 MODELS = {
     "spherical_arm": arm_model,
@@ -50,7 +50,7 @@ def report(name: str, show: bool) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--model", choices=sorted(MODELS), action="append", help="model(s) to analyse (default all)")
     parser.add_argument("--list", action="store_true", help="list every set")
     args = parser.parse_args()

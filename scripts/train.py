@@ -14,13 +14,16 @@ picks ``configs/<algo>.yaml``), ``--total-timesteps``, ``--seed``, ``--backend``
 ``--n-envs``, ``--device``, ``--bc`` / ``--dagger`` / ``--no-imitation``, ``--expert``, and ``--set
 SECTION.KEY=VALUE`` for any key (VALUE parsed as YAML; ``SECTION.KEY.FIELD=VALUE`` sets one field of
 ``env.reward_weights`` or ``env.task_distribution``). A mistake in any of them is one line on stderr and exit
-status 2; Ctrl-C writes a checkpoint and exits with 130.
+status 2; Ctrl-C writes a checkpoint and exits with 130. A run folder is never shared: ``--out`` on a folder that
+holds a run is refused unless ``--force`` (which removes that run's files first), and the default folder moves on to
+``-2``, ``-3``, ... and says so.
 
 SECURITY: ``--resume`` unpickles the files of the run folder: only resume runs you trust.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -50,7 +53,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--backend", choices=("analytic", "mujoco"), default=None, help="env.backend")
     p.add_argument("--n-envs", type=int, default=None, help="train.n_envs")
     p.add_argument("--device", default=None, help="torch device (train.device; default the config's, cpu)")
-    p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<config stem>-<seed>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run folder (default runs/<config stem>-<seed>, or -2, -3, ... where that one holds a run)")
+    p.add_argument("--force", action="store_true", help="replace the run already in --out (its files are removed)")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--bc", action="store_true", help="behaviour cloning only before PPO (bc.enabled, no DAgger)")
     p.add_argument("--dagger", action="store_true", help="BC, then DAgger (bc.enabled, dagger.enabled)")
@@ -70,9 +75,9 @@ def main(argv: Sequence[str] | None = None) -> TrainResult:
                                        n_envs=args.n_envs, device=args.device, backend=args.backend, bc=args.bc,
                                        dagger=args.dagger, expert=args.expert, no_imitation=args.no_imitation)
         if args.resume is not None:
-            if args.config is not None or args.out is not None or args.algo is not None:
+            if args.config is not None or args.out is not None or args.algo is not None or args.force:
                 raise ConfigError("--resume takes the run's own config, algorithm and folder: drop --config / "
-                                  "--algo / --out")
+                                  "--algo / --out / --force")
             return train(resume_config(args.resume, overrides), args.resume, resume=True)
         config = args.config
         if args.algo is not None:
@@ -80,7 +85,13 @@ def main(argv: Sequence[str] | None = None) -> TrainResult:
             if config is None:
                 config = DEFAULT_CONFIG.parent / f"{args.algo}.yaml"
         cfg = load_config(config, overrides)
-        return train(cfg, args.out or default_run_folder(cfg, config))
+        out = args.out
+        if out is None:
+            out = default_run_folder(cfg, config)
+            taken = default_run_folder(cfg, config, fresh=False)
+            if out != taken:
+                print(f"{taken} holds a run already: this one goes to {out}", file=sys.stderr)
+        return train(cfg, out, force=args.force)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,15 @@
-"""Atomic file output: a reader never sees a half-written file, an interrupt never leaves one behind.
+"""File output that loses nothing: atomic writes, and output paths checked before any work is done.
 
 Every file the package and its scripts write that a user keeps (run folders, checkpoints, reports, plots,
 the shipped catalogue) goes through :func:`atomic_path`: the content is written to a temporary name in the
 same folder, flushed to disk, and renamed over the target with ``os.replace`` (atomic on POSIX and
 Windows); on an error the temporary file is removed and the target is left as it was.
+
+Before a command computes anything it checks where it will write (:func:`output_folder`,
+:func:`output_file`): a file where a folder must go (or a folder where a file must go), a path under a file,
+a folder that cannot be written, or output that would replace what is there is an :class:`OutputError`
+naming the path (and ``--force``); nothing is replaced silently. :func:`fresh_folder` picks the next free name
+(``name-2``, ``name-3``, ...) for a default folder that is taken.
 """
 
 from __future__ import annotations
@@ -14,7 +20,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["OutputError", "atomic_path", "atomic_write_bytes", "atomic_write_text", "fresh_folder", "held",
+           "output_file", "output_folder", "remove_held"]
+
+
+class OutputError(ValueError):
+    """An output path that cannot be written, or whose contents the command would replace (the message names the
+    path, and ``--force`` where that is the way out). The scripts print it as one line and exit with 2."""
 
 
 @contextmanager
@@ -51,3 +63,85 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; returns ``path``."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _writable_parent(path: Path, flag: str) -> None:
+    """The nearest existing ancestor of ``path`` must be a writable folder (so ``path`` can be made under it)."""
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise OutputError(f"{flag} {path}: {ancestor} is a file, so nothing can be written under it")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag} {path}: the folder {ancestor} is not writable")
+
+
+def held(folder: str | os.PathLike, patterns: tuple[str, ...]) -> list[Path]:
+    """The entries of ``folder`` that match any of the glob ``patterns`` (sorted; none if it does not exist)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted({p for pattern in patterns for p in folder.glob(pattern)})
+
+
+def output_folder(path: str | os.PathLike, *, holds: tuple[str, ...] = (), force: bool = False, flag: str = "--out",
+                  what: str = "output") -> Path:
+    """Check that ``path`` can be the output folder before anything is computed; returns it as a ``Path``.
+
+    Raises :class:`OutputError` if it is a file, lies under a file or a folder that cannot be written, or
+    already holds entries matching ``holds`` (glob patterns: what the command would replace) and not ``force``.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{flag} {path} is a file, not a folder")
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise OutputError(f"{flag} {path}: the folder is not writable")
+    else:
+        _writable_parent(path, flag)
+    there = held(path, holds)
+    if there and not force:
+        names = ", ".join(p.name for p in there[:4]) + (f" and {len(there) - 4} more" if len(there) > 4 else "")
+        raise OutputError(f"{flag} {path} already holds {what} ({names}); pass --force to replace it, or choose "
+                          f"another {flag}")
+    return path
+
+
+def output_file(path: str | os.PathLike, *, force: bool = False, flag: str = "--out") -> Path:
+    """Check that ``path`` can be written as a file before anything is computed; returns it as a ``Path``.
+
+    Raises :class:`OutputError` if it is a folder, lies under a file or an unwritable folder, or exists and not
+    ``force``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{flag} {path} is a folder, not a file")
+    _writable_parent(path, flag)
+    if path.exists() and not force:
+        raise OutputError(f"{flag} {path} already exists; pass --force to replace it, or choose another {flag}")
+    return path
+
+
+def remove_held(folder: str | os.PathLike, patterns: tuple[str, ...]) -> list[Path]:
+    """Remove the entries of ``folder`` matching ``patterns`` (files and folders; what ``--force`` replaces, so
+    nothing of the old output stays mixed with the new); returns what was removed."""
+    import shutil
+
+    gone = held(folder, patterns)
+    for p in gone:
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+    return gone
+
+
+def fresh_folder(default: str | os.PathLike, taken) -> Path:
+    """``default`` if ``taken(default)`` is false, else the first of ``default-2``, ``default-3``, ... that is not."""
+    default = Path(default)
+    if not taken(default):
+        return default
+    k = 2
+    while taken(default.with_name(f"{default.name}-{k}")):
+        k += 1
+    return default.with_name(f"{default.name}-{k}")

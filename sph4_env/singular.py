@@ -28,7 +28,6 @@ prismatic in mm; ``--derive`` recomputes it with sympy instead of reading the sh
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -41,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .arm import JOINT_NAMES, N_JOINTS, PAPER_ARM, REVOLUTE, ArmSpec, short_way
+from .cli import ArgumentParser
 from .files import atomic_write_text
 
 __all__ = [
@@ -304,7 +304,7 @@ def _table(cat: Catalogue) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sph4_env.singular", description=__doc__.split("\n")[0])
+    parser = ArgumentParser(prog="python -m sph4_env.singular", description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print the catalogue as JSON")
     parser.add_argument("--derive", action="store_true", help="derive with sympy instead of reading the shipped file")
     args = parser.parse_args(argv)

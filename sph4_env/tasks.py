@@ -19,7 +19,7 @@ import numpy as np
 
 from .arm import PAPER_ARM, ArmSpec
 from .kinematics import forward
-from .planner import BatchPlan, Plan, plan, plan_batch
+from .planner import MAX_N_DIV, BatchPlan, Plan, plan, plan_batch
 from .reachability import trackable
 
 __all__ = ["Task", "TaskBatch", "TaskDistribution", "pinned_options", "pinned_task", "sample_task",
@@ -50,6 +50,9 @@ class TaskDistribution:
     def __post_init__(self) -> None:
         if not (isinstance(self.n_div, numbers.Integral) and not isinstance(self.n_div, bool) and self.n_div >= 1):
             raise ValueError(f"task distribution n_div = {self.n_div!r} must be an integer >= 1")
+        if self.n_div > MAX_N_DIV:
+            raise ValueError(f"task distribution n_div = {self.n_div!r} is above the limit {MAX_N_DIV:,} (a plan's "
+                             "memory grows with it)")
         if not (isinstance(self.max_tries, numbers.Integral) and not isinstance(self.max_tries, bool)
                 and self.max_tries >= 1):
             raise ValueError(f"task distribution max_tries = {self.max_tries!r} must be an integer >= 1")

@@ -112,6 +112,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._task_refs: list = [None] * n  # per sub-env: a Task, or (TaskBatch, index) built on demand
         self._task_buffer: TaskBatch | None = None  # tasks sampled ahead for the coming resets
         self._buffer_pos = 0
+        self._reset_done = False  # no task before the first reset: step() refuses until then
 
     # ================================================================== API
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
@@ -123,14 +124,14 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         pinned = pinned_options(options)
         everyone = np.ones(self.num_envs, dtype=bool)
         if pinned is not None:
-            q_i = np.broadcast_to(np.asarray(pinned[0], dtype=np.float64), (self.num_envs, 4))
-            q_g = np.broadcast_to(np.asarray(pinned[1], dtype=np.float64), (self.num_envs, 4))
+            q_i, q_g = (self._pinned_rows(name, value) for name, value in zip(("q_initial", "q_goal"), pinned))
             tasks = [pinned_task(q_i[k], q_g[k], spec=self.arm, n_div=self.task_distribution.n_div)
                      for k in range(self.num_envs)]
             self._install(everyone, tasks)
         else:
             self._install(everyone, None)
         self._autoreset[:] = False
+        self._reset_done = True
         sing = self.singular_distance()
         dev, _, _ = self._measure()
         obs = self._observe(sing)
@@ -138,6 +139,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                                np.zeros(self.num_envs, dtype=bool))
 
     def step(self, actions):
+        if not self._reset_done:
+            raise gym.error.ResetNeeded("call reset() before step()")
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, N_JOINTS):
             raise ValueError(f"actions must have shape ({self.num_envs}, {N_JOINTS}), got {actions.shape}")
@@ -219,6 +222,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._task_buffer, self._buffer_pos = state["task_buffer"]
         self.np_random.bit_generator.state = state["rng"]
         self.simulation.set_state(state["simulation"])
+        self._reset_done = True
 
     @property
     def joints(self) -> np.ndarray:
@@ -250,6 +254,18 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         return self.catalogue.distance_rows(self._q)
 
     # ================================================================== internals
+    def _pinned_rows(self, name: str, value) -> np.ndarray:
+        """A pinned configuration of ``reset(options=...)``: (4,) for every sub-env or (N, 4), as (N, 4)."""
+        try:
+            q = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):  # ragged lists, strings
+            q = np.empty((0,))
+        if q.shape not in ((4,), (self.num_envs, 4)):
+            got = f"shape {q.shape}" if q.size else repr(value)[:80]
+            raise ValueError(f"reset option {name} must have shape (4,) (the same task for every sub-env) or "
+                             f"({self.num_envs}, 4) (one per sub-env), paper units; got {got}")
+        return np.broadcast_to(q, (self.num_envs, 4))
+
     def _install(self, mask: np.ndarray, tasks: list[Task] | None) -> None:
         """Start new episodes in the sub-envs of ``mask`` (sampled tasks unless ``tasks`` is given)."""
         idx = np.flatnonzero(mask)

@@ -285,3 +285,43 @@ def test_the_levels_are_summarised_over_the_seeds_that_reached_them():
     assert a["reach"]["0.5"]["seeds_reaching"] == 2 and a["reach"]["0.5"]["steps"]["values"] == [100.0, 300.0]
     assert a["reach"]["0.5"]["wall_s"]["iqm"] == pytest.approx(iqm([10.0, 30.0]))
     assert b["reach"]["0.5"] == {"seeds_reaching": 0} and a["still_rising"] == [1]
+
+
+def test_the_comparison_refuses_a_sweep_twice_and_says_what_an_unfinished_sweep_lacks(finished, tmp_path):
+    from agents.errors import UserError
+    from agents.sweeps.compare import compare_sweeps
+
+    original, _ = finished
+    out = tmp_path / "sweep_a"
+    shutil.copytree(original, out)
+    kwargs = {"suite_tasks": 2, "suite_seed": 2024, "held_out_tasks": 6, "held_out_seed": 99, "progress": None}
+    with pytest.raises(UserError, match="is named twice"):
+        compare_sweeps([out, tmp_path / "." / "sweep_a"], **kwargs)
+    shutil.rmtree(trial_folder(out, {"variant": "scale-0.05"}, 1))  # a seed the sweep has not finished
+    with pytest.warns(UserWarning, match=r"scale-0.05: seeds \[1\] not finished, compared on 1 of 2"):
+        comparison = compare_sweeps([out], **kwargs)
+    assert [c["seeds"] for c in comparison["configs"]] == [[0, 1], [0]]
+    for seed in (0,):
+        shutil.rmtree(trial_folder(out, {"variant": "scale-0.05"}, seed))
+    with pytest.warns(UserWarning, match="scale-0.05: no finished trial, left out of the comparison"):
+        assert [c["label"] for c in compare_sweeps([out], **kwargs)["configs"]] == ["scale-0.1"]
+
+
+def test_the_comparison_command_line_refuses_an_unreadable_checkpoint_and_a_report_in_the_way(finished, tmp_path):
+    original, _ = finished
+    out = tmp_path / "sweep_a"
+    shutil.copytree(original, out)
+    for cache in out.glob("trials/*/comparison"):  # evaluations cached by other tests would skip the model
+        shutil.rmtree(cache)
+    broken = trial_folder(out, {"variant": "scale-0.1"}, 0) / "checkpoints" / "000000001024" / "model.zip"
+    broken.write_text("not a zip any more\n")
+    command = [sys.executable, str(ROOT / "scripts" / "compare_algorithms.py"), "sweep_a", "--suite-tasks", "2",
+               "--held-out-tasks", "6", "--no-plot"]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=300, check=False)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert f"model {broken.relative_to(tmp_path)} cannot be loaded as a PPO model" in done.stderr
+    (tmp_path / "comparison").mkdir()
+    (tmp_path / "comparison" / "comparison.md").write_text("# someone's comparison\n")
+    done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=300, check=False)
+    assert done.returncode == 2 and "--out comparison already holds a comparison (comparison.md)" in done.stderr
+    assert (tmp_path / "comparison" / "comparison.md").read_text() == "# someone's comparison\n"

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-from agents.errors import RunFolderError
+from agents.errors import RunDataError, RunFolderError
 from agents.features import PolicyFeatures
 from agents.policy_input import PolicyInput
 from agents.trackers import TRACKERS, EnvTracker
@@ -57,8 +57,9 @@ class ModelAgent:
         device: Torch device.
 
     Raises:
-        RunFolderError: if ``path`` is not a file.
-        ValueError: if the model's input size does not match the features its config names.
+        RunFolderError: if ``path`` is not a file or cannot be loaded, or its ``vecnormalize.pkl`` cannot be read.
+        RunDataError: if the model's input size does not match the features its config names (or it has no config
+            to name them).
 
     SECURITY: loads ``path`` and ``vecnormalize.pkl`` with pickle; only load files you trust.
     """
@@ -81,12 +82,21 @@ class ModelAgent:
             from stable_baselines3.common.buffers import DictReplayBuffer
 
             custom = {"replay_buffer_class": DictReplayBuffer, "replay_buffer_kwargs": {}, "buffer_size": 1}
-        self.model = algorithm_class(self.algo).load(path, device=device, custom_objects=custom)
+        try:
+            self.model = algorithm_class(self.algo).load(path, device=device, custom_objects=custom)
+        except Exception as err:  # noqa: BLE001 - SB3 raises whatever its zip, pickle or torch reader raises
+            raise RunFolderError(f"model {path} cannot be loaded as a {self.algo.upper()} model "
+                                 f"({type(err).__name__}: {err})") from None
         stats = path.parent / "vecnormalize.pkl"
         self.vecnormalize = None  # a VecNormalize without its venv: normalize_obs works on arrays
         if stats.is_file():
-            with open(stats, "rb") as f:
-                self.vecnormalize = pickle.load(f)
+            try:
+                with open(stats, "rb") as f:
+                    self.vecnormalize = pickle.load(f)
+            except Exception as err:  # noqa: BLE001 - any unpickling error is the file's
+                raise RunFolderError(f"{stats} cannot be read ({type(err).__name__}: {err})") from None
+            if not hasattr(self.vecnormalize, "normalize_obs"):
+                raise RunFolderError(f"{stats} holds a {type(self.vecnormalize).__name__}, not VecNormalize statistics")
         else:
             warnings.warn(f"{stats} not found: {path} is evaluated on raw observations", stacklevel=2)
         space = self.model.observation_space
@@ -100,9 +110,13 @@ class ModelAgent:
         if n_obs == OBS_SIZE + configured.extra:
             self.input = PolicyInput(PolicyFeatures(), configured.residual, configured.residual_scale)
         elif configured.size(OBS_SIZE) != n_obs:
-            raise ValueError(f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
-                             f"{path.parent / 'config.yaml'}'s policy.fine_features_mm / policy.joint_features / "
-                             f"policy.null_features / policy.residual add {configured.size(OBS_SIZE) - OBS_SIZE}")
+            config = path.parent / "config.yaml"
+            keys = "policy.fine_features_mm / policy.joint_features / policy.null_features / policy.residual"
+            raise RunDataError(
+                f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
+                + (f"{config}'s {keys} add {configured.size(OBS_SIZE) - OBS_SIZE}" if config.is_file() else
+                   f"there is no {config} to say which extra inputs ({keys}) it was trained with (a training run "
+                   "writes it beside the model)"))
         self.features, self.residual, self.residual_scale = (self.input.features, self.input.residual,
                                                              self.input.residual_scale)
         self._expert = EnvTracker(self.residual) if self.residual is not None else None

@@ -21,7 +21,7 @@ import numpy as np
 
 from agents.errors import ReportExistsError
 from agents.evaluation.episodes import METRICS, EpisodeRecord
-from sph4_env.files import atomic_path, atomic_write_text
+from sph4_env.files import atomic_path, atomic_write_text, fresh_folder, output_folder
 
 __all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "record_video", "report_folder",
            "write_report"]
@@ -38,27 +38,25 @@ def has_report(folder: str | os.PathLike) -> bool:
 
 
 def report_folder(out: str | os.PathLike | None, default: str | os.PathLike, *, force: bool = False) -> Path:
-    """Where to write a report.
+    """Where to write a report, checked before anything is evaluated.
 
     ``out`` given: that folder; if it holds a report, ``force`` replaces it, else :class:`ReportExistsError`.
     ``out`` None: ``default`` if it holds no report (or ``force``), else the first of ``default-2``,
-    ``default-3``, ... that holds none.
+    ``default-3``, ... that holds none. Either way :class:`~sph4_env.files.OutputError` if the folder cannot be
+    written (a file in its place or above it, no permission).
     """
     if out is not None:
         out = Path(out)
+        output_folder(out)
         if has_report(out) and not force:
             raise ReportExistsError(f"{out} already holds a report ({', '.join(REPORT_FILES)}); pass --force to "
                                     "replace it, or choose another --out")
         return out
-    default = Path(default)
-    if force or not has_report(default):
-        return default
-    k = 2
-    while has_report(default.with_name(f"{default.name}-{k}")):
-        k += 1
-    fresh = default.with_name(f"{default.name}-{k}")
-    warnings.warn(f"{default} already holds a report: writing this one to {fresh} (--force replaces it)",
-                  stacklevel=3)
+    fresh = Path(default) if force else fresh_folder(default, has_report)
+    output_folder(fresh)
+    if fresh != Path(default):
+        warnings.warn(f"{default} already holds a report: writing this one to {fresh} (--force replaces it)",
+                      stacklevel=3)
     return fresh
 
 

@@ -8,6 +8,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO
 
+import numpy as np
+
 from agents.errors import UserError
 from agents.evaluation.agents import DEFAULT_BASELINES, build_agents, read_run_config
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
@@ -88,6 +90,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             :class:`~agents.errors.TaskFileError` for a task that cannot be run;
             :class:`~agents.errors.RunFolderError` for a missing model.
     """
+    for name, value, low in (("seed", seed, 0), ("n_tasks", n_tasks, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise UserError(f"{name} = {value!r} must be an integer >= {low}")
     agents = build_agents(models, baselines, device)
     if not agents and not frontier:
         raise UserError("nothing to evaluate: give --model and/or --agents")

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -45,12 +46,12 @@ from typing import Any
 from agents.errors import UserError
 from agents.evaluation.curves import SUITE_METRICS, run_points
 from agents.sweeps.report import LOWER_IS_BETTER
-from agents.sweeps.spec import VARIANT, configuration_label
+from agents.sweeps.spec import VARIANT, configuration_label, load_sweep
 from agents.sweeps.stats import CONFIDENCE, iqm, iqm_ci, probability_of_improvement
 from agents.sweeps.trials import read_json, read_trials
 from sph4_env.files import atomic_write_text
 
-__all__ = ["TIME_METRICS", "compare_sweeps", "first_reaching", "time_to_quality", "write_comparison"]
+__all__ = ["COMPARISON_FILES", "TIME_METRICS", "compare_sweeps", "first_reaching", "time_to_quality", "write_comparison"]
 
 #: Metrics of a trial beside the suite's and the held-out tasks' (``suite/<metric>``, ``held_out/<metric>``).
 TIME_METRICS = ("steps_to_quality", "wall_s_to_quality", "env_steps", "train_wall_s")
@@ -98,8 +99,43 @@ def _evaluate_cached(model: Path, folder: Path, **evaluate_kwargs) -> dict[str, 
     return cached
 
 
+def _own_label(configuration: Mapping) -> str:
+    """A configuration's name in the comparison: its variant's name, or its keys and values."""
+    return configuration[VARIANT] if set(configuration) == {VARIANT} else configuration_label(configuration)
+
+
+def _unfinished(sweep: Path, done: Sequence) -> list[str]:
+    """What of a grid sweep's configurations × seeds has no finished trial, one line per configuration (a search
+    samples its configurations: only its finished ones are known)."""
+    spec = load_sweep(sweep / "sweep.yaml")
+    if spec.search:
+        return []
+    finished: dict[str, set[int]] = {}
+    for state in done:
+        finished.setdefault(_own_label(state.result.configuration), set()).add(state.result.seed)
+    lines = []
+    for configuration in spec.configurations():
+        label = _own_label(configuration)
+        missing = [seed for seed in spec.seeds if seed not in finished.get(label, set())]
+        if len(missing) == len(spec.seeds):
+            lines.append(f"{label}: no finished trial, left out of the comparison")
+        elif missing:
+            lines.append(f"{label}: seeds {missing} not finished, compared on {len(spec.seeds) - len(missing)} of "
+                         f"{len(spec.seeds)}")
+    return lines
+
+
 def _trials(sweeps: Sequence[Path]) -> list[tuple[str, dict, Any]]:
-    """``(label, configuration, TrialState)`` of every finished trial, sweeps in order, labels made unique."""
+    """``(label, configuration, TrialState)`` of every finished trial, sweeps in order, labels made unique.
+
+    A sweep named twice is refused (its seeds would count twice); what a sweep has not finished is said in a
+    warning per configuration.
+    """
+    seen: dict[Path, Path] = {}
+    for sweep in sweeps:
+        if sweep.resolve() in seen:
+            raise UserError(f"sweep folder {sweep} is named twice (as {seen[sweep.resolve()]}): each sweep counts once")
+        seen[sweep.resolve()] = sweep
     found = []
     for sweep in sweeps:
         if not (sweep / "sweep.yaml").is_file():
@@ -107,9 +143,12 @@ def _trials(sweeps: Sequence[Path]) -> list[tuple[str, dict, Any]]:
         done = [s for s in read_trials(sweep) if s.status == "done"]
         if not done:
             raise UserError(f"{sweep} has no finished trial: finish it first (scripts/sweep.py --resume {sweep})")
+        for line in _unfinished(sweep, done):
+            warnings.warn(f"{sweep} is not finished: {line} (scripts/sweep.py --resume {sweep} finishes it)",
+                          stacklevel=3)
         for state in done:
             configuration = dict(state.result.configuration)
-            own = (configuration[VARIANT] if set(configuration) == {VARIANT} else configuration_label(configuration))
+            own = _own_label(configuration)
             found.append((sweep.name, own, configuration, state))
     owners: dict[str, set[str]] = {}
     for sweep_name, own, _, _ in found:
@@ -357,6 +396,10 @@ def _plot(comparison: Mapping, path: Path, dpi: int = 110) -> Path:
     fig.suptitle("Time to quality: the suite along each run")
     fig.tight_layout()
     return save_png(fig, path, dpi)
+
+
+#: What :func:`write_comparison` writes into its folder.
+COMPARISON_FILES = ("comparison.json", "comparison.md", "comparison.png")
 
 
 def write_comparison(comparison: Mapping, out: str | os.PathLike, *, plot: bool = True) -> dict[str, Path]:

@@ -56,7 +56,7 @@ from agents.sweeps.trials import (
     trial_of,
     trial_state,
 )
-from sph4_env.files import atomic_write_text
+from sph4_env.files import atomic_write_text, output_folder
 
 __all__ = ["STATISTICS", "SweepInterrupted", "SweepTrialsFailed", "init_ray", "run_sweep"]
 
@@ -161,6 +161,7 @@ def _prepare(sweep: str | os.PathLike | SweepSpec | None, out: Path, resume: boo
     from agents.training import load_config, save_config
 
     own = out / "sweep.yaml"
+    output_folder(out, flag="--resume" if resume else "--out")  # a file in the way: one line, before Ray starts
     if resume:
         if not own.is_file():
             raise SweepError(f"--resume {out}: not a sweep folder (it has no sweep.yaml)")

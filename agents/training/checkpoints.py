@@ -162,8 +162,29 @@ def save_checkpoint(run: Path, model: PPO, vecnorm: VecNormalize, keep: int) -> 
     return root / name
 
 
+def _other_run(checkpoint: Path, run: Path) -> list[str]:
+    """The config keys (``section.key``) in which the checkpoint's ``config.yaml`` differs from the run's, those a
+    resume may change aside: non-empty for a checkpoint another run left in the folder."""
+    import yaml
+
+    from agents.training.config import RESUME_MUTABLE
+
+    mine, theirs = run / "config.yaml", checkpoint / "config.yaml"
+    if not (mine.is_file() and theirs.is_file()):
+        return []
+    try:
+        a, b = yaml.safe_load(mine.read_text()) or {}, yaml.safe_load(theirs.read_text()) or {}
+    except yaml.YAMLError:
+        return ["config.yaml (unreadable)"]
+    keys = {f"{s}.{k}" for d in (a, b) for s, section in d.items() if isinstance(section, dict) for k in section}
+    return sorted(k for k in keys - RESUME_MUTABLE
+                  if (a.get(k.split(".")[0]) or {}).get(k.split(".", 1)[1]) !=
+                  (b.get(k.split(".")[0]) or {}).get(k.split(".", 1)[1]))
+
+
 def _candidates(run: Path, files: tuple[str, ...] = _FILES) -> list[Path]:
-    """Checkpoint folders to try, best first: the one ``latest`` names, then the others newest first."""
+    """Checkpoint folders to try, best first: the one ``latest`` names, then the others newest first; a checkpoint
+    whose config is another run's is left out with a warning (a run folder is never shared)."""
     root = Path(run) / "checkpoints"
     folders = sorted((p for p in root.iterdir() if p.is_dir() and p.name.isdigit()), reverse=True) \
         if root.is_dir() else []
@@ -175,7 +196,15 @@ def _candidates(run: Path, files: tuple[str, ...] = _FILES) -> list[Path]:
     complete = [p for p in folders if p.name.isdigit() and all((p / f).is_file() for f in files)]
     if named is not None and named not in complete:
         warnings.warn(f"checkpoint {named} named by {marker} lacks a file; trying older ones", stacklevel=3)
-    return complete
+    own = []
+    for p in complete:
+        differs = _other_run(p, Path(run))
+        if differs:
+            warnings.warn(f"checkpoint {p} is another run's (its config differs in {', '.join(differs[:3])}): "
+                          "skipped", stacklevel=3)
+        else:
+            own.append(p)
+    return own
 
 
 def latest_checkpoint(run: Path) -> Path:

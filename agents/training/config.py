@@ -479,17 +479,31 @@ def _check(cfg: Config) -> None:
                           "make a rollout of one step; PPO needs at least 2")
     device = cfg.train.device
     if device != "auto":
-        import torch as th
-
-        try:
-            th.device(device)
-        except (RuntimeError, TypeError):
-            raise ConfigError(f"config key train.device = {device!r} is not a torch device "
-                              "(e.g. 'cpu', 'cuda', 'cuda:1', or 'auto')") from None
+        _check_device(device)
     if ppo and (cfg.ppo.n_steps * cfg.train.n_envs) % cfg.ppo.batch_size:
         warnings.warn(f"ppo.batch_size {cfg.ppo.batch_size} does not divide the rollout "
                       f"(n_steps {cfg.ppo.n_steps} * n_envs {cfg.train.n_envs}): the last minibatch is truncated",
                       stacklevel=4)
+
+
+def _check_device(device: str) -> None:
+    """``train.device`` must be a torch device this machine has: torch would otherwise fail mid-run, or SB3 fall
+    back to the CPU while the run's config still names the device."""
+    import torch as th
+
+    try:
+        dev = th.device(device)
+    except (RuntimeError, TypeError):
+        raise ConfigError(f"config key train.device = {device!r} is not a torch device "
+                          "(e.g. 'cpu', 'cuda', 'cuda:1', or 'auto')") from None
+    if dev.type == "cuda":
+        count = th.cuda.device_count()
+        if count == 0 or (dev.index is not None and dev.index >= count):
+            have = f"cuda:0 … cuda:{count - 1}" if count else "no CUDA device"
+            raise ConfigError(f"config key train.device = {device!r} is not on this machine ({have}); use 'cpu' "
+                              "or 'auto'")
+    elif dev.type != "cpu" and not (dev.type == "mps" and th.backends.mps.is_available()):
+        raise ConfigError(f"config key train.device = {device!r} is not on this machine; use 'cpu' or 'auto'")
 
 
 def read_yaml(path: str | os.PathLike, kind: str, error: type[Exception] = ConfigError) -> Any:

@@ -48,13 +48,25 @@ from agents.algorithms import OFF_POLICY, algorithm_class
 from agents.errors import ConfigError, RunFolderError
 from agents.residual import zero_actor_output
 from agents.training.callbacks import CheckpointCallback, LogStdCeiling, ProgressCallback, SaveBest, ValidationCallback
-from agents.training.checkpoints import load_latest, save_checkpoint, save_pair, set_env_state, set_rng_state
+from agents.training.checkpoints import (
+    latest_checkpoint,
+    load_latest,
+    save_checkpoint,
+    save_pair,
+    set_env_state,
+    set_rng_state,
+)
 from agents.training.config import DEFAULT_CONFIG, RESUME_MUTABLE, Config, env_kwargs, load_config, save_config
 from agents.training.envs import make_train_env, make_validation_env
 from agents.training.warm_start import pretrain
-from sph4_env.files import atomic_write_text
+from sph4_env.files import atomic_write_text, fresh_folder, held, output_folder, remove_held
 
-__all__ = ["TrainResult", "build_model", "default_run_folder", "resume_config", "train"]
+__all__ = ["RUN_FILES", "TrainResult", "build_model", "default_run_folder", "resume_config", "train"]
+
+#: What a training run writes into its folder (glob patterns): a folder holding any of them holds a run, which a
+#: new run never shares — it is refused (``force`` removes these first).
+RUN_FILES = ("config.yaml", "model.zip", "vecnormalize.pkl", "checkpoints", "best", "progress.csv",
+             "events.out.tfevents.*", "evaluations.npz", "summary.json", "eval")
 
 
 @dataclass
@@ -131,9 +143,23 @@ def _build_off_policy(cfg: Config, vecnorm: VecNormalize, activation):
                                  policy_kwargs=policy_kwargs, **kwargs)
 
 
-def default_run_folder(cfg: Config, config_path: str | os.PathLike | None = None, root: Path = Path("runs")) -> Path:
-    """``runs/<config stem>-<seed>``."""
-    return root / f"{Path(config_path or DEFAULT_CONFIG).stem}-{cfg.train.seed}"
+def default_run_folder(cfg: Config, config_path: str | os.PathLike | None = None, root: Path = Path("runs"), *,
+                       fresh: bool = True) -> Path:
+    """``runs/<config stem>-<seed>``; with ``fresh``, ``runs/<config stem>-<seed>-2`` (``-3``, ...) where that one
+    holds a run."""
+    folder = root / f"{Path(config_path or DEFAULT_CONFIG).stem}-{cfg.train.seed}"
+    return fresh_folder(folder, lambda f: bool(held(f, RUN_FILES))) if fresh else folder
+
+
+def steps_done(run: str | os.PathLike) -> int | None:
+    """The env steps of the run's newest complete checkpoint (``None`` without one); nothing is unpickled (the
+    checkpoints it passes over are warned about when the run is loaded)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return int(latest_checkpoint(Path(run)).name)
+    except RunFolderError:
+        return None
 
 
 def resume_config(run: str | os.PathLike, overrides: Mapping | None = None) -> Config:
@@ -157,6 +183,10 @@ def resume_config(run: str | os.PathLike, overrides: Mapping | None = None) -> C
         raise ConfigError(f"--resume takes the run's own config; only {sorted(RESUME_MUTABLE)} may change "
                           f"(got {bad})")
     cfg = load_config(run / "config.yaml", overrides)
+    done = steps_done(run)
+    if done is not None and cfg.train.total_timesteps < done:
+        raise ConfigError(f"train.total_timesteps = {cfg.train.total_timesteps} is below the {done} steps {run} has "
+                          f"done already: a resumed run can only go on (give at least {done})")
     if overrides:
         save_config(cfg, run / "config.yaml")
     return cfg
@@ -184,24 +214,40 @@ def _logger(run: Path, cfg: Config, resume: bool) -> Logger:
     return logger
 
 
-def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
+def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, force: bool = False,
           callbacks: Sequence[BaseCallback] = ()) -> TrainResult:
     """Train (or resume) the run of ``cfg`` in the folder ``out``; the summary is also written to summary.json.
+
+    A run folder is never shared by two runs: without ``resume`` a folder that holds a run (:data:`RUN_FILES`) is
+    refused, or with ``force`` emptied of it first. A resumed run that has its steps already (and its
+    ``summary.json``) is returned as it is.
 
     Args:
         cfg: The config (:func:`~agents.training.config.load_config`; with ``resume``,
             :func:`resume_config`).
         out: The run folder (created if needed).
         resume: Continue from the run's newest readable checkpoint.
+        force: Replace a run already in ``out`` (its files are removed before anything is written).
         callbacks: Extra SB3 callbacks.
 
     Raises:
         KeyboardInterrupt: after writing the interrupt checkpoint (Ctrl-C).
         RunFolderError: ``resume`` without a usable checkpoint.
+        OutputError: ``out`` holds a run (and not ``resume`` or ``force``), is a file, or cannot be written.
     """
     from agents.evaluation import evaluate  # the report is the evaluation library's
 
     run = Path(out)
+    if resume:
+        output_folder(run, flag="--resume")
+        finished = _finished(run, cfg)
+        if finished is not None:
+            print(f"{run} has its {cfg.train.total_timesteps} steps already: nothing to train (its summary.json "
+                  "is kept; raise train.total_timesteps to go on)", file=sys.stderr)
+            return finished
+    else:
+        output_folder(run, holds=RUN_FILES, force=force, what="a training run")
+        remove_held(run, RUN_FILES)  # only with force is there anything left to remove
     run.mkdir(parents=True, exist_ok=True)
     if cfg.train.torch_threads > 0:
         th.set_num_threads(cfg.train.torch_threads)
@@ -275,3 +321,17 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False,
     logger.close()
     atomic_write_text(run / "summary.json", json.dumps(summary, indent=2, default=float))
     return TrainResult(run, summary)
+
+
+def _finished(run: Path, cfg: Config) -> TrainResult | None:
+    """The run's result if it has trained ``train.total_timesteps`` and written its summary, else ``None``."""
+    summary_path = run / "summary.json"
+    done = steps_done(run)
+    if done is None or done < cfg.train.total_timesteps or not summary_path.is_file():
+        return None
+    try:
+        summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError):
+        return None  # an unreadable summary is rewritten by finishing the run again
+    return TrainResult(run, summary)
+

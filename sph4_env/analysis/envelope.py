@@ -54,6 +54,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import numbers
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -875,6 +876,21 @@ class EnvelopeOptions:
     search_steps: int = 150  # iterations of the constrained ascent from the cloud's best points per ray
     search_starts: int = 8  # the cloud's best points per ray that seed it
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        """Every size checked before anything is computed: ``ValueError`` naming the field and its range."""
+        for name in ("rays", "cloud", "plane_cloud", "search_steps", "search_starts"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+                raise ValueError(f"{name} = {value!r} must be an integer >= 1")
+        for name in ("ray_half_width", "slab", "tolerance_rel", "coarse", "fine"):
+            value = getattr(self, name)
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} = {value!r} must be finite and > 0")
+        if not self.planes or not all(isinstance(z, numbers.Real) and math.isfinite(z) for z in self.planes):
+            raise ValueError(f"planes = {self.planes!r} must be one or more finite heights")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral) or self.seed < 0:
+            raise ValueError(f"seed = {self.seed!r} must be an integer >= 0")
 
 
 @dataclass

@@ -6,6 +6,6 @@
 equations and what was reconstructed from the OCR'd paper. Command line: ``python -m sph4_env.planner``.
 """
 
-from .straight_path import BatchPlan, Plan, plan, plan_batch, plan_report
+from .straight_path import MAX_N_DIV, BatchPlan, Plan, plan, plan_batch, plan_report
 
-__all__ = ["BatchPlan", "Plan", "plan", "plan_batch", "plan_report"]
+__all__ = ["MAX_N_DIV", "BatchPlan", "Plan", "plan", "plan_batch", "plan_report"]

@@ -9,13 +9,13 @@ infeasible, 2 for bad arguments.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 from collections.abc import Sequence
 
 from ..arm import ArmSpec
+from ..cli import ArgumentParser
 from .straight_path import Plan, plan, plan_report
 
 
@@ -33,7 +33,7 @@ def _format_table(p: Plan) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="python -m sph4_env.planner",
         description="The paper's geometric straight-path generator (degrees for q1, q3; mm for q2, q4).",
     )

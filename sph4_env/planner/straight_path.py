@@ -65,8 +65,11 @@ import numpy as np
 from ..arm import JOINT_NAMES, LIMIT_TOLERANCE, PAPER_ARM, REVOLUTE, ArmSpec, short_way
 from ..kinematics import forward
 
-__all__ = ["BatchPlan", "Plan", "plan", "plan_batch", "plan_report"]
+__all__ = ["MAX_N_DIV", "BatchPlan", "Plan", "plan", "plan_batch", "plan_report"]
 
+#: The most subintervals a plan may have: memory grows with n_div (about 0.3 kB per point, 50× that for
+#: :func:`plan_report`); the paper's tables have 10–20, the env's plans 20.
+MAX_N_DIV = 100_000
 _AXIS_EPS = 1e-9  # mm: a point this close to the z-axis is on it (q1 undefined there)
 _COINCIDENT_EPS = 1e-9  # mm: endpoints closer than this describe no segment
 
@@ -144,6 +147,8 @@ class Plan:
 def _validate_task(q_initial: np.ndarray, q_goal: np.ndarray, n_div: int, spec: ArmSpec) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(n_div, bool) or not isinstance(n_div, (int, np.integer)) or n_div < 1:
         raise ValueError(f"n_div = {n_div!r} must be an integer >= 1")
+    if n_div > MAX_N_DIV:
+        raise ValueError(f"n_div = {n_div!r} is above the limit {MAX_N_DIV:,} (a plan's memory grows with it)")
     q_initial = spec.validate_joints(q_initial, name="q_initial")
     q_goal = spec.validate_joints(q_goal, name="q_goal")
     gap = np.linalg.norm(forward(q_goal, spec=spec) - forward(q_initial, spec=spec), axis=-1)

@@ -39,7 +39,7 @@ from sph4_env.analysis.envelope import (
     seven_dof_envelope,
     validate,
 )
-from sph4_env.files import atomic_path, atomic_write_text
+from sph4_env.files import atomic_path, atomic_write_text, output_folder
 
 __all__ = ["EnvelopePlotOptions", "plot_envelope"]
 
@@ -60,6 +60,20 @@ class EnvelopePlotOptions:
     trace_points: int = 25_000  # trace points drawn per cross-section and singularity type
     elev: float = 22.0
     azim: float = -58.0
+
+    def __post_init__(self) -> None:
+        for name in ("dpi", "boundary_points", "slab_points", "trace_points"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} = {value!r} must be an integer >= 1")
+        for name in ("elev", "azim"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} = {getattr(self, name)!r} must be finite (degrees)")
+
+
+#: What :func:`plot_envelope` writes into its folder (and ``force`` replaces).
+ENVELOPE_FILES = ("envelope_7dof_surfaces.png", "envelope_7dof.png", "envelope_9dof.png", "envelope.md",
+                  "envelope.json")
 
 
 def _styled_3d(ax, points: np.ndarray, elev: float, azim: float) -> None:
@@ -306,11 +320,16 @@ def _markdown(report: dict) -> str:
 
 
 def plot_envelope(out_dir: str | Path, opts: EnvelopeOptions | None = None,
-                  plot: EnvelopePlotOptions | None = None) -> dict:
-    """Compute, check, draw and report both envelopes into ``out_dir``; returns the report (also envelope.json)."""
+                  plot: EnvelopePlotOptions | None = None, *, force: bool = False) -> dict:
+    """Compute, check, draw and report both envelopes into ``out_dir``; returns the report (also envelope.json).
+
+    Raises:
+        OutputError: before anything is computed, if ``out_dir`` cannot be written or already holds a report
+            (:data:`ENVELOPE_FILES`) and not ``force``.
+    """
     start = time.perf_counter()
     opts, plot = opts or EnvelopeOptions(), plot or EnvelopePlotOptions()
-    out = Path(out_dir)
+    out = output_folder(out_dir, holds=ENVELOPE_FILES, force=force, what="an envelope report")
     out.mkdir(parents=True, exist_ok=True)
     data = envelope_data()
     rng = np.random.default_rng(opts.seed + 1)

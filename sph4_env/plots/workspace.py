@@ -71,6 +71,20 @@ class WorkspacePlotOptions:
     azim: float = -50.0  # 3-D view azimuth, degrees
     seed: int = 0  # seed of the joint sampling
 
+    def __post_init__(self) -> None:
+        """Every field checked before anything is sampled: ``ValueError`` naming it and its range."""
+        for name, low in (("dpi", 1), ("samples", 1), ("cloud", 1), ("bins", 0), ("grid", 2), ("seed", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} = {value!r} must be an integer >= {low}")
+        if not (0.0 <= self.face_fraction < 1.0):
+            raise ValueError(f"face_fraction = {self.face_fraction!r} must be in [0, 1)")
+        if not (0.0 < self.sweep_deg <= 360.0):
+            raise ValueError(f"sweep_deg = {self.sweep_deg!r} must be in (0, 360] degrees")
+        for name in ("elev", "azim"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} = {getattr(self, name)!r} must be finite (degrees)")
+
 
 # ---------------------------------------------------------------------------------------------- geometry
 def sample_joints(spec: ArmSpec, n: int, rng: np.random.Generator, *, q1_values: np.ndarray | None = None,
