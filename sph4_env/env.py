@@ -37,6 +37,7 @@ from .reward import (
     segment_state_single,
     total_reward,
 )
+from .sensor import Encoders
 from .singular import catalogue
 from .tasks import Task, TaskBatch, TaskDistribution, pinned_options, pinned_task, sample_task_batch
 
@@ -158,6 +159,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         observation_mode: str = "vector",
         render_mode: str | None = None,
         mujoco_options: dict | None = None,
+        plant_distribution: dict | None = None,
     ):
         if observation_mode not in OBSERVATION_MODES:
             raise ValueError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
@@ -167,12 +169,15 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self.params = EnvParams(backend=backend, arm=arm, reward_weights=reward_weights,
                                 control_period=control_period, joint_speeds=joint_speeds,
                                 success_tolerance=success_tolerance, task_distribution=task_distribution,
-                                mujoco_options=mujoco_options)
+                                mujoco_options=mujoco_options, plant_distribution=plant_distribution)
         self.observation_mode = observation_mode
         self.render_mode = render_mode
         self.catalogue = catalogue(arm)
         #: The simulation backend (:mod:`sph4_env.backends`): the analytic integrator or a MuJoCo model.
         self.simulation = make_backend(self.params)
+        #: This episode's plant: its drawn fields (``plant_distribution``), ``{}`` for the plant of ``mujoco_options``.
+        self.plant: dict = {}
+        self._encoders = self._make_encoders()
 
         self.action_space = action_space()
         vector = observation_space()
@@ -201,14 +206,21 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         else:
             self.task = self._next_sampled_task(reseeded=seed is not None)
         self._set_line(self.task)
+        if self.params.plant_distribution is not None:  # a new plant for every episode, from the env's RNG
+            self.plant = self.params.plant_distribution.draw(self.np_random)
+            self._use_simulation(make_backend(self.params, self.plant))
         self.simulation.reset(self.task.q_initial)
         self._q = self.simulation.joints().tolist()
+        if self._encoders is not None:
+            self._encoders.start(np.arange(1), np.array(self._q)[:, None])
         self._prev_action = [0.0] * N_JOINTS
         tip = forward_single(self._q, self.arm)
         dev, dv, self._progress, g, goal_dist = segment_state_single(tip, self._a, self._u, self._b, self._length)
         self._trace = [tip]
         zero = {term: 0.0 for term in REWARD_TERMS}
         obs, info = self._observe(tip, dev, dv, g, goal_dist, self.catalogue.distance_single(self._q), zero, False)
+        if self.params.plant_distribution is not None:
+            info["plant"] = dict(self.plant)
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -280,8 +292,9 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     # ================================================================== state
     @property
     def joints(self) -> np.ndarray:
-        """Current joints (4,), internal units (a copy): measured on the MuJoCo backend."""
-        return np.array(self._q)
+        """Current joints (4,), internal units (a copy), as the encoders read them: on MuJoCo the simulated joints,
+        with a plant's encoder noise and delay (``encoder_noise_*``, ``observation_delay``) where it has them."""
+        return np.array(self._q if self._encoders is None else self._reading)
 
     @property
     def commanded_joints(self) -> np.ndarray:
@@ -292,9 +305,16 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     @property
     def settled_joints(self) -> np.ndarray:
         """Where the joints come to rest if the commands stop now (4,): on MuJoCo the servo targets less the static
-        gravity sag (``backends.mujoco.GravitySag``), what a tracker that knows its own commands and the load
-        steers by; the joints themselves on the analytic backend."""
-        return self.simulation.settled_joints()
+        gravity sag of the design (``backends.mujoco.GravitySag``, at the joints the encoders read), what a
+        tracker that knows its own commands and the design's load steers by; the joints themselves on the
+        analytic backend."""
+        return self.simulation.settled_joints(None if self._encoders is None else self._reading)
+
+    @property
+    def plant_settled_joints(self) -> np.ndarray:
+        """:attr:`settled_joints` with this plant's own sag instead of the design's: an oracle's knowledge (a real
+        controller cannot know its plant's masses, payload and servo gains); the same on the design plant."""
+        return self.simulation.plant_settled_joints(None if self._encoders is None else self._reading)
 
     def goals(self) -> tuple[np.ndarray, np.ndarray]:
         """Goal mode's ``achieved_goal`` [tip, segment start] / R and ``desired_goal`` [goal, segment start] / R,
@@ -336,10 +356,34 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self._u = [c / self._length for c in d]
         self._line_start = tuple(self._a)  # immutable: safe to hand out in every info
 
+    def _make_encoders(self) -> Encoders | None:
+        """The simulation's encoders (:class:`~sph4_env.sensor.Encoders`), or None where they are exact."""
+        noise = getattr(self.simulation, "encoder_noise", None)
+        if noise is None:
+            return None
+        encoders = Encoders(self.arm, noise[:, None], np.array([self.simulation.observation_delay]))
+        return encoders if encoders.active else None
+
+    def _use_simulation(self, simulation) -> None:
+        """Run on another backend (an episode's plant): its renderer and encoders with it."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer, self._framed = None, None
+        self.simulation = simulation
+        self._encoders = self._make_encoders()
+
     def _observe(self, tip, dev: float, dv, g, goal_dist: float, sing: float, terms: dict, success: bool):
         self._tip_mm = tip
-        obs = observe_single(self.params, self._q, tip, dv, g, self._u, self._progress, goal_dist, sing,
-                             self._prev_action)
+        if self._encoders is None:
+            obs = observe_single(self.params, self._q, tip, dv, g, self._u, self._progress, goal_dist, sing,
+                                 self._prev_action)
+        else:  # the observation shows the encoders' reading; the reward and the info keep the true state
+            self._reading = self._encoders.read(np.array(self._q)[:, None], self.np_random)[:, 0].tolist()
+            tip_read = forward_single(self._reading, self.arm)
+            _, dv_read, progress_read, g_read, goal_read = segment_state_single(tip_read, self._a, self._u, self._b,
+                                                                                self._length)
+            obs = observe_single(self.params, self._reading, tip_read, dv_read, g_read, self._u, progress_read,
+                                 goal_read, self.catalogue.distance_single(self._reading), self._prev_action)
         info = step_info(terms, dev, sing, bool(success), np.array(tip), self._progress)
         info["line_start"] = self._line_start
         if self.observation_mode == "goal":

@@ -29,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .arm import DEFAULT_JOINT_SPEEDS, N_JOINTS, PAPER_ARM, ArmSpec
+from .plants import PlantDistribution
 from .reward import RewardWeights
 from .tasks import TaskDistribution
 
@@ -135,6 +136,8 @@ class EnvParams:
             against the arm's limits.
         mujoco_options: ``backend="mujoco"`` only: ``timestep`` and fields of
             :class:`~sph4_env.backends.mujoco.MujocoParams` (checked when the backend is built).
+        plant_distribution: ``backend="mujoco"`` only: plants drawn per episode, a
+            :class:`~sph4_env.plants.PlantDistribution` or its mapping (their fields over ``mujoco_options``).
 
     Raises:
         ValueError: naming the argument, its value and what is allowed.
@@ -148,6 +151,7 @@ class EnvParams:
     success_tolerance: float = DEFAULT_SUCCESS_TOLERANCE
     task_distribution: TaskDistribution | Mapping | None = field(default_factory=TaskDistribution)
     mujoco_options: Mapping | None = None
+    plant_distribution: PlantDistribution | Mapping | None = None
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -171,6 +175,9 @@ class EnvParams:
             set_(self, "task_distribution", TaskDistribution(**dict(self.task_distribution or {})))
         self.task_distribution.box(self.arm)  # validated now, not at the first reset
         set_(self, "mujoco_options", MappingProxyType(dict(self.mujoco_options)) if self.mujoco_options else None)
+        set_(self, "plant_distribution", PlantDistribution.from_option(self.plant_distribution))
+        if self.plant_distribution is not None and self.backend != "mujoco":
+            raise ValueError(f"plant_distribution given with backend = {self.backend!r}; it needs backend='mujoco'")
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvParams:
@@ -189,6 +196,7 @@ class EnvParams:
         """The fields as keyword arguments of the env (or of :class:`EnvParams`)."""
         kw = {f.name: getattr(self, f.name) for f in fields(self)}
         kw["mujoco_options"] = dict(self.mujoco_options) if self.mujoco_options else None
+        kw["plant_distribution"] = self.plant_distribution.as_option() if self.plant_distribution else None
         return kw
 
     # ------------------------------------------------------------------ derived constants

@@ -29,6 +29,7 @@ from .backends import make_batch
 from .kinematics import forward_rows
 from .params import EnvParams, EnvParamsView, action_space, observation_space, observe_batch, step_info
 from .reward import REWARD_TERMS, reward_terms_batch, segment_state_batch, total_reward
+from .sensor import Encoders
 from .singular import catalogue
 from .tasks import Task, TaskBatch, pinned_options, pinned_task, sample_task_batch
 
@@ -113,6 +114,14 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._task_buffer: TaskBatch | None = None  # tasks sampled ahead for the coming resets
         self._buffer_pos = 0
         self._reset_done = False  # no task before the first reset: step() refuses until then
+        #: The sub-envs' encoders (None where every one is exact): the observation and ``joints`` show their reading.
+        self._encoders = None
+        if hasattr(self.simulation, "encoders"):
+            encoders = Encoders(self.arm, *self.simulation.encoders())
+            pooled = self.params.plant_distribution is not None
+            if encoders.active or (pooled and any(b.encoder_noise.any() or b.observation_delay
+                                                  for b in self.simulation.backends)):
+                self._encoders = encoders
 
     # ================================================================== API
     def reset(self, *, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None):
@@ -190,7 +199,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                 self._install(done, None)
                 sing = self.singular_distance()
                 self._measure()
-                obs = np.where(done[:, None], self._observe(sing), obs)
+                obs = np.where(done[:, None], self._observe(sing, np.flatnonzero(done)), obs)
         return obs, reward, terminated, truncated, info
 
     # ================================================================== state
@@ -209,6 +218,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         state["rng"] = self.np_random.bit_generator.state
         state["backend"] = self.backend
         state["simulation"] = self.simulation.get_state()
+        state["encoders"] = None if self._encoders is None else self._encoders.get_state()
         return state
 
     def set_state(self, state: dict) -> None:
@@ -222,18 +232,31 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._task_buffer, self._buffer_pos = state["task_buffer"]
         self.np_random.bit_generator.state = state["rng"]
         self.simulation.set_state(state["simulation"])
+        if self._encoders is not None:
+            self._encoders.set_state(state["encoders"])
         self._reset_done = True
 
     @property
     def joints(self) -> np.ndarray:
-        """Joints of every sub-env, (N, 4) internal units (a copy): measured on the MuJoCo backend."""
-        return self._q.T.copy()
+        """Joints of every sub-env, (N, 4) internal units (a copy), as the encoders read them (the single env's
+        :attr:`~sph4_env.env.Sph4StraightPathEnv.joints`)."""
+        return self._read().T.copy()
 
     @property
     def settled_joints(self) -> np.ndarray:
         """Where every sub-env's joints come to rest if the commands stop now, (N, 4) internal units: MuJoCo's servo
-        targets less their gravity sag (``MujocoBatch.settled_joints``), the joints on the analytic backend."""
-        return self.simulation.settled_joints(self._q).T.copy()
+        targets less the design's gravity sag at the joints read (``MujocoBatch.settled_joints``), the joints on the
+        analytic backend."""
+        return self.simulation.settled_joints(self._read()).T.copy()
+
+    @property
+    def plant_settled_joints(self) -> np.ndarray:
+        """:attr:`settled_joints` with each sub-env's plant's own sag: an oracle's knowledge, (N, 4)."""
+        return self.simulation.plant_settled_joints(self._read()).T.copy()
+
+    def _read(self) -> np.ndarray:
+        """The joints (4, N) as the encoders read them at the last observation (the joints where they are exact)."""
+        return self._q if self._encoders is None else self._encoders.reading
 
     #: Former names of :attr:`joints` and :attr:`settled_joints` (deprecated, removed in 0.3).
     q = joints
@@ -284,8 +307,14 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             end = np.array([t.end for t in chosen])
             for k, t in zip(idx, chosen):
                 self._task_refs[k] = t
+        if self.params.plant_distribution is not None:  # each new episode on a plant of the pool, from the env's RNG
+            self.simulation.assign(idx, self.np_random.integers(len(self.simulation.backends), size=len(idx)))
         self.simulation.reset(idx, q0.T)
         self._q[:, idx] = self.simulation.joints()[:, idx]  # MuJoCo: after its own reset (round-off clipped)
+        if self._encoders is not None:
+            noise, delay = self.simulation.encoders()
+            self._encoders.configure(idx, noise[:, idx], delay[idx])
+            self._encoders.start(idx, self._q[:, idx])
         self._start[:, idx] = start.T
         self._end[:, idx] = end.T
         axis = self._end[:, idx] - self._start[:, idx]
@@ -317,10 +346,17 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                                                                            self._length)
         return dev, prog, self._goal_dist
 
-    def _observe(self, sing: np.ndarray) -> np.ndarray:
-        """Observations (N, 24) from the state and the line quantities of the last :meth:`_measure` call."""
-        return observe_batch(self.params, self._q, self._tip, self._dv, self._g, self._dir, self._progress,
-                             self._goal_dist, sing, self._prev_action)
+    def _observe(self, sing: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Observations (N, 24) from the state and the line quantities of the last :meth:`_measure` call; with
+        encoders, of their reading (read again for ``rows`` only, when given: the sub-envs just restarted)."""
+        if self._encoders is None:
+            return observe_batch(self.params, self._q, self._tip, self._dv, self._g, self._dir, self._progress,
+                                 self._goal_dist, sing, self._prev_action)
+        reading = self._encoders.read(self._q, self.np_random, rows)
+        tip = forward_rows(reading, self.arm)
+        _, dv, progress, g, goal_dist = segment_state_batch(tip, self._start, self._dir, self._end, self._length)
+        return observe_batch(self.params, reading, tip, dv, g, self._dir, progress, goal_dist,
+                             self.catalogue.distance_rows(reading), self._prev_action)
 
     def _info(self, dev, sing, terms, success) -> dict:
         """:func:`~sph4_env.params.step_info` of every sub-env, with Gymnasium's ``_key`` masks (all set)."""

@@ -49,8 +49,12 @@ class Backend(Protocol):
     def targets(self) -> np.ndarray:
         """Where the actions so far have commanded the joints (4,) (MuJoCo's servo targets); a new array."""
 
-    def settled_joints(self) -> np.ndarray:
-        """Where the joints come to rest if the commands stop now (4,); a new array."""
+    def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """Where the joints come to rest if the commands stop now (4,), the design's model evaluated at the joints
+        ``q`` (default: the simulated ones); a new array."""
+
+    def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`settled_joints` with the plant's own model (an oracle's knowledge); a new array."""
 
     def make_renderer(self) -> Any:
         """A renderer for :meth:`draw` (the backend's own kind)."""
@@ -80,6 +84,9 @@ class BatchBackend(Protocol):
         """Where the joints come to rest if the commands stop now (4, N), given the joints ``q`` (4, N; default:
         read now); a new array."""
 
+    def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`settled_joints` with each sub-env's plant's own model (an oracle's knowledge), (4, N)."""
+
     def get_state(self) -> dict:
         """Copies of everything the next steps depend on (picklable)."""
 
@@ -87,31 +94,41 @@ class BatchBackend(Protocol):
         """Restore :meth:`get_state` of a batch built alike."""
 
 
-def make_backend(params: EnvParams) -> Backend:
-    """The single-env backend of ``params.backend``."""
+def make_backend(params: EnvParams, plant: Mapping | None = None) -> Backend:
+    """The single-env backend of ``params.backend`` (MuJoCo: ``plant``'s fields over ``params.mujoco_options``)."""
     if params.backend == "analytic":
         return AnalyticBackend(params.arm, params.step_size)
     from .mujoco import MujocoBackend
 
     return MujocoBackend.from_options(params.arm, params.control_period, params.joint_speeds,
-                                      params.mujoco_options)
+                                      {**(params.mujoco_options or {}), **dict(plant or {})})
 
 
 def make_batch(params: EnvParams, num_envs: int, plant_variants: Sequence[Mapping] | None = None) -> BatchBackend:
     """The batch backend of ``params.backend`` for ``num_envs`` sub-envs (MuJoCo: one ``mujoco.batch.Batch``).
 
     ``plant_variants`` (MuJoCo only): a list of ``mujoco_options`` dicts, each merged over ``params.mujoco_options``;
-    sub-env ``k`` simulates variant ``k mod len(plant_variants)`` (:class:`~.mujoco.MujocoMixture`).
+    sub-env ``k`` simulates variant ``k mod len(plant_variants)`` (:class:`~.mujoco.MujocoMixture`). With
+    ``params.plant_distribution`` the sub-envs run on its pool of plants (:class:`~.mujoco.MujocoPool`; the vector
+    env assigns them at every episode start).
     """
     if params.backend == "analytic":
         if plant_variants:
             raise ValueError("plant_variants need backend='mujoco'")
         return AnalyticBatch(params.arm, params.step_size, num_envs)
-    from .mujoco import MujocoBackend, MujocoBatch, MujocoMixture
+    from .mujoco import MujocoBackend, MujocoBatch, MujocoMixture, MujocoPool
 
+    base = dict(params.mujoco_options or {})
+    dist = params.plant_distribution
+    if dist is not None:
+        if plant_variants:
+            raise ValueError("give plant_variants or plant_distribution, not both")
+        backends = [MujocoBackend.from_options(params.arm, params.control_period, params.joint_speeds,
+                                               {**base, **plant}, payload_geom=dist.has_payload)
+                    for plant in dist.pool_plants()]
+        return MujocoPool(backends, num_envs)
     if not plant_variants:
         return MujocoBatch(make_backend(params), num_envs)
-    base = dict(params.mujoco_options or {})
     backends = [MujocoBackend.from_options(params.arm, params.control_period, params.joint_speeds,
                                            {**base, **dict(variant)}) for variant in plant_variants]
     return MujocoMixture(backends, num_envs)

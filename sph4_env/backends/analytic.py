@@ -65,8 +65,13 @@ class AnalyticBackend:
         """Where the actions have commanded the joints (4,): the joints themselves (no lag), a new array."""
         return np.array(self._q)
 
-    def settled_joints(self) -> np.ndarray:
-        """Where the joints rest if the commands stop (4,): the joints themselves (no lag, no sag), a new array."""
+    def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """Where the joints rest if the commands stop (4,): the joints themselves (no lag, no sag; ``q`` is
+        ignored), a new array."""
+        return np.array(self._q)
+
+    def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`settled_joints` (the analytic plant is its design)."""
         return np.array(self._q)
 
     def make_renderer(self):
@@ -127,6 +132,10 @@ class AnalyticBatch:
 
     def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """Where the joints rest if the commands stop (4, N): the joints themselves (``q`` is ignored), a copy."""
+        return self._q.copy()
+
+    def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`settled_joints` (the analytic plant is its design)."""
         return self._q.copy()
 
     def get_state(self) -> dict[str, np.ndarray]:

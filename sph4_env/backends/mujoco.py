@@ -90,6 +90,7 @@ import mujoco
 import numpy as np
 
 from ..arm import DEFAULT_JOINT_SPEEDS, JOINT_NAMES, N_JOINTS, PAPER_ARM, REVOLUTE, ArmSpec
+from ..plants import MODEL_PLANT_FIELDS, PLANT_FIELDS, check_plant_field
 
 __all__ = [
     "DEFAULT_JOINT_SPEEDS",
@@ -99,6 +100,7 @@ __all__ = [
     "MujocoBatch",
     "MujocoMixture",
     "MujocoParams",
+    "MujocoPool",
     "MujocoRenderer",
     "RenderingUnavailableError",
     "build_model",
@@ -122,6 +124,7 @@ _RGBA = {
     "arm": (0.16, 0.35, 0.67, 1.0),
     "rod": (0.75, 0.78, 0.82, 1.0),
     "tip": (0.85, 0.10, 0.10, 1.0),
+    "payload": (0.30, 0.30, 0.30, 1.0),
     "line": (0.15, 0.65, 0.25, 0.9),
     "goal": (0.05, 0.45, 0.10, 1.0),
     "trace": (0.85, 0.15, 0.15, 1.0),
@@ -154,10 +157,25 @@ class MujocoParams:
         plant_mass_scale: Factor on every part's mass (and so its inertia) applied *after* the servos are tuned
             and :class:`GravitySag` is fitted: a plant heavier or lighter than the design its controller knows,
             for robustness tests (``mujoco_options={"plant_mass_scale": 1.5}``). 1 = the design.
+        payload_mass: A point mass at the tip, kg (a sphere on the tip site), added after the tuning like
+            ``plant_mass_scale``: a tool or a part the design did not carry. 0 = none.
+        plant_damping_scale: Factor on every joint's viscous damping, after the tuning. 1 = the design.
+        plant_frictionloss: Dry (Coulomb) friction of every joint as a fraction of its servo's force limit, after
+            the tuning (MuJoCo's ``frictionloss``). 0 = none (the design has none).
+        plant_lag_scale: The servos' actual lag over the lag ``servo_lag`` their gains were tuned for: the gains
+            become ``kp / s²`` and ``(kv + b) / s − b`` (the same critically damped servo, ``s`` times slower), and
+            the static sag grows by ``s²`` while the controller's :class:`GravitySag` stays the design's. 1 = the design.
+        encoder_noise_deg, encoder_noise_mm: Standard deviation of the joint encoders' Gaussian noise, degrees
+            (q1, q3) and mm (q2, q4): what a controller measures, not what moves (the env applies it; the reward
+            and the metrics read the true state). 0 = exact encoders.
+        observation_delay: Env steps by which the measured joints lag the true ones (0 or 1). 0 = none.
+
+    The plant fields (``plant_*``, ``payload_mass``, the encoder and the delay) are what a real arm's differs from
+    its design in; :meth:`design` is the same parameters without them, what a controller knows.
 
     Raises:
-        ValueError: on a non-finite value, a mass, lag, margin or width ≤ 0, or a negative armature or
-            damping.
+        ValueError: on a non-finite value, a mass, lag, margin or width ≤ 0, a negative armature, damping,
+            payload, friction or noise, or a delay other than 0 or 1.
     """
 
     turret_mass: float = 2.0
@@ -172,18 +190,48 @@ class MujocoParams:
     force_margin: float = 3.0
     width_fraction: float = 0.04
     plant_mass_scale: float = 1.0
+    payload_mass: float = 0.0
+    plant_damping_scale: float = 1.0
+    plant_frictionloss: float = 0.0
+    plant_lag_scale: float = 1.0
+    encoder_noise_deg: float = 0.0
+    encoder_noise_mm: float = 0.0
+    observation_delay: int = 0
 
     def __post_init__(self) -> None:
         positive = {"turret_mass", "carriage_mass", "arm_mass", "rod_mass", "servo_lag", "force_margin",
-                    "width_fraction", "plant_mass_scale"}
+                    "width_fraction"}
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name in PLANT_FIELDS:  # the plant fields' rules are the plants module's
+                check_plant_field(f.name, value)
+                continue
             if not math.isfinite(value):
                 raise ValueError(f"MujocoParams.{f.name} = {value!r} must be finite")
             if f.name in positive and value <= 0:
                 raise ValueError(f"MujocoParams.{f.name} = {value!r} must be > 0")
             if f.name not in positive and value < 0:
                 raise ValueError(f"MujocoParams.{f.name} = {value!r} must be >= 0")
+
+    def design(self) -> MujocoParams:
+        """The same parameters without what the plant departs from its design in (a controller's model)."""
+        return replace(self, **PLANT_FIELDS)
+
+    @property
+    def is_design(self) -> bool:
+        """Whether the plant is its design (no plant field off its default)."""
+        return all(getattr(self, f) == v for f, v in PLANT_FIELDS.items())
+
+    @property
+    def model_is_design(self) -> bool:
+        """Whether the plant's MuJoCo model is its design's (the sensor fields aside)."""
+        return all(getattr(self, f) == PLANT_FIELDS[f] for f in MODEL_PLANT_FIELDS)
+
+    @property
+    def sensor_noise(self) -> np.ndarray:
+        """The encoders' noise std per joint (4,) in internal units [rad, mm, rad, mm]."""
+        rad, mm = math.radians(self.encoder_noise_deg), self.encoder_noise_mm
+        return np.array([rad if rev else mm for rev in REVOLUTE])
 
 
 DEFAULT_PARAMS = MujocoParams()
@@ -227,6 +275,7 @@ def build_spec(
     timestep: float = DEFAULT_TIMESTEP,
     joint_speeds: Sequence[float] = DEFAULT_JOINT_SPEEDS,
     params: MujocoParams = DEFAULT_PARAMS,
+    payload_geom: bool = False,
 ) -> mujoco.MjSpec:
     """The arm as an ``mujoco.MjSpec`` (bodies, joints, geoms, ``tip`` site, servos with tuned gains).
 
@@ -235,7 +284,10 @@ def build_spec(
         timestep: Physics step, s.
         joint_speeds: Full-action speeds [rad/s, mm/s, rad/s, mm/s]: the servos' velocity-command range,
             and (with the inertias) their force limits.
-        params: Masses, armature, damping, servo lag (:class:`MujocoParams`).
+        params: Masses, armature, damping, servo lag, and how the plant departs from that design
+            (:class:`MujocoParams`).
+        payload_geom: Give the rod its payload geom even when ``params.payload_mass`` is 0, so that models of plants
+            with and without a payload have the same sizes (``mujoco.batch`` runs such models side by side).
 
     Returns:
         A spec whose ``compile()`` gives the model of :func:`build_model` (the spec compiles once inside,
@@ -367,10 +419,34 @@ def build_spec(
         else:
             act.actlimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.actrange = [lo_si[i], hi_si[i]]
-    if params.plant_mass_scale != 1.0:  # the plant departs from the design the gains were tuned to
+    _depart_from_design(spec, params, kp, kv, damping, force, rod, d4, w, payload_geom)
+    return spec
+
+
+def _depart_from_design(spec: mujoco.MjSpec, params: MujocoParams, kp: np.ndarray, kv: np.ndarray,
+                        damping: np.ndarray, force: np.ndarray, rod, d4: float, w: float, payload_geom: bool) -> None:
+    """The plant fields of ``params``, applied to the spec after the servos are tuned to the design: the plant
+    departs from what its controller (the gains, :class:`GravitySag`) was made for."""
+    if params.plant_mass_scale != 1.0:
         for geom in spec.geoms:
             geom.mass *= params.plant_mass_scale
-    return spec
+    if params.payload_mass > 0 or payload_geom:  # a point-like mass on the tip site
+        rod.add_geom(name="payload", type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[d4, 0.0, 0.0], size=[0.5 * w, 0, 0],
+                     mass=params.payload_mass, contype=0, conaffinity=0, rgba=_RGBA["payload"])
+    if params.plant_damping_scale != 1.0 or params.plant_frictionloss > 0:
+        for i, name in enumerate(JOINT_NAMES):
+            j = spec.joint(name)
+            j.damping = np.asarray(j.damping) * params.plant_damping_scale  # MuJoCo 4: a polynomial, scaled whole
+            j.frictionloss = float(params.plant_frictionloss * force[i])
+    if params.plant_lag_scale != 1.0:
+        s = params.plant_lag_scale
+        kv_plant = (kv + damping) / s - damping
+        if np.any(kv_plant < 0):
+            j = int(np.argmax(kv_plant < 0))
+            raise ValueError(f"plant_lag_scale = {s!r} is too slow for joint {JOINT_NAMES[j]}'s damping: its servo would "
+                             f"need a negative velocity gain (at most {(kv[j] + damping[j]) / damping[j]:.4g})")
+        for i, name in enumerate(JOINT_NAMES):
+            spec.actuator(f"servo_{name}").set_to_intvelocity(kp=float(kp[i] / s**2), kv=float(kv_plant[i]))
 
 
 def _inertia_and_load(model: mujoco.MjModel, arm: ArmSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -453,13 +529,15 @@ def build_model(
     timestep: float = DEFAULT_TIMESTEP,
     joint_speeds: Sequence[float] = DEFAULT_JOINT_SPEEDS,
     params: MujocoParams = DEFAULT_PARAMS,
+    payload_geom: bool = False,
 ) -> mujoco.MjModel:
     """Compile the MuJoCo model of ``arm`` (see :func:`build_spec` for the arguments and errors).
 
     The model's joints ``q1..q4`` (qpos order = joint order; slides in metres), actuators ``servo_q1..q4``
     (intvelocity: ``ctrl`` in rad/s or m/s, ``act`` the position target) and site ``tip``.
     """
-    return build_spec(arm, timestep=timestep, joint_speeds=joint_speeds, params=params).compile()
+    return build_spec(arm, timestep=timestep, joint_speeds=joint_speeds, params=params,
+                      payload_geom=payload_geom).compile()
 
 
 # ============================================================================================== backend
@@ -496,6 +574,7 @@ class MujocoBackend:
         timestep: float = DEFAULT_TIMESTEP,
         *,
         params: MujocoParams = DEFAULT_PARAMS,
+        payload_geom: bool = False,
     ):
         if not (math.isfinite(control_period) and control_period > 0):
             raise ValueError(f"control_period = {control_period!r} s must be finite and > 0")
@@ -513,7 +592,8 @@ class MujocoBackend:
         self.frame_skip = int(frame_skip)
         self.joint_speeds = np.array(joint_speeds, dtype=np.float64)
         self.params = params
-        self.model = build_model(arm, timestep=timestep, joint_speeds=self.joint_speeds, params=params)
+        self.model = build_model(arm, timestep=timestep, joint_speeds=self.joint_speeds, params=params,
+                                 payload_geom=payload_geom)
         self.data = mujoco.MjData(self.model)
         self._ctrl_scale = self.joint_speeds * _TO_SI  # action -> ctrl (rad/s, m/s)
         self._ctrl_scale_list = self._ctrl_scale.tolist()
@@ -524,17 +604,20 @@ class MujocoBackend:
         self._limited = arm.limited_mask
         self._wrap = [i for i in range(N_JOINTS) if arm.continuous[i]]
         self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
-        #: The servos' static gravity sag (:class:`GravitySag`) of the design (``plant_mass_scale`` 1: what a
-        #: controller knows, not the perturbed plant).
-        design = self.model if params.plant_mass_scale == 1.0 else build_model(
-            arm, timestep=timestep, joint_speeds=self.joint_speeds, params=replace(params, plant_mass_scale=1.0))
+        #: The servos' static gravity sag (:class:`GravitySag`) of the design (what a controller knows, not the
+        #: plant: :meth:`MujocoParams.design`).
+        design = self.model if params.model_is_design else build_model(
+            arm, timestep=timestep, joint_speeds=self.joint_speeds, params=params.design())
         self.gravity_sag = GravitySag(design, arm)
+        #: The plant's own sag (an oracle's knowledge: :meth:`plant_settled_joints`).
+        self.plant_sag = self.gravity_sag if params.model_is_design else GravitySag(self.model, arm)
         self.reset(np.clip(np.zeros(N_JOINTS), self._lo, self._hi))
 
     @classmethod
     def from_options(cls, arm: ArmSpec, control_period: float, joint_speeds: Sequence[float],
-                     options: dict | None = None) -> MujocoBackend:
-        """The backend of an env's ``mujoco_options``: ``timestep`` (s) and fields of :class:`MujocoParams`.
+                     options: dict | None = None, *, payload_geom: bool = False) -> MujocoBackend:
+        """The backend of an env's ``mujoco_options``: ``timestep`` (s) and fields of :class:`MujocoParams`
+        (``payload_geom``: as :func:`build_spec`'s).
 
         Raises:
             ValueError: on an unknown option (listing the valid ones) and on the errors of the constructor.
@@ -546,7 +629,7 @@ class MujocoBackend:
         if unknown:
             raise ValueError(f"unknown mujoco_options {unknown}; valid: {valid}")
         return cls(arm, control_period=control_period, joint_speeds=tuple(joint_speeds), timestep=float(timestep),
-                   params=MujocoParams(**options))
+                   params=MujocoParams(**options), payload_geom=payload_geom)
 
     # ------------------------------------------------------------------ commands
     def reset(self, q) -> None:
@@ -636,10 +719,27 @@ class MujocoBackend:
         """:meth:`targets` with q1 unwrapped (MuJoCo's own value)."""
         return self.data.act[:N_JOINTS] * _FROM_SI
 
-    def settled_joints(self) -> np.ndarray:
+    def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """Where the joints come to rest if the commands stop now (4,) [rad, mm, rad, mm]: the servo targets less
-        the static gravity sag at the current joints (:class:`GravitySag`), q1 wrapped. A new array."""
-        return self.targets() - self.gravity_sag(self.joints())
+        the design's static gravity sag (:class:`GravitySag`) at the joints ``q`` (default: the simulated ones;
+        the env passes what its encoders read), q1 wrapped. A new array."""
+        return self.targets() - self.gravity_sag(self.joints() if q is None else np.asarray(q, dtype=np.float64))
+
+    def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`settled_joints` with the plant's own sag instead of the design's: what only an oracle that knows
+        the plant (its masses, payload and servo gains) can compute; the same as :meth:`settled_joints` on the
+        design plant."""
+        return self.targets() - self.plant_sag(self.joints() if q is None else np.asarray(q, dtype=np.float64))
+
+    @property
+    def encoder_noise(self) -> np.ndarray:
+        """The encoders' noise std per joint (4,) [rad, mm, rad, mm] (zeros: exact)."""
+        return self.params.sensor_noise
+
+    @property
+    def observation_delay(self) -> int:
+        """Env steps by which the encoders' reading lags the joints (0 or 1)."""
+        return self.params.observation_delay
 
     def tip(self) -> np.ndarray:
         """Position (3,) of the ``tip`` site in mm (world frame), a new array."""
@@ -705,6 +805,8 @@ class MujocoBatch:
         self._hi = np.asarray(backend.arm.upper)[:, None]
         self._limited = np.asarray(backend.arm.limited_mask)
         self.gravity_sag = backend.gravity_sag
+        self.backends = [backend]  # the plants; sub-env k runs plants[plant_of[k]]
+        self.plant_of = np.zeros(self.num_envs, dtype=np.intp)
 
     def reset(self, idx: np.ndarray, q: np.ndarray) -> None:
         """Put simulations ``idx`` (k,) at rest at ``q`` (4, k) [rad, mm, rad, mm], servo targets at ``q``.
@@ -749,6 +851,23 @@ class MujocoBatch:
             q = self.joints()
         target = self.arm.wrap_rows(self._act.T * _FROM_SI[:, None])
         return target - self.gravity_sag(q)
+
+    def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`settled_joints` with each sub-env's plant's own sag (an oracle's knowledge), (4, N)."""
+        if q is None:
+            q = self.joints()
+        out = self.arm.wrap_rows(self._act.T * _FROM_SI[:, None])
+        for p, backend in enumerate(self.backends):
+            mine = self.plant_of == p
+            if mine.any():
+                out[:, mine] -= backend.plant_sag(q[:, mine])
+        return out
+
+    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each sub-env's encoder noise std (4, N) [rad, mm, rad, mm] and observation delay (N,) int."""
+        noise = np.stack([b.encoder_noise for b in self.backends])[self.plant_of].T
+        delay = np.array([b.observation_delay for b in self.backends], dtype=np.intp)[self.plant_of]
+        return noise, delay
 
     def data(self, k: int) -> mujoco.MjData:
         """Simulation ``k``'s whole MjData (a copy: for rendering or inspection)."""
@@ -839,6 +958,21 @@ class MujocoMixture:
             out[:, members] = part.settled_joints(q[:, members])
         return out
 
+    def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
+        """As :meth:`MujocoBatch.plant_settled_joints`, each plant with its own true sag."""
+        q = self.joints() if q is None else q
+        out = np.empty((N_JOINTS, self.num_envs))
+        for part, members in zip(self.parts, self.members):
+            out[:, members] = part.plant_settled_joints(q[:, members])
+        return out
+
+    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`MujocoBatch.encoders`."""
+        noise, delay = np.zeros((N_JOINTS, self.num_envs)), np.zeros(self.num_envs, dtype=np.intp)
+        for part, members in zip(self.parts, self.members):
+            noise[:, members], delay[members] = part.encoders()
+        return noise, delay
+
     def data(self, k: int) -> mujoco.MjData:
         """Sub-env ``k``'s MjData (a copy)."""
         return self.parts[int(self._plant[k])].data(int(self._local[k]))
@@ -851,6 +985,44 @@ class MujocoMixture:
         """Restore :meth:`get_state`."""
         for p, part in enumerate(self.parts):
             part.set_state(state[f"plant{p}"])
+
+
+class MujocoPool(MujocoBatch):
+    """N simulations over a pool of plants, each sub-env on the plant it drew at its episode's start.
+
+    The plants' models come from one spec with other parameters (:func:`build_spec`; with a payload in the pool,
+    every model has the payload geom), so ``mujoco.batch`` runs them side by side (``Batch.set_models``);
+    :meth:`assign` moves sub-envs to other plants (the vector env draws them from its RNG at every episode
+    start). The design's sag model is shared: the pool's plants differ only in their plant fields.
+
+    Args:
+        backends: One :class:`MujocoBackend` per plant (same arm, control period, joint speeds and design).
+        num_envs: N.
+        nthread: As :class:`MujocoBatch`.
+    """
+
+    def __init__(self, backends: Sequence[MujocoBackend], num_envs: int, nthread: int = 0):
+        if not backends:
+            raise ValueError("a plant pool needs at least one plant")
+        super().__init__(backends[0], num_envs, nthread)
+        self.backends = list(backends)
+        self._models = [b.model for b in self.backends]
+        self._batch.set_models([self._models[0]] * self.num_envs)
+
+    def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
+        """Sub-envs ``idx`` (k,) run on pool plants ``plants`` (k,) from now on (before their reset)."""
+        plants = np.asarray(plants, dtype=np.intp)
+        if plants.size and (plants.min() < 0 or plants.max() >= len(self.backends)):
+            raise ValueError(f"plant indices must be in [0, {len(self.backends)}), got {plants.tolist()}")
+        self.plant_of[np.asarray(idx, dtype=np.intp)] = plants
+        self._batch.set_models([self._models[p] for p in self.plant_of])
+
+    def get_state(self) -> dict:
+        return {**super().get_state(), "plant_of": self.plant_of.copy()}
+
+    def set_state(self, state: dict) -> None:
+        self.assign(np.arange(self.num_envs), state["plant_of"])
+        super().set_state({k: v for k, v in state.items() if k != "plant_of"})
 
 
 # ============================================================================================== rendering

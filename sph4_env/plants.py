@@ -1,0 +1,142 @@
+"""Plants other than the design: ranges to draw them from (domain randomisation) and named sets to evaluate on.
+
+A *plant* is a MuJoCo arm whose physics departs from the design its controller was made for, in the plant fields
+of :class:`~sph4_env.backends.mujoco.MujocoParams` (``plant_mass_scale``, ``payload_mass``,
+``plant_damping_scale``, ``plant_frictionloss``, ``plant_lag_scale``, ``encoder_noise_deg``, ``encoder_noise_mm``,
+``observation_delay``): the servos stay tuned to the design and the design's gravity-sag model is what a
+controller knows.
+
+* :class:`PlantDistribution` — uniform ranges of plant fields, the env's ``plant_distribution`` option: the single
+  env draws a plant at every reset (from its own RNG); the native vector env draws a fixed pool of ``pool`` plants
+  once (from ``seed``) and each sub-env takes one of them, again from the env's RNG, at every episode start.
+Named plant sets to evaluate on are :mod:`agents.evaluation.plants`'s.
+
+Units: the fields' own (kg, factors, fractions, degrees, mm, steps).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+
+__all__ = ["MODEL_PLANT_FIELDS", "PLANT_FIELDS", "PlantDistribution", "check_plant_field"]
+
+#: The MuJoCo parameters a plant may depart from its design in (``MujocoParams``' plant fields), and the value
+#: of each on the design.
+PLANT_FIELDS: Mapping[str, float] = MappingProxyType({
+    "plant_mass_scale": 1.0, "payload_mass": 0.0, "plant_damping_scale": 1.0, "plant_frictionloss": 0.0,
+    "plant_lag_scale": 1.0, "encoder_noise_deg": 0.0, "encoder_noise_mm": 0.0, "observation_delay": 0})
+#: The plant fields that change the MuJoCo model (the others change what the encoders report).
+MODEL_PLANT_FIELDS = ("plant_mass_scale", "payload_mass", "plant_damping_scale", "plant_frictionloss", "plant_lag_scale")
+
+
+#: What each plant field allows (beside being a finite number): its lower bound, whether the bound is included,
+#: and an exclusive upper bound (None: none); ``observation_delay`` is a whole number of steps.
+_ALLOWED = {"plant_mass_scale": (0.0, False, None), "payload_mass": (0.0, True, None),
+            "plant_damping_scale": (0.0, False, None), "plant_frictionloss": (0.0, True, 1.0),
+            "plant_lag_scale": (0.0, False, None), "encoder_noise_deg": (0.0, True, None),
+            "encoder_noise_mm": (0.0, True, None), "observation_delay": (0, True, 2)}
+
+
+def check_plant_field(name: str, value, where: str = "MujocoParams") -> None:
+    """``ValueError`` naming ``where``, the field and its range unless ``value`` is allowed for the plant field
+    ``name`` (the one definition: :class:`~sph4_env.backends.mujoco.MujocoParams` reads it too)."""
+    if name not in PLANT_FIELDS:
+        raise ValueError(f"{where}: {name!r} is not a plant field; plant fields are {list(PLANT_FIELDS)}")
+    low, inclusive, high = _ALLOWED[name]
+    if name == "observation_delay":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value not in (0, 1):
+            raise ValueError(f"{where}.{name} = {value!r} must be 0 or 1 (env steps)")
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not math.isfinite(value):
+        raise ValueError(f"{where}.{name} = {value!r} must be a finite number")
+    if value < low or (value == low and not inclusive):
+        raise ValueError(f"{where}.{name} = {value!r} must be {'>=' if inclusive else '>'} {low:g}")
+    if high is not None and value >= high:
+        raise ValueError(f"{where}.{name} = {value!r} must be < {high:g}")
+
+
+@dataclass(frozen=True)
+class PlantDistribution:
+    """Uniform ranges of plant fields; the fields not named keep the design's value.
+
+    Args:
+        ranges: ``{field: (low, high)}`` (``observation_delay``: whole steps, drawn as an integer in [low, high]).
+        pool: The native vector env's number of plants, drawn once (>= 1); the single env draws afresh each reset.
+        seed: Seed of the vector env's pool (>= 0).
+
+    Raises:
+        ValueError: an unknown field, a range that is not two finite numbers with low <= high, or a bad pool or
+            seed (each message names the value).
+    """
+
+    ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    pool: int = 32
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.ranges, Mapping) or not self.ranges:
+            raise ValueError(f"plant_distribution ranges = {self.ranges!r} must map plant fields to [low, high]")
+        checked = {}
+        for name, bounds in self.ranges.items():
+            if name not in PLANT_FIELDS:
+                raise ValueError(f"plant_distribution: {name!r} is not a plant field; plant fields are "
+                                 f"{list(PLANT_FIELDS)}")
+            try:
+                low, high = (float(v) for v in bounds)
+            except (TypeError, ValueError):
+                raise ValueError(f"plant_distribution {name} = {bounds!r} must be [low, high]") from None
+            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+                raise ValueError(f"plant_distribution {name} = {bounds!r} must be two finite numbers, low <= high")
+            for end in (low, high):  # every plant of the box must be valid
+                check_plant_field(name, round(end) if name == "observation_delay" else end, "plant_distribution")
+            checked[name] = (low, high)
+        object.__setattr__(self, "ranges", MappingProxyType(checked))
+        for name, value, low in (("pool", self.pool, 1), ("seed", self.seed, 0)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"plant_distribution {name} = {value!r} must be an integer >= {low}")
+
+    @classmethod
+    def from_option(cls, option) -> PlantDistribution | None:
+        """The env's ``plant_distribution`` option: ``None``, a :class:`PlantDistribution`, or a mapping
+        ``{"ranges": {...}, "pool": K, "seed": s}`` (or just the ranges, ``{field: [low, high], ...}``)."""
+        if option is None or isinstance(option, PlantDistribution):
+            return option
+        if not isinstance(option, Mapping):
+            raise ValueError(f"plant_distribution = {option!r} must be a mapping of plant fields to [low, high]")  # noqa: TRY004 - a config value
+        if "ranges" in option:
+            extra = sorted(set(option) - {"ranges", "pool", "seed"})
+            if extra:
+                raise ValueError(f"plant_distribution has unknown keys {extra}; valid: ['ranges', 'pool', 'seed']")
+            return cls(**option)
+        return cls(dict(option))
+
+    def as_option(self) -> dict:
+        """The mapping :meth:`from_option` reads back (for configs and reports)."""
+        return {"ranges": {k: list(v) for k, v in self.ranges.items()}, "pool": self.pool, "seed": self.seed}
+
+    @property
+    def has_payload(self) -> bool:
+        """Whether a drawn plant can carry a payload (its models then all get the payload geom)."""
+        return self.ranges.get("payload_mass", (0.0, 0.0))[1] > 0.0
+
+    def draw(self, rng: np.random.Generator, n: int | None = None) -> dict | list[dict]:
+        """One plant's fields (``n`` None) or a list of ``n``, drawn with ``rng``, as ``mujoco_options`` keys."""
+        count = 1 if n is None else int(n)
+        columns = {}
+        for name, (low, high) in self.ranges.items():
+            if name == "observation_delay":
+                columns[name] = rng.integers(round(low), round(high) + 1, size=count).tolist()
+            else:
+                columns[name] = rng.uniform(low, high, size=count).tolist()
+        plants = [{name: values[k] for name, values in columns.items()} for k in range(count)]
+        return plants[0] if n is None else plants
+
+    def pool_plants(self) -> list[dict]:
+        """The vector env's pool: :attr:`pool` plants drawn with :attr:`seed`."""
+        return self.draw(np.random.default_rng(self.seed), self.pool)
