@@ -311,6 +311,11 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         return self.simulation.settled_joints(None if self._encoders is None else self._reading)
 
     @property
+    def servo_readings(self) -> np.ndarray:
+        """What a servo-level controller reads, (8,): :attr:`commanded_joints`, then :attr:`joints` (the reading)."""
+        return np.concatenate([self.commanded_joints, self.joints])
+
+    @property
     def plant_settled_joints(self) -> np.ndarray:
         """:attr:`settled_joints` with this plant's own sag instead of the design's: an oracle's knowledge (a real
         controller cannot know its plant's masses, payload and servo gains); the same on the design plant."""

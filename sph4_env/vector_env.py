@@ -254,6 +254,17 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         """:attr:`settled_joints` with each sub-env's plant's own sag: an oracle's knowledge, (N, 4)."""
         return self.simulation.plant_settled_joints(self._read()).T.copy()
 
+    @property
+    def commanded_joints(self) -> np.ndarray:
+        """Where the actions so far have commanded every sub-env's joints, (N, 4): MuJoCo's servo targets, the joints
+        on the analytic backend (the single env's :attr:`~sph4_env.env.Sph4StraightPathEnv.commanded_joints`)."""
+        return self.simulation.targets().T.copy()
+
+    @property
+    def servo_readings(self) -> np.ndarray:
+        """What a servo-level controller reads, (N, 8): the commanded joints, then the joints read."""
+        return np.concatenate([self.simulation.targets(), self._read()]).T.copy()
+
     def _read(self) -> np.ndarray:
         """The joints (4, N) as the encoders read them at the last observation (the joints where they are exact)."""
         return self._q if self._encoders is None else self._encoders.reading

@@ -13,8 +13,14 @@
     farthest point of the segment one step can reach, exactly on the line where a step can be exact.
 ``paper_ik_servo``
     The same closed loop steered by where the joints will *settle* (``settled_joints``): a model-based classical
-    tracker under MuJoCo (it knows its own commands, the servo gains and the link masses); ``paper_ik`` on the
-    analytic backend.
+    tracker under MuJoCo (it knows its own commands, the servo gains and the link masses of the design);
+    ``paper_ik`` on the analytic backend.
+``paper_ik_adaptive``
+    ``paper_ik_servo`` with the sag estimated online from the servo error it measures (recursive least squares
+    over the exact sag basis: :mod:`agents.trackers.adaptive`): an adaptive classical tracker.
+``paper_ik_oracle``
+    ``paper_ik_servo`` on the true plant's settled joints (``plant_settled_joints``): what a tracker that knew the
+    arm would do, the per-plant limit of model-based tracking.
 
 Every one implements :class:`~agents.trackers.base.Tracker` (N arms acting on joints: a native vector env's
 sub-envs, or one env); :func:`make_tracker` builds any of them by name for an env's parameters and N arms, and
@@ -24,11 +30,12 @@ sub-envs, or one env); :func:`make_tracker` builds any of them by name for an en
 from __future__ import annotations
 
 from .adapter import EnvTracker
+from .adaptive import AdaptiveTracker
 from .base import STEERS_BY, Tracker
 from .clik import ClikTracker
 from .factory import TRACKERS, make_tracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 
-__all__ = ["STEERS_BY", "TRACKERS", "ClikTracker", "EnvTracker", "PaperIKTracker", "PlanTracker", "Tracker",
-           "make_tracker"]
+__all__ = ["STEERS_BY", "TRACKERS", "AdaptiveTracker", "ClikTracker", "EnvTracker", "PaperIKTracker", "PlanTracker",
+           "Tracker", "make_tracker"]

@@ -3,8 +3,9 @@
 A tracker is a batched policy on joint states: :meth:`Tracker.reset` hands some of its arms their tasks (the
 env's :class:`~sph4_env.tasks.Task` objects), :meth:`Tracker.act` maps the joints of all N arms to the env's
 actions. :attr:`Tracker.steers_by` names the joint reading it expects, an attribute both envs have:
-``"joints"`` (measured) or ``"settled_joints"`` (where the joints come to rest if the commands stop: MuJoCo's
-servo targets less the gravity sag). The same object serves a native vector env (:meth:`Tracker.reset_from`,
+``"joints"`` (measured), ``"settled_joints"`` (where the joints come to rest if the commands stop: MuJoCo's
+servo targets less the design's gravity sag), ``"plant_settled_joints"`` (the same with the plant's own sag: an
+oracle's) or ``"servo_readings"`` (the commanded joints and the joints read, (8,) per arm: an adaptive tracker's). The same object serves a native vector env (:meth:`Tracker.reset_from`,
 :meth:`Tracker.act_on`: imitation's experts, a residual policy's expert) and, through :class:`EnvTracker`, a
 single env (the evaluation's baselines, :class:`agents.trackers.adapter.EnvTracker`).
 """
@@ -23,7 +24,7 @@ __all__ = ["STEERS_BY", "Tracker"]
 
 #: The joint readings a tracker can steer by (attributes of both envs; (4,) on the single env, (N, 4) on the
 #: vector env).
-STEERS_BY = ("joints", "settled_joints")
+STEERS_BY = ("joints", "settled_joints", "plant_settled_joints", "servo_readings")
 
 
 class Tracker(ABC):

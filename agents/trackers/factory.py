@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .adaptive import AdaptiveTracker
 from .base import Tracker
 from .clik import ClikTracker
 from .paper_ik import PaperIKTracker
@@ -10,7 +11,7 @@ from .plan import PlanTracker
 __all__ = ["TRACKERS", "make_tracker"]
 
 #: The trackers by name (see :mod:`agents.trackers`).
-TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo")
+TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_oracle")
 
 
 def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
@@ -27,4 +28,6 @@ def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
         return ClikTracker(params, num_envs, **options)
     if name in PaperIKTracker.STEERS_BY:
         return PaperIKTracker(params, num_envs, name=name, **options)
+    if name == AdaptiveTracker.name:
+        return AdaptiveTracker(params, num_envs, **options)
     raise ValueError(f"unknown tracker {name!r}; trackers are {list(TRACKERS)}")

@@ -388,17 +388,20 @@ class PaperIKTracker(Tracker):
 
     ``paper_ik`` steers by the measured joints; ``paper_ik_servo`` by where they settle (``settled_joints``: under
     MuJoCo the servo targets less the design model's static gravity sag, so the targets run the exact line, the
-    lag stays along the path and the sag is fed forward; on the analytic backend the two are the same).
+    lag stays along the path and the sag is fed forward; on the analytic backend the two are the same);
+    ``paper_ik_oracle`` by where they settle on the true plant (``plant_settled_joints``: its own sag, an oracle's
+    knowledge of the plant).
 
     Args:
         params: The env's :class:`~sph4_env.params.EnvParams`.
         num_envs: N.
-        name: ``"paper_ik"`` or ``"paper_ik_servo"``.
+        name: ``"paper_ik"``, ``"paper_ik_servo"`` or ``"paper_ik_oracle"``.
         clik_options: Further :class:`~agents.trackers.clik.ClikConfig` fields of the CLIK fallback.
         **options: :class:`ClosedLoopTracker`'s own arguments (``grid``, ``lookahead``, ...).
     """
 
-    STEERS_BY: ClassVar[dict[str, str]] = {"paper_ik": "joints", "paper_ik_servo": "settled_joints"}
+    STEERS_BY: ClassVar[dict[str, str]] = {"paper_ik": "joints", "paper_ik_servo": "settled_joints",
+                                           "paper_ik_oracle": "plant_settled_joints"}
 
     def __init__(self, params, num_envs: int = 1, *, name: str = "paper_ik", clik_options: dict | None = None,
                  **options):

@@ -80,6 +80,10 @@ class BatchBackend(Protocol):
     def joints(self, out: np.ndarray | None = None) -> np.ndarray:
         """The joints (4, N), q1 wrapped: a new array, or written into ``out``."""
 
+    def targets(self) -> np.ndarray:
+        """Where the actions so far have commanded the joints (4, N), q1 wrapped (MuJoCo's servo targets); a new
+        array."""
+
     def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """Where the joints come to rest if the commands stop now (4, N), given the joints ``q`` (4, N; default:
         read now); a new array."""

@@ -130,6 +130,10 @@ class AnalyticBatch:
         out[...] = self._q
         return out
 
+    def targets(self) -> np.ndarray:
+        """Where the actions have commanded the joints (4, N): the joints themselves (no lag), a copy."""
+        return self._q.copy()
+
     def settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """Where the joints rest if the commands stop (4, N): the joints themselves (``q`` is ignored), a copy."""
         return self._q.copy()

@@ -852,6 +852,10 @@ class MujocoBatch:
         target = self.arm.wrap_rows(self._act.T * _FROM_SI[:, None])
         return target - self.gravity_sag(q)
 
+    def targets(self) -> np.ndarray:
+        """The servo targets (4, N) [rad, mm, rad, mm], q1 wrapped; a new array."""
+        return self.arm.wrap_rows(self._act.T * _FROM_SI[:, None])
+
     def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """:meth:`settled_joints` with each sub-env's plant's own sag (an oracle's knowledge), (4, N)."""
         if q is None:
@@ -956,6 +960,13 @@ class MujocoMixture:
         out = np.empty((N_JOINTS, self.num_envs))
         for part, members in zip(self.parts, self.members):
             out[:, members] = part.settled_joints(q[:, members])
+        return out
+
+    def targets(self) -> np.ndarray:
+        """As :meth:`MujocoBatch.targets`."""
+        out = np.empty((N_JOINTS, self.num_envs))
+        for part, members in zip(self.parts, self.members):
+            out[:, members] = part.targets()
         return out
 
     def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
