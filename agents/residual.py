@@ -13,11 +13,12 @@ under dynamics its lag and sag, which a kinematic tracker cannot see.
 * :class:`ResidualWrapper`: the ``gymnasium.Wrapper`` of one env, for using a residual policy outside SB3's
   VecEnvs. The evaluation's :class:`agents.evaluation.agents.ModelAgent` adds the expert itself.
 
-The expert is ``paper_ik`` (the tracker steered by the measured joints) or ``paper_ik_servo`` (steered by where the
-joints settle: MuJoCo's servo targets less the model's gravity sag; see :mod:`agents.trackers`). Both
-are the same function on the analytic backend. A ``paper_ik_servo`` policy also sees the servo state its expert
-steers by: ``(settled − measured joints) / step_size`` (:func:`servo_error`, four more inputs after the expert's
-action; zeros on the analytic backend), the lag and sag a correction has to lead.
+The expert is ``paper_ik`` (the tracker steered by the measured joints), ``paper_ik_servo`` (steered by where the
+joints settle: MuJoCo's servo targets less the design's gravity sag) or ``paper_ik_adaptive`` (the same with the sag
+estimated online; see :mod:`agents.trackers`). All are the same function on the analytic backend. A policy on a
+servo-steered expert also sees the state its expert steers by: ``(reference − measured joints) / step_size``
+(:func:`servo_error` of :meth:`~agents.trackers.Tracker.reference`, four more inputs after the expert's action;
+zeros on the analytic backend), the lag and sag a correction has to lead.
 
 Config: ``policy.residual: paper_ik | paper_ik_servo`` and ``policy.residual_scale`` (:mod:`agents.training.config`).
 """
@@ -38,7 +39,7 @@ __all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "
            "residual_space", "servo_error", "single_env_inputs", "zero_actor_output"]
 
 #: The experts a residual policy can sit on (the names ``policy.residual`` takes).
-RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo")
+RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive")
 
 
 def _check_expert(expert: str) -> None:
@@ -54,9 +55,9 @@ def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float) 
 
 def extra_inputs(expert: str) -> int:
     """How many inputs a residual policy on ``expert`` adds to its observation: the expert's action (4), and for
-    ``paper_ik_servo`` the servo error (4)."""
+    the servo-steered experts (``paper_ik_servo``, ``paper_ik_adaptive``) the servo error (4)."""
     _check_expert(expert)
-    return 8 if expert == "paper_ik_servo" else 4
+    return 4 if expert == "paper_ik" else 8
 
 
 def servo_error(settled: np.ndarray, q: np.ndarray, step_size) -> np.ndarray:
@@ -67,13 +68,13 @@ def servo_error(settled: np.ndarray, q: np.ndarray, step_size) -> np.ndarray:
     return (d / np.asarray(step_size, np.float64)).astype(np.float32)
 
 
-def expert_inputs(action: np.ndarray, state: np.ndarray, q: np.ndarray, settled: bool, step_size) -> np.ndarray:
+def expert_inputs(action: np.ndarray, reference: np.ndarray, q: np.ndarray, servo: bool, step_size) -> np.ndarray:
     """The residual policy's extra inputs (..., 4 or 8) float32 from its expert's ``action`` (..., 4): the action,
-    then with ``settled`` (a ``paper_ik_servo`` policy) the servo error of the joint ``state`` its expert steered by
-    against the measured joints ``q``."""
-    if not settled:
+    then with ``servo`` (a servo-steered expert) the servo error of the joints ``reference`` its expert steered by
+    (:meth:`~agents.trackers.Tracker.reference`) against the joints read ``q``."""
+    if not servo:
         return action.astype(np.float32)
-    return np.concatenate([action.astype(np.float32), servo_error(state, q, step_size)], axis=-1)
+    return np.concatenate([action.astype(np.float32), servo_error(reference, q, step_size)], axis=-1)
 
 
 def single_env_inputs(expert: EnvTracker, env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
@@ -82,8 +83,8 @@ def single_env_inputs(expert: EnvTracker, env: gym.Env) -> tuple[np.ndarray, np.
     state = expert.joint_state(env)
     action = np.asarray(expert.act(None, env), dtype=np.float64)
     u = env.unwrapped
-    return action, expert_inputs(action, state, u.joints, expert.tracker.steers_by == "settled_joints",
-                                 u.params.step_size)
+    reference = expert.tracker.reference(state[None])[0]
+    return action, expert_inputs(action, reference, u.joints, expert.tracker.name != "paper_ik", u.params.step_size)
 
 
 def residual_space(space: spaces.Box, extra: int = 4) -> spaces.Box:
@@ -124,7 +125,7 @@ class ResidualVecEnv(VecEnvWrapper):
             raise ValueError(f"residual scale = {scale} must be > 0")
         super().__init__(venv, observation_space=residual_space(venv.observation_space, extra_inputs(expert)))
         self.scale = float(scale)
-        self.settled = expert == "paper_ik_servo"
+        self.servo = expert != "paper_ik"
         self.extra = extra_inputs(expert)
         adapter, inner = find_native(venv), venv
         while not isinstance(inner, DummyVecEnv) and hasattr(inner, "venv"):
@@ -165,7 +166,7 @@ class ResidualVecEnv(VecEnvWrapper):
             return np.concatenate([obs, np.stack([inputs for _, inputs in pairs])], axis=1)
         state = getattr(self.native, self.batch.steers_by)
         self._expert_action = np.asarray(self.batch.act(state), dtype=np.float64)
-        inputs = expert_inputs(self._expert_action, state, self.native.joints, self.settled,
+        inputs = expert_inputs(self._expert_action, self.batch.reference(state), self.native.joints, self.servo,
                                self.native.params.step_size)
         return np.concatenate([obs, inputs], axis=1)
 
@@ -198,7 +199,6 @@ class ResidualWrapper(gym.Wrapper):
         if not scale > 0.0:
             raise ValueError(f"residual scale = {scale} must be > 0")
         super().__init__(env)
-        self.settled = expert == "paper_ik_servo"
         self.observation_space = residual_space(env.observation_space, extra_inputs(expert))
         self.scale = float(scale)
         self.expert = EnvTracker(expert)

@@ -20,7 +20,8 @@ case. ``--json`` prints ``{"agents": {"<name>": {metric: value}}, "n_tasks", "ba
 "success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length"}]`` and ``"dominated_by"`` to the
 JSON. ``--trackable-only`` keeps the tasks that can be followed along the whole segment (the held-out benchmark:
 ``--n-tasks 400 --seed 99 --trackable-only``); ``--mujoco-options "{servo_lag: 0.05}"`` perturbs the
-plant for every agent. ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
+plant for every agent; ``--plants FILE`` runs every agent on every plant of a named set (a per-plant table and
+``robustness.png``; ``configs/plants/evaluation.yaml`` ships one). ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
 mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
 stderr and exit status 2.
 
@@ -40,6 +41,7 @@ import yaml
 
 from agents.cli import ArgumentParser, main_guard
 from agents.evaluation import BASELINES, DEFAULT_BASELINES, DEFAULT_N_TASKS, DEFAULT_SEED, evaluate, load_tasks
+from agents.evaluation.plants import load_plants
 
 
 def _yaml_mapping(text: str) -> dict:
@@ -84,6 +86,10 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--mujoco-options", type=_yaml_mapping, default=None, metavar="YAML",
                    help='merged over the env\'s mujoco_options for every agent, e.g. "{servo_lag: 0.05, '
                         'plant_mass_scale: 1.5}" (a perturbed plant: sph4_env.backends.mujoco.MujocoParams)')
+    p.add_argument("--plants", type=Path, default=None, metavar="FILE",
+                   help="run every agent on every plant of FILE (a YAML list of {name, mujoco_options}; MuJoCo): a "
+                        "per-plant table in eval.md, robustness.png, each plant's report in plants/<name>/ "
+                        "(e.g. configs/plants/evaluation.yaml)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON to stdout")
     return p
 
@@ -99,7 +105,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
                           force=args.force, seed=args.seed, n_tasks=args.n_tasks, plots=not args.no_plots,
                           device=args.device, progress=sys.stderr, frontier=args.frontier,
                           animations=args.animations, trackable_only=args.trackable_only,
-                          mujoco_options=args.mujoco_options)
+                          mujoco_options=args.mujoco_options,
+                          plants=load_plants(args.plants) if args.plants else None)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -91,7 +91,7 @@ def test_a_zero_residual_policy_is_exactly_its_expert(tmp_path):
 def test_the_config_refuses_a_residual_with_imitation_or_an_unknown_expert():
     with pytest.raises(train.ConfigError, match="policy.residual = 'paper_ik' needs bc.enabled = false"):
         residual_config(bc={"enabled": True})
-    with pytest.raises(train.ConfigError, match=r"policy.residual = 'clik' must be one of \[None, 'paper_ik', 'paper_ik_servo'\]"):
+    with pytest.raises(train.ConfigError, match=r"policy.residual = 'clik' must be one of \[None, 'paper_ik', 'paper_ik_servo', 'paper_ik_adaptive'\]"):
         residual_config(policy={"residual": "clik"})
     with pytest.raises(train.ConfigError, match=r"policy.residual_scale = 0.0 is outside the allowed range"):
         residual_config(policy={"residual_scale": 0.0})

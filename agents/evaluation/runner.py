@@ -11,7 +11,7 @@ from typing import IO
 import numpy as np
 
 from agents.errors import UserError
-from agents.evaluation.agents import DEFAULT_BASELINES, build_agents, read_run_config
+from agents.evaluation.agents import DEFAULT_BASELINES, ModelAgent, build_agents, read_run_config
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
 from agents.evaluation.frontier import (
     FRONTIER_SPEEDS,
@@ -21,7 +21,9 @@ from agents.evaluation.frontier import (
     frontier_points,
     plot_frontier,
 )
+from agents.evaluation.plants import Plant
 from agents.evaluation.report import animate_episode, plot_case, report_folder, write_report
+from agents.evaluation.robustness import evaluate_plants, optimality_gap, optimality_gap_markdown, write_plants_report
 from agents.evaluation.tasks import (
     DEFAULT_N_TASKS,
     DEFAULT_SEED,
@@ -30,6 +32,7 @@ from agents.evaluation.tasks import (
     default_tasks,
     trackable_tasks,
 )
+from agents.trackers import EnvTracker
 from sph4_env.files import atomic_write_text
 
 __all__ = ["evaluate"]
@@ -47,7 +50,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              env_kwargs: Mapping | None = None, plots: bool = True, device: str = "cpu",
              title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
              frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False,
-             trackable_only: bool = False, mujoco_options: Mapping | None = None) -> dict:
+             trackable_only: bool = False, mujoco_options: Mapping | None = None,
+             plants: Sequence[Plant] | None = None) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -77,13 +81,18 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             (:func:`~agents.evaluation.tasks.trackable_tasks`).
         mujoco_options: Merged over the env settings' ``mujoco_options`` (e.g. ``{"servo_lag": 0.05,
             "plant_mass_scale": 1.5}``: a perturbed plant for every agent, models included).
+        plants: Named plants (:func:`~agents.evaluation.plants.load_plants`): every agent runs on every plant (MuJoCo),
+            ``eval.md`` is the per-plant table (:mod:`agents.evaluation.robustness`), each plant's own report goes
+            to ``plants/<name>/``, and ``robustness.png`` draws the deviations against the plants.
 
     Returns:
         ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``, with
         ``frontier`` also ``"frontier": [{"agent", "cartesian_speed", "success_rate", "mean_deviation_mm",
         "max_deviation_mm", "episode_length"}]`` (models first, then the classical points) and
         ``"dominated_by": {model: {"mean_deviation_mm": [labels], "max_deviation_mm": [labels]}}``; the result
-        is deterministic for a given seed and task set.
+        is deterministic for a given seed and task set. With ``plants``: ``{"plants": {plant: {agent: metrics}},
+        "n_tasks", "backend", "seed", "report"}``. On the analytic backend with models, also ``"optimality_gap":
+        {model: {"return_gap", "mean_deviation_gap_mm", "steps_ratio"}}`` against ``paper_ik``.
 
     Raises:
         UserError: nothing to evaluate; :class:`~agents.errors.ReportExistsError`;
@@ -112,12 +121,24 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         check_tasks(list(tasks), env_kwargs)
     if trackable_only:
         tasks = trackable_tasks(list(tasks), env_kwargs)
+    if plants is not None:
+        if (backend or env_kwargs.get("backend") or "analytic") != "mujoco" and backend is not None:
+            raise UserError(f"plants run on MuJoCo: drop --backend {backend} (or give --backend mujoco)")
+        backend, env_kwargs = "mujoco", {**env_kwargs, "backend": "mujoco"}
     try:  # bad env settings (a mujoco option, a backend) are the user's one-line mistake, before any episode
         make_eval_env(env_kwargs, backend).close()
     except (TypeError, ValueError) as err:
         raise UserError(f"env settings {env_kwargs} (backend {backend}): {err}") from None
     default_out = Path(models[0]).parent / "eval" if models else Path("eval")
     out = report_folder(out, default_out, force=force)
+    if plants is not None:
+        per_plant = evaluate_plants(agents, tasks, plants, env_kwargs=env_kwargs, seed=seed, out=out, title=title,
+                                    progress=progress)
+        note = (f"{len(tasks)} tasks{' (trackable only)' if trackable_only else ''}, MuJoCo, {len(plants)} plants, "
+                f"seed {seed}; agents: {', '.join(a.name for a in agents)}.")
+        files = write_plants_report(per_plant, plants, out, title=title, note=note, plot=plots)
+        return {"plants": per_plant, "n_tasks": len(tasks), "backend": "mujoco", "seed": seed,
+                "report": str(files["markdown"])}
     results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
     backend_name = backend or env_kwargs.get("backend") or "analytic"
     note = (f"{len(tasks)} tasks{' (trackable only)' if trackable_only else ''}, backend {backend_name}"
@@ -128,6 +149,15 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
     summary = {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
                "backend": backend_name, "seed": seed, "report": str(files["markdown"])}
+    model_names = [a.name for a in agents if isinstance(a, ModelAgent)]
+    if backend_name == "analytic" and model_names:  # the exact tracker is the optimum here: each model's gap to it
+        metrics = dict(summary["agents"])
+        if "paper_ik" not in metrics:
+            metrics.update({n: r["metrics"] for n, r in run_agents([EnvTracker("paper_ik")], tasks, env_kwargs=env_kwargs,
+                                                                    backend=backend, seed=seed).items()})
+        summary["optimality_gap"] = optimality_gap(metrics, model_names)
+        atomic_write_text(files["markdown"], files["markdown"].read_text()
+                          + optimality_gap_markdown(summary["optimality_gap"]))
     if animations:
         _paper_case_animations(agents, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
     if frontier:
@@ -140,7 +170,6 @@ def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Map
               env_kwargs: Mapping, backend: str | None, seed: int, speeds: Sequence[float], plots: bool,
               progress: bool | IO[str], backend_name: str) -> dict:
     """Run the classical frontier beside the evaluated agents; append its section to eval.md, plot it."""
-    from agents.evaluation.agents import ModelAgent
 
     classical = frontier_agents(speeds, backend=backend_name)
     todo = [a for a in classical if a.name not in results]

@@ -115,6 +115,11 @@ class AdaptiveTracker(Tracker):
         """The estimated settled joints (N, 4): the targets less the estimated sag at ``q``."""
         return targets - np.einsum("njk,nk->nj", self.theta[:, :, _N_LAG:], self._basis(q))
 
+    def reference(self, readings: np.ndarray) -> np.ndarray:
+        """The estimated settled joints (N, 4) of ``readings`` (N, 8), with the estimate as it stands."""
+        readings = np.asarray(readings, dtype=np.float64)
+        return self.settled(readings[:, :4], readings[:, 4:])
+
     def act(self, readings: np.ndarray) -> np.ndarray:
         readings = np.asarray(readings, dtype=np.float64)
         if readings.shape != (self.num_envs, 8):

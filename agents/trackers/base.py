@@ -49,6 +49,11 @@ class Tracker(ABC):
         """Actions (N, 4) in [-1, 1] (fractions of the joint speeds, float64) for the joints ``q`` (N, 4)
         [rad, mm, rad, mm] of all arms, read as :attr:`steers_by` says."""
 
+    def reference(self, state: np.ndarray) -> np.ndarray:
+        """The joints (N, 4) the tracker's law steered by for the reading ``state`` of its last :meth:`act`: the
+        reading itself, unless the tracker derives them (an adaptive tracker's estimated settled joints)."""
+        return np.asarray(state, dtype=np.float64)
+
     # ------------------------------------------------------------------ the envs' side
     def reset_from(self, venv, idx: Sequence[int]) -> None:
         """Take up the current tasks of sub-envs ``idx`` of a native vector env."""

@@ -1,0 +1,120 @@
+"""Every agent on every plant of a named set, and the learned trackers' gap to the exact one on the analytic backend.
+
+* :func:`evaluate_plants` runs the agents on the same tasks once per plant (:mod:`agents.evaluation.plants`: each
+  plant's ``mujoco_options`` over the env's); :func:`plants_markdown` tabulates success, mean and largest deviation
+  and steps per plant and agent, with each agent's mean deviation over the oracle's (``paper_ik_oracle``, the
+  tracker that knows the plant) where the oracle ran; :func:`plot_robustness` draws the deviations against the
+  plants, one line per agent.
+* :func:`optimality_gap`: on the analytic backend ``paper_ik`` follows the line exactly at the speed limit, the
+  optimum on deviation and pace; each learned model's gap to it in return, mean deviation and steps per episode.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from agents.evaluation.episodes import run_agents
+from agents.evaluation.plants import Plant
+from agents.evaluation.report import save_png, write_report
+from sph4_env.files import atomic_write_text
+
+__all__ = ["ORACLE", "PLANT_METRICS", "evaluate_plants", "optimality_gap", "optimality_gap_markdown",
+           "plants_markdown", "plot_robustness", "write_plants_report"]
+
+#: The tracker the others are compared with on each plant.
+ORACLE = "paper_ik_oracle"
+#: The metrics of the per-plant table.
+PLANT_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length")
+
+
+def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence[Plant], *, env_kwargs: Mapping,
+                    seed: int, out: Path, title: str, progress=False) -> dict[str, dict[str, dict]]:
+    """``{plant: {agent: metrics}}``: the agents on ``tasks`` on each plant (MuJoCo), each plant's own report
+    (:func:`~agents.evaluation.report.write_report`) in ``out/plants/<name>/``."""
+    results = {}
+    for plant in plants:
+        kwargs = {**env_kwargs, "backend": "mujoco",
+                  "mujoco_options": {**(env_kwargs.get("mujoco_options") or {}), **plant.mujoco_options}}
+        ran = run_agents(agents, tasks, env_kwargs=kwargs, backend="mujoco", seed=seed, progress=progress)
+        write_report(ran, out / "plants" / plant.name, title=f"{title}: plant {plant.name}",
+                     note=f"{len(tasks)} tasks, MuJoCo, mujoco_options {dict(kwargs['mujoco_options'])}, seed {seed}.")
+        results[plant.name] = {name: res["metrics"] for name, res in ran.items()}
+    return results
+
+
+def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequence[Plant]) -> str:
+    """The per-plant table: a row per plant and agent (the oracle's ratio where it ran)."""
+    options = {p.name: dict(p.mujoco_options) for p in plants}
+    lines = ["## Every agent on every plant", "",
+             (f"Deviation ratio: the agent's mean deviation over `{ORACLE}`'s on the same plant (the tracker that knows "
+             "the plant)."), "",
+             "| plant | agent | success | mean deviation (mm) | mean largest (mm) | steps | mean dev. / oracle's |",
+             "|---|---|---|---|---|---|---|"]
+    for plant, agents in results.items():
+        oracle = agents.get(ORACLE, {}).get("mean_deviation_mm")
+        for name, m in agents.items():
+            ratio = f"{m['mean_deviation_mm'] / oracle:.2f}" if oracle else "—"
+            lines.append(f"| {plant} | {name} | {m['success_rate']:.4f} | {m['mean_deviation_mm']:.3f} | "
+                         f"{m['max_deviation_mm']:.3f} | {m['episode_length']:.1f} | {ratio} |")
+    lines += ["", "Plants: " + "; ".join(f"`{name}` {opts or '(the design)'}" for name, opts in options.items()), ""]
+    return "\n".join(lines)
+
+
+def plot_robustness(results: Mapping[str, Mapping[str, Mapping]], path: str | os.PathLike, *, title: str) -> Path:
+    """Mean and largest deviation against the plant, one line per agent (log scale), as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plants = list(results)
+    agents = list(next(iter(results.values())))
+    fig, axes = plt.subplots(1, 2, figsize=(max(9.0, 0.9 * len(plants) + 4.0), 4.2), sharex=True)
+    for ax, metric, label in zip(axes, ("mean_deviation_mm", "max_deviation_mm"),
+                                 ("mean deviation (mm)", "mean of episodes' largest deviation (mm)")):
+        for name in agents:
+            values = [results[p][name][metric] for p in plants]
+            ax.plot(range(len(plants)), values, marker="o", label=name, lw=2.0 if name == ORACLE else 1.4)
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.set_xticks(range(len(plants)), plants, rotation=35, ha="right")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def write_plants_report(results: Mapping[str, Mapping[str, Mapping]], plants: Sequence[Plant], out: Path, *,
+                        title: str, note: str, plot: bool) -> dict[str, Path]:
+    """``eval.md`` (the per-plant table), ``plants.json`` and (``plot``) ``robustness.png`` into ``out``."""
+    files = {"markdown": out / "eval.md", "json": out / "plants.json"}
+    atomic_write_text(files["markdown"], f"# {title}\n\n{note}\n\n" + plants_markdown(results, plants)
+                      + "\nEach plant's own report: `plants/<name>/eval.md`.\n")
+    atomic_write_text(files["json"], json.dumps(results, indent=1))
+    if plot:
+        files["plot"] = plot_robustness(results, out / "robustness.png", title=title)
+    return files
+
+
+def optimality_gap(metrics: Mapping[str, Mapping], models: Sequence[str], reference: str = "paper_ik") -> dict:
+    """Each model's gap to ``reference``: ``return_gap`` (reference's mean return less the model's),
+    ``mean_deviation_gap_mm`` (the model's less the reference's), ``steps_ratio`` (its steps per episode over the
+    reference's)."""
+    ref = metrics[reference]
+    return {m: {"return_gap": ref["mean_return"] - metrics[m]["mean_return"],
+                "mean_deviation_gap_mm": metrics[m]["mean_deviation_mm"] - ref["mean_deviation_mm"],
+                "steps_ratio": metrics[m]["episode_length"] / ref["episode_length"]} for m in models}
+
+
+def optimality_gap_markdown(gap: Mapping[str, Mapping], reference: str = "paper_ik") -> str:
+    lines = ["", f"## Optimality gap to `{reference}`", "",
+             (f"On the analytic backend `{reference}` follows the line exactly at the speed limit: the optimum on "
+             "deviation and pace. Gap of each learned model (0 return gap, 0 mm and 1.00 are the optimum)."), "",
+             "| model | return gap | mean deviation gap (mm) | steps ratio |", "|---|---|---|---|"]
+    for name, g in gap.items():
+        lines.append(f"| {name} | {g['return_gap']:.2f} | {g['mean_deviation_gap_mm']:.4f} | {g['steps_ratio']:.3f} |")
+    return "\n".join(lines) + "\n"
