@@ -3,10 +3,13 @@ normalised by the run's ``VecNormalize`` — built in this one place for trainin
 
 :class:`PolicyInput` is read from a run's config (:meth:`PolicyInput.from_config` for a training
 :class:`~agents.training.config.Config`, :meth:`PolicyInput.from_run_config` for the ``config.yaml`` beside a
-model): :attr:`~PolicyInput.features` (:mod:`agents.features`) and the residual expert
-(:mod:`agents.residual`). :meth:`PolicyInput.wrap` stacks the SB3 wrappers on a training or validation VecEnv
-(features first, then the residual: the expert's inputs come after the features); :meth:`PolicyInput.observe`
-builds the same input from one raw observation for the evaluation. The ``VecNormalize`` statistics go on top
+model): :attr:`~PolicyInput.features` (:mod:`agents.features`), the residual expert
+(:mod:`agents.residual`) and the :attr:`~PolicyInput.history` (memory: the last steps' inputs side by side).
+:meth:`PolicyInput.wrap` stacks the SB3 wrappers on a training or validation VecEnv (features first, then the
+residual: the expert's inputs come after the features; then the history, SB3's ``VecFrameStack``);
+:meth:`PolicyInput.observe` builds one step's input from one raw observation for the evaluation, and
+:meth:`PolicyInput.history_stack` the stack of them (SB3's ``StackedObservations``, the same class
+``VecFrameStack`` uses, so training and evaluation see the same history). The ``VecNormalize`` statistics go on top
 in both (:func:`agents.training.envs.make_train_env`, :class:`agents.evaluation.agents.ModelAgent`).
 """
 
@@ -16,11 +19,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
 
 from agents.features import PolicyFeatures
 from agents.residual import RESIDUAL_EXPERTS, ResidualVecEnv, extra_inputs
-from agents.sb3 import PolicyFeaturesVecEnv
+from agents.sb3 import HistoryVecEnv, PolicyFeaturesVecEnv
 
 __all__ = ["PolicyInput"]
 
@@ -33,24 +38,28 @@ class PolicyInput:
         features: The extra features appended to the observation (none enabled: the observation as it is).
         residual: The residual policy's expert (one of :data:`~agents.residual.RESIDUAL_EXPERTS`), or ``None``.
         residual_scale: The residual's share of the action range (> 0 with ``residual``).
+        history: Steps of input the policy sees at once (>= 1; 1: the present step only).
     """
 
     features: PolicyFeatures = field(default_factory=PolicyFeatures)
     residual: str | None = None
     residual_scale: float = 0.0
+    history: int = 1
 
     def __post_init__(self) -> None:
         if self.residual is not None and self.residual not in RESIDUAL_EXPERTS:
             raise ValueError(f"residual expert = {self.residual!r} is not one of {list(RESIDUAL_EXPERTS)}")
+        if not (isinstance(self.history, int) and self.history >= 1):
+            raise ValueError(f"history = {self.history!r} must be an integer >= 1")
 
     @classmethod
     def from_run_config(cls, run_cfg: Mapping) -> PolicyInput:
         """From a run's config as a mapping (its ``config.yaml``): ``policy.fine_features_mm``,
-        ``policy.joint_features``, ``policy.null_features``, ``policy.residual``, ``policy.residual_scale`` and
-        the ``env`` keys the features read."""
+        ``policy.joint_features``, ``policy.null_features``, ``policy.residual``, ``policy.residual_scale``,
+        ``policy.history`` (1 where a config predates it) and the ``env`` keys the features read."""
         policy = run_cfg.get("policy") or {}
         return cls(PolicyFeatures.from_run_config(policy, run_cfg.get("env") or {}), policy.get("residual"),
-                   float(policy.get("residual_scale") or 0.0))
+                   float(policy.get("residual_scale") or 0.0), int(policy.get("history") or 1))
 
     @classmethod
     def from_config(cls, cfg) -> PolicyInput:
@@ -62,9 +71,20 @@ class PolicyInput:
         """The residual expert's inputs after the features (0 without a residual)."""
         return 0 if self.residual is None else extra_inputs(self.residual)
 
-    def size(self, n_obs: int) -> int:
-        """Length of the policy's input for an env observation of ``n_obs`` values."""
+    def step_size(self, n_obs: int) -> int:
+        """Length of one step's input for an env observation of ``n_obs`` values."""
         return self.features.size(n_obs) + self.extra
+
+    def size(self, n_obs: int) -> int:
+        """Length of the policy's input (:attr:`history` steps of :meth:`step_size`)."""
+        return self.history * self.step_size(n_obs)
+
+    def history_stack(self, n_obs: int, num_envs: int = 1) -> StackedObservations:
+        """An empty stack of :attr:`history` steps' inputs for ``num_envs`` envs (``reset(input)`` at an
+        episode's start, then ``update(input, dones, infos)`` every step: SB3's ``VecFrameStack`` semantics)."""
+        n = self.step_size(n_obs)
+        space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
+        return StackedObservations(num_envs, self.history, space)
 
     def wrap(self, venv: VecEnv) -> VecEnv:
         """``venv`` (an SB3 VecEnv of the env's observations) as the policy sees it, before normalisation."""
@@ -72,11 +92,13 @@ class PolicyInput:
             venv = PolicyFeaturesVecEnv(venv, self.features)
         if self.residual is not None:
             venv = ResidualVecEnv(venv, self.residual_scale, self.residual)
+        if self.history > 1:
+            venv = HistoryVecEnv(venv, self.history)
         return venv
 
     def observe(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
-        """The input (..., :meth:`size`) float32 for raw observations ``obs`` (..., 24): the features appended,
-        then the residual expert's inputs (:func:`agents.residual.single_env_inputs`), unnormalised."""
+        """One step's input (..., :meth:`step_size`) float32 for raw observations ``obs`` (..., 24): the features
+        appended, then the residual expert's inputs (:func:`agents.residual.single_env_inputs`), unnormalised."""
         if self.features.enabled:
             obs = self.features(obs)
         if expert_inputs is not None:

@@ -5,6 +5,7 @@ SB3 (2.x) refuses a Gymnasium ``VectorEnv``, so :class:`SB3VecEnv` presents
 ``VecEnv`` API: per-env info dicts with ``terminal_observation``, ``TimeLimit.truncated`` and ``is_success``,
 as SB3's own ``DummyVecEnv`` gives them. :class:`PolicyFeaturesVecEnv` appends
 :class:`~agents.features.PolicyFeatures` to every observation, the terminal ones included.
+:class:`HistoryVecEnv` is SB3's ``VecFrameStack`` with its stack saved in a checkpoint.
 """
 
 from __future__ import annotations
@@ -15,13 +16,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStack
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from agents.features import PolicyFeatures
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
-__all__ = ["PolicyFeaturesVecEnv", "SB3VecEnv", "find_native"]
+__all__ = ["HistoryVecEnv", "PolicyFeaturesVecEnv", "SB3VecEnv", "find_native"]
 
 
 class SB3VecEnv(VecEnv):
@@ -124,6 +125,27 @@ class PolicyFeaturesVecEnv(VecEnvWrapper):
         for k, row in zip(ended, both[len(obs):]):
             infos[k]["terminal_observation"] = row
         return both[:len(obs)], rewards, dones, infos
+
+
+class HistoryVecEnv(VecFrameStack):
+    """The policy's input of the last ``n_stack`` steps side by side, newest last, zeros before an episode's
+    first step (SB3's ``VecFrameStack`` on a flat Box: observations ``(N, n_stack · n)``; the terminal
+    observations stacked the same way).
+
+    It adds what a resumed run needs: :meth:`get_wrapper_state` / :meth:`set_wrapper_state` save the stack in a
+    checkpoint (:mod:`agents.training.checkpoints`), so the first step after a resume sees the same history.
+    """
+
+    def get_wrapper_state(self) -> dict:
+        """The stack (a copy), for a checkpoint."""
+        return {"stacked_obs": self.stacked_obs.stacked_obs.copy()}
+
+    def set_wrapper_state(self, state: dict) -> None:
+        """Restore :meth:`get_wrapper_state`."""
+        saved = np.asarray(state["stacked_obs"])
+        if saved.shape != self.stacked_obs.stacked_obs.shape:
+            raise ValueError(f"a history of shape {saved.shape} does not fit this env's {self.stacked_obs.stacked_obs.shape}")
+        self.stacked_obs.stacked_obs = saved.copy()
 
 
 def find_native(venv: VecEnv) -> SB3VecEnv | None:

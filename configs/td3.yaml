@@ -25,6 +25,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     max_tries: 1000
     trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
   mujoco_options: null            # backend mujoco: timestep and sph4_env.backends.mujoco.MujocoParams fields; null = defaults
+  plant_distribution: null        # backend mujoco: a plant drawn per episode (sph4_env.plants.PlantDistribution; configs/ppo_mujoco_robust.yaml); null = the design
 
 ppo:                              # not read (train.algo: td3)
   learning_rate: 1.0e-4           # fine-tuning the clone
@@ -75,6 +76,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
   residual: null                  # residual learning on an expert (agents/residual.py: paper_ik); null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
+  history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 
 normalize:                        # VecNormalize (gamma = ppo.gamma)
   norm_obs: true

@@ -131,17 +131,34 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
       commands stop (the targets less the design model's gravity sag; the ``paper_ik_servo`` tracker steers
       by them). Rendering uses ``mujoco.Renderer`` (headless with ``MUJOCO_GL=egl``).
 
+    ## Plants
+    On MuJoCo the simulated arm may depart from the design its servos were tuned and its sag model fitted for,
+    through the plant fields of :class:`~sph4_env.backends.mujoco.MujocoParams` in ``mujoco_options``:
+    ``plant_mass_scale`` (every part's mass ×), ``payload_mass`` (kg at the tip), ``plant_damping_scale``,
+    ``plant_frictionloss`` (dry friction, a fraction of each servo's force limit), ``plant_lag_scale`` (the
+    servos ``s`` times slower than tuned; their sag ``s²`` larger), and on the measuring side
+    ``encoder_noise_deg`` / ``encoder_noise_mm`` (Gaussian noise on the joints read) and ``observation_delay``
+    (0 or 1 step). The encoders change what the env reports (the observation, :attr:`joints`,
+    :attr:`settled_joints`), never what it rewards: the reward, success and ``info`` read the true state.
+    ``plant_distribution`` draws a plant at every reset from the env's RNG
+    (:class:`~sph4_env.plants.PlantDistribution`: ``{"ranges": {field: [low, high]}, "design_probability": p}``;
+    ``info["plant"]`` at reset says which). :attr:`plant_settled_joints` is where the joints settle on this plant
+    (its own sag): what an oracle knows and a controller does not; :attr:`servo_readings` is what a servo-level
+    controller reads, the targets and the joints. The vector env draws its sub-envs' plants from a seeded pool.
+
     ## Arguments
     ``backend`` ("analytic" | "mujoco"), ``arm`` (an ArmSpec),
     ``reward_weights`` (RewardWeights or a dict of its fields), ``control_period`` (s),
     ``joint_speeds`` (4 values, rad/s and mm/s), ``success_tolerance`` (mm), ``task_distribution``
     (TaskDistribution or dict), ``observation_mode`` ("vector" | "goal"), ``render_mode``
-    ("rgb_array" | "human"), ``mujoco_options`` (dict, backend="mujoco" only; see Backends). An unknown
-    keyword is a ``TypeError`` listing the valid ones.
+    ("rgb_array" | "human"), ``mujoco_options`` (dict, backend="mujoco" only; see Backends and Plants),
+    ``plant_distribution`` (dict or PlantDistribution, backend="mujoco" only; see Plants). An unknown
+    keyword is a ``TypeError`` listing the valid ones; every value is checked, naming it and its range.
 
     ## Version History
     * v0: initial version (package 0.1.0). Package 0.2.0 moved the modules behind it (the CHANGELOG) and changed
-      nothing the env computes: the same dynamics, observation, reward and ``info`` keys for the same seed.
+      nothing the env computes: the same dynamics, observation, reward and ``info`` keys for the same seed; it
+      added the plant fields and ``plant_distribution`` (off by default: the design plant, as before).
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}

@@ -69,6 +69,10 @@ class PlantDistribution:
         ranges: ``{field: (low, high)}`` (``observation_delay``: whole steps, drawn as an integer in [low, high]).
         pool: The native vector env's number of plants, drawn once (>= 1); the single env draws afresh each reset.
         seed: Seed of the vector env's pool (>= 0).
+        design_probability: The chance that a field keeps the design's value instead of a draw from its range, each
+            field on its own (in [0, 1]; 0: every field drawn). A uniform box rarely comes near its corners, and a
+            real arm often departs from its design in one or two ways only: plants with no payload, no friction
+            or the tuned lag are then common.
 
     Raises:
         ValueError: an unknown field, a range that is not two finite numbers with low <= high, or a bad pool or
@@ -78,6 +82,7 @@ class PlantDistribution:
     ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     pool: int = 32
     seed: int = 0
+    design_probability: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.ranges, Mapping) or not self.ranges:
@@ -100,25 +105,32 @@ class PlantDistribution:
         for name, value, low in (("pool", self.pool, 1), ("seed", self.seed, 0)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ValueError(f"plant_distribution {name} = {value!r} must be an integer >= {low}")
+        p = self.design_probability
+        if isinstance(p, bool) or not isinstance(p, (int, float, np.floating)) or not 0.0 <= p <= 1.0:
+            raise ValueError(f"plant_distribution design_probability = {p!r} must be a number in [0, 1]")
+        object.__setattr__(self, "design_probability", float(p))
 
     @classmethod
     def from_option(cls, option) -> PlantDistribution | None:
         """The env's ``plant_distribution`` option: ``None``, a :class:`PlantDistribution`, or a mapping
-        ``{"ranges": {...}, "pool": K, "seed": s}`` (or just the ranges, ``{field: [low, high], ...}``)."""
+        ``{"ranges": {...}, "pool": K, "seed": s, "design_probability": p}`` (or just the ranges,
+        ``{field: [low, high], ...}``)."""
         if option is None or isinstance(option, PlantDistribution):
             return option
         if not isinstance(option, Mapping):
             raise ValueError(f"plant_distribution = {option!r} must be a mapping of plant fields to [low, high]")  # noqa: TRY004 - a config value
         if "ranges" in option:
-            extra = sorted(set(option) - {"ranges", "pool", "seed"})
+            valid = ["ranges", "pool", "seed", "design_probability"]
+            extra = sorted(set(option) - set(valid))
             if extra:
-                raise ValueError(f"plant_distribution has unknown keys {extra}; valid: ['ranges', 'pool', 'seed']")
+                raise ValueError(f"plant_distribution has unknown keys {extra}; valid: {valid}")
             return cls(**option)
         return cls(dict(option))
 
     def as_option(self) -> dict:
         """The mapping :meth:`from_option` reads back (for configs and reports)."""
-        return {"ranges": {k: list(v) for k, v in self.ranges.items()}, "pool": self.pool, "seed": self.seed}
+        return {"ranges": {k: list(v) for k, v in self.ranges.items()}, "pool": self.pool, "seed": self.seed,
+                "design_probability": self.design_probability}
 
     @property
     def has_payload(self) -> bool:
@@ -131,9 +143,13 @@ class PlantDistribution:
         columns = {}
         for name, (low, high) in self.ranges.items():
             if name == "observation_delay":
-                columns[name] = rng.integers(round(low), round(high) + 1, size=count).tolist()
+                values = rng.integers(round(low), round(high) + 1, size=count).tolist()
             else:
-                columns[name] = rng.uniform(low, high, size=count).tolist()
+                values = rng.uniform(low, high, size=count).tolist()
+            if self.design_probability > 0.0:  # drawn apart from the values, so p = 0 keeps the old stream
+                kept = rng.random(count) < self.design_probability
+                values = [PLANT_FIELDS[name] if k else v for k, v in zip(kept, values)]
+            columns[name] = values
         plants = [{name: values[k] for name, values in columns.items()} for k in range(count)]
         return plants[0] if n is None else plants
 

@@ -250,6 +250,13 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         return self.simulation.settled_joints(self._read()).T.copy()
 
     @property
+    def plants(self) -> list[dict]:
+        """Each sub-env's plant in its current episode: N dicts of plant fields (``mujoco_options`` keys), drawn
+        from ``plant_distribution``'s pool; ``{}`` for the plant of ``mujoco_options`` (no distribution)."""
+        pool = getattr(self.simulation, "plants", None)
+        return pool if pool is not None else [{} for _ in range(self.num_envs)]
+
+    @property
     def plant_settled_joints(self) -> np.ndarray:
         """:attr:`settled_joints` with each sub-env's plant's own sag: an oracle's knowledge, (N, 4)."""
         return self.simulation.plant_settled_joints(self._read()).T.copy()

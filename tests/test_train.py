@@ -80,15 +80,23 @@ class _Interrupt:
         return Interrupt()
 
 
-@pytest.mark.parametrize(("backend", "residual"), [("analytic", None), ("mujoco", None), ("analytic", "paper_ik"),
-                                                   ("mujoco", "paper_ik_servo")])
-def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path, backend, residual):
+#: A plant per episode from a pool of 3, for the robust recipe's resume.
+PLANTS = {"ranges": {"plant_mass_scale": [0.5, 2.0], "payload_mass": [0.0, 0.3], "plant_lag_scale": [1.0, 2.0]},
+          "pool": 3, "seed": 0}
+
+
+@pytest.mark.parametrize(("backend", "residual", "robust"), [
+    ("analytic", None, False), ("mujoco", None, False), ("analytic", "paper_ik", False),
+    ("mujoco", "paper_ik_servo", False), ("mujoco", "paper_ik_adaptive", True)])
+def test_resume_after_interrupt_equals_an_uninterrupted_run(tmp_path, backend, residual, robust):
     """Ctrl-C in the middle of a rollout, --resume to the same total: bit-identical policy, optimizer and stats.
 
     MuJoCo included: the native vector env's get_state/set_state carries the simulations' state; a residual
-    policy's expert (its per-env state and last action) is in the checkpoint too."""
+    policy's expert (its per-env state and last action) is in the checkpoint too; and with the robust recipe's
+    plant per episode and memory, each sub-env's plant and the policy's history (HistoryVecEnv's stack)."""
     cfg = tiny_config(train={"total_timesteps": 2048, "checkpoint_freq": 10**9}, normalize={"norm_reward": True},
-                      env={"backend": backend}, policy={"residual": residual})
+                      env={"backend": backend, "plant_distribution": PLANTS if robust else None},
+                      policy={"residual": residual, "history": 3 if robust else 1})
     straight = tmp_path / "straight"
     train.train(cfg, straight)
 
@@ -183,7 +191,8 @@ def test_unknown_config_keys_are_errors_naming_them(tmp_path):
     ("dagger.beta=2", r"dagger.beta = 2.0 is outside the allowed range \[0, 1\]"),
     ("policy.net_arch=[64, 0]", r"policy.net_arch = \[64, 0\] is outside the allowed range \[1, inf\)"),
     ("policy.activation=sigmoid", r"policy.activation = 'sigmoid' must be one of \['tanh', 'relu'\]"),
-    ("eval.final_baselines=[clik, rrt]", r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik', 'paper_ik', 'paper_ik_servo'\]"),
+    ("eval.final_baselines=[clik, rrt]", (r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik', 'paper_ik', "
+     r"'paper_ik_servo', 'paper_ik_adaptive', 'paper_ik_learned', 'paper_ik_oracle'\]")),
     ("env.control_period=0", r"config key env.control_period = 0.0 s must be finite and > 0"),
     ("env.joint_speeds=[1, 2, 3]", r"config key env.joint_speeds = .* must be 4 finite values > 0"),
     ("env.reward_weights.deviation=-1", r"env.reward_weights: reward weight deviation = -1 must be finite"),

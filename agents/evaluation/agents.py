@@ -107,11 +107,13 @@ class ModelAgent:
         #: The policy's input beyond the observation (agents.policy_input): its features and residual expert, from
         #: its config; the features only where the policy's input size says it was trained with them.
         self.input = configured
-        if n_obs == OBS_SIZE + configured.extra:
-            self.input = PolicyInput(PolicyFeatures(), configured.residual, configured.residual_scale)
+        if n_obs == configured.history * (OBS_SIZE + configured.extra):
+            self.input = PolicyInput(PolicyFeatures(), configured.residual, configured.residual_scale,
+                                     configured.history)
         elif configured.size(OBS_SIZE) != n_obs:
             config = path.parent / "config.yaml"
-            keys = "policy.fine_features_mm / policy.joint_features / policy.null_features / policy.residual"
+            keys = ("policy.fine_features_mm / policy.joint_features / policy.null_features / policy.residual / "
+                    "policy.history")
             raise RunDataError(
                 f"{path} takes {n_obs} observations; the env gives {OBS_SIZE} and "
                 + (f"{config}'s {keys} add {configured.size(OBS_SIZE) - OBS_SIZE}" if config.is_file() else
@@ -120,6 +122,10 @@ class ModelAgent:
         self.features, self.residual, self.residual_scale = (self.input.features, self.input.residual,
                                                              self.input.residual_scale)
         self._expert = EnvTracker(self.residual) if self.residual is not None else None
+        #: The last ``input.history`` steps' inputs (SB3's StackedObservations, as VecFrameStack in training);
+        #: emptied by :meth:`reset`.
+        self._history = self.input.history_stack(OBS_SIZE) if self.input.history > 1 else None
+        self._fresh = True
 
     @property
     def obs_rms(self):
@@ -130,6 +136,7 @@ class ModelAgent:
     def reset(self, env: gym.Env) -> None:
         if self._expert is not None:
             self._expert.reset(env)
+        self._fresh = True
 
     def _goal_observation(self, obs: np.ndarray, env: gym.Env) -> dict:
         """The goal-mode observation of a vector-mode env's state: ``obs`` and [tip | goal, start] / R (its
@@ -139,10 +146,16 @@ class ModelAgent:
         return data if self.vecnormalize is None else self.vecnormalize.normalize_obs(data)
 
     def normalize(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
-        """The policy's input for a raw observation (..., 24): :meth:`PolicyInput.observe
-        <agents.policy_input.PolicyInput.observe>` (features, then a residual policy's expert inputs), then
+        """The policy's input for a raw observation (24,): :meth:`PolicyInput.observe
+        <agents.policy_input.PolicyInput.observe>` (features, then a residual policy's expert inputs), the last
+        steps' of them with a history (this one the newest: call once per step, after :meth:`reset`), then
         VecNormalize's."""
         obs = self.input.observe(obs, expert_inputs)
+        if self._history is not None:  # one env's episode: the stack restarts at reset, as VecFrameStack's
+            step = obs.reshape(1, -1)
+            obs = (self._history.reset(step) if self._fresh else
+                   self._history.update(step, np.zeros(1, dtype=bool), [{}])[0])[0].copy()
+            self._fresh = False
         return obs if self.vecnormalize is None else self.vecnormalize.normalize_obs(obs)
 
     def act(self, obs: np.ndarray, env: gym.Env) -> np.ndarray:

@@ -80,7 +80,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         trackable_only: Keep only the tasks that can be followed along the whole segment
             (:func:`~agents.evaluation.tasks.trackable_tasks`).
         mujoco_options: Merged over the env settings' ``mujoco_options`` (e.g. ``{"servo_lag": 0.05,
-            "plant_mass_scale": 1.5}``: a perturbed plant for every agent, models included).
+            "plant_mass_scale": 1.5}``: a perturbed plant for every agent, models included). With it or ``plants``
+            the env settings' ``plant_distribution`` (a model trained on drawn plants) is dropped: the named plants
+            are run, not draws; without either it stays, and each episode runs on a plant drawn from it.
         plants: Named plants (:func:`~agents.evaluation.plants.load_plants`): every agent runs on every plant (MuJoCo),
             ``eval.md`` is the per-plant table (:mod:`agents.evaluation.robustness`), each plant's own report goes
             to ``plants/<name>/``, and ``robustness.png`` draws the deviations against the plants.
@@ -113,6 +115,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
                 warnings.warn(f"{m} was trained with other env settings than {models[0]}; evaluating all agents "
                               f"with those of {models[0]}", stacklevel=2)
     env_kwargs = dict(env_kwargs or {})
+    if (plants is not None or mujoco_options) and env_kwargs.get("plant_distribution") is not None:
+        # a model trained on drawn plants is evaluated on the plants named here, not on draws
+        env_kwargs["plant_distribution"] = None
     if mujoco_options:
         env_kwargs["mujoco_options"] = {**(env_kwargs.get("mujoco_options") or {}), **mujoco_options}
     if tasks is None:
@@ -142,7 +147,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
     results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
     backend_name = backend or env_kwargs.get("backend") or "analytic"
     note = (f"{len(tasks)} tasks{' (trackable only)' if trackable_only else ''}, backend {backend_name}"
-            f"{f', mujoco_options {dict(mujoco_options)}' if mujoco_options else ''}, seed {seed}; "
+            f"{f', mujoco_options {dict(mujoco_options)}' if mujoco_options else ''}"
+            f"{', a plant drawn per episode (plant_distribution)' if env_kwargs.get('plant_distribution') else ''}"
+            f", seed {seed}; "
             f"agents: {', '.join(results)}.")
     files = write_report(results, out, title=title, note=note)
     if plots:

@@ -18,6 +18,10 @@
 ``paper_ik_adaptive``
     ``paper_ik_servo`` with the sag estimated online from the servo error it measures (recursive least squares
     over the exact sag basis: :mod:`agents.trackers.adaptive`): an adaptive classical tracker.
+``paper_ik_learned``
+    ``paper_ik_servo`` with the sag inferred by a learned adaptation module from the last steps' servo errors and
+    commands (:mod:`agents.trackers.learned`, trained by :mod:`agents.adaptation` on plants drawn from a
+    distribution): a learned tracker with memory.
 ``paper_ik_oracle``
     ``paper_ik_servo`` on the true plant's settled joints (``plant_settled_joints``): what a tracker that knew the
     arm would do, the per-plant limit of model-based tracking.
@@ -34,8 +38,9 @@ from .adaptive import AdaptiveTracker
 from .base import STEERS_BY, Tracker
 from .clik import ClikTracker
 from .factory import TRACKERS, make_tracker
+from .learned import LearnedAdaptiveTracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 
-__all__ = ["STEERS_BY", "TRACKERS", "AdaptiveTracker", "ClikTracker", "EnvTracker", "PaperIKTracker", "PlanTracker",
-           "Tracker", "make_tracker"]
+__all__ = ["STEERS_BY", "TRACKERS", "AdaptiveTracker", "ClikTracker", "EnvTracker", "LearnedAdaptiveTracker",
+           "PaperIKTracker", "PlanTracker", "Tracker", "make_tracker"]

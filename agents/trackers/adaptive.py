@@ -11,8 +11,17 @@ read) is regressed, by recursive least squares, on
 where ``v_j`` are the commanded joint velocities of the last two steps (the servo's lag: a critically damped servo
 following a ramp trails it by about ``τ v``) and ``φ`` is the exact basis of this arm's gravity loads (the same one
 ``GravitySag`` fits: every plant of the arm, payload included, has its sag in it; only the coefficients change).
-The estimate starts at the design (the sag coefficients ``GravitySag.coef``, the lag ``servo_lag``) with a prior
-spread of :attr:`AdaptiveTracker.prior_scale` times the design's sag, and the settled joints it steers by are
+The estimate starts at the design (the sag coefficients ``GravitySag.coef``, the lag ``servo_lag``). Its prior
+spread is shaped by how a plant of this arm departs from its design: a sag is a load over a servo gain, so parts
+``m`` times heavier and servos ``s`` times slower scale the design's sag row ``c_j`` by ``m s²``, and a payload of
+``p`` kg at the tip adds ``p s²`` times the sag of one kilogram there (``u_j``, fitted once from the design with a
+payload). Per joint the prior covariance of the sag coefficients is therefore
+
+    Σ_j = σ_m² c_j c_jᵀ + σ_p² u_j u_jᵀ + (ε · |c_j|)² I
+
+(``mass_spread`` σ_m, ``payload_spread`` σ_p kg, ``prior_scale`` ε for whatever else a plant does): the estimate
+moves fast along the two directions the arm's physics allows and slowly elsewhere, so it settles within a few
+steps where an isotropic prior needs most of an episode. The settled joints it steers by are
 ``target − ĉ_j · φ(q)``. A joint whose target stands on its stop is not updated (the stop carries the load), nor
 is any in the first :data:`WARMUP` steps of an episode (the arm starts at rest on its targets, so it is still
 sagging into its load: the model above holds once the servo has settled). The estimate restarts at every task (a
@@ -37,6 +46,7 @@ from sph4_env.tasks import Task
 
 from .base import Tracker
 from .paper_ik import closed_loop_tracker
+from .sag import SagModels
 
 __all__ = ["AdaptiveTracker"]
 
@@ -53,7 +63,11 @@ class AdaptiveTracker(Tracker):
         params: The env's :class:`~sph4_env.params.EnvParams` (its ``mujoco_options`` give the design).
         num_envs: N.
         forgetting: RLS forgetting factor in (0, 1] (1: every step of the episode counts alike).
-        prior_scale: Prior standard deviation of the sag coefficients, relative to the design's (> 0).
+        mass_spread: Prior standard deviation of the factor on the design's sag (parts' mass times the servos'
+            slowness squared), >= 0.
+        payload_spread: Prior standard deviation of the payload (times the slowness squared), kg, >= 0.
+        prior_scale: Prior standard deviation of the sag coefficients in any other direction, relative to the
+            design's (> 0).
         noise_mm: Assumed measurement noise of the servo error, mm (or mrad), > 0: the RLS's noise variance.
         clik_options, **options: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
     """
@@ -61,9 +75,12 @@ class AdaptiveTracker(Tracker):
     name = "paper_ik_adaptive"
     steers_by = "servo_readings"
 
-    def __init__(self, params, num_envs: int = 1, *, forgetting: float = 1.0, prior_scale: float = 1.0,
-                 noise_mm: float = 0.2, clik_options: dict | None = None, **options):
+    def __init__(self, params, num_envs: int = 1, *, forgetting: float = 1.0, mass_spread: float = 2.0,
+                 payload_spread: float = 1.0, prior_scale: float = 0.1, noise_mm: float = 0.2,
+                 clik_options: dict | None = None, **options):
         for name, value, ok, allowed in (("forgetting", forgetting, 0.0 < forgetting <= 1.0, "in (0, 1]"),
+                                         ("mass_spread", mass_spread, mass_spread >= 0.0, ">= 0"),
+                                         ("payload_spread", payload_spread, payload_spread >= 0.0, ">= 0 kg"),
                                          ("prior_scale", prior_scale, prior_scale > 0.0, "> 0"),
                                          ("noise_mm", noise_mm, noise_mm > 0.0, "> 0 mm")):
             if not ok:
@@ -76,21 +93,22 @@ class AdaptiveTracker(Tracker):
         self.dynamic = params.backend == "mujoco"
         n, k = self.num_envs, _N_LAG + _N_SAG
         self._prior = np.zeros((4, k))
-        self._prior_var = np.ones((4, k))
+        self._prior_cov = np.broadcast_to(np.eye(k), (4, k, k)).copy()
         if self.dynamic:
-            from sph4_env.backends import make_backend
-
-            design = make_backend(params.replace(plant_distribution=None))  # the design: what the tracker knows
-            sag = design.gravity_sag.coef  # (4, 5) per basis function, internal units
+            models = SagModels(params)  # the design: what the tracker knows
+            sag, per_kg = models.design_coef, models.per_kg_coef  # (4, 5) per basis function, internal units
             self._prior[:, _N_LAG:] = sag
-            self._prior[:, 0] = design.params.servo_lag
+            self._prior[:, 0] = models.servo_lag
             scale = np.maximum(np.abs(sag), 1e-3 * np.abs(sag).max(axis=1, keepdims=True) + 1e-12)
-            self._prior_var[:, _N_LAG:] = (prior_scale * scale) ** 2
-            self._prior_var[:, :_N_LAG] = design.params.servo_lag ** 2
+            self._prior_cov[:, :_N_LAG, :_N_LAG] = np.eye(_N_LAG) * models.servo_lag ** 2
+            self._prior_cov[:, _N_LAG:, _N_LAG:] = (
+                mass_spread ** 2 * np.einsum("ja,jb->jab", sag, sag)
+                + payload_spread ** 2 * np.einsum("ja,jb->jab", per_kg, per_kg)
+                + np.einsum("ja,ab->jab", (prior_scale * scale) ** 2, np.eye(_N_SAG)))
         self.theta = np.zeros((n, 4, k))
         self.cov = np.zeros((n, 4, k, k))
         self._targets = np.zeros((n, 4))
-        self._velocity = np.zeros((n, 4))
+        self._velocity = np.zeros((n, 4, _N_LAG))  # the commanded velocities of the last _N_LAG steps, newest first
         self._age = np.zeros(n, dtype=np.intp)  # steps since the arm's task began
         self._lower, self._upper = self.arm.lower_array, self.arm.upper_array
         self._limited = np.asarray(self.arm.limited_mask)
@@ -100,7 +118,7 @@ class AdaptiveTracker(Tracker):
         q0 = np.array([t.q_initial for t in tasks]).reshape(-1, 4)
         self.law.reset(idx, q0, np.array([t.q_goal for t in tasks]).reshape(-1, 4))
         self.theta[idx] = self._prior
-        self.cov[idx] = np.eye(self._prior.shape[1]) * self._prior_var[:, None, :]
+        self.cov[idx] = self._prior_cov
         self._targets[idx] = q0
         self._velocity[idx] = 0.0
         self._age[idx] = 0
@@ -136,8 +154,8 @@ class AdaptiveTracker(Tracker):
         velocity = step / self.dt
         error = targets - q
         error[:, 0] = short_way(error[:, 0])
-        x = np.concatenate([velocity[:, :, None], self._velocity[:, :, None],
-                            np.broadcast_to(self._basis(q)[:, None, :], (self.num_envs, 4, _N_SAG))], axis=2)
+        history = np.concatenate([velocity[:, :, None], self._velocity[:, :, :-1]], axis=2)  # (N, 4, _N_LAG)
+        x = np.concatenate([history, np.broadcast_to(self._basis(q)[:, None, :], (self.num_envs, 4, _N_SAG))], axis=2)
         at_stop = self._limited & ((targets <= self._lower + 1e-9) | (targets >= self._upper - 1e-9))
         px = np.einsum("njab,njb->nja", self.cov, x)
         gain = px / (self.noise2 + np.einsum("nja,nja->nj", x, px))[..., None]  # noise2 (4,) per joint
@@ -146,5 +164,5 @@ class AdaptiveTracker(Tracker):
         self.theta += np.where(update[..., None], gain * innovation[..., None], 0.0)
         shrunk = (self.cov - np.einsum("nja,njb->njab", gain, px)) / self.forgetting
         self.cov = np.where(update[..., None, None], shrunk, self.cov)
-        self._targets, self._velocity = targets.copy(), velocity
+        self._targets, self._velocity = targets.copy(), history
         self._age += 1

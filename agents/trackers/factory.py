@@ -5,13 +5,15 @@ from __future__ import annotations
 from .adaptive import AdaptiveTracker
 from .base import Tracker
 from .clik import ClikTracker
+from .learned import LearnedAdaptiveTracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 
 __all__ = ["TRACKERS", "make_tracker"]
 
 #: The trackers by name (see :mod:`agents.trackers`).
-TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_oracle")
+TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_learned",
+                              "paper_ik_oracle")
 
 
 def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
@@ -30,4 +32,6 @@ def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
         return PaperIKTracker(params, num_envs, name=name, **options)
     if name == AdaptiveTracker.name:
         return AdaptiveTracker(params, num_envs, **options)
+    if name == LearnedAdaptiveTracker.name:
+        return LearnedAdaptiveTracker(params, num_envs, **options)
     raise ValueError(f"unknown tracker {name!r}; trackers are {list(TRACKERS)}")

@@ -114,6 +114,10 @@ class EnvConfig:
         "trackable_only": True})
     #: backend mujoco: ``timestep`` and fields of ``sph4_env.backends.mujoco.MujocoParams``; null = the defaults.
     mujoco_options: dict | None = None
+    #: backend mujoco: plants drawn per episode (``sph4_env.plants.PlantDistribution``: ``ranges`` of plant
+    #: fields as [low, high], ``pool``, ``seed``), in training, validation and the final report alike; null = the
+    #: design plant of mujoco_options every episode.
+    plant_distribution: dict | None = None
 
 
 @dataclass
@@ -195,6 +199,9 @@ class PolicyConfig:
     #: sees the expert's action, its output starts at 0; null: off. Needs no imitation (bc.enabled false).
     residual: str | None = _f(None, choices=(None, *RESIDUAL_EXPERTS))
     residual_scale: float = _f(0.25, low=0.0, high=2.0, low_open=True)  # of the full action range per joint
+    #: Memory: the policy sees its input of the last ``history`` steps, newest last (SB3's VecFrameStack; zeros
+    #: before an episode's first step). 1: the present step only.
+    history: int = _f(1, low=1, high=32)
 
 
 @dataclass
@@ -451,12 +458,18 @@ def _check(cfg: Config) -> None:
         if bad:
             raise ConfigError(f"config key offpolicy.her = true needs {', '.join(bad)} off (0 / false / null): goal "
                               "mode trains single goal envs on their own observations")
+        if cfg.policy.history != 1:
+            raise ConfigError(f"config key offpolicy.her = true needs policy.history = 1, got {cfg.policy.history} "
+                              "(HER relabels single goal observations)")
     if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
         raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
                           "clone); to train from scratch set both false (--no-imitation)")
     if cfg.policy.residual is not None and cfg.bc.enabled:
         raise ConfigError(f"config key policy.residual = {cfg.policy.residual!r} needs bc.enabled = false (the "
                           "residual policy starts as its expert; there is nothing to clone)")
+    if cfg.policy.history > 1 and cfg.bc.enabled:
+        raise ConfigError(f"config key policy.history = {cfg.policy.history} needs bc.enabled = false (the imitation "
+                          "warm start clones single-step inputs)")
     if cfg.policy.residual is not None and cfg.train.subproc:
         raise ConfigError("config key policy.residual needs train.subproc = false (the expert reads the native "
                           "batched env)")
@@ -464,6 +477,12 @@ def _check(cfg: Config) -> None:
         _check_mujoco_options(cfg, cfg.env.mujoco_options, f"env.mujoco_options = {cfg.env.mujoco_options!r}")
     if cfg.train.plant_variants is not None:
         _check_plant_variants(cfg)
+        if cfg.env.plant_distribution is not None:
+            raise ConfigError("config keys train.plant_variants and env.plant_distribution are two ways of "
+                              "randomising the plant: give one, not both")
+    if cfg.env.plant_distribution is not None and cfg.train.subproc:
+        raise ConfigError("config key env.plant_distribution needs train.subproc = false (the native env draws "
+                          "the sub-envs' plants from one pool)")
     if cfg.policy.null_features and not cfg.policy.joint_features:
         raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
     try:  # the expert's own validation, reported under the config keys

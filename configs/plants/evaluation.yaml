@@ -1,7 +1,9 @@
 # The plants every tracker is evaluated on (scripts/evaluate.py --plants configs/plants/evaluation.yaml).
 # Each plant departs from the design its servos and gravity-sag model were made for (sph4_env.plants: the
-# plant fields of MujocoParams). None of these is a plant of training: configs/ppo_mujoco_robust.yaml draws its
-# plants from ranges around them (configs/plants/training.yaml), and these are fixed points off that pool.
+# plant fields of MujocoParams): parts 0.5-2x the design's mass, a payload of 0-0.3 kg at the tip, servos 1-2x
+# slower than tuned, 3x the damping with dry friction, and combinations. None is a plant of training: the
+# learned trackers draw theirs from ranges around these (configs/adaptation/mujoco.yaml), a continuum that
+# holds none of these points.
 - name: design
   mujoco_options: {}
 - name: light-0.5

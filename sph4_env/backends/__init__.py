@@ -127,10 +127,10 @@ def make_batch(params: EnvParams, num_envs: int, plant_variants: Sequence[Mappin
     if dist is not None:
         if plant_variants:
             raise ValueError("give plant_variants or plant_distribution, not both")
+        plants = dist.pool_plants()
         backends = [MujocoBackend.from_options(params.arm, params.control_period, params.joint_speeds,
-                                               {**base, **plant}, payload_geom=dist.has_payload)
-                    for plant in dist.pool_plants()]
-        return MujocoPool(backends, num_envs)
+                                               {**base, **plant}, payload_geom=dist.has_payload) for plant in plants]
+        return MujocoPool(backends, num_envs, plants=plants)
     if not plant_variants:
         return MujocoBatch(make_backend(params), num_envs)
     backends = [MujocoBackend.from_options(params.arm, params.control_period, params.joint_speeds,

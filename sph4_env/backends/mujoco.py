@@ -82,7 +82,7 @@ imported: ``import mujoco`` picks its GL backend from that variable once.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Self
 
@@ -1010,13 +1010,23 @@ class MujocoPool(MujocoBatch):
         backends: One :class:`MujocoBackend` per plant (same arm, control period, joint speeds and design).
         num_envs: N.
         nthread: As :class:`MujocoBatch`.
+        plants: The plant fields each backend was built with (``mujoco_options`` keys), one dict per backend, for
+            :attr:`plants`; default: each backend's plant fields off the design.
     """
 
-    def __init__(self, backends: Sequence[MujocoBackend], num_envs: int, nthread: int = 0):
+    def __init__(self, backends: Sequence[MujocoBackend], num_envs: int, nthread: int = 0, *,
+                 plants: Sequence[Mapping] | None = None):
         if not backends:
             raise ValueError("a plant pool needs at least one plant")
         super().__init__(backends[0], num_envs, nthread)
         self.backends = list(backends)
+        if plants is None:
+            plants = [{f: getattr(b.params, f) for f, v in PLANT_FIELDS.items() if getattr(b.params, f) != v}
+                      for b in self.backends]
+        if len(plants) != len(self.backends):
+            raise ValueError(f"{len(plants)} plant dicts for {len(self.backends)} plants")
+        #: The pool's plants: the plant fields of each (dicts, mujoco_options keys).
+        self.pool = [dict(p) for p in plants]
         self._models = [b.model for b in self.backends]
         self._batch.set_models([self._models[0]] * self.num_envs)
 
@@ -1027,6 +1037,11 @@ class MujocoPool(MujocoBatch):
             raise ValueError(f"plant indices must be in [0, {len(self.backends)}), got {plants.tolist()}")
         self.plant_of[np.asarray(idx, dtype=np.intp)] = plants
         self._batch.set_models([self._models[p] for p in self.plant_of])
+
+    @property
+    def plants(self) -> list[dict]:
+        """Each sub-env's plant now (N dicts of plant fields; copies)."""
+        return [dict(self.pool[p]) for p in self.plant_of]
 
     def get_state(self) -> dict:
         return {**super().get_state(), "plant_of": self.plant_of.copy()}

@@ -1,0 +1,221 @@
+"""``paper_ik_learned``: the servo-steered closed loop with its plant's sag inferred by a learned adaptation module.
+
+``paper_ik_servo`` steers by the settled joints of the *design* (the servo targets less the design's gravity sag);
+on a plant that departs from the design (heavier parts, a payload, slower servos) those are wrong, and the
+oracle (``paper_ik_oracle``), which knows the plant, steers by the plant's own. A plant of this arm sags by
+``a · design sag(q) + b · sag of 1 kg at the tip(q)`` with ``a = m s²``, ``b = p s²`` (parts ``m`` times heavier, a
+payload of ``p`` kg, servos ``s`` times slower: :mod:`agents.trackers.sag`), so knowing the plant's sag is knowing
+two numbers that stay fixed through an episode. This tracker infers them from what it has seen of its arm so far,
+the way RMA's adaptation module infers the environment's extrinsics from a history of proprioception: a small MLP
+(:class:`SagEstimator`) reads the last ``history`` control steps of
+
+    [servo error less the design's sag (4), the commanded target step (4), cos q3, sin q3, q4 / 100 mm,
+     the design's sag (3: q2–q4), the sag of 1 kg at the tip (3), present]
+
+(:class:`SagHistory`; ``present`` is 0 for the slots before the episode's first step) and returns ``(â, b̂)``
+(before the first step, when nothing of the arm has been seen yet, the design's ``(1, 0)``); the closed loop (:class:`~agents.trackers.paper_ik.ClosedLoopTracker`) steers by ``targets − â · design sag(q) −
+b̂ · sag of 1 kg(q)``. The estimator is trained by regression on the plant's true ``(a, b)``, which a simulator
+knows, over plants drawn from a distribution and the states the tracker visits (DAgger: :mod:`agents.adaptation`).
+Inference is numpy (the weights are a ``.npz``; no torch at run time). On the analytic backend there is no sag:
+it is ``paper_ik``.
+
+Units: joints [rad, mm, rad, mm]; ``a`` a factor, ``b`` kg.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from sph4_env.arm import short_way
+from sph4_env.files import atomic_path
+from sph4_env.tasks import Task
+
+from .base import Tracker
+from .paper_ik import closed_loop_tracker
+from .sag import SagModels
+
+__all__ = ["DEFAULT_ESTIMATOR", "FEATURES", "LATENT", "LearnedAdaptiveTracker", "SagEstimator", "SagHistory"]
+
+#: The shipped estimator (``models/adaptation_mujoco/``), the tracker's default.
+DEFAULT_ESTIMATOR = Path(__file__).resolve().parents[2] / "models" / "adaptation_mujoco" / "estimator.npz"
+#: Inputs per step of history.
+FEATURES = 18
+#: The estimator's outputs: the plant's (a, b).
+LATENT = 2
+
+
+class SagHistory:
+    """The last ``history`` steps' inputs of N arms, newest last: ``(N, history · FEATURES)`` float64.
+
+    Args:
+        num_envs: N.
+        history: Steps kept (>= 1).
+        sag: The design's sag shapes (:class:`~agents.trackers.sag.SagModels`).
+    """
+
+    def __init__(self, num_envs: int, history: int, sag: SagModels):
+        self.num_envs, self.history, self.sag = int(num_envs), int(history), sag
+        self.buffer = np.zeros((self.num_envs, self.history, FEATURES))
+        self._targets = np.zeros((self.num_envs, 4))
+
+    def reset(self, idx: np.ndarray, q0: np.ndarray) -> None:
+        """Arms ``idx`` (k,) begin an episode at rest at ``q0`` (k, 4) with their targets there."""
+        self.buffer[idx] = 0.0
+        self._targets[idx] = q0
+
+    def push(self, targets: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Add the step read now (servo targets and joints (N, 4)); returns the inputs (N, history · FEATURES)."""
+        error = targets - q
+        error[:, 0] = short_way(error[:, 0])
+        step = targets - self._targets
+        step[:, 0] = short_way(step[:, 0])
+        self._targets = targets.copy()
+        design = self.sag.design_sag(q)
+        row = np.concatenate([error - design, step, np.cos(q[:, 2:3]), np.sin(q[:, 2:3]), q[:, 3:4] / 100.0,
+                              design[:, 1:], self.sag.per_kg_sag(q)[:, 1:], np.ones((self.num_envs, 1))], axis=1)
+        self.buffer[:, :-1] = self.buffer[:, 1:]
+        self.buffer[:, -1] = row
+        return self.buffer.reshape(self.num_envs, -1)
+
+
+class SagEstimator:
+    """An MLP ``inputs (N, history · FEATURES) -> (â, b̂) (N, 2)``: tanh hidden layers, a linear output, inputs and
+    outputs standardised with the training data's statistics. Numpy only.
+
+    Args:
+        weights: ``[(W, b), ...]`` per layer, ``W`` (n_in, n_out).
+        x_mean, x_std: The inputs' statistics (n_in,).
+        y_mean, y_std: The outputs' statistics (2,).
+        history: Steps of input (the inputs are ``history · FEATURES`` long).
+        activation: Of the hidden layers: ``"relu"`` or ``"tanh"``.
+        meta: What made it (the training config, its figures), kept in the file.
+    """
+
+    ACTIVATIONS: ClassVar[dict] = {"relu": lambda h: np.maximum(h, 0.0), "tanh": np.tanh}
+
+    def __init__(self, weights: Sequence[tuple[np.ndarray, np.ndarray]], x_mean: np.ndarray, x_std: np.ndarray,
+                 y_mean: np.ndarray, y_std: np.ndarray, history: int, activation: str = "relu",
+                 meta: Mapping | None = None):
+        if activation not in self.ACTIVATIONS:
+            raise ValueError(f"activation = {activation!r} is not one of {list(self.ACTIVATIONS)}")
+        self.activation, self._act = activation, self.ACTIVATIONS[activation]
+        self.weights = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64)) for w, b in weights]
+        self.x_mean, self.x_std = np.asarray(x_mean, np.float64), np.asarray(x_std, np.float64)
+        self.y_mean, self.y_std = np.asarray(y_mean, np.float64), np.asarray(y_std, np.float64)
+        self.history, self.meta = int(history), dict(meta or {})
+        n_in = self.history * FEATURES
+        if self.weights[0][0].shape[0] != n_in or self.x_mean.shape != (n_in,) or self.weights[-1][0].shape[1] != LATENT:
+            raise ValueError(f"an estimator of history {self.history} takes {n_in} inputs and gives {LATENT} outputs; these "
+                             f"weights take {self.weights[0][0].shape[0]} and give {self.weights[-1][0].shape[1]}")
+
+    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+        h = (np.asarray(inputs, dtype=np.float64) - self.x_mean) / self.x_std
+        for w, b in self.weights[:-1]:
+            h = self._act(h @ w + b)
+        w, b = self.weights[-1]
+        return (h @ w + b) * self.y_std + self.y_mean
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the estimator to ``path`` (``.npz``, atomically)."""
+        arrays = {f"W{i}": w for i, (w, _) in enumerate(self.weights)}
+        arrays |= {f"b{i}": b for i, (_, b) in enumerate(self.weights)}
+        arrays |= {"x_mean": self.x_mean, "x_std": self.x_std, "y_mean": self.y_mean, "y_std": self.y_std,
+                   "history": np.array(self.history), "activation": np.array(self.activation),
+                   "meta": np.array(json.dumps(self.meta, default=str))}
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        return Path(path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SagEstimator:
+        """Read :meth:`save`'s file (plain arrays: no pickle).
+
+        Raises:
+            ValueError: a file that is missing or not an estimator (naming it).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"sag estimator {path} does not exist (python scripts/train_adaptation.py writes one)")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                layers = sum(1 for k in data.files if k.startswith("W"))
+                weights = [(data[f"W{i}"], data[f"b{i}"]) for i in range(layers)]
+                return cls(weights, data["x_mean"], data["x_std"], data["y_mean"], data["y_std"], int(data["history"]),
+                           str(data["activation"]), json.loads(str(data["meta"])))
+        except (OSError, KeyError, ValueError) as err:
+            raise ValueError(f"{path} is not a sag estimator ({type(err).__name__}: {err})") from None
+
+
+class LearnedAdaptiveTracker(Tracker):
+    """The closed loop steered by the settled joints of the plant its module infers (see the module docstring).
+
+    Args:
+        params: The env's :class:`~sph4_env.params.EnvParams` (its ``mujoco_options`` less their plant fields are
+            the design).
+        num_envs: N.
+        estimator: A :class:`SagEstimator`, or the path of one (default: :data:`DEFAULT_ESTIMATOR`).
+        clik_options, **options: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
+
+    Raises:
+        ValueError: (MuJoCo) an estimator file that is missing or not an estimator.
+    """
+
+    name = "paper_ik_learned"
+    steers_by = "servo_readings"
+
+    def __init__(self, params, num_envs: int = 1, *, estimator: SagEstimator | str | os.PathLike | None = None,
+                 clik_options: dict | None = None, **options):
+        self.num_envs = int(num_envs)
+        self.law = closed_loop_tracker(params, self.num_envs, clik_options, **options)
+        self.dynamic = params.backend == "mujoco"
+        self.estimator = None
+        if self.dynamic:
+            self.estimator = (estimator if isinstance(estimator, SagEstimator)
+                              else SagEstimator.load(DEFAULT_ESTIMATOR if estimator is None else estimator))
+            self.sag = SagModels(params)
+            self.inputs = SagHistory(self.num_envs, self.estimator.history, self.sag)
+        #: (N, 2): the plants' (a, b) as last inferred (the design's (1, 0) before the first step).
+        self.latent = np.tile([1.0, 0.0], (self.num_envs, 1))
+        self._age = np.zeros(self.num_envs, dtype=np.intp)  # steps since the arm's task began
+
+    def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
+        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
+        q0 = np.array([t.q_initial for t in tasks]).reshape(-1, 4)
+        self.law.reset(idx, q0, np.array([t.q_goal for t in tasks]).reshape(-1, 4))
+        if self.dynamic:
+            self.inputs.reset(idx, q0)
+        self.latent[idx] = [1.0, 0.0]
+        self._age[idx] = 0
+
+    def settled(self, readings: np.ndarray, latent: np.ndarray) -> np.ndarray:
+        """The joints it steers by (N, 4): the targets of ``readings`` (N, 8) less the sag of the plants ``latent``
+        (N, 2) at the joints read."""
+        targets, q = readings[:, :4], readings[:, 4:]
+        if not self.dynamic:
+            return q
+        return targets - self.sag.plant_sag(q, latent[:, 0], latent[:, 1])
+
+    def reference(self, readings: np.ndarray) -> np.ndarray:
+        """The joints (N, 4) it steered by in its last :meth:`act` (its estimate then) for ``readings`` (N, 8)."""
+        return self.settled(np.asarray(readings, dtype=np.float64), self.latent)
+
+    def infer(self, readings: np.ndarray) -> np.ndarray:
+        """Take the step read now (``readings`` (N, 8)) into the history and return ``(â, b̂)`` (N, 2)."""
+        if self.dynamic:
+            readings = np.asarray(readings, dtype=np.float64)
+            inferred = self.estimator(self.inputs.push(readings[:, :4], readings[:, 4:]))
+            self.latent = np.where((self._age > 0)[:, None], inferred, [1.0, 0.0])  # nothing seen yet: the design
+            self._age += 1
+        return self.latent
+
+    def act(self, readings: np.ndarray) -> np.ndarray:
+        readings = np.asarray(readings, dtype=np.float64)
+        if readings.shape != (self.num_envs, 8):
+            raise ValueError(f"servo readings must have shape ({self.num_envs}, 8), got {readings.shape}")
+        return self.law.act(self.settled(readings, self.infer(readings)))
