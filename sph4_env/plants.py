@@ -9,6 +9,7 @@ controller knows.
 * :class:`PlantDistribution` — uniform ranges of plant fields, the env's ``plant_distribution`` option: the single
   env draws a plant at every reset (from its own RNG); the native vector env draws a fixed pool of ``pool`` plants
   once (from ``seed``) and each sub-env takes one of them, again from the env's RNG, at every episode start.
+
 Named plant sets to evaluate on are :mod:`agents.evaluation.plants`'s.
 
 Units: the fields' own (kg, factors, fractions, degrees, mm, steps).

@@ -15,7 +15,7 @@ The estimate starts at the design (the sag coefficients ``GravitySag.coef``, the
 spread is shaped by how a plant of this arm departs from its design: a sag is a load over a servo gain, so parts
 ``m`` times heavier and servos ``s`` times slower scale the design's sag row ``c_j`` by ``m s²``, and a payload of
 ``p`` kg at the tip adds ``p s²`` times the sag of one kilogram there (``u_j``, fitted once from the design with a
-payload). Per joint the prior covariance of the sag coefficients is therefore
+payload). Per joint the prior covariance of the sag coefficients is therefore::
 
     Σ_j = σ_m² c_j c_jᵀ + σ_p² u_j u_jᵀ + (ε · |c_j|)² I
 
@@ -69,7 +69,7 @@ class AdaptiveTracker(Tracker):
         prior_scale: Prior standard deviation of the sag coefficients in any other direction, relative to the
             design's (> 0).
         noise_mm: Assumed measurement noise of the servo error, mm (or mrad), > 0: the RLS's noise variance.
-        clik_options, **options: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
+        clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
     """
 
     name = "paper_ik_adaptive"

@@ -160,7 +160,7 @@ class LearnedAdaptiveTracker(Tracker):
             the design).
         num_envs: N.
         estimator: A :class:`SagEstimator`, or the path of one (default: :data:`DEFAULT_ESTIMATOR`).
-        clik_options, **options: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
+        clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
 
     Raises:
         ValueError: (MuJoCo) an estimator file that is missing or not an estimator.

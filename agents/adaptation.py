@@ -1,0 +1,307 @@
+"""Training ``paper_ik_learned``'s adaptation module (:class:`~agents.trackers.learned.SagEstimator`) by DAgger on
+privileged labels.
+
+In simulation the plant is known, so what a real controller lacks — the two numbers ``(a, b)`` its plant's sag is
+made of (:mod:`agents.trackers.sag`) — is a label at every step. Training is regression on them (RMA's second
+phase, with the oracle ``paper_ik_oracle`` in the role of the privileged policy):
+
+1. *Round 0*: the oracle drives the native vector env, every sub-env on a plant of the ``plant_distribution``
+   pool drawn per episode; each step's history inputs (:class:`~agents.trackers.learned.SagHistory`) and the
+   plant's ``(a, b)`` are recorded, and the MLP is fitted to them.
+2. *Rounds 1…R−1*: the learned tracker itself drives (its own estimates steer the arm, so the states are the
+   ones it will meet), the data are aggregated and the MLP refitted from scratch on all of them.
+
+Every round is saved (its data, the estimator, ``progress.csv``) before the next begins, atomically; an
+interrupted run resumes at the first round it has not saved and ends with the same estimator as an uninterrupted
+one (each round seeds its envs and its fit from ``seed`` and its index). :func:`train_adaptation` writes
+``estimator.npz`` (the last round's), ``config.yaml`` and ``summary.json`` into the run folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+import yaml
+from gymnasium.vector import AutoresetMode
+
+from agents.errors import UserError
+from agents.progress import Progress
+from agents.trackers.learned import LATENT, LearnedAdaptiveTracker, SagEstimator, SagHistory
+from agents.trackers.paper_ik import PaperIKTracker
+from agents.trackers.sag import SagModels, sag_latent
+from sph4_env.files import atomic_write_bytes, atomic_write_text, output_folder, remove_held
+from sph4_env.vector_env import Sph4StraightPathVectorEnv
+
+__all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigError", "collect", "fit", "load_adaptation_config",
+           "train_adaptation"]
+
+#: The shipped module's config.
+DEFAULT_ADAPTATION_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "adaptation" / "mujoco.yaml"
+#: The files of a run folder (what --force replaces).
+RUN_FILES = ("estimator.npz", "config.yaml", "summary.json", "progress.csv", "rounds")
+
+
+class AdaptationConfigError(UserError, ValueError):
+    """A config value outside its range (the message names the key, the value and the range)."""
+
+
+@dataclass
+class AdaptationConfig:
+    """An adaptation run: the envs it collects on and the estimator it fits.
+
+    Attributes:
+        env: Keywords of the native vector env (``backend: mujoco`` and a ``plant_distribution`` needed).
+        history: Control steps the estimator sees (>= 1; 1: the present step only).
+        hidden: Hidden layer widths of the MLP.
+        activation: Of its hidden layers: ``relu`` or ``tanh``.
+        n_envs: Sub-envs collecting at once.
+        rounds: DAgger rounds (>= 1: round 0 the oracle drives, then the learned tracker).
+        steps_per_round: Control steps of every sub-env per round (each round adds ``n_envs`` x this samples).
+        epochs, batch_size, learning_rate: The fit (Adam, the learning rate falling linearly to a tenth).
+        validation_fraction: Share of the samples held out to report the fit on.
+        seed: Seeds the envs (round r: ``seed + 1000 r``) and the fit (``seed + r``).
+        torch_threads: ``torch.set_num_threads`` for the fit.
+    """
+
+    env: dict = field(default_factory=dict)
+    history: int = 8
+    hidden: list[int] = field(default_factory=lambda: [256, 256, 256])
+    activation: str = "relu"
+    n_envs: int = 256
+    rounds: int = 3
+    steps_per_round: int = 300
+    epochs: int = 20
+    batch_size: int = 1024
+    learning_rate: float = 1e-3
+    validation_fraction: float = 0.1
+    seed: int = 0
+    torch_threads: int = 2
+
+    def __post_init__(self) -> None:
+        checks = {"history": (1, 64), "n_envs": (1, 100_000), "rounds": (1, 100), "steps_per_round": (1, 10**6),
+                  "epochs": (1, 10_000), "batch_size": (1, 10**7), "seed": (0, 2**31 - 1), "torch_threads": (0, 1024)}
+        for key, (low, high) in checks.items():
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise AdaptationConfigError(f"config key {key} = {value!r} must be an integer in [{low}, {high}]")
+        if not (isinstance(self.hidden, list) and self.hidden
+                and all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in self.hidden)):
+            raise AdaptationConfigError(f"config key hidden = {self.hidden!r} must be a non-empty list of widths >= 1")
+        if self.activation not in SagEstimator.ACTIVATIONS:
+            raise AdaptationConfigError(f"config key activation = {self.activation!r} is not one of "
+                                        f"{list(SagEstimator.ACTIVATIONS)}")
+        if not (isinstance(self.learning_rate, (int, float)) and math.isfinite(self.learning_rate)
+                and self.learning_rate > 0):
+            raise AdaptationConfigError(f"config key learning_rate = {self.learning_rate!r} must be > 0")
+        if not (isinstance(self.validation_fraction, (int, float)) and 0.0 <= self.validation_fraction < 0.5):
+            raise AdaptationConfigError(f"config key validation_fraction = {self.validation_fraction!r} must be in "
+                                        "[0, 0.5)")
+        if not isinstance(self.env, dict) or self.env.get("backend") != "mujoco" \
+                or not self.env.get("plant_distribution"):
+            raise AdaptationConfigError(f"config key env = {self.env!r} needs backend: mujoco and a "
+                                        "plant_distribution (the plants to learn to infer)")
+        try:
+            Sph4StraightPathVectorEnv(1, **{**self.env, "plant_distribution": {
+                **_as_mapping(self.env["plant_distribution"]), "pool": 1}}).close()
+        except (TypeError, ValueError) as err:
+            raise AdaptationConfigError(f"config key env: {err}") from None
+
+
+def _as_mapping(option) -> dict:
+    return dict(option) if "ranges" in option else {"ranges": dict(option)}
+
+
+def load_adaptation_config(path: str | Path, overrides: dict | None = None) -> AdaptationConfig:
+    """The config in ``path`` (YAML), ``overrides`` (``{key: value}``) over it.
+
+    Raises:
+        AdaptationConfigError: an unreadable file, an unknown key, or a value outside its range.
+    """
+    try:
+        data = yaml.safe_load(Path(path).read_text()) or {}
+    except OSError as err:
+        raise AdaptationConfigError(f"config {path} cannot be read ({err.strerror})") from None
+    except yaml.YAMLError as err:
+        raise AdaptationConfigError(f"config {path} is not YAML ({str(err).splitlines()[0]})") from None
+    data = {**data, **dict(overrides or {})}
+    unknown = sorted(set(data) - {f.name for f in fields(AdaptationConfig)})
+    if unknown:
+        raise AdaptationConfigError(f"unknown config keys {unknown}; valid: {[f.name for f in fields(AdaptationConfig)]}")
+    return AdaptationConfig(**data)
+
+
+# ============================================================================= collecting
+def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | None,
+            progress: bool = True) -> dict[str, np.ndarray]:
+    """One round's samples: ``x`` (n_envs · steps_per_round, history · FEATURES), float32, ``y`` (…, 2) float64
+    (the plant's ``(a, b)`` at each step), the sag error ``delta`` (…, 4) of the design's model (plant settled
+    joints less the design's), the step of its episode ``age`` (…,), and the driver's ``deviation`` (mm) and
+    episode successes (``success``) for the record.
+
+    ``estimator`` None: the oracle drives; else the learned tracker with it.
+    """
+    venv = Sph4StraightPathVectorEnv(cfg.n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **cfg.env)
+    params, n = venv.params, cfg.n_envs
+    venv.reset(seed=cfg.seed + 1000 * round_index)
+    if estimator is None:
+        driver = PaperIKTracker(params, n, name="paper_ik_oracle")
+    else:
+        driver = LearnedAdaptiveTracker(params, n, estimator=estimator)
+    driver.reset_from(venv, range(n))
+    inputs = SagHistory(n, cfg.history, SagModels(params))
+    latents = np.array([sag_latent(p) for p in venv.simulation.pool])  # (pool, 2): each plant's (a, b)
+    inputs.reset(np.arange(n), venv.commanded_joints)
+    xs, ys, deltas, ages, deviation, successes, episodes = [], [], [], [], [], 0, 0
+    age = np.zeros(n, dtype=np.int32)
+    shown = Progress(f"adaptation round {round_index}: collecting", cfg.steps_per_round, "steps", enabled=progress)
+    for _ in range(cfg.steps_per_round):
+        readings = venv.servo_readings
+        xs.append(inputs.push(readings[:, :4], readings[:, 4:]).astype(np.float32))
+        ys.append(latents[venv.simulation.plant_of])
+        deltas.append(venv.plant_settled_joints - venv.settled_joints)
+        ages.append(age.copy())
+        _, _, terminated, truncated, info = venv.step(driver.act_on(venv))
+        deviation.append(info["deviation_mm"])
+        done = np.flatnonzero(terminated | truncated)
+        age += 1
+        age[done] = 0
+        successes, episodes = successes + int(terminated.sum()), episodes + len(done)
+        if len(done):
+            driver.reset_from(venv, done)
+            inputs.reset(done, venv.commanded_joints[done])
+        shown.update(1)
+    shown.close()
+    venv.close()
+    return {"x": np.concatenate(xs), "y": np.concatenate(ys), "delta": np.concatenate(deltas), "age": np.concatenate(ages),
+            "deviation": np.asarray(deviation).ravel(),
+            "success": np.array([successes, episodes])}
+
+
+# ============================================================================= fitting
+def fit(cfg: AdaptationConfig, x: np.ndarray, y: np.ndarray, round_index: int,
+        meta: dict | None = None) -> tuple[SagEstimator, dict]:
+    """Fit the MLP to ``x`` (M, history · FEATURES), ``y`` (M, 2) from scratch; returns it and, on the held-out
+    share, the RMS error of ``(â, b̂)`` (``validation_rms``, against the labels' own spread ``label_rms``)."""
+    import torch as th
+
+    if cfg.torch_threads:
+        th.set_num_threads(cfg.torch_threads)
+    rng = np.random.default_rng(cfg.seed + round_index)
+    order = rng.permutation(len(x))
+    n_val = int(cfg.validation_fraction * len(x))
+    val, train = order[:n_val], order[n_val:]
+    x_mean, x_std = x[train].mean(axis=0), x[train].std(axis=0)
+    x_std = np.where(x_std > 1e-9, x_std, 1.0)  # constant inputs (a slot always present) stay as they are
+    y_mean, y_std = y[train].mean(axis=0), y[train].std(axis=0)
+    y_std = np.where(y_std > 1e-12, y_std, 1.0)  # a latent the plants do not vary
+    xt = th.as_tensor((x - x_mean) / x_std, dtype=th.float32)
+    yt = th.as_tensor((y - y_mean) / y_std, dtype=th.float32)
+    th.manual_seed(cfg.seed + round_index)
+    layers, width = [], x.shape[1]
+    for h in cfg.hidden:
+        layers += [th.nn.Linear(width, h), th.nn.ReLU() if cfg.activation == "relu" else th.nn.Tanh()]
+        width = h
+    net = th.nn.Sequential(*layers, th.nn.Linear(width, LATENT))
+    optimizer = th.optim.Adam(net.parameters(), lr=cfg.learning_rate)
+    batches = max(1, math.ceil(len(train) / cfg.batch_size))
+    schedule = th.optim.lr_scheduler.LinearLR(optimizer, 1.0, 0.1, total_iters=cfg.epochs * batches)
+    train_t = th.as_tensor(train)
+    for _ in range(cfg.epochs):
+        perm = train_t[th.randperm(len(train_t))]
+        for b in range(batches):
+            idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
+            loss = th.mean((net(xt[idx]) - yt[idx]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            schedule.step()
+    linear = [m for m in net if isinstance(m, th.nn.Linear)]
+    weights = [(m.weight.detach().numpy().T.astype(np.float64), m.bias.detach().numpy().astype(np.float64))
+               for m in linear]
+    estimator = SagEstimator(weights, x_mean, x_std, y_mean, y_std, cfg.history, cfg.activation, meta)
+    held = val if n_val else train
+    error = estimator(x[held]) - y[held]
+    rms = np.sqrt(np.mean(error ** 2, axis=0))
+    spread = np.sqrt(np.mean((y[held] - y[held].mean(axis=0)) ** 2, axis=0))
+    return estimator, {"validation_rms": rms.tolist(), "label_rms": spread.tolist()}
+
+
+# ============================================================================= the run
+def train_adaptation(cfg: AdaptationConfig, out: str | Path, *, force: bool = False, resume: bool = False,
+                     progress: bool = True) -> dict:
+    """Collect and fit :attr:`AdaptationConfig.rounds` rounds into the run folder ``out``; returns the summary.
+
+    Raises:
+        sph4_env.files.OutputError: ``out`` holds a run and neither ``force`` (replace it) nor ``resume`` is given.
+        AdaptationConfigError: ``resume`` with another config than the run's.
+    """
+    out = Path(out)
+    config_text = yaml.safe_dump(asdict(cfg), sort_keys=False)
+    if resume and (out / "config.yaml").is_file():
+        if yaml.safe_load((out / "config.yaml").read_text()) != yaml.safe_load(config_text):
+            raise AdaptationConfigError(f"--resume {out}: the run's config.yaml differs from this config; resume "
+                                        "with the run's own (python scripts/train_adaptation.py --resume only)")
+    else:
+        output_folder(out, holds=RUN_FILES, force=force)
+        if force:
+            remove_held(out, RUN_FILES)
+    atomic_write_text(out / "config.yaml", config_text)
+    rounds = out / "rounds"
+    started = time.perf_counter()
+    rows, xs, ys, estimator = [], [], [], None
+    for r in range(cfg.rounds):
+        data_path, model_path = rounds / f"data_{r}.npz", rounds / f"estimator_{r}.npz"
+        if data_path.is_file() and model_path.is_file():  # saved by an earlier run of this config
+            with np.load(data_path, allow_pickle=False) as saved:
+                data = {k: saved[k] for k in saved.files}
+            estimator = SagEstimator.load(model_path)
+            row = estimator.meta["round"]
+        else:
+            t0 = time.perf_counter()
+            data = collect(cfg, r, estimator, progress)
+            t1 = time.perf_counter()
+            # an episode's first step is left out: nothing of the arm has been seen (the tracker takes the design)
+            seen = data["age"] > 0
+            x_all = np.concatenate([*xs, data["x"][seen]])
+            y_all = np.concatenate([*ys, data["y"][seen]])
+            row = {"round": r, "driver": "paper_ik_oracle" if r == 0 else "paper_ik_learned",
+                   "samples": len(x_all), "driver_mean_deviation_mm": float(np.mean(data["deviation"])),
+                   "driver_success_rate": float(data["success"][0] / max(data["success"][1], 1)),
+                   "collect_seconds": t1 - t0}
+            estimator, figures = fit(cfg, x_all, y_all, r, meta={"config": asdict(cfg)})
+            row |= figures | {"fit_seconds": time.perf_counter() - t1}
+            estimator.meta["round"] = row
+            buffer = io.BytesIO()
+            np.savez(buffer, **data)
+            atomic_write_bytes(data_path, buffer.getvalue())
+            estimator.save(model_path)
+        seen = data["age"] > 0
+        xs.append(data["x"][seen])
+        ys.append(data["y"][seen])
+        rows.append(row)
+        _write_progress(out / "progress.csv", rows)
+        if progress:
+            print(f"adaptation round {r}: driver {row['driver']} mean deviation {row['driver_mean_deviation_mm']:.3f} mm;"
+                  f" fit on {row['samples']:,} samples, validation RMS {np.round(row['validation_rms'], 3).tolist()} "
+                  f"(label RMS {np.round(row['label_rms'], 3).tolist()}) of (a, b kg)", flush=True)
+    estimator.save(out / "estimator.npz")
+    summary = {"rounds": rows, "wall_seconds_this_run": time.perf_counter() - started,
+               "estimator": str(out / "estimator.npz"), "history": cfg.history}
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
+    return summary
+
+
+def _write_progress(path: Path, rows: list[dict]) -> None:
+    buffer = io.StringIO()
+    flat = [{k: (json.dumps(v) if isinstance(v, list) else v) for k, v in row.items()} for row in rows]
+    writer = csv.DictWriter(buffer, fieldnames=list(flat[0]))
+    writer.writeheader()
+    writer.writerows(flat)
+    atomic_write_text(path, buffer.getvalue())
