@@ -27,7 +27,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     max_tries: 1000
     trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
   mujoco_options: null            # backend mujoco: timestep and sph4_env.backends.mujoco.MujocoParams fields; null = defaults
-  plant_distribution: null        # backend mujoco: a plant drawn per episode (sph4_env.plants.PlantDistribution; configs/ppo_mujoco_robust.yaml); null = the design
+  plant_distribution: null        # backend mujoco: a plant drawn per episode (sph4_env.plants.PlantDistribution fields, as in configs/adaptation/mujoco.yaml); null = the design
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 1.0e-4           # fine-tuning the clone

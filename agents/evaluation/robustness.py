@@ -64,19 +64,20 @@ def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequen
 
 
 def plot_robustness(results: Mapping[str, Mapping[str, Mapping]], path: str | os.PathLike, *, title: str) -> Path:
-    """Mean and largest deviation against the plant, one line per agent (log scale), as a PNG."""
+    """Mean and largest deviation against the plant, one line per agent (log scale), as a PNG; an agent not run
+    on a plant leaves a gap there."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     plants = list(results)
-    agents = list(next(iter(results.values())))
+    agents = list(dict.fromkeys(name for per_plant in results.values() for name in per_plant))
     fig, axes = plt.subplots(1, 2, figsize=(max(9.0, 0.9 * len(plants) + 4.0), 4.2), sharex=True)
     for ax, metric, label in zip(axes, ("mean_deviation_mm", "max_deviation_mm"),
                                  ("mean deviation (mm)", "mean of episodes' largest deviation (mm)")):
         for name in agents:
-            values = [results[p][name][metric] for p in plants]
+            values = [results[p][name][metric] if name in results[p] else float("nan") for p in plants]  # a gap
             ax.plot(range(len(plants)), values, marker="o", label=name, lw=2.0 if name == ORACLE else 1.4)
         ax.set_yscale("log")
         ax.set_ylabel(label)
