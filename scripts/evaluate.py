@@ -19,7 +19,8 @@ case. ``--json`` prints ``{"agents": {"<name>": {metric: value}}, "n_tasks", "ba
 ``frontier_mean.png`` and ``frontier_largest.png``, and adds ``"frontier": [{"agent", "cartesian_speed",
 "success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length"}]`` and ``"dominated_by"`` to the
 JSON. ``--trackable-only`` keeps the tasks that can be followed along the whole segment (the held-out benchmark:
-``--n-tasks 400 --seed 99 --trackable-only``); ``--mujoco-options "{servo_lag: 0.05}"`` perturbs the
+``--n-tasks 400 --seed 99 --trackable-only``; ``--near-singular-only`` keeps those whose line brings the exact
+tracker inside the singular margin, the near-singular split); ``--mujoco-options "{servo_lag: 0.05}"`` perturbs the
 plant for every agent; ``--plants FILE`` runs every agent on every plant of a named set (a per-plant table and
 ``robustness.png``; ``configs/plants/evaluation.yaml`` ships one). ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
 mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
@@ -83,6 +84,12 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--trackable-only", action="store_true",
                    help="keep only the tasks whose whole segment can be followed on the start's branch "
                         "(the held-out benchmark: --n-tasks 400 --seed 99 --trackable-only)")
+    p.add_argument("--margin-bounds", action="store_true",
+                   help="also compute each task's path bound on the singular margin (a plan per task, ~0.3 s each; "
+                        "margin_bounds.csv, eval.md)")
+    p.add_argument("--near-singular-only", action="store_true",
+                   help="keep only the tasks whose line brings paper_ik inside the singular margin (the "
+                        "near-singular split: --n-tasks 400 --seed 99 --trackable-only --near-singular-only)")
     p.add_argument("--mujoco-options", type=_yaml_mapping, default=None, metavar="YAML",
                    help='merged over the env\'s mujoco_options for every agent, e.g. "{servo_lag: 0.05, '
                         'plant_mass_scale: 1.5}" (a perturbed plant: sph4_env.backends.mujoco.MujocoParams)')
@@ -105,6 +112,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
                           force=args.force, seed=args.seed, n_tasks=args.n_tasks, plots=not args.no_plots,
                           device=args.device, progress=sys.stderr, frontier=args.frontier,
                           animations=args.animations, trackable_only=args.trackable_only,
+                          near_singular_only=args.near_singular_only, margin_bounds=args.margin_bounds,
                           mujoco_options=args.mujoco_options,
                           plants=load_plants(args.plants) if args.plants else None)
     if args.json:

@@ -98,6 +98,21 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     ``info["ee_position_mm"]`` (the tip, after ``reset`` too), ``info["progress"]`` and ``info["line_start"]``
     (the segment's start, mm). The task itself is ``env.unwrapped.task`` (:class:`~sph4_env.tasks.Task`).
 
+    What the terms are worth per episode with the default weights (means over the 386 trackable held-out tasks,
+    ``evaluate.py --n-tasks 400 --seed 99 --trackable-only``; every report tabulates them):
+
+    =========================  =========  ========  ======  ======  ========  =======  ======
+    tracker                    deviation  singular  limit   action  progress  success  return
+    =========================  =========  ========  ======  ======  ========  =======  ======
+    ``paper_ik``               −1.88      −2.75     −5.45   −0.14   199.80    99.74    289.32
+    ``models/ppo_analytic``    −31.51     −2.75     −3.74   −0.11   199.58    99.74    261.21
+    =========================  =========  ========  ======  ======  ========  =======  ======
+
+    Progress and success are what a tracker that finishes earns (≈ 300); what separates trackers is the
+    deviation (1 per mm and step) and the two proximity penalties: the singular penalty costs the exact tracker
+    more than its deviation does, so the reward's optimum is not ``paper_ik`` but a tracker that is as exact and
+    keeps farther from the singular sets (``paper_ik_safe`` earns 2.1 more).
+
     ## Starting State
     A task sampled from the env's RNG among configuration pairs the paper's geometric generator can plan
     (:class:`~sph4_env.tasks.TaskDistribution`); if the plan was re-planned, its start is the episode's. About

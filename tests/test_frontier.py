@@ -42,9 +42,10 @@ def test_dominance_needs_no_worse_on_all_three_and_better_on_one():
 def test_the_frontier_sweeps_clik_over_speeds_and_both_references():
     agents = frontier_agents((100.0, 300.0))
     assert [a.name for a in agents] == ["clik-clock-100", "clik-clock-300", "clik-projection-100",
-                                        "clik-projection-300", "paper_ik"]
-    assert {a.options["reference"] for a in agents[:-1]} == set(CLIK_REFERENCES)
-    assert [a.name for a in frontier_agents((100.0,), backend="mujoco")][-2:] == ["paper_ik", "paper_ik_servo"]
+                                        "clik-projection-300", "paper_ik", "paper_ik_safe"]
+    assert {a.options["reference"] for a in agents[:-2]} == set(CLIK_REFERENCES)
+    assert [a.name for a in frontier_agents((100.0,), backend="mujoco")][-3:] == ["paper_ik", "paper_ik_safe",
+                                                                                  "paper_ik_servo"]
     with pytest.raises(ValueError, match="cartesian_speed"):
         EnvTracker("clik", cartesian_speed=-1.0)
 
@@ -68,8 +69,8 @@ def test_a_frontier_run_places_the_model_among_the_classical_points(saved_model,
                                frontier_speeds=(100.0, 300.0))
     points = result["frontier"]
     assert [p["agent"] for p in points] == ["model", "clik-clock", "clik-clock", "clik-projection",
-                                            "clik-projection", "paper_ik"]
-    assert [p["cartesian_speed"] for p in points] == [None, 100.0, 300.0, 100.0, 300.0, None]
+                                            "clik-projection", "paper_ik", "paper_ik_safe"]
+    assert [p["cartesian_speed"] for p in points] == [None, 100.0, 300.0, 100.0, 300.0, None, None]
     for p in points:
         assert set(p) == {"agent", "cartesian_speed", *FRONTIER_METRICS}
     # the default CLIK baseline is the clock reference at 100 mm/s: the same episodes as its frontier point
@@ -98,5 +99,5 @@ def test_the_command_line_prints_the_frontier_in_json(tmp_path):
                           capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)
-    assert len(result["frontier"]) == 2 * 8 + 1 and result["dominated_by"] == {}
+    assert len(result["frontier"]) == 2 * 8 + 2 and result["dominated_by"] == {}
     assert result["agents"] == {}

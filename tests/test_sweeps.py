@@ -155,3 +155,21 @@ def test_the_report_has_the_issues_shape_and_the_hand_computed_statistics(tmp_pa
     text = files["markdown"].read_text()
     assert "## policy.residual_scale=0.1" in text and "Probability of improvement over base" in text
     assert files["plot"].stat().st_size > 1000
+
+
+def test_every_shipped_sweep_file_resolves_to_valid_training_configs():
+    """Each file of configs/sweeps/ loads and every trial of it is a config the trainer accepts (a typo in a
+    variant's key or value is caught here, not an hour into a sweep)."""
+    from pathlib import Path
+
+    from agents.sweeps.spec import load_sweep
+
+    files = sorted((Path(__file__).resolve().parents[1] / "configs" / "sweeps").glob("*.yaml"))
+    assert files
+    for path in files:
+        spec = load_sweep(path)
+        for configuration in spec.configurations():
+            cfg = spec.config(configuration, spec.seeds[0])
+            assert cfg.train.seed == spec.seeds[0]
+    weights = load_sweep(files[[p.name for p in files].index("singular_weight.yaml")])
+    assert [weights.config(c, 0).env.reward_weights["singular"] for c in weights.configurations()] == [0.0, 1.0, 4.0, 16.0]

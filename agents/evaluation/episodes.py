@@ -2,22 +2,28 @@
 
 Metrics per agent (the means are over episodes; "step" = one control period):
 
-======================  =================================================================================
-success_rate            fraction of episodes that ended with the tip within the success tolerance of the goal
-mean_deviation_mm       mean over episodes of the per-step mean distance of the tip from the segment (mm)
-max_deviation_mm        mean over episodes of each episode's largest distance of the tip from the segment (mm)
-final_error_mm          mean over episodes of the final distance of the tip from the goal (mm)
-min_singular_distance   mean over episodes of each episode's smallest normalized singular distance
-                        (:mod:`sph4_env.singular`; 0 = on a singular set)
-limit_contacts          mean over episodes of the number of steps that end with a limited joint (q2, q3, q4)
-                        on one of its limits
-max_joint_step          the largest per-step joint change ``|q_j(k+1) - q_j(k)|`` over every joint, step and
-                        episode, each joint in its paper unit (degrees for q1, q3; mm for q2, q4; q1 measured
-                        the short way round). With the default speeds the env allows at most 4.5 deg / 10 mm.
-max_joint_step_ratio    the same change over the joint's largest step (joint_speed * control_period), 0..1
-episode_length          mean number of steps per episode
-mean_return             mean over episodes of the undiscounted env reward
-======================  =================================================================================
+==============================  =================================================================================
+success_rate                    fraction of episodes that ended with the tip within the success tolerance of the goal
+mean_deviation_mm               mean over episodes of the per-step mean distance of the tip from the segment (mm)
+max_deviation_mm                mean over episodes of each episode's largest distance of the tip from the segment (mm)
+final_error_mm                  mean over episodes of the final distance of the tip from the goal (mm)
+min_singular_distance           mean over episodes of each episode's smallest normalized singular distance
+                                (:mod:`sph4_env.singular`; 0 = on a singular set)
+median_min_singular_distance    the median over episodes of the same (the singular margin's headline figure)
+episodes_inside_margin          fraction of episodes whose smallest distance is inside the reward's margin
+                                (``RewardWeights.singular_margin``, 0.05 by default): those the singular penalty charges
+inside_margin_fraction          mean over episodes of the fraction of their steps that end inside the margin
+singular_penalty                mean over episodes of the singular penalty paid, ``-Σ reward_terms["singular"]``
+                                (in return units: what keeping away from the singular sets would have earned)
+limit_contacts                  mean over episodes of the number of steps that end with a limited joint (q2, q3, q4)
+                                on one of its limits
+max_joint_step                  the largest per-step joint change ``|q_j(k+1) - q_j(k)|`` over every joint, step and
+                                episode, each joint in its paper unit (degrees for q1, q3; mm for q2, q4; q1 measured
+                                the short way round). With the default speeds the env allows at most 4.5 deg / 10 mm.
+max_joint_step_ratio            the same change over the joint's largest step (joint_speed * control_period), 0..1
+episode_length                  mean number of steps per episode
+mean_return                     mean over episodes of the undiscounted env reward
+==============================  =================================================================================
 """
 
 from __future__ import annotations
@@ -32,10 +38,12 @@ import numpy as np
 from agents.progress import Progress
 from sph4_env import ENV_ID
 from sph4_env.arm import ArmSpec
+from sph4_env.reward import REWARD_TERMS
 
 __all__ = ["LIMIT_CONTACT_TOL", "METRICS", "EpisodeRecord", "make_eval_env", "run_agents", "run_episode", "summarize"]
 
 METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "min_singular_distance",
+           "median_min_singular_distance", "episodes_inside_margin", "inside_margin_fraction", "singular_penalty",
            "limit_contacts", "max_joint_step", "max_joint_step_ratio", "episode_length", "mean_return")
 #: A limited joint within this distance (rad or mm) of a limit is "on" it (the env stops it exactly there).
 LIMIT_CONTACT_TOL = 1e-9
@@ -55,17 +63,21 @@ class EpisodeRecord:
     max_deviation_mm: float
     final_error_mm: float
     min_singular_distance: float
+    inside_margin_fraction: float
+    singular_penalty: float
+    inside_margin: bool
     limit_contacts: int
     max_joint_step: float
     max_joint_step_ratio: float
     episode_return: float
+    return_terms: dict = field(repr=False)  # {term: its sum over the episode} (sph4_env.reward.REWARD_TERMS)
     tip: np.ndarray = field(repr=False)  # (T+1, 3) mm, reset included
     deviation: np.ndarray = field(repr=False)  # (T,) mm, after each step
     singular_distance: np.ndarray = field(repr=False)  # (T,)
     line: np.ndarray = field(repr=False)  # (2, 3) mm: the segment's start and end
 
-    #: The fields that are per-step traces (not columns of ``episodes.csv``).
-    TRACES = ("tip", "deviation", "singular_distance", "line")
+    #: The fields that are not columns of ``episodes.csv``: the per-step traces and the per-term sums.
+    TRACES = ("tip", "deviation", "singular_distance", "line", "return_terms")
 
 
 def make_eval_env(env_kwargs: Mapping | None = None, backend: str | None = None) -> gym.Env:
@@ -92,7 +104,9 @@ def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | 
     step_size = np.asarray(u.params.step_size)
     q_prev = u.joints
     tips, devs, sings = [np.asarray(info["ee_position_mm"], dtype=np.float64)], [], []
-    contacts, max_step, max_ratio, ret = 0, 0.0, 0.0, 0.0
+    contacts, max_step, max_ratio, ret, penalty = 0, 0.0, 0.0, 0.0, 0.0
+    terms = dict.fromkeys(REWARD_TERMS, 0.0)
+    margin = u.params.reward_weights.singular_margin
     terminated = truncated = False
     while not (terminated or truncated):
         obs, reward, terminated, truncated, info = env.step(agent.act(obs, env))
@@ -104,6 +118,9 @@ def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | 
         contacts += bool(at_limit.any())
         q_prev = q
         ret += float(reward)
+        penalty -= float(info["reward_terms"]["singular"])
+        for term in terms:
+            terms[term] += float(info["reward_terms"][term])
         tips.append(np.asarray(info["ee_position_mm"], dtype=np.float64))
         devs.append(float(info["deviation_mm"]))
         sings.append(float(info["singular_distance"]))
@@ -113,7 +130,10 @@ def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | 
         agent=agent.name, task=index, success=bool(info["is_success"]), length=len(devs),
         mean_deviation_mm=float(np.mean(devs)), max_deviation_mm=float(np.max(devs)),
         final_error_mm=float(np.linalg.norm(tip[-1] - end)), min_singular_distance=float(np.min(sings)),
+        inside_margin_fraction=float(np.mean(np.array(sings) < margin)), singular_penalty=penalty,
+        inside_margin=bool(np.min(sings) < margin),
         limit_contacts=int(contacts), max_joint_step=max_step, max_joint_step_ratio=max_ratio, episode_return=ret,
+        return_terms=terms,
         tip=tip, deviation=np.array(devs), singular_distance=np.array(sings),
         line=np.stack([np.asarray(u.task.start, dtype=np.float64), end]))
 
@@ -129,6 +149,10 @@ def summarize(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "max_deviation_mm": mean("max_deviation_mm"),
         "final_error_mm": mean("final_error_mm"),
         "min_singular_distance": mean("min_singular_distance"),
+        "median_min_singular_distance": float(np.median([r.min_singular_distance for r in records])),
+        "episodes_inside_margin": mean("inside_margin"),
+        "inside_margin_fraction": mean("inside_margin_fraction"),
+        "singular_penalty": mean("singular_penalty"),
         "limit_contacts": mean("limit_contacts"),
         "max_joint_step": float(max(r.max_joint_step for r in records)),
         "max_joint_step_ratio": float(max(r.max_joint_step_ratio for r in records)),

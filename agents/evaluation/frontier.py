@@ -3,7 +3,8 @@
 CLIK (damped least squares) trades speed for accuracy through its cruise speed: :func:`frontier_agents` runs
 it with both references (``clock``: the trapezoidal profile in time; ``projection``: the desired point is the
 tip's projection, the speed follows from the distance left) at every speed of :data:`FRONTIER_SPEEDS`, and the
-paper's IK closed loop (``paper_ik``, which has no speed setting: as fast as the joint speeds allow). Every
+paper's IK closed loop (``paper_ik``, which has no speed setting: as fast as the joint speeds allow) with its
+singularity-aware form (``paper_ik_safe``). Every
 point is one tracker's suite metrics: success, mean deviation, mean of the episodes' largest deviation,
 episode length. A model is *dominated* on an accuracy metric by a classical point that succeeds at least as
 often, finishes episodes at least as fast and deviates at most as much, better in one of them
@@ -32,11 +33,12 @@ FRONTIER_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "ep
 
 def frontier_agents(speeds: Sequence[float] = FRONTIER_SPEEDS, *, backend: str = "analytic") -> list:
     """CLIK at every cruise speed (mm/s) with both references (named ``clik-<reference>-<speed>``), and the paper's
-    IK closed loop; on MuJoCo also its servo-steered, gravity-compensated form (``paper_ik_servo``, the one
-    model-based point: on the analytic backend it would repeat ``paper_ik``)."""
+    IK closed loop and its singularity-aware form (``paper_ik_safe``: the same exactness and pace, another margin);
+    on MuJoCo also its servo-steered, gravity-compensated form (``paper_ik_servo``, the one model-based point: on
+    the analytic backend it would repeat ``paper_ik``)."""
     agents = [EnvTracker("clik", name=f"clik-{reference}-{speed:g}", reference=reference, cartesian_speed=float(speed))
               for reference in CLIK_REFERENCES for speed in speeds]
-    loops = ["paper_ik"] + (["paper_ik_servo"] if backend == "mujoco" else [])
+    loops = ["paper_ik", "paper_ik_safe"] + (["paper_ik_servo"] if backend == "mujoco" else [])
     return [*agents, *(EnvTracker(name) for name in loops)]
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from agents.errors import ReportExistsError
 from agents.evaluation.episodes import METRICS, EpisodeRecord
 from sph4_env.files import atomic_path, atomic_write_text, fresh_folder, output_folder
+from sph4_env.reward import REWARD_TERMS
 
 __all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "record_video", "report_folder",
            "write_report"]
@@ -29,7 +30,8 @@ __all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "record
 #: The files that make a report folder (the plots are optional).
 REPORT_FILES = ("eval.md", "eval.csv", "episodes.csv")
 UNITS = ("Units: mm; singular distance normalized; max_joint_step in degrees (q1, q3) or mm (q2, q4); "
-         "limit_contacts and episode_length in steps per episode. See scripts/evaluate.py for definitions.")
+         "limit_contacts and episode_length in steps per episode; singular_penalty in return units. See "
+         "agents/evaluation/episodes.py for definitions.")
 
 
 def has_report(folder: str | os.PathLike) -> bool:
@@ -70,6 +72,17 @@ def _csv_text(rows: list[list]) -> str:
     return buffer.getvalue()
 
 
+def _return_terms_lines(results: Mapping[str, dict]) -> list[str]:
+    """The return term by term: each term's mean over the agent's episodes of its sum over the episode."""
+    lines = ["## The return, term by term", "",
+             "Mean per episode of each reward term (`sph4_env.reward.REWARD_TERMS`, signed: they sum to the return).",
+             "", "| agent | " + " | ".join(REWARD_TERMS) + " | return |", "|---" * (len(REWARD_TERMS) + 2) + "|"]
+    for name, res in results.items():
+        means = [np.mean([e.return_terms[t] for e in res["episodes"]]) for t in REWARD_TERMS]
+        lines.append(f"| {name} | " + " | ".join(f"{v:.2f}" for v in means) + f" | {res['metrics']['mean_return']:.2f} |")
+    return [*lines, ""]
+
+
 def write_report(results: Mapping[str, dict], out: str | os.PathLike, *, title: str = "Evaluation",
                  note: str = "") -> dict[str, Path]:
     """Write ``eval.md``, ``eval.csv`` and ``episodes.csv`` into ``out``; returns their paths.
@@ -84,7 +97,7 @@ def write_report(results: Mapping[str, dict], out: str | os.PathLike, *, title: 
     lines += ["| agent | " + " | ".join(METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
     for name, res in results.items():
         lines.append(f"| {name} | " + " | ".join(_fmt(res["metrics"][m]) for m in METRICS) + " |")
-    lines += ["", UNITS, ""]
+    lines += ["", UNITS, "", *_return_terms_lines(results)]
     atomic_write_text(paths["markdown"], "\n".join(lines))
     rows = [["agent", *METRICS]] + [[name, *(repr(res["metrics"][m]) for m in METRICS)]
                                     for name, res in results.items()]

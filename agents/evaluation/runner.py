@@ -21,6 +21,7 @@ from agents.evaluation.frontier import (
     frontier_points,
     plot_frontier,
 )
+from agents.evaluation.margin import margin_markdown, plot_deviation_vs_margin, task_margin_bounds, write_margin_bounds
 from agents.evaluation.plants import Plant
 from agents.evaluation.report import animate_episode, plot_case, report_folder, write_report
 from agents.evaluation.robustness import evaluate_plants, optimality_gap, optimality_gap_markdown, write_plants_report
@@ -30,6 +31,8 @@ from agents.evaluation.tasks import (
     PAPER_CASES,
     check_tasks,
     default_tasks,
+    kinematic_settings,
+    near_singular_tasks,
     trackable_tasks,
 )
 from agents.trackers import EnvTracker
@@ -50,8 +53,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              env_kwargs: Mapping | None = None, plots: bool = True, device: str = "cpu",
              title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
              frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False,
-             trackable_only: bool = False, mujoco_options: Mapping | None = None,
-             plants: Sequence[Plant] | None = None) -> dict:
+             trackable_only: bool = False, near_singular_only: bool = False, mujoco_options: Mapping | None = None,
+             plants: Sequence[Plant] | None = None, margin_bounds: bool = False) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -79,6 +82,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             them in ``eval.md``.
         trackable_only: Keep only the tasks that can be followed along the whole segment
             (:func:`~agents.evaluation.tasks.trackable_tasks`).
+        near_singular_only: Keep only the tasks whose line brings the exact tracker inside the singular margin
+            (:func:`~agents.evaluation.tasks.near_singular_tasks`: the near-singular split), after
+            ``trackable_only``.
         mujoco_options: Merged over the env settings' ``mujoco_options`` (e.g. ``{"servo_lag": 0.05,
             "plant_mass_scale": 1.5}``: a perturbed plant for every agent, models included). With it or ``plants``
             the env settings' ``plant_distribution`` (a model trained on drawn plants) is dropped: the named plants
@@ -86,6 +92,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         plants: Named plants (:func:`~agents.evaluation.plants.load_plants`): every agent runs on every plant (MuJoCo),
             ``eval.md`` is the per-plant table (:mod:`agents.evaluation.robustness`), each plant's own report goes
             to ``plants/<name>/``, and ``robustness.png`` draws the deviations against the plants.
+        margin_bounds: Also compute each task's path bound on the singular margin
+            (:func:`~agents.evaluation.margin.task_margin_bounds`; the pointwise bound is always there).
 
     Returns:
         ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``, with
@@ -126,6 +134,12 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         check_tasks(list(tasks), env_kwargs)
     if trackable_only:
         tasks = trackable_tasks(list(tasks), env_kwargs)
+    if near_singular_only:
+        tasks = near_singular_tasks(list(tasks), env_kwargs)
+        if not tasks:
+            raise UserError("no task of the set brings paper_ik inside the singular margin (--near-singular-only)")
+    selection = {(False, False): "", (True, False): " (trackable only)", (False, True): " (near-singular only)",
+                 (True, True): " (trackable, near-singular only)"}[bool(trackable_only), bool(near_singular_only)]
     if plants is not None:
         if (backend or env_kwargs.get("backend") or "analytic") != "mujoco" and backend is not None:
             raise UserError(f"plants run on MuJoCo: drop --backend {backend} (or give --backend mujoco)")
@@ -139,19 +153,20 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
     if plants is not None:
         per_plant = evaluate_plants(agents, tasks, plants, env_kwargs=env_kwargs, seed=seed, out=out, title=title,
                                     progress=progress)
-        note = (f"{len(tasks)} tasks{' (trackable only)' if trackable_only else ''}, MuJoCo, {len(plants)} plants, "
+        note = (f"{len(tasks)} tasks{selection}, MuJoCo, {len(plants)} plants, "
                 f"seed {seed}; agents: {', '.join(a.name for a in agents)}.")
         files = write_plants_report(per_plant, plants, out, title=title, note=note, plot=plots)
         return {"plants": per_plant, "n_tasks": len(tasks), "backend": "mujoco", "seed": seed,
                 "report": str(files["markdown"])}
     results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
     backend_name = backend or env_kwargs.get("backend") or "analytic"
-    note = (f"{len(tasks)} tasks{' (trackable only)' if trackable_only else ''}, backend {backend_name}"
+    note = (f"{len(tasks)} tasks{selection}, backend {backend_name}"
             f"{f', mujoco_options {dict(mujoco_options)}' if mujoco_options else ''}"
             f"{', a plant drawn per episode (plant_distribution)' if env_kwargs.get('plant_distribution') else ''}"
             f", seed {seed}; "
             f"agents: {', '.join(results)}.")
     files = write_report(results, out, title=title, note=note)
+    _margin_section(results, tasks, out, env_kwargs=env_kwargs, plots=plots, title=title, path_bounds=margin_bounds)
     if plots:
         _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
     summary = {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
@@ -171,6 +186,22 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         summary.update(_frontier(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed,
                                  speeds=frontier_speeds, plots=plots, progress=progress, backend_name=backend_name))
     return summary
+
+
+def _margin_section(results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *, env_kwargs: Mapping,
+                    plots: bool, title: str, path_bounds: bool) -> None:
+    """The singular-margin section of eval.md, margin_bounds.csv and (``plots``) deviation_margin.png."""
+    metrics = {name: res["metrics"] for name, res in results.items()}
+    bounds = task_margin_bounds(tasks, env_kwargs, path=path_bounds)
+    env = make_eval_env(kinematic_settings(env_kwargs))
+    margin = env.unwrapped.params.reward_weights.singular_margin
+    env.close()
+    write_margin_bounds(bounds, out / "margin_bounds.csv")
+    report = out / "eval.md"
+    atomic_write_text(report, report.read_text() + margin_markdown(metrics, bounds, margin))
+    if plots:
+        plot_deviation_vs_margin(metrics, out / "deviation_margin.png", margin=margin,
+                                 title=f"{title}: deviation against singular margin, {len(tasks)} tasks")
 
 
 def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *,

@@ -16,12 +16,14 @@ from dataclasses import replace
 import numpy as np
 
 from agents.errors import TaskFileError
+from agents.evaluation.episodes import run_agents
+from agents.trackers.adapter import EnvTracker
 from sph4_env.arm import PAPER_ARM
 from sph4_env.reachability import trackable
 from sph4_env.tasks import TaskDistribution, pinned_task, sample_tasks
 
-__all__ = ["DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES", "check_tasks", "default_tasks", "load_tasks",
-           "trackable_tasks"]
+__all__ = ["DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES", "check_tasks", "default_tasks", "kinematic_settings",
+           "load_tasks", "near_singular_tasks", "planning_settings", "trackable_tasks"]
 
 DEFAULT_SEED = 2024
 DEFAULT_N_TASKS = 50
@@ -78,7 +80,7 @@ def load_tasks(path: str | os.PathLike) -> list[dict]:
     return tasks
 
 
-def _planning(env_kwargs: Mapping | None) -> tuple:
+def planning_settings(env_kwargs: Mapping | None) -> tuple:
     """The arm and ``n_div`` the env plans tasks with, from its settings (defaults where they are not given)."""
     env_kwargs = env_kwargs or {}
     dist = env_kwargs.get("task_distribution") or {}
@@ -92,7 +94,7 @@ def check_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> None:
     Raises:
         TaskFileError: naming the first task whose joints are outside the limits or that cannot be planned.
     """
-    spec, n_div = _planning(env_kwargs)
+    spec, n_div = planning_settings(env_kwargs)
     for i, task in enumerate(tasks):
         try:
             pinned_task(task["q_initial"], task["q_goal"], spec=spec, n_div=n_div)
@@ -103,9 +105,27 @@ def check_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> None:
 def trackable_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> list[dict]:
     """The tasks whose whole segment can be followed on the start's branch (:func:`sph4_env.reachability.trackable`,
     on the task as planned: a re-planned start counts), in order: the benchmark set of ``evaluate.py --trackable-only``."""
-    spec, n_div = _planning(env_kwargs)
+    spec, n_div = planning_settings(env_kwargs)
     planned = [pinned_task(t["q_initial"], t["q_goal"], spec=spec, n_div=n_div) for t in tasks]
     keep = trackable(np.array([p.q_initial for p in planned]).reshape(-1, 4),
                      np.array([p.start for p in planned]).reshape(-1, 3),
                      np.array([p.end for p in planned]).reshape(-1, 3), spec=spec)
     return [t for t, k in zip(tasks, keep) if k]
+
+
+def kinematic_settings(env_kwargs: Mapping | None) -> dict:
+    """The env settings with the analytic backend and without the MuJoCo-only keys: a task's line as such."""
+    drop = ("mujoco_options", "plant_distribution")
+    return {**{k: v for k, v in dict(env_kwargs or {}).items() if k not in drop}, "backend": "analytic"}
+
+
+def near_singular_tasks(tasks: list[dict], env_kwargs: Mapping | None = None) -> list[dict]:
+    """The tasks whose line brings the exact tracker (``paper_ik``, on the analytic backend: the line itself, not
+    a plant's dynamics) inside the reward's singular margin (``RewardWeights.singular_margin``) at some step, in
+    order: the near-singular split of ``evaluate.py --near-singular-only``, where the arm's redundancy matters.
+
+    The env settings (arm, speeds, reward weights, episode length) are ``env_kwargs``'s, the backend analytic.
+    """
+    episodes = run_agents([EnvTracker("paper_ik")], tasks, env_kwargs=kinematic_settings(env_kwargs),
+                          backend="analytic")["paper_ik"]["episodes"]
+    return [t for t, e in zip(tasks, episodes) if e.inside_margin]

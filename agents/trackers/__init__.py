@@ -25,6 +25,10 @@
 ``paper_ik_oracle``
     ``paper_ik_servo`` on the true plant's settled joints (``plant_settled_joints``): what a tracker that knew the
     arm would do, the per-plant limit of model-based tracking.
+``paper_ik_safe``
+    ``paper_ik`` with its redundant joint (q2, and the branch where a crossing allows it) planned at reset to keep
+    the singular sets as far as possible within the speed box (:mod:`agents.trackers.safe`: a bottleneck dynamic
+    programme over the segment's points and q2), followed exactly where a step can be.
 
 Every one implements :class:`~agents.trackers.base.Tracker` (N arms acting on joints: a native vector env's
 sub-envs, or one env); :func:`make_tracker` builds any of them by name for an env's parameters and N arms, and
@@ -41,6 +45,7 @@ from .factory import TRACKERS, make_tracker
 from .learned import LearnedAdaptiveTracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
+from .safe import SafeTracker
 
 __all__ = ["STEERS_BY", "TRACKERS", "AdaptiveTracker", "ClikTracker", "EnvTracker", "LearnedAdaptiveTracker",
-           "PaperIKTracker", "PlanTracker", "Tracker", "make_tracker"]
+           "PaperIKTracker", "PlanTracker", "SafeTracker", "Tracker", "make_tracker"]

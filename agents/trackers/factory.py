@@ -8,12 +8,13 @@ from .clik import ClikTracker
 from .learned import LearnedAdaptiveTracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
+from .safe import SafeTracker
 
 __all__ = ["TRACKERS", "make_tracker"]
 
 #: The trackers by name (see :mod:`agents.trackers`).
 TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_learned",
-                              "paper_ik_oracle")
+                              "paper_ik_oracle", "paper_ik_safe")
 
 
 def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
@@ -34,4 +35,6 @@ def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
         return AdaptiveTracker(params, num_envs, **options)
     if name == LearnedAdaptiveTracker.name:
         return LearnedAdaptiveTracker(params, num_envs, **options)
+    if name == SafeTracker.name:
+        return SafeTracker(params, num_envs, **options)
     raise ValueError(f"unknown tracker {name!r}; trackers are {list(TRACKERS)}")

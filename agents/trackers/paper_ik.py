@@ -228,11 +228,16 @@ class ClosedLoopTracker:
         fraction = np.clip((t - t_now[:, None]) / left, 0.0, 1.0)
         return q[:, 1:2] + fraction * (self._q2_goal - q[:, 1])[:, None]
 
+    def _targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
+        """(N, K) bool: which points ``t`` (N, K) mm a step may target, given their admissible heights ``f``
+        (:meth:`_step_heights`): any with an admissible height (a subclass may ask more of the height)."""
+        return f["valid"].any(axis=(-1, -2))
+
     def _exact_step(self, q: np.ndarray, t_now: np.ndarray, t_far: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The joints (N, 4) of the exact step to the farthest point reachable inside the corridor, and (N,)
         bool where it exists and advances."""
         t_grid = t_now[:, None] + (t_far - t_now)[:, None] * np.linspace(0.0, 1.0, self.grid + 1)  # (N, K+1)
-        ok = self._step_heights(q, t_grid)["valid"].any(axis=(-1, -2))
+        ok = self._targetable(q, t_now, t_grid, self._step_heights(q, t_grid))
         any_ok = ok.any(axis=1)
         last = np.where(any_ok, self.grid - np.argmax(ok[:, ::-1], axis=1), 0)  # the last reachable grid point
         rows = np.arange(self.num_envs)
@@ -240,7 +245,7 @@ class ClosedLoopTracker:
         open_edge = any_ok & (last < self.grid)
         for _ in range(self.refine):  # the edge between it and the next, by bisection
             mid = 0.5 * (lo + hi)
-            mid_ok = self._step_heights(q, mid[:, None])["valid"][:, 0].any(axis=(-1, -2))
+            mid_ok = self._targetable(q, t_now, mid[:, None], self._step_heights(q, mid[:, None]))[:, 0]
             lo, hi = np.where(open_edge & mid_ok, mid, lo), np.where(open_edge & ~mid_ok, mid, hi)
         f = self._step_heights(q, lo[:, None])
         point = self._points(lo[:, None])
@@ -370,8 +375,9 @@ class ClosedLoopTracker:
         return np.stack(np.broadcast_arrays(q1[..., None, None], q2, q3, np.hypot(rho, h) - self.spec.d4), axis=-1)
 
 
-def closed_loop_tracker(params, num_envs: int, clik_options: dict | None = None, **options) -> ClosedLoopTracker:
-    """A :class:`ClosedLoopTracker` for envs of :class:`sph4_env.params.EnvParams` ``params``.
+def closed_loop_tracker(params, num_envs: int, clik_options: dict | None = None, *,
+                        cls: type[ClosedLoopTracker] | None = None, **options) -> ClosedLoopTracker:
+    """A :class:`ClosedLoopTracker` (or subclass ``cls``) for envs of :class:`sph4_env.params.EnvParams` ``params``.
 
     ``clik_options``: further :class:`~agents.trackers.clik.ClikConfig` fields of its fallback (default: the default
     recipe's CLIK expert, null-space gain 2 s and limit weight 5); ``options``: the tracker's own arguments.
@@ -379,8 +385,8 @@ def closed_loop_tracker(params, num_envs: int, clik_options: dict | None = None,
     config = ClikConfig(method="dls", reference="projection", dt=params.control_period,
                         max_joint_speed=params.joint_speeds,
                         **{"null_gain": 2.0, "limit_weight": 5.0, **dict(clik_options or {})})
-    return ClosedLoopTracker(num_envs, params.step_size, ClikBatch(config, num_envs, params.arm), spec=params.arm,
-                             **options)
+    return (cls or ClosedLoopTracker)(num_envs, params.step_size, ClikBatch(config, num_envs, params.arm),
+                                      spec=params.arm, **options)
 
 
 class PaperIKTracker(Tracker):
