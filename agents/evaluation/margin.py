@@ -30,14 +30,11 @@ from agents.trackers.safe import SafeProfilePlanner
 from sph4_env.files import atomic_write_text
 from sph4_env.tasks import pinned_task
 
-__all__ = ["MARGIN_METRICS", "PATH_BUDGET", "margin_markdown", "plot_deviation_vs_margin", "task_margin_bounds",
+__all__ = ["PATH_BUDGET", "margin_markdown", "plot_deviation_vs_margin", "task_margin_bounds",
            "write_margin_bounds"]
 
 #: The path bound's pace: an exact path from the start in at most this many times the fewest steps.
 PATH_BUDGET = 1.10
-#: The per-agent columns of the margin section (:mod:`agents.evaluation.episodes`' metrics).
-MARGIN_METRICS = ("median_min_singular_distance", "episodes_inside_margin", "inside_margin_fraction",
-                  "singular_penalty", "mean_return", "mean_deviation_mm")
 
 
 def task_margin_bounds(tasks: Sequence[Mapping], env_kwargs: Mapping | None = None, *,

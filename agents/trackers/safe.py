@@ -143,7 +143,7 @@ class SafeProfilePlanner:
             steps[branch[:, None] != branch[None, :]] = np.inf
         return steps
 
-    def _fewest(self, g: dict, edges: list[np.ndarray], allowed: np.ndarray) -> tuple[float, list[int]]:
+    def _fewest(self, edges: list[np.ndarray], allowed: np.ndarray) -> tuple[float, list[int]]:
         """The fewest-steps path through ``allowed`` nodes (M + 1, V): its steps and node per point."""
         cost = np.where(allowed[0], 0.0, np.inf)
         back = []
@@ -165,8 +165,8 @@ class SafeProfilePlanner:
         g = self.nodes(q_initial, q_goal)
         q, valid, distance = g["q"], g["valid"], g["distance"]
         edges = [self.edge_steps(q[i], q[i + 1], g["branch"], bool(g["crossing"][i])) for i in range(self.points)]
-        fewest, path = self._fewest(g, edges, valid)
-        if not math.isfinite(fewest):  # no exact path on the grid: the start's straight continuation
+        fewest, _ = self._fewest(edges, valid)
+        if not math.isfinite(fewest):  # a joint range cuts the segment off on the grid
             raise ValueError("no path on the grid follows this segment within the joint ranges")
         budget = self.budget * fewest
         candidates = np.unique(distance[1:][valid[1:]])
@@ -175,11 +175,11 @@ class SafeProfilePlanner:
             mid = (lo + hi + 1) // 2
             allowed = valid & (distance >= candidates[mid])
             allowed[0] = valid[0]
-            steps, _ = self._fewest(g, edges, allowed)
+            steps, _ = self._fewest(edges, allowed)
             lo, hi = (mid, hi) if steps <= budget else (lo, mid - 1)
         allowed = valid & (distance >= candidates[lo])
         allowed[0] = valid[0]
-        steps, path = self._fewest(g, edges, allowed)
+        steps, path = self._fewest(edges, allowed)
         rows = np.arange(self.points + 1)
         chosen = q[rows, path]
         return SafePlan(g["t"], chosen[:, 1], g["branch"][path], chosen, distance[rows, path],
