@@ -13,14 +13,16 @@ under dynamics its lag and sag, which a kinematic tracker cannot see.
 * :class:`ResidualWrapper`: the ``gymnasium.Wrapper`` of one env, for using a residual policy outside SB3's
   VecEnvs. The evaluation's :class:`agents.evaluation.agents.ModelAgent` adds the expert itself.
 
-The expert is ``paper_ik`` (the tracker steered by the measured joints), ``paper_ik_servo`` (steered by where the
-joints settle: MuJoCo's servo targets less the design's gravity sag) or ``paper_ik_adaptive`` (the same with the sag
-estimated online; see :mod:`agents.trackers`). All are the same function on the analytic backend. A policy on a
+The expert is ``paper_ik`` (the tracker steered by the measured joints), ``paper_ik_safe`` (the same with its
+redundant q2 planned away from the singular sets; as an expert on the coarse grid of :data:`EXPERT_OPTIONS`),
+``paper_ik_servo`` (steered by where the joints settle: MuJoCo's servo targets less the design's gravity sag) or
+``paper_ik_adaptive`` (the same with the sag estimated online; see :mod:`agents.trackers`). The last two are
+``paper_ik`` on the analytic backend. A policy on a
 servo-steered expert also sees the state its expert steers by: ``(reference − measured joints) / step_size``
 (:func:`servo_error` of :meth:`~agents.trackers.Tracker.reference`, four more inputs after the expert's action;
 zeros on the analytic backend), the lag and sag a correction has to lead.
 
-Config: ``policy.residual: paper_ik | paper_ik_servo`` and ``policy.residual_scale`` (:mod:`agents.training.config`).
+Config: ``policy.residual`` (one of :data:`RESIDUAL_EXPERTS`) and ``policy.residual_scale`` (:mod:`agents.training.config`).
 """
 
 from __future__ import annotations
@@ -35,11 +37,25 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 from agents.trackers import EnvTracker, make_tracker
 from sph4_env.arm import short_way
 
-__all__ = ["RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine", "expert_inputs", "extra_inputs",
-           "residual_space", "servo_error", "single_env_inputs", "zero_actor_output"]
+__all__ = ["EXPERT_OPTIONS", "KINEMATIC_EXPERTS", "RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine",
+           "expert_inputs", "expert_tracker", "extra_inputs", "residual_space", "servo_error", "single_env_inputs",
+           "zero_actor_output"]
 
 #: The experts a residual policy can sit on (the names ``policy.residual`` takes).
-RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive")
+RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_safe")
+#: The experts steered by the measured joints (no servo error among the policy's inputs).
+KINEMATIC_EXPERTS = ("paper_ik", "paper_ik_safe")
+#: An expert's options where its defaults are too slow to sit under a policy in training: ``paper_ik_safe`` plans
+#: at every episode start of every sub-env, so there it plans on a coarse grid (16 points × 41 slide positions:
+#: about 5 ms a plan against 0.4 s).
+EXPERT_OPTIONS = {"paper_ik_safe": {"points": 16, "q2_grid": 41}}
+
+
+def expert_tracker(expert: str, params=None, num_envs: int | None = None):
+    """The residual's expert: a batched tracker for ``num_envs`` arms of ``params``, or (``params`` None) a
+    single-env :class:`~agents.trackers.EnvTracker`; with :data:`EXPERT_OPTIONS`."""
+    options = EXPERT_OPTIONS.get(expert, {})
+    return EnvTracker(expert, **options) if params is None else make_tracker(expert, params, num_envs, **options)
 
 
 def _check_expert(expert: str) -> None:
@@ -57,7 +73,7 @@ def extra_inputs(expert: str) -> int:
     """How many inputs a residual policy on ``expert`` adds to its observation: the expert's action (4), and for
     the servo-steered experts (``paper_ik_servo``, ``paper_ik_adaptive``) the servo error (4)."""
     _check_expert(expert)
-    return 4 if expert == "paper_ik" else 8
+    return 4 if expert in KINEMATIC_EXPERTS else 8
 
 
 def servo_error(settled: np.ndarray, q: np.ndarray, step_size) -> np.ndarray:
@@ -84,7 +100,8 @@ def single_env_inputs(expert: EnvTracker, env: gym.Env) -> tuple[np.ndarray, np.
     action = np.asarray(expert.act(None, env), dtype=np.float64)
     u = env.unwrapped
     reference = expert.tracker.reference(state[None])[0]
-    return action, expert_inputs(action, reference, u.joints, expert.tracker.name != "paper_ik", u.params.step_size)
+    return action, expert_inputs(action, reference, u.joints, expert.tracker.name not in KINEMATIC_EXPERTS,
+                                   u.params.step_size)
 
 
 def residual_space(space: spaces.Box, extra: int = 4) -> spaces.Box:
@@ -125,17 +142,17 @@ class ResidualVecEnv(VecEnvWrapper):
             raise ValueError(f"residual scale = {scale} must be > 0")
         super().__init__(venv, observation_space=residual_space(venv.observation_space, extra_inputs(expert)))
         self.scale = float(scale)
-        self.servo = expert != "paper_ik"
+        self.servo = expert not in KINEMATIC_EXPERTS
         self.extra = extra_inputs(expert)
         adapter, inner = find_native(venv), venv
         while not isinstance(inner, DummyVecEnv) and hasattr(inner, "venv"):
             inner = inner.venv
         if adapter is not None:
             self.native = adapter.native
-            self.batch = make_tracker(expert, self.native.params, self.native.num_envs)
+            self.batch = expert_tracker(expert, self.native.params, self.native.num_envs)
         elif isinstance(inner, DummyVecEnv):
             self.native, self.envs = None, inner.envs
-            self.singles = [EnvTracker(expert) for _ in self.envs]
+            self.singles = [expert_tracker(expert) for _ in self.envs]
         else:
             raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
         self._expert_action = np.zeros((self.num_envs, 4))
@@ -201,7 +218,7 @@ class ResidualWrapper(gym.Wrapper):
         super().__init__(env)
         self.observation_space = residual_space(env.observation_space, extra_inputs(expert))
         self.scale = float(scale)
-        self.expert = EnvTracker(expert)
+        self.expert = expert_tracker(expert)
         self._expert_action = np.zeros(4)
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:

@@ -49,17 +49,21 @@ def test_the_wrapper_appends_the_expert_action_and_adds_the_policy_to_it():
                        [1.0, 0.3, 0.5, -1.0])
 
 
-def test_under_a_dummy_vec_env_a_zero_policy_drives_the_paper_ik_episode():
+@pytest.mark.parametrize("expert", ["paper_ik", "paper_ik_safe"])
+def test_under_a_dummy_vec_env_a_zero_policy_drives_the_experts_episode(expert):
     """The validation form (a DummyVecEnv of single envs, one expert each): with zero residual actions the env runs
-    exactly the episode the paper_ik agent runs on the same task (paper case 0, which crosses the z-axis)."""
+    exactly the episode the expert runs on the same task (paper case 0, which crosses the z-axis); paper_ik_safe
+    as a residual's expert plans on its coarse grid (EXPERT_OPTIONS)."""
     import gymnasium as gym
 
     from agents.evaluation.episodes import make_eval_env, run_episode
+    from agents.residual import EXPERT_OPTIONS
     from agents.trackers import EnvTracker
 
     case = dict(PAPER_CASES[0])
-    reference = run_episode(make_eval_env(), EnvTracker("paper_ik"), case)
-    venv = ResidualVecEnv(DummyVecEnv([lambda: TaskCycle(gym.make("Sph4StraightPath-v0"), [case])]), scale=0.25)
+    reference = run_episode(make_eval_env(), EnvTracker(expert, **EXPERT_OPTIONS.get(expert, {})), case)
+    venv = ResidualVecEnv(DummyVecEnv([lambda: TaskCycle(gym.make("Sph4StraightPath-v0"), [case])]), scale=0.25,
+                          expert=expert)
     venv.reset()
     tips = []
     for _ in range(reference.length):
@@ -91,7 +95,8 @@ def test_a_zero_residual_policy_is_exactly_its_expert(tmp_path):
 def test_the_config_refuses_a_residual_with_imitation_or_an_unknown_expert():
     with pytest.raises(train.ConfigError, match="policy.residual = 'paper_ik' needs bc.enabled = false"):
         residual_config(bc={"enabled": True})
-    with pytest.raises(train.ConfigError, match=r"policy.residual = 'clik' must be one of \[None, 'paper_ik', 'paper_ik_servo', 'paper_ik_adaptive'\]"):
+    with pytest.raises(train.ConfigError, match=r"policy.residual = 'clik' must be one of \[None, 'paper_ik', 'paper_ik_servo', 'paper_ik_adaptive', "
+                       r"'paper_ik_safe'\]"):
         residual_config(policy={"residual": "clik"})
     with pytest.raises(train.ConfigError, match=r"policy.residual_scale = 0.0 is outside the allowed range"):
         residual_config(policy={"residual_scale": 0.0})

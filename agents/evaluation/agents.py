@@ -121,7 +121,12 @@ class ModelAgent:
                    "writes it beside the model)"))
         self.features, self.residual, self.residual_scale = (self.input.features, self.input.residual,
                                                              self.input.residual_scale)
-        self._expert = EnvTracker(self.residual) if self.residual is not None else None
+        if self.residual is not None:
+            from agents.residual import expert_tracker  # torch, as the model's own loading: not at import
+
+            self._expert = expert_tracker(self.residual)
+        else:
+            self._expert = None
         #: The last ``input.history`` steps' inputs (SB3's StackedObservations, as VecFrameStack in training);
         #: emptied by :meth:`reset`.
         self._history = self.input.history_stack(OBS_SIZE) if self.input.history > 1 else None
