@@ -11,6 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym
 import numpy as np
 import pytest
+from lockstep import assert_same_actions
 
 from agents.adaptation import (
     DEFAULT_ADAPTATION_CONFIG,
@@ -102,15 +103,8 @@ def test_the_learned_tracker_starts_on_the_design_and_steers_by_the_plant_it_inf
 
 
 def test_the_learned_tracker_is_paper_ik_on_the_analytic_backend():
-    env = gym.make("Sph4StraightPath-v0")
-    learned, exact = EnvTracker("paper_ik_learned"), EnvTracker("paper_ik")
-    obs, _ = env.reset(options=_case())
-    learned.reset(env)
-    exact.reset(env)
-    for _ in range(10):
-        a = exact.act(obs, env)
-        np.testing.assert_array_equal(learned.act(obs, env), a)
-        obs, *_ = env.step(a)
+    assert_same_actions(gym.make("Sph4StraightPath-v0"), EnvTracker("paper_ik_learned"), EnvTracker("paper_ik"),
+                        _case(), 10)
 
 
 def test_the_shipped_estimator_loads_and_tracks_the_paper_case_on_a_heavy_plant():

@@ -11,6 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import gymnasium as gym
 import numpy as np
 import pytest
+from lockstep import step_alike
 
 from agents import training as train
 from agents.evaluation.tasks import PAPER_CASES
@@ -27,12 +28,7 @@ def test_every_sub_env_runs_its_own_plant_as_a_single_env_does():
     singles = [gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options=VARIANTS[k % 3]) for k in range(n)]
     for env in singles:
         env.reset(options=dict(case))
-    rng = np.random.default_rng(3)
-    for _ in range(12):
-        actions = rng.uniform(-1, 1, (n, 4))
-        venv.step(actions)
-        for k, env in enumerate(singles):
-            env.step(actions[k])
+    step_alike(venv, singles, 12)
     for k, env in enumerate(singles):
         np.testing.assert_allclose(venv.joints[k], env.unwrapped.joints, atol=1e-9)
         np.testing.assert_allclose(venv.settled_joints[k], env.unwrapped.settled_joints, atol=1e-9)

@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
+from lockstep import assert_same_actions, step_alike
 from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
 from tiny_config import tiny_config
 
@@ -109,14 +110,7 @@ def test_the_oracle_sag_is_the_perturbed_plant_at_rest(q_deg):
 
 def test_the_oracle_is_the_servo_tracker_on_the_design_plant():
     env = gym.make("Sph4StraightPath-v0", backend="mujoco")
-    servo, oracle = EnvTracker("paper_ik_servo"), EnvTracker("paper_ik_oracle")
-    obs, _ = env.reset(options=_case())
-    servo.reset(env)
-    oracle.reset(env)
-    for _ in range(20):
-        a = servo.act(obs, env)
-        np.testing.assert_array_equal(oracle.act(obs, env), a)
-        obs, *_ = env.step(a)
+    assert_same_actions(env, EnvTracker("paper_ik_oracle"), EnvTracker("paper_ik_servo"), _case(), 20)
 
 
 # ============================================================================= the adaptive tracker
@@ -176,12 +170,7 @@ def test_each_sub_env_simulates_the_plant_it_drew_as_a_single_env_of_it():
     singles = [gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options=p) for p in plants]
     for env in singles:
         env.reset(options=_case())
-    rng = np.random.default_rng(3)
-    for _ in range(4):
-        actions = rng.uniform(-1, 1, (n, 4))
-        venv.step(actions)
-        for k, env in enumerate(singles):
-            env.step(actions[k])
+    step_alike(venv, singles, 4)
     for k, env in enumerate(singles):
         np.testing.assert_allclose(venv.joints[k], env.unwrapped.joints, atol=1e-9)
         np.testing.assert_allclose(venv.plant_settled_joints[k], env.unwrapped.plant_settled_joints, atol=1e-9)

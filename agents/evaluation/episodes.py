@@ -104,7 +104,7 @@ def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | 
     step_size = np.asarray(u.params.step_size)
     q_prev = u.joints
     tips, devs, sings = [np.asarray(info["ee_position_mm"], dtype=np.float64)], [], []
-    contacts, max_step, max_ratio, ret, penalty = 0, 0.0, 0.0, 0.0, 0.0
+    contacts, max_step, max_ratio, ret = 0, 0.0, 0.0, 0.0
     terms = dict.fromkeys(REWARD_TERMS, 0.0)
     margin = u.params.reward_weights.singular_margin
     terminated = truncated = False
@@ -118,7 +118,6 @@ def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | 
         contacts += bool(at_limit.any())
         q_prev = q
         ret += float(reward)
-        penalty -= float(info["reward_terms"]["singular"])
         for term in terms:
             terms[term] += float(info["reward_terms"][term])
         tips.append(np.asarray(info["ee_position_mm"], dtype=np.float64))
@@ -130,7 +129,7 @@ def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | 
         agent=agent.name, task=index, success=bool(info["is_success"]), length=len(devs),
         mean_deviation_mm=float(np.mean(devs)), max_deviation_mm=float(np.max(devs)),
         final_error_mm=float(np.linalg.norm(tip[-1] - end)), min_singular_distance=float(np.min(sings)),
-        inside_margin_fraction=float(np.mean(np.array(sings) < margin)), singular_penalty=penalty,
+        inside_margin_fraction=float(np.mean(np.array(sings) < margin)), singular_penalty=abs(terms["singular"]),  # the term is <= 0
         inside_margin=bool(np.min(sings) < margin),
         limit_contacts=int(contacts), max_joint_step=max_step, max_joint_step_ratio=max_ratio, episode_return=ret,
         return_terms=terms,

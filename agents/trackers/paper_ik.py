@@ -233,11 +233,16 @@ class ClosedLoopTracker:
         (:meth:`_step_heights`): any with an admissible height (a subclass may ask more of the height)."""
         return f["valid"].any(axis=(-1, -2))
 
+    def _grid_targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
+        """:meth:`_targetable` on the step's scan grid (before the bisection of its edge): a subclass may decide
+        here, once per step, what the bisection then asks."""
+        return self._targetable(q, t_now, t, f)
+
     def _exact_step(self, q: np.ndarray, t_now: np.ndarray, t_far: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The joints (N, 4) of the exact step to the farthest point reachable inside the corridor, and (N,)
         bool where it exists and advances."""
         t_grid = t_now[:, None] + (t_far - t_now)[:, None] * np.linspace(0.0, 1.0, self.grid + 1)  # (N, K+1)
-        ok = self._targetable(q, t_now, t_grid, self._step_heights(q, t_grid))
+        ok = self._grid_targetable(q, t_now, t_grid, self._step_heights(q, t_grid))
         any_ok = ok.any(axis=1)
         last = np.where(any_ok, self.grid - np.argmax(ok[:, ::-1], axis=1), 0)  # the last reachable grid point
         rows = np.arange(self.num_envs)

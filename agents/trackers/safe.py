@@ -268,12 +268,11 @@ class PlannedProfileLoop(ClosedLoopTracker):
         h_plan = (self._points(t)[..., 2] - self.spec.d1 - self._profile(q, t_now, t))[..., None, None]
         return (f["valid"] & (h_plan >= f["lo"] - self.band) & (h_plan <= f["hi"] + self.band)).any(axis=(-1, -2))
 
-    def _exact_step(self, q: np.ndarray, t_now: np.ndarray, t_far: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _grid_targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
         # which arms can stay on their plan this step (some point ahead where it is admissible): decided once on
-        # the grid, so that the bisection of the edge asks the same question as the grid did
-        t_grid = t_now[:, None] + (t_far - t_now)[:, None] * np.linspace(0.0, 1.0, self.grid + 1)
-        self._follow = self.planned & self._on_plan(q, t_now, t_grid, self._step_heights(q, t_grid)).any(axis=1)
-        return super()._exact_step(q, t_now, t_far)
+        # the scan grid, so that the bisection of the edge asks the same question as the grid did
+        self._follow = self.planned & self._on_plan(q, t_now, t, f).any(axis=1)
+        return self._targetable(q, t_now, t, f)
 
     def _targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
         """An arm that can stay on its plan targets only points where it does; one that cannot (off its plan)
