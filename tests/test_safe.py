@@ -23,18 +23,26 @@ PARAMS = EnvParams()
 
 
 def _brute_force(planner: SafeProfilePlanner, q_initial, q_goal):
-    """Every path of the grid: the largest bottleneck within the budget and the fewest steps at it."""
+    """Every path of the grid: the largest bottleneck (nodes after the start and edge interiors) within the budget
+    and the fewest steps at it; an edge whose interior leaves the joint ranges is not a path's."""
     g = planner.nodes(np.asarray(q_initial), np.asarray(q_goal))
     m, v = planner.points, g["q"].shape[1]
-    edges = [planner.edge_steps(g["q"][i], g["q"][i + 1], g["branch"], bool(g["crossing"][i])) for i in range(m)]
+    edges = [planner.edge_steps(g["q"][i], g["q"][i + 1], g["branch"][i], g["branch"][i + 1], bool(g["crossing"][i]))
+             for i in range(m)]
+    inner = [planner.edge_interiors(g, i) for i in range(m)]
     paths = []
     for tail in itertools.product(range(v), repeat=m):
         nodes = (0, *tail)
         if not all(g["valid"][i, n] for i, n in enumerate(nodes)):
             continue
-        steps = sum(edges[i][nodes[i], nodes[i + 1]] for i in range(m))
+        hops = [(i, nodes[i], nodes[i + 1]) for i in range(m)]
+        if any(inner[i][a, b] == -np.inf for i, a, b in hops):
+            continue
+        steps = sum(edges[i][a, b] for i, a, b in hops)
         if math.isfinite(steps):
-            paths.append((min(g["distance"][i, n] for i, n in enumerate(nodes) if i > 0), steps))
+            bottleneck = min(min(g["distance"][i, n] for i, n in enumerate(nodes) if i > 0),
+                             min(inner[i][a, b] for i, a, b in hops))
+            paths.append((bottleneck, steps))
     fewest = min(s for _, s in paths)
     feasible = [(b, s) for b, s in paths if s <= planner.budget * fewest]
     best = max(b for b, _ in feasible)
@@ -59,7 +67,7 @@ def test_the_plan_is_the_optimum_of_its_grid(seed):
 def test_the_plans_nodes_are_on_the_line_inside_the_limits_and_their_distances_are_the_catalogues():
     planner = SafeProfilePlanner(PARAMS.step_size, PARAMS.arm)
     cat = catalogue(PARAMS.arm)
-    for task in sample_tasks(np.random.default_rng(3), 5, distribution=TaskDistribution()):
+    for task in sample_tasks(np.random.default_rng(3), 5, distribution=TaskDistribution(trackable_only=True)):
         plan = planner.plan(task.q_initial, task.q_goal)
         start, end = forward(task.q_initial, spec=PARAMS.arm), forward(task.q_goal, spec=PARAMS.arm)
         s = plan.t / np.linalg.norm(end - start)
@@ -67,7 +75,14 @@ def test_the_plans_nodes_are_on_the_line_inside_the_limits_and_their_distances_a
         lo, hi = PARAMS.arm.lower_array, PARAMS.arm.upper_array
         assert np.all(plan.q[:, 1:] >= lo[1:] - 1e-9) and np.all(plan.q[:, 1:] <= hi[1:] + 1e-9)
         np.testing.assert_allclose(plan.distance, cat.distance(np.clip(plan.q, lo, hi)), atol=1e-12)
-        assert plan.bottleneck == pytest.approx(plan.distance[1:].min())
+        # the bottleneck counts the edges' interiors too: never above the nodes', and the interiors of the plan's
+        # edges (by their definition, on a finer check than the planner's) are not far below it
+        assert plan.bottleneck <= plan.distance[1:].min()
+        g = planner.nodes(np.asarray(task.q_initial), np.asarray(task.q_goal))
+        nodes = [int(np.flatnonzero(np.all(g["q"][i] == plan.q[i], axis=1))[0]) for i in range(planner.points + 1)]
+        inside = min(_start_interior_by_hand(planner, g, nodes[1], 32),
+                     *(_interior_by_hand(planner, g, i, nodes[i], nodes[i + 1], 8) for i in range(1, planner.points)))
+        assert inside >= plan.bottleneck - 0.01
         # no path keeps more than the best node of the line's worst point
         bounds = planner.margin_bounds(task.q_initial, task.q_goal)
         assert bounds["pointwise"] >= bounds["path"] == plan.bottleneck
@@ -184,13 +199,67 @@ def test_edge_steps_are_the_speed_box_between_every_pair_of_nodes():
     task = sample_tasks(np.random.default_rng(2), 1, distribution=TaskDistribution())[0]
     g = planner.nodes(np.asarray(task.q_initial), np.asarray(task.q_goal))
     for i in range(2):
-        got = planner.edge_steps(g["q"][i], g["q"][i + 1], g["branch"], False)
+        got = planner.edge_steps(g["q"][i], g["q"][i + 1], g["branch"][i], g["branch"][i + 1], False)
         for a, qa in enumerate(g["q"][i]):
             for b, qb in enumerate(g["q"][i + 1]):
                 dq = qb - qa
                 dq[0] = (dq[0] + math.pi) % (2 * math.pi) - math.pi
-                want = np.max(np.abs(dq) / PARAMS.step_size) if g["branch"][a] == g["branch"][b] else math.inf
+                want = np.max(np.abs(dq) / PARAMS.step_size) if g["branch"][i, a] == g["branch"][i + 1, b] else math.inf
                 assert got[a, b] == pytest.approx(want, rel=1e-12)
+
+
+def _interior_by_hand(planner, g, i, a, b, steps):
+    """An edge's interior by its definition, one point at a time: the tip on the line between points i and i + 1,
+    the slide linear between the nodes' q2, q3 and q4 from the tip's height over the pivot on the nodes' branch,
+    clipped into the ranges; -inf between the pivot's two sides where the piece stays within d4 + q4_min of the
+    z-axis (the tip cannot pass h = 0 there)."""
+    spec, cat = PARAMS.arm, catalogue(PARAMS.arm)
+    qa, qb = g["q"][i][a], g["q"][i + 1][b]
+    p0, p1 = g["points"][i], g["points"][i + 1]
+    h0, h1 = p0[2] - spec.d1 - qa[1], p1[2] - spec.d1 - qb[1]
+    if (h0 >= 0) != (h1 >= 0) and max(math.hypot(*p0[:2]), math.hypot(*p1[:2])) < spec.d4 + spec.lower_array[3]:
+        return -math.inf
+    back = g["branch"][i + 1, b] == 1
+    worst = math.inf
+    for j in range(1, steps):
+        s = j / steps
+        x, y, z = p0 + s * (p1 - p0)
+        q2 = (1 - s) * qa[1] + s * qb[1]
+        rho, h = math.hypot(x, y), z - spec.d1 - q2
+        q1 = math.atan2(y, x) + (math.pi if back else 0.0)
+        q3 = math.pi - math.atan2(h, rho) if back else math.atan2(h, rho)
+        q = np.array([q1 % (2 * math.pi), q2, q3, math.hypot(rho, h) - spec.d4])
+        worst = min(worst, float(cat.distance(np.clip(q, spec.lower_array, spec.upper_array))))
+    return worst
+
+
+def _start_interior_by_hand(planner, g, b, steps):
+    """The start's edge to node b: its interior's smallest distance where it dips below both ends, else inf."""
+    v = _interior_by_hand(planner, g, 0, 0, b, steps)
+    return v if v < min(g["distance"][0, 0], g["distance"][1, b]) else math.inf
+
+
+def test_edge_interiors_are_the_closed_loops_motion_between_nodes():
+    """The vectorised interiors (a finer grid's solutions gathered per edge) against their definition, edge by
+    edge, from the start and between grid nodes; +inf across branches."""
+    planner = SafeProfilePlanner(PARAMS.step_size, PARAMS.arm, points=4, q2_grid=6, interior_steps=3, start_steps=5)
+    for task in sample_tasks(np.random.default_rng(4), 3, distribution=TaskDistribution()):
+        g = planner.nodes(np.asarray(task.q_initial), np.asarray(task.q_goal))
+        k = planner.q2_grid
+        start_row = planner.edge_interiors(g, 0)[0]
+        for b in range(2 * k):
+            if g["branch"][1, b] == g["branch"][0, 0]:
+                assert start_row[b] == pytest.approx(_start_interior_by_hand(planner, g, b, 5), abs=1e-12)
+            else:
+                assert start_row[b] == math.inf
+        for i in (1, 2):
+            got = planner.edge_interiors(g, i)
+            for a in range(2 * k):
+                for b in range(2 * k):
+                    if g["branch"][i, a] != g["branch"][i + 1, b]:
+                        assert got[a, b] == math.inf
+                    else:
+                        assert got[a, b] == pytest.approx(_interior_by_hand(planner, g, i, a, b, 3), abs=1e-12)
 
 
 def test_every_report_has_the_margin_section_and_the_bounds_on_request(tmp_path):
