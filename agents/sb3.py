@@ -31,7 +31,8 @@ class SB3VecEnv(VecEnv):
     Args:
         num_envs: N sub-envs.
         seed: Seed of the first :meth:`reset` (later resets continue the env's RNG stream); ``None``: unseeded.
-        **env_kwargs: Keywords of the native vector env (``max_episode_steps``, ``backend``, ...).
+        **env_kwargs: Keywords of the native vector env (``max_episode_steps``, ``backend``, ...);
+            ``task_seeding`` defaults to ``"shared"``, the one-RNG stream the shipped models were trained on.
 
     Attributes:
         native: The native vector env (its attributes are shared by all sub-envs).
@@ -42,6 +43,8 @@ class SB3VecEnv(VecEnv):
     """
 
     def __init__(self, num_envs: int, seed: int | None = None, **env_kwargs):
+        # The historical task stream: training runs (and the shipped models) are reproduced bit for bit from it.
+        env_kwargs.setdefault("task_seeding", "shared")
         self.native = Sph4StraightPathVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
         super().__init__(num_envs, self.native.single_observation_space, self.native.single_action_space)
         self._seed = seed
@@ -61,11 +64,15 @@ class SB3VecEnv(VecEnv):
         obs, reward, terminated, truncated, info = self.native.step(self._actions)
         done = terminated | truncated
         success, deviation = info["is_success"], info["deviation_mm"]
+        if done.any():  # a finished sub-env's row of info is its next episode's reset; its last step is final_info
+            ended, final_info = info["_final_info"], info["final_info"]
+            success = np.where(ended, final_info["is_success"], success)
+            deviation = np.where(ended, final_info["deviation_mm"], deviation)
         infos: list[dict[str, Any]] = [
             {"is_success": bool(success[k]), "TimeLimit.truncated": bool(truncated[k] and not terminated[k]),
              "deviation_mm": float(deviation[k])} for k in range(self.num_envs)]
         if done.any():
-            final = info["final_obs"]
+            final = info["final_obs"]  # an object array: each finished sub-env's last observation (24,)
             for k in np.flatnonzero(done):
                 infos[k]["terminal_observation"] = final[k]
         return obs, reward.astype(np.float32), done, infos
@@ -74,7 +81,7 @@ class SB3VecEnv(VecEnv):
         self.native.close()
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Seed the next :meth:`reset` (one RNG for all sub-envs, so one seed)."""
+        """Seed the next :meth:`reset` (``task_seeding="shared"``: one RNG for all sub-envs, so one seed)."""
         self._seed = seed
         return [seed] * self.num_envs
 

@@ -74,9 +74,14 @@ def test_same_step_autoreset_reports_final_obs():
     for _ in range(2):
         venv.step(np.zeros((2, 4)))
     obs, _, _, trunc, info = venv.step(np.full((2, 4), 0.5))
-    assert trunc.all() and info["_final_obs"].all()
-    assert not np.allclose(info["final_obs"], obs)  # obs already belongs to the next episode
+    assert trunc.all() and info["_final_obs"].all() and info["_final_info"].all()
+    assert info["final_obs"].dtype == object  # SyncVectorEnv's: one observation per finished sub-env
+    final = np.stack(info["final_obs"])
+    assert not np.allclose(final, obs)  # obs already belongs to the next episode
+    np.testing.assert_allclose(final[:, OBS.previous_action], 0.5)
     np.testing.assert_allclose(obs[:, OBS.previous_action], 0.0)
+    assert (info["progress"] == 0).all()  # the reset's info on top, the last step's in final_info
+    assert not np.allclose(info["line_start"], info["final_info"]["line_start"])
 
 
 @pytest.mark.parametrize("backend", ["analytic", "mujoco"])
@@ -144,17 +149,19 @@ def test_sb3_adapter_infos():
     assert vec.env_method("singular_distance")[0].shape == (3,)
 
 
+@pytest.mark.parametrize("task_seeding", ["per_env", "shared"])
 @pytest.mark.parametrize("backend", ["analytic", "mujoco"])
-def test_get_state_set_state_continues_bit_for_bit(backend):
+def test_get_state_set_state_continues_bit_for_bit(backend, task_seeding):
     rng = np.random.default_rng(3)
     actions = rng.uniform(-1, 1, (40, 4, 4))
-    venv = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend)  # autoresets inside the run
+    venv = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend,
+                                     task_seeding=task_seeding)  # autoresets inside the run
     venv.reset(seed=8)
     for a in actions[:20]:
         venv.step(a)
     state = venv.get_state()
     ref = [venv.step(a) for a in actions[20:]]
-    other = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend)
+    other = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend, task_seeding=task_seeding)
     other.reset(seed=99)  # a different stream: set_state must replace all of it
     other.set_state(state)
     got = [other.step(a) for a in actions[20:]]
@@ -164,3 +171,6 @@ def test_get_state_set_state_continues_bit_for_bit(backend):
     wrong = Sph4StraightPathVectorEnv(4, backend="analytic" if backend == "mujoco" else "mujoco")
     with pytest.raises(ValueError, match="cannot be set"):
         wrong.set_state(state)
+    other_seeding = "shared" if task_seeding == "per_env" else "per_env"
+    with pytest.raises(ValueError, match=f"task_seeding='{task_seeding}' vector env cannot be set"):
+        Sph4StraightPathVectorEnv(4, backend=backend, task_seeding=other_seeding).set_state(state)

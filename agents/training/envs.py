@@ -81,7 +81,8 @@ def make_imitation_env(cfg: Config) -> Sph4StraightPathVectorEnv:
     """The native vector env of the warm start: ``bc.n_envs`` sub-envs with the training tolerance, autoreset in
     the same step (the expert takes up a new task as soon as it is installed)."""
     return Sph4StraightPathVectorEnv(cfg.bc.n_envs, autoreset_mode=AutoresetMode.SAME_STEP,
-                                     plant_variants=cfg.train.plant_variants, **env_kwargs(cfg, training=True))
+                                     plant_variants=cfg.train.plant_variants, task_seeding="shared",  # models' stream
+                                     **env_kwargs(cfg, training=True))
 
 
 def make_train_env(cfg: Config) -> VecNormalize:

@@ -1,0 +1,235 @@
+"""The native vector env is a drop-in for ``gymnasium.make_vec(..., vectorization_mode="sync")``: the same
+observations, rewards, terminations, truncations and infos (keys, masks and values) for the same seed and
+actions, across autoresets in both autoreset modes; per-sub-env seeding (an int, a list, ``None`` entries, a
+``reset_mask``); goal mode; and the historical ``task_seeding="shared"`` stream kept for training."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import sph4_env  # noqa: F401 - registers the env
+from sph4_env import ENV_ID
+from sph4_env.tasks import sample_task_batch
+from sph4_env.vector_env import TASK_BUFFER, Sph4StraightPathVectorEnv
+
+OBS_ATOL = 1e-6  # float32 observations from two kernels (observe_batch / observe_single)
+RTOL, ATOL = 1e-9, 1e-7  # float64 rewards and infos
+
+
+def make_pair(n: int, mode=AutoresetMode.NEXT_STEP, max_episode_steps: int = 5, **kwargs):
+    """The native vector env and Gymnasium's SyncVectorEnv of single envs, with the same arguments."""
+    native = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=mode,
+                          max_episode_steps=max_episode_steps, **kwargs)
+    sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode},
+                        max_episode_steps=max_episode_steps, **kwargs)
+    assert isinstance(native, Sph4StraightPathVectorEnv)
+    return native, sync
+
+
+def assert_obs_equal(got, want, where: str) -> None:
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and set(got) == set(want), where
+        for key in want:
+            assert_obs_equal(got[key], want[key], f"{where}[{key!r}]")
+        return
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape and got.dtype == want.dtype, (where, got.shape, want.shape, got.dtype, want.dtype)
+    np.testing.assert_allclose(got, want, rtol=0, atol=OBS_ATOL, err_msg=where)
+
+
+def assert_info_equal(got: dict, want: dict, where: str = "info") -> None:
+    """``got`` (native) has SyncVectorEnv's keys, masks and values; ``line_start`` is an (N, 3) array where
+    SyncVectorEnv keeps an object array of the single envs' tuples (None where masked out)."""
+    assert set(got) == set(want), (where, sorted(set(got) ^ set(want)))
+    for key, value in want.items():
+        at = f"{where}[{key!r}]"
+        if key.startswith("_"):
+            assert got[key].dtype == np.bool_ and (got[key] == value).all(), at
+        elif isinstance(value, dict):
+            assert_info_equal(got[key], value, at)
+        elif key == "final_obs":
+            assert got[key].dtype == object and got[key].shape == value.shape, at
+            for k, row in enumerate(value):
+                if row is None:
+                    assert got[key][k] is None, at
+                else:
+                    assert_obs_equal(got[key][k], row, f"{at}[{k}]")
+        elif key == "line_start":
+            mask = want[f"_{key}"]
+            assert got[key].shape == (len(value), 3) and got[key].dtype == np.float64, at
+            np.testing.assert_allclose(got[key][mask], np.array([value[k] for k in np.flatnonzero(mask)]).reshape(-1, 3),
+                                       rtol=RTOL, atol=ATOL, err_msg=at)
+        else:
+            assert got[key].shape == value.shape and got[key].dtype == value.dtype, (at, got[key].dtype, value.dtype)
+            np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=at)
+
+
+def assert_step_equal(got, want, where: str) -> None:
+    obs, reward, terminated, truncated, info = got
+    s_obs, s_reward, s_terminated, s_truncated, s_info = want
+    assert_obs_equal(obs, s_obs, f"{where} obs")
+    assert reward.dtype == s_reward.dtype == np.float64
+    np.testing.assert_allclose(reward, s_reward, rtol=RTOL, atol=ATOL, err_msg=f"{where} reward")
+    assert (terminated == s_terminated).all() and (truncated == s_truncated).all(), where
+    assert_info_equal(info, s_info, f"{where} info")
+
+
+def assert_reset_equal(got, want, where: str) -> None:
+    assert_obs_equal(got[0], want[0], f"{where} obs")
+    assert_info_equal(got[1], want[1], f"{where} info")
+
+
+def run_alike(native, sync, steps: int, seed, actions_seed: int = 0, low: float = -1.3, high: float = 1.3) -> int:
+    """Reset both with ``seed`` and step both with the same random actions; returns the episodes that ended."""
+    assert_reset_equal(native.reset(seed=seed), sync.reset(seed=seed), "reset")
+    rng = np.random.default_rng(actions_seed)
+    ended = 0
+    for t in range(steps):
+        actions = rng.uniform(low, high, (native.num_envs, 4))
+        got, want = native.step(actions), sync.step(actions)
+        assert_step_equal(got, want, f"step {t}")
+        ended += int((want[2] | want[3]).sum())
+    return ended
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_analytic_matches_sync_vector_env_across_autoresets(mode):
+    native, sync = make_pair(4, mode, max_episode_steps=5)
+    assert native.observation_space == sync.observation_space and native.action_space == sync.action_space
+    ended = run_alike(native, sync, 17, seed=7)
+    assert ended >= 8  # every sub-env crossed two autoresets at least
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_mujoco_matches_sync_vector_env_with_encoder_noise(mode):
+    """MuJoCo, with noisy and delayed encoders: each sub-env's noise comes from its own RNG, as a single env's."""
+    options = {"encoder_noise_mm": 0.5, "encoder_noise_deg": 0.2, "observation_delay": 1}
+    native, sync = make_pair(2, mode, max_episode_steps=3, backend="mujoco", mujoco_options=options)
+    assert run_alike(native, sync, 8, seed=1) >= 4
+
+
+def test_each_sub_env_refills_its_task_buffer_as_a_single_env():
+    """70 one-step episodes per sub-env: past the single env's buffer of 64 tasks, refilled from its own RNG."""
+    native, sync = make_pair(2, AutoresetMode.SAME_STEP, max_episode_steps=1)
+    assert run_alike(native, sync, 70, seed=3) == 140
+    single = gym.make(ENV_ID)
+    single.reset(seed=4)  # sub-env 1 of seed 3
+    for _ in range(70):  # its 70 autoresets
+        single.reset()
+    np.testing.assert_allclose(native.task(1).start, single.unwrapped.task.start, rtol=0, atol=0)
+
+
+def test_list_seeds_none_entries_and_reset_mask_match_sync():
+    native, sync = make_pair(4, max_episode_steps=5)
+    run_alike(native, sync, 6, seed=0)
+    seeds = [11, None, 13, None]  # None: that sub-env continues its RNG and its task buffer
+    assert_reset_equal(native.reset(seed=seeds), sync.reset(seed=seeds), "list reset")
+    assert native.np_random_seed == sync.np_random_seed == (11, 1, 13, 3)
+    rng = np.random.default_rng(5)
+    for t in range(7):
+        a = rng.uniform(-1, 1, (4, 4))
+        assert_step_equal(native.step(a), sync.step(a), f"after list reset, step {t}")
+    mask = np.array([False, True, True, False])
+    got = native.reset(seed=[None, 21, None, 23], options={"reset_mask": mask})
+    want = sync.reset(seed=[None, 21, None, 23], options={"reset_mask": mask.copy()})
+    assert_reset_equal(got, want, "masked reset")
+    for t in range(6):
+        a = rng.uniform(-1, 1, (4, 4))
+        assert_step_equal(native.step(a), sync.step(a), f"after masked reset, step {t}")
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_goal_mode_matches_sync_vector_env(mode):
+    """The Dict observation batched as batch_space does, the goal env's reward, dict final_obs rows."""
+    native, sync = make_pair(3, mode, max_episode_steps=4, observation_mode="goal")
+    assert native.observation_space == sync.observation_space
+    assert native.single_observation_space == sync.single_observation_space
+    obs, _ = native.reset(seed=2)
+    assert native.observation_space.contains(obs)
+    assert run_alike(native, sync, 10, seed=2) >= 6
+
+
+def test_pinned_tasks_match_sync():
+    native, sync = make_pair(2, max_episode_steps=4)
+    case = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}
+    assert_reset_equal(native.reset(seed=5, options=case), sync.reset(seed=5, options=case), "pinned reset")
+    for t in range(9):  # the autoresets after a pinned episode sample again
+        a = np.full((2, 4), 0.3 * (-1) ** t)
+        assert_step_equal(native.step(a), sync.step(a), f"step {t}")
+
+
+def test_seed_arguments_are_checked():
+    venv = Sph4StraightPathVectorEnv(3)
+    with pytest.raises(ValueError, match=r"seed is a list of length 2 for num_envs = 3"):
+        venv.reset(seed=[1, 2])
+    with pytest.raises(TypeError, match=r"seed\[1\] = 'a' must be an int or None"):
+        venv.reset(seed=[1, "a", 3])
+    with pytest.raises(TypeError, match="must be an int"):
+        venv.reset(seed="7")
+    shared = Sph4StraightPathVectorEnv(3, task_seeding="shared")
+    with pytest.raises(ValueError, match="task_seeding='shared' has one RNG"):
+        shared.reset(seed=[1, 2, 3])
+    with pytest.raises(ValueError, match="task_seeding = 'both' is not one of"):
+        Sph4StraightPathVectorEnv(3, task_seeding="both")
+
+
+def test_unseeded_reset_draws_fresh_streams():
+    """``reset()`` with no seed ever: each sub-env unseeded, as Gymnasium does (different envs, different tasks)."""
+    a, b = Sph4StraightPathVectorEnv(2), Sph4StraightPathVectorEnv(2)
+    obs_a, obs_b = a.reset()[0], b.reset()[0]
+    assert not np.allclose(obs_a, obs_b)
+    assert all(isinstance(s, int) for s in a.np_random_seed) and len(a.np_random) == 2
+
+
+def test_render_and_plant_pool_refusals_name_the_way_out():
+    with pytest.raises(ValueError, match='vectorization_mode="sync"'):
+        Sph4StraightPathVectorEnv(2, render_mode="rgb_array")
+    dist = {"ranges": {"plant_mass_scale": [0.5, 2.0]}, "pool": 2}
+    with pytest.raises(ValueError, match="task_seeding='shared'"):
+        Sph4StraightPathVectorEnv(2, backend="mujoco", plant_distribution=dist, task_seeding="per_env")
+    assert Sph4StraightPathVectorEnv(2, backend="mujoco", plant_distribution=dist).task_seeding == "shared"
+
+
+def test_shared_seeding_keeps_the_historical_stream():
+    """``task_seeding="shared"`` (what training uses): one RNG seeded with the int, its first buffer of
+    TASK_BUFFER tasks handed out in sub-env order; the default differs (sub-env 0 is a single env of the seed)."""
+    n = 5
+    shared = Sph4StraightPathVectorEnv(n, task_seeding="shared")
+    shared.reset(seed=0)
+    expected = sample_task_batch(np.random.default_rng(0), TASK_BUFFER)
+    np.testing.assert_array_equal(np.array([shared.task(k).q_initial for k in range(n)]), expected.q_initial[:n])
+    per_env = Sph4StraightPathVectorEnv(n)
+    obs, _ = per_env.reset(seed=0)
+    single_obs, _ = gym.make(ENV_ID).reset(seed=0)
+    np.testing.assert_allclose(obs[0], single_obs, rtol=0, atol=OBS_ATOL)
+    assert not np.allclose(shared.task(1).q_initial, per_env.task(1).q_initial)
+
+
+def test_the_training_adapters_keep_the_shared_stream():
+    from agents.sb3 import SB3VecEnv
+
+    assert SB3VecEnv(2, seed=0).native.task_seeding == "shared"
+
+
+@pytest.mark.parametrize("distribution, max_rows", [({}, 16384), ({"trackable_only": True}, 300),
+                                                    ({"min_length_mm": 600.0}, 16384)])
+def test_batched_buffers_are_the_single_envs_bit_for_bit(distribution, max_rows):
+    """The sub-envs' buffers are planned together (in groups of at most max_rows draws), yet each is exactly
+    sample_task_batch's from that RNG, which is left in the same state (several rounds of draws for long segments)."""
+    from dataclasses import fields
+
+    from sph4_env.arm import PAPER_ARM
+    from sph4_env.tasks import TaskDistribution
+    from sph4_env.vector_env import sample_env_buffers
+
+    dist = TaskDistribution(**distribution)
+    ours, theirs = [np.random.default_rng(s) for s in range(24)], [np.random.default_rng(s) for s in range(24)]
+    got = sample_env_buffers(ours, 64, spec=PAPER_ARM, distribution=dist, max_rows=max_rows)
+    for a, rng_a, rng_b in zip(got, ours, theirs):
+        want = sample_task_batch(rng_b, 64, distribution=dist)
+        for f in fields(want.plans):
+            assert getattr(a.plans, f.name).tobytes() == getattr(want.plans, f.name).tobytes(), f.name
+        assert rng_a.bit_generator.state == rng_b.bit_generator.state
