@@ -33,6 +33,7 @@ from gymnasium.vector import AutoresetMode
 
 from agents.errors import UserError
 from agents.progress import Progress
+from agents.shipped import recipe_path, resolve_recipe
 from agents.trackers.learned import LATENT, LearnedAdaptiveTracker, SagEstimator, SagHistory
 from agents.trackers.paper_ik import PaperIKTracker
 from agents.trackers.sag import SagModels, sag_latent
@@ -43,7 +44,7 @@ __all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigErr
            "train_adaptation"]
 
 #: The shipped module's config.
-DEFAULT_ADAPTATION_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "adaptation" / "mujoco.yaml"
+DEFAULT_ADAPTATION_CONFIG = recipe_path("adaptation/mujoco")
 #: The files of a run folder (what --force replaces).
 RUN_FILES = ("estimator.npz", "config.yaml", "summary.json", "progress.csv", "rounds")
 
@@ -119,13 +120,16 @@ def _as_mapping(option) -> dict:
 
 
 def load_adaptation_config(path: str | Path, overrides: dict | None = None) -> AdaptationConfig:
-    """The config in ``path`` (YAML), ``overrides`` (``{key: value}``) over it.
+    """The config in ``path`` (YAML; or a recipe's name, ``"adaptation/mujoco"``), ``overrides`` (``{key: value}``)
+    over it.
 
     Raises:
         AdaptationConfigError: an unreadable file, an unknown key, or a value outside its range.
     """
     try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
+        data = yaml.safe_load(resolve_recipe(path).read_text()) or {}
+    except FileNotFoundError as err:
+        raise AdaptationConfigError(f"config {err}") from None
     except OSError as err:
         raise AdaptationConfigError(f"config {path} cannot be read ({err.strerror})") from None
     except yaml.YAMLError as err:
@@ -147,7 +151,8 @@ def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | N
 
     ``estimator`` None: the oracle drives; else the learned tracker with it.
     """
-    venv = Sph4StraightPathVectorEnv(cfg.n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **cfg.env)
+    venv = Sph4StraightPathVectorEnv(cfg.n_envs, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared",
+                                     **cfg.env)  # the stream the shipped estimator was fitted on
     params, n = venv.params, cfg.n_envs
     venv.reset(seed=cfg.seed + 1000 * round_index)
     if estimator is None:
@@ -168,7 +173,10 @@ def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | N
         deltas.append(venv.plant_settled_joints - venv.settled_joints)
         ages.append(age.copy())
         _, _, terminated, truncated, info = venv.step(driver.act_on(venv))
-        deviation.append(info["deviation_mm"])
+        step_deviation = info["deviation_mm"]
+        if "final_info" in info:  # a finished sub-env's row is its reset; its last step's is in final_info
+            step_deviation = np.where(info["_final_info"], info["final_info"]["deviation_mm"], step_deviation)
+        deviation.append(step_deviation)
         done = np.flatnonzero(terminated | truncated)
         age += 1
         age[done] = 0
@@ -247,7 +255,7 @@ def train_adaptation(cfg: AdaptationConfig, out: str | Path, *, force: bool = Fa
     if resume and (out / "config.yaml").is_file():
         if yaml.safe_load((out / "config.yaml").read_text()) != yaml.safe_load(config_text):
             raise AdaptationConfigError(f"--resume {out}: the run's config.yaml differs from this config; resume "
-                                        "with the run's own (python scripts/train_adaptation.py --resume only)")
+                                        "with the run's own (sph4-train-adaptation --resume only)")
     else:
         output_folder(out, holds=RUN_FILES, force=force)
         if force:

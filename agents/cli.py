@@ -1,8 +1,8 @@
-"""What the scripts share: an argument parser whose errors are one line, and the guard that turns a user's
-mistake (:class:`~agents.errors.UserError`) into that line and exit status 2.
+"""What the command lines (``agents.commands``) share: an argument parser whose errors are one line, and the guard
+that turns a user's mistake (:class:`~agents.errors.UserError`) into that line and exit status 2.
 
 argparse prints its usage block before an error; here a mistake is one line naming the value and what is
-allowed (``train.py: error: config key ppo.gamma = 1.5 is outside the allowed range [0, 1]``), with
+allowed (``sph4-train: error: config key ppo.gamma = 1.5 is outside the allowed range [0, 1]``), with
 ``--help`` for the rest. A bug still shows its traceback.
 """
 

@@ -1,40 +1,14 @@
-"""Regenerate the shipped symbolic data: the paper arm's singular-set catalogue and the reach-envelope paper's envelope sets.
+"""``python scripts/generate_catalogue.py``: the checkout form of the ``sph4-generate-catalogue`` command.
 
-Writes sph4_env/data/singular_catalogue.json (the spherical arm, a few seconds) and
-sph4_env/data/envelope_7dof.json (the 7-DOF fingertip model's singular sets, its outer-boundary patches and
-each patch's sweep sets, ~80 s). Run after changing the analysis (sph4_env/analysis/rank_deficiency.py), the paper
-arm's numbers (sph4_env/arm.py) or the envelope's sampling (sph4_env/analysis/envelope.py); tests/test_singular.py and
-tests/test_envelope.py fail until the shipped files match a fresh derivation.
-
-    python scripts/generate_catalogue.py                # both
-    python scripts/generate_catalogue.py --only arm     # or: --only envelope
+It runs :func:`agents.commands.generate_catalogue.main` (also ``python -m agents.commands.generate_catalogue``),
+whose module holds the parser and the documentation.
 """
 
-from __future__ import annotations
+import sys
 
-from sph4_env.cli import ArgumentParser
-from sph4_env.singular import catalogue, write_shipped_catalogue
+from agents.commands.generate_catalogue import main
 
-
-def main() -> None:
-    parser = ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--only", choices=("arm", "envelope"), help="regenerate one file only")
-    args = parser.parse_args()
-    if args.only in (None, "arm"):
-        path = write_shipped_catalogue()
-        catalogue.cache_clear()
-        cat = catalogue()
-        print(f"wrote {path}: {len(cat)} sets, {len(cat.minimal_sets())} not implied by another")
-    if args.only in (None, "envelope"):
-        from sph4_env.analysis.envelope import envelope_data, write_shipped_envelope_data
-
-        path = write_shipped_envelope_data()
-        envelope_data.cache_clear()
-        data = envelope_data()
-        print(f"wrote {path}: {len(data.sets)} sets ({len(data.minimal())} not implied), {len(data.patches)} "
-              f"outer-boundary patches swept into {sum(len(v) for v in data.sweep.values())} sweep sets "
-              f"({data.seconds['fingertip_analysis']:g} s + {data.seconds['sweep_analyses']:g} s of analysis)")
-
+__all__ = ["main"]
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,53 +1,14 @@
-"""Plot the arm's workspace and its singular surfaces Ψ_i (the paper's Fig. 2 and Fig. 3 in one PNG).
+"""``python scripts/plot_workspace.py``: the checkout form of the ``sph4-plot-workspace`` command.
 
-    python scripts/plot_workspace.py --out workspace.png --samples 200000 --dpi 120
-
-The command line of :func:`sph4_env.plots.workspace.plot_workspace` (what each panel shows is documented
-there); the flags are the fields of :class:`~sph4_env.plots.workspace.WorkspacePlotOptions`.
+It runs :func:`agents.commands.plot_workspace.main` (also ``python -m agents.commands.plot_workspace``), whose
+module holds the parser and the documentation.
 """
 
-from __future__ import annotations
+import sys
 
-import argparse
-from collections.abc import Sequence
-from pathlib import Path
+from agents.commands.plot_workspace import main
 
-from sph4_env.cli import ArgumentParser
-from sph4_env.files import OutputError, output_file
-from sph4_env.plots.workspace import WorkspacePlotOptions, plot_workspace
-
-
-def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = ArgumentParser(prog="plot_workspace.py", description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("workspace.png"), help="PNG file to write")
-    parser.add_argument("--force", action="store_true", help="replace an existing --out file")
-    parser.add_argument("--dpi", type=int, default=110, help="resolution of the PNG")
-    parser.add_argument("--samples", type=int, default=2_000_000,
-                        help="random joint vectors for the workspace section (left panel)")
-    parser.add_argument("--face-fraction", type=float, default=0.4,
-                        help="fraction of the section's samples with one joint pinned at a limit (fills the rim)")
-    parser.add_argument("--cloud", type=int, default=6_000, help="points of the faint 3-D workspace cloud")
-    parser.add_argument("--bins", type=int, default=0,
-                        help="histogram bins per axis for the section (0: chosen from --samples)")
-    parser.add_argument("--grid", type=int, default=41, help="points per free joint on each singular surface")
-    parser.add_argument("--sweep-deg", type=float, default=90.0,
-                        help="q1 range of the 3-D view, degrees from the lower q1 limit (90: a quarter turn)")
-    parser.add_argument("--elev", type=float, default=24.0, help="3-D view elevation, degrees")
-    parser.add_argument("--azim", type=float, default=-50.0, help="3-D view azimuth, degrees")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the joint sampling")
-    args = parser.parse_args(argv)
-    try:  # the options and the output, checked before anything is sampled
-        args.options = WorkspacePlotOptions(**{k: v for k, v in vars(args).items() if k not in ("out", "force")})
-        output_file(args.out, force=args.force)
-    except (ValueError, OutputError) as err:
-        parser.exit(2, f"{parser.prog}: error: {err}\n")
-    return args
-
-
-def main(argv: Sequence[str] | None = None) -> Path:
-    args = parse_args(argv)
-    return plot_workspace(args.out, args.options)
-
+__all__ = ["main"]
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,53 +1,14 @@
-"""Train paper_ik_learned's adaptation module: an MLP that infers the plant's sag from the last steps' servo errors.
+"""``python scripts/train_adaptation.py``: the checkout form of the ``sph4-train-adaptation`` command.
 
-    python scripts/train_adaptation.py --config configs/adaptation/mujoco.yaml --out runs/adaptation
-                                       [--seed 1] [--history 1] [--force | --resume]
-
-The command line of :func:`agents.adaptation.train_adaptation` (the method: :mod:`agents.adaptation`; the tracker
-that uses the result: :mod:`agents.trackers.learned`). Writes into ``--out``: ``estimator.npz`` (the module: plain
-arrays, no pickle), ``config.yaml``, ``summary.json``, ``progress.csv`` (one row per DAgger round: the driver's
-deviation, the fit's validation error) and ``rounds/`` (each round's data and estimator, saved before the next
-round starts). A folder that holds a run is refused unless ``--force`` (replace it) or ``--resume`` (finish it:
-the rounds saved are read back, the others run; the result equals an uninterrupted run's). Evaluate the
-estimator with ``agents.trackers.EnvTracker("paper_ik_learned", estimator=PATH)``; the tracker by name
-(``scripts/evaluate.py --agents paper_ik_learned``) uses ``models/adaptation_mujoco/estimator.npz``. A mistake
-(a bad config value, a run in the way) is one line on stderr and exit status 2; Ctrl-C keeps the rounds saved.
+It runs :func:`agents.commands.train_adaptation.main` (also ``python -m agents.commands.train_adaptation``), whose
+module holds the parser and the documentation.
 """
 
-from __future__ import annotations
-
 import sys
-from collections.abc import Sequence
 
-from agents.adaptation import DEFAULT_ADAPTATION_CONFIG, load_adaptation_config, train_adaptation
-from agents.cli import ArgumentParser, main_guard
+from agents.commands.train_adaptation import main
 
-
-def build_parser() -> ArgumentParser:
-    p = ArgumentParser(prog="train_adaptation.py", description=__doc__.split("\n\n")[0])
-    p.add_argument("--config", default=str(DEFAULT_ADAPTATION_CONFIG),
-                   help="the run's config (YAML; default: configs/adaptation/mujoco.yaml, the shipped module's)")
-    p.add_argument("--out", required=True, help="the run folder")
-    p.add_argument("--seed", type=int, help="override the config's seed")
-    p.add_argument("--history", type=int, help="override the config's history (control steps the module sees)")
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--force", action="store_true", help="replace a run already in --out")
-    mode.add_argument("--resume", action="store_true", help="finish the run in --out (its saved rounds are kept)")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
-    return p
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    with main_guard("train_adaptation.py"):
-        overrides = {k: v for k, v in (("seed", args.seed), ("history", args.history)) if v is not None}
-        cfg = load_adaptation_config(args.config, overrides)
-        summary = train_adaptation(cfg, args.out, force=args.force, resume=args.resume, progress=not args.quiet)
-        last = summary["rounds"][-1]
-        print(f"wrote {summary['estimator']} ({len(summary['rounds'])} rounds, {last['samples']:,} samples, "
-              f"validation RMS of (a, b kg) {[round(v, 3) for v in last['validation_rms']]})")
-    return 0
-
+__all__ = ["main"]
 
 if __name__ == "__main__":
     sys.exit(main())

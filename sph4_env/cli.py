@@ -1,9 +1,10 @@
 """The command lines' argument parser: a mistake is one line naming the value and what is allowed, exit status 2.
 
 argparse prints its usage block before an error; here a mistake is one line
-(``plot_envelope.py: error: --dpi 0: dpi = 0 must be an integer >= 1 (see --help)``), with ``--help`` for the rest.
-The env package's own command lines (``python -m sph4_env.planner``, ``python -m sph4_env.singular``) and the
-scripts over it use it; :mod:`agents.cli` adds the guard the training and evaluation scripts run under.
+(``sph4-plot-envelope: error: --dpi 0: dpi = 0 must be an integer >= 1 (see --help)``), with ``--help`` for the
+rest. The env package's own command lines (``python -m sph4_env.planner``, ``python -m sph4_env.singular``) and the
+commands over it (``agents.commands``) use it; :mod:`agents.cli` adds the guard the training and evaluation
+commands run under.
 """
 
 from __future__ import annotations

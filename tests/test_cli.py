@@ -1,5 +1,6 @@
 """The scripts' answer to a user's mistake: one line on stderr naming the value and what is allowed, exit status
-2, no traceback, nothing written (scripts/train.py, scripts/evaluate.py, scripts/plot_learning_curves.py)."""
+2, no traceback, nothing written (scripts/train.py, scripts/evaluate.py, scripts/plot_learning_curves.py: the
+checkout forms of sph4-train, sph4-evaluate and sph4-plot-learning-curves, whose names the messages carry)."""
 
 from __future__ import annotations
 
@@ -32,25 +33,25 @@ def files(tmp_path_factory) -> Path:
 
 
 CASES = [
-    ("train.py", ["--set", "ppo.gamma=1.5"], ("train.py: error: config key ppo.gamma = 1.5 is outside the allowed "
+    ("train.py", ["--set", "ppo.gamma=1.5"], ("sph4-train: error: config key ppo.gamma = 1.5 is outside the allowed "
                                              "range [0, 1]")),
-    ("train.py", ["--set", "ppo.n_steps=-5"], ("train.py: error: config key ppo.n_steps = -5 is outside the allowed "
+    ("train.py", ["--set", "ppo.n_steps=-5"], ("sph4-train: error: config key ppo.n_steps = -5 is outside the allowed "
                                               "range [1, inf)")),
-    ("train.py", ["--set", "ppo.lerning_rate=1e-3"], "train.py: error: "),
-    ("train.py", ["--set", "gamma"], "train.py: error: --set 'gamma' must look like SECTION.KEY=VALUE"),
-    ("train.py", ["--resume", "no_such_run"], "train.py: error: --resume no_such_run: no such run folder"),
-    ("train.py", ["--resume", "empty_run"], ("train.py: error: --resume empty_run: not a run folder (it has no "
+    ("train.py", ["--set", "ppo.lerning_rate=1e-3"], "sph4-train: error: "),
+    ("train.py", ["--set", "gamma"], "sph4-train: error: --set 'gamma' must look like SECTION.KEY=VALUE"),
+    ("train.py", ["--resume", "no_such_run"], "sph4-train: error: --resume no_such_run: no such run folder"),
+    ("train.py", ["--resume", "empty_run"], ("sph4-train: error: --resume empty_run: not a run folder (it has no "
                                             "config.yaml)")),
-    ("train.py", ["--config", "missing.yaml"], "train.py: error: config file missing.yaml does not exist"),
-    ("train.py", ["--backend", "bullet"], "train.py: error: argument --backend: invalid choice: 'bullet'"),
-    ("evaluate.py", ["--model", "missing.zip"], "evaluate.py: error: model missing.zip does not exist"),
-    ("evaluate.py", ["--tasks", "not_json.json"], "evaluate.py: error: task file not_json.json is not JSON"),
-    ("evaluate.py", ["--tasks", "wrong_shape.json"], ("evaluate.py: error: wrong_shape.json: task 0 q_initial must be "
-                                                     "4 numbers [q1 deg, q2 mm, q3 deg, q4 mm], got [1, 2, 3]")),
+    ("train.py", ["--config", "missing.yaml"], "sph4-train: error: config file missing.yaml does not exist"),
+    ("train.py", ["--backend", "bullet"], "sph4-train: error: argument --backend: invalid choice: 'bullet'"),
+    ("evaluate.py", ["--model", "missing.zip"], "sph4-evaluate: error: model missing.zip does not exist"),
+    ("evaluate.py", ["--tasks", "not_json.json"], "sph4-evaluate: error: task file not_json.json is not JSON"),
+    ("evaluate.py", ["--tasks", "wrong_shape.json"], ("sph4-evaluate: error: wrong_shape.json: task 0 q_initial must "
+                                                     "be 4 numbers [q1 deg, q2 mm, q3 deg, q4 mm], got [1, 2, 3]")),
     ("evaluate.py", ["--agents", "clik", "--tasks", "tasks.json", "--out", "report"],
-     "evaluate.py: error: report already holds a report (eval.md, eval.csv, episodes.csv); pass --force"),
-    ("evaluate.py", ["--agents"], "evaluate.py: error: nothing to evaluate: give --model and/or --agents"),
-    ("plot_learning_curves.py", ["empty_run"], ("plot_learning_curves.py: error: empty_run/progress.csv does not "
+     "sph4-evaluate: error: report already holds a report (eval.md, eval.csv, episodes.csv); pass --force"),
+    ("evaluate.py", ["--agents"], "sph4-evaluate: error: nothing to evaluate: give --model and/or --agents"),
+    ("plot_learning_curves.py", ["empty_run"], ("sph4-plot-learning-curves: error: empty_run/progress.csv does not "
                                                "exist")),
 ]
 

@@ -80,9 +80,10 @@ def test_a_second_run_into_a_run_folder_is_refused_and_force_replaces_it_whole(w
 
 
 def test_the_default_run_folder_moves_on_to_a_fresh_name_and_says_which(workdir, tiny_yaml, capsys):
-    train = script("train")
-    first = train.main(["--config", str(tiny_yaml), "--set", "train.total_timesteps=512"]).run
-    second = train.main(["--config", str(tiny_yaml), "--set", "train.total_timesteps=512"]).run
+    from agents.commands.train import run  # what the command's main does, returning the TrainResult
+
+    first = run(["--config", str(tiny_yaml), "--set", "train.total_timesteps=512"]).run
+    second = run(["--config", str(tiny_yaml), "--set", "train.total_timesteps=512"]).run
     assert first == Path("runs/tiny-0") and second == Path("runs/tiny-0-2")
     assert "runs/tiny-0 holds a run already: this one goes to runs/tiny-0-2" in capsys.readouterr().err
 
@@ -232,7 +233,7 @@ def test_sweep_refuses_an_output_under_a_file(workdir, capsys):
     (workdir / "s.yaml").write_text(f"base: {ROOT / 'configs' / 'ppo.yaml'}\nseeds: [0]\n")
     line = refused(capsys, script("sweep").main, ["s.yaml", "--out", "afile/sweep"],
                    "afile is a file, so nothing can be written under it")
-    assert line.startswith("sweep.py: error: --out ")
+    assert line.startswith("sph4-sweep: error: --out ")
 
 
 @pytest.mark.parametrize("name", ["compare_algorithms", "plot_time_to_quality", "render_episode", "evaluate", "train"])

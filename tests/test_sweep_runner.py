@@ -150,7 +150,7 @@ def test_a_search_samples_its_configurations_with_optuna_and_names_the_best(loca
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["bad.yaml"], "sweep.py: error: sweep file bad.yaml: unknown key 'sedes'"),
+    (["bad.yaml"], "sph4-sweep: error: sweep file bad.yaml: unknown key 'sedes'"),
     (["--resume", "."], "not a sweep folder (it has no sweep.yaml)"),
     ([], "name a sweep file"),
     (["good.yaml", "--out", "taken"], "holds a sweep already: --resume"),
@@ -254,7 +254,7 @@ def test_compare_sweeps_evaluates_each_trial_along_the_run_and_on_held_out_tasks
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["."], "compare_algorithms.py: error: . is not a sweep folder (it has no sweep.yaml)"),
+    (["."], "sph4-compare-algorithms: error: . is not a sweep folder (it has no sweep.yaml)"),
     (["empty"], "empty has no finished trial: finish it first"),
     ([".", "--slack", "1.5"], "--slack 1.5 must be in [0, 1)"),
     ([".", "--held-out-tasks", "0"], "--held-out-tasks 0 must be >= 1"),

@@ -27,6 +27,7 @@ import yaml
 from agents.errors import RunDataError, RunFolderError
 from agents.features import PolicyFeatures
 from agents.policy_input import PolicyInput
+from agents.shipped import resolve_model
 from agents.trackers import TRACKERS, EnvTracker
 from sph4_env.params import OBS_SIZE
 
@@ -52,7 +53,7 @@ class ModelAgent:
     and config saved beside it (deterministic actions).
 
     Args:
-        path: The model zip.
+        path: The model zip, or a shipped model's name (``"ppo_analytic"``: :func:`agents.shipped.shipped_models`).
         name: The agent's name in the report (default: the file's stem).
         device: Torch device.
 
@@ -67,9 +68,10 @@ class ModelAgent:
     def __init__(self, path: str | os.PathLike, name: str | None = None, device: str = "cpu"):
         from agents.algorithms import algorithm_class, algorithm_of_run
 
-        path = Path(path)
-        if not path.is_file():
-            raise RunFolderError(f"model {path} does not exist")
+        try:
+            path = resolve_model(path)
+        except FileNotFoundError as err:
+            raise RunFolderError(f"model {err}") from None
         self.path = path
         self.name = name or path.stem
         #: The algorithm that trained it (ppo where the config predates the key or there is none).

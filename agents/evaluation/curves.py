@@ -51,7 +51,7 @@ def read_curve(folder: Path, label: str | None = None) -> Curve:
     folder = Path(folder)
     path = folder / "progress.csv"
     if not path.is_file():
-        raise RunFolderError(f"{path} does not exist: is {folder} a scripts/train.py run folder?")
+        raise RunFolderError(f"{path} does not exist: is {folder} a sph4-train run folder?")
     offset = 0.0
     summary = folder / "summary.json"
     if summary.is_file():

@@ -27,11 +27,14 @@ from sph4_env.reward import REWARD_TERMS
 __all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "record_video", "report_folder",
            "write_report"]
 
+#: The documentation's home (pyproject's ``Documentation`` URL): the report points a reader there.
+DOCS_URL = "https://github.com/sph4-env/sph4-env/blob/main/docs"
+
 #: The files that make a report folder (the plots are optional).
 REPORT_FILES = ("eval.md", "eval.csv", "episodes.csv")
 UNITS = ("Units: mm; singular distance normalized; max_joint_step in degrees (q1, q3) or mm (q2, q4); "
-         "limit_contacts and episode_length in steps per episode; singular_penalty in return units. See "
-         "agents/evaluation/episodes.py for definitions.")
+         "limit_contacts and episode_length in steps per episode; singular_penalty in return units. Definitions: "
+         f"{DOCS_URL}/tasks-and-evaluation.md#the-metrics")
 
 
 def has_report(folder: str | os.PathLike) -> bool:

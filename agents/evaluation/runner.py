@@ -35,6 +35,7 @@ from agents.evaluation.tasks import (
     near_singular_tasks,
     trackable_tasks,
 )
+from agents.shipped import models_dir, resolve_model
 from agents.trackers import EnvTracker
 from sph4_env.files import atomic_write_text
 
@@ -58,14 +59,15 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
-        models: SB3 PPO zips (each loads the ``vecnormalize.pkl`` and ``config.yaml`` beside it; unpickled:
-            trusted files only).
+        models: SB3 zips or shipped models' names (``"ppo_analytic"``; each loads the ``vecnormalize.pkl`` and
+            ``config.yaml`` beside it; unpickled: trusted files only).
         baselines: Any of :data:`~agents.evaluation.agents.BASELINES`.
         tasks: Task dicts in paper units (:func:`~agents.evaluation.tasks.load_tasks`); default: the paper's
             two cases and ``n_tasks`` tasks sampled with ``seed``.
         backend: ``"analytic"`` or ``"mujoco"`` (default: the env settings').
         out: Report folder. An existing report there is replaced only with ``force``. Default: ``eval/``
-            beside the first model (else ``./eval``), or ``eval-2``, ``eval-3``, ... if that holds a report.
+            beside the first model (``./eval/<name>`` for a shipped model; else ``./eval``), or ``eval-2``,
+            ``eval-3``, ... if that holds a report.
         force: Replace an existing report.
         seed: Seed of the default suite; episode ``i`` resets the env with ``seed + i``.
         env_kwargs: The env settings for every agent (a run config's ``env`` section); default: those of the
@@ -113,6 +115,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
             raise UserError(f"{name} = {value!r} must be an integer >= {low}")
     agents = build_agents(models, baselines, device)
+    models = [resolve_model(m) for m in models]  # a shipped model's name -> its zip (build_agents checked them)
     if not agents and not frontier:
         raise UserError("nothing to evaluate: give --model and/or --agents")
     if env_kwargs is None and models:
@@ -149,6 +152,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
     except (TypeError, ValueError) as err:
         raise UserError(f"env settings {env_kwargs} (backend {backend}): {err}") from None
     default_out = Path(models[0]).parent / "eval" if models else Path("eval")
+    if models and Path(models[0]).resolve().is_relative_to(models_dir().resolve()):
+        default_out = Path("eval") / Path(models[0]).stem  # never into the shipped models' folder (or site-packages)
     out = report_folder(out, default_out, force=force)
     if plants is not None:
         per_plant = evaluate_plants(agents, tasks, plants, env_kwargs=env_kwargs, seed=seed, out=out, title=title,

@@ -142,9 +142,9 @@ def _trials(sweeps: Sequence[Path]) -> list[tuple[str, dict, Any]]:
             raise UserError(f"{sweep} is not a sweep folder (it has no sweep.yaml)")
         done = [s for s in read_trials(sweep) if s.status == "done"]
         if not done:
-            raise UserError(f"{sweep} has no finished trial: finish it first (scripts/sweep.py --resume {sweep})")
+            raise UserError(f"{sweep} has no finished trial: finish it first (sph4-sweep --resume {sweep})")
         for line in _unfinished(sweep, done):
-            warnings.warn(f"{sweep} is not finished: {line} (scripts/sweep.py --resume {sweep} finishes it)",
+            warnings.warn(f"{sweep} is not finished: {line} (sph4-sweep --resume {sweep} finishes it)",
                           stacklevel=3)
         for state in done:
             configuration = dict(state.result.configuration)

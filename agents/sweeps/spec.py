@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.errors import ConfigError, UserError
+from agents.shipped import resolve_recipe
 from agents.training.config import Config, load_config, read_yaml
 
 __all__ = ["DISTRIBUTIONS", "METRICS", "VARIANT", "SweepError", "SweepSpec", "configuration_label", "load_sweep", "nested_overrides",
@@ -127,12 +128,16 @@ def nested_overrides(flat: Mapping[str, Any]) -> dict:
 
 
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
-    """Read and check a sweep file (see the module docstring).
+    """Read and check a sweep file (see the module docstring): a file, or a shipped one by its recipe name
+    (``"sweeps/singular_weight"``: :func:`agents.shipped.recipes`).
 
     Raises:
         SweepError: a missing file, one that is not YAML or not a mapping, and every error of :func:`parse_sweep`.
     """
-    path = Path(path)
+    try:
+        path = resolve_recipe(path)
+    except FileNotFoundError as err:
+        raise SweepError(f"sweep file {err}") from None
     return parse_sweep(read_yaml(path, "sweep file", SweepError), path)
 
 

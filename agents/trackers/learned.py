@@ -32,6 +32,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from agents.shipped import models_dir
 from sph4_env.arm import short_way
 from sph4_env.files import atomic_path
 from sph4_env.tasks import Task
@@ -43,7 +44,7 @@ from .sag import SagModels
 __all__ = ["DEFAULT_ESTIMATOR", "FEATURES", "LATENT", "LearnedAdaptiveTracker", "SagEstimator", "SagHistory"]
 
 #: The shipped estimator (``models/adaptation_mujoco/``), the tracker's default.
-DEFAULT_ESTIMATOR = Path(__file__).resolve().parents[2] / "models" / "adaptation_mujoco" / "estimator.npz"
+DEFAULT_ESTIMATOR = models_dir() / "adaptation_mujoco" / "estimator.npz"
 #: Inputs per step of history.
 FEATURES = 18
 #: The estimator's outputs: the plant's (a, b).
@@ -141,7 +142,7 @@ class SagEstimator:
         """
         path = Path(path)
         if not path.is_file():
-            raise ValueError(f"sag estimator {path} does not exist (python scripts/train_adaptation.py writes one)")
+            raise ValueError(f"sag estimator {path} does not exist (sph4-train-adaptation writes one)")
         try:
             with np.load(path, allow_pickle=False) as data:
                 layers = sum(1 for k in data.files if k.startswith("W"))

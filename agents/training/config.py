@@ -1,7 +1,7 @@
 """A training run's config: sections of dataclasses, loaded from YAML and checked key by key and value by value.
 
-Every hyperparameter is a field below; its default is the default, and ``configs/ppo.yaml`` lists all of
-them. A YAML file is a mapping of sections (``env``, ``ppo``, ``offpolicy``, ``policy``, ``normalize``,
+Every hyperparameter is a field below; its default is the default, and ``configs/ppo.yaml`` (the recipe ``ppo``)
+lists all of them: ``config_from_dict({})`` equals it. A YAML file is a mapping of sections (``env``, ``ppo``, ``offpolicy``, ``policy``, ``normalize``,
 ``train``, ``eval``, ``bc``, ``dagger``; ``train.algo`` picks PPO or SAC / TD3 / TQC, which read ``offpolicy``
 instead of ``ppo``); keys left out take the defaults; a partial ``env.reward_weights`` or
 ``env.task_distribution`` is merged into the defaults. Overrides (``--set SECTION.KEY=VALUE``, VALUE parsed as
@@ -26,7 +26,6 @@ import typing
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import yaml
@@ -36,6 +35,7 @@ from agents.errors import ConfigError
 from agents.evaluation.agents import BASELINES
 from agents.imitation import EXPERTS
 from agents.residual import RESIDUAL_EXPERTS
+from agents.shipped import recipe_path, resolve_recipe
 from agents.trackers.clik import ClikConfig
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
 from sph4_env.files import atomic_write_text
@@ -47,8 +47,9 @@ __all__ = ["BASELINES", "DEFAULT_CONFIG", "RESUME_MUTABLE", "BCSection", "Config
            "EnvConfig", "EvalSection", "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection",
            "config_from_dict", "env_kwargs", "load_config", "overrides_from_cli", "parse_set", "save_config"]
 
-#: The default config file (``python scripts/train.py`` with no ``--config``).
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "ppo.yaml"
+#: The default config file (``sph4-train`` with no ``--config``): the recipe ``ppo`` (``configs/ppo.yaml``; its
+#: values are this module's defaults, so ``config_from_dict({})`` equals it).
+DEFAULT_CONFIG = recipe_path("ppo")
 _SEED_MAX = 2**32 - 1  # numpy's and torch's seeds
 
 
@@ -537,12 +538,19 @@ def read_yaml(path: str | os.PathLike, kind: str, error: type[Exception] = Confi
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: Mapping | None = None) -> Config:
-    """Defaults <- the YAML file at ``path`` (default ``configs/ppo.yaml``) <- ``overrides`` (same shape).
+    """Defaults <- the YAML file at ``path`` <- ``overrides`` (same shape).
+
+    ``path`` is a file, or a shipped recipe's name (``"ppo_mujoco"``, ``"sac_her"``: :func:`agents.shipped.recipes`
+    lists them; they work from an installed wheel as from a checkout); default the recipe ``ppo``.
 
     Raises:
-        ConfigError: a file that is missing or not YAML, and every error of :func:`config_from_dict`.
+        ConfigError: a file that is missing (and no recipe of that name) or not YAML, and every error of
+            :func:`config_from_dict`.
     """
-    path = Path(path) if path is not None else DEFAULT_CONFIG
+    try:
+        path = resolve_recipe(path) if path is not None else DEFAULT_CONFIG
+    except FileNotFoundError as err:
+        raise ConfigError(f"config file {err}") from None
     data = read_yaml(path, "config file", ConfigError)
     try:
         cfg = config_from_dict(data)

@@ -11,9 +11,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-import sympy as sp
-
 from ..arm import JOINT_NAMES, PAPER_ARM, ArmSpec
+from ._sympy import sympy as sp
 from .rank_deficiency import analyse, exact_number
 
 __all__ = ["ArmSet", "arm_model", "arm_singular_sets", "find_singular_sets"]

@@ -146,7 +146,7 @@ class SurfaceSet:
     def from_singular_set(cls, index: int, s, joint_order: Sequence[str]) -> SurfaceSet:
         import inspect
 
-        import sympy as sp
+        from ._sympy import sympy as sp
 
         free = tuple(j for j in joint_order if j in {str(f) for f in s.free})
         source = ""
@@ -240,9 +240,9 @@ class PositionMap:
 @functools.cache
 def fingertip_map() -> PositionMap:
     """Eq. 26 as numpy, over q3…q8 (q9 does not move the fingertip), with the paper's ranges of motion."""
-    import sympy as sp
-
     from sph4_env.analysis.reference_models import fingertip_7dof
+
+    from ._sympy import sympy as sp
 
     phi, joints, limits = fingertip_7dof()
     active = [j for j in joints if any(e.has(j) for e in phi)]
@@ -291,10 +291,10 @@ def sweep_sets(patch: SurfaceSet, limit: float = SWEEP_LIMIT) -> list[SurfaceSet
     ranges, q1, q2 in ± ``limit``; Γ goes to the generic :func:`sph4_env.analysis.catalogue.find_singular_sets`.
     The returned sets are over the joints ``(q1, q2, *û)``; their ``fixed`` does not repeat the patch's.
     """
-    import sympy as sp
-
     from sph4_env.analysis.catalogue import find_singular_sets
     from sph4_env.analysis.reference_models import fingertip_7dof
+
+    from ._sympy import sympy as sp
 
     if not patch.constant:
         raise ValueError(f"set #{patch.index} has relations among its free joints; only a patch Φ_i(û) "

@@ -56,10 +56,12 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import mpmath
 import numpy as np
-import sympy as sp
-from sympy.polys.rings import ring
+
+from ._sympy import mpmath
+from ._sympy import sympy as sp
+
+ring = sp.polys.rings.ring
 
 __all__ = ["Analysis", "SingularSet", "analyse", "exact_number"]
 

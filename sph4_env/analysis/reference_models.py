@@ -19,7 +19,7 @@ models) and to let anyone rerun the published examples.
 
 from __future__ import annotations
 
-import sympy as sp
+from ._sympy import sympy as sp
 
 __all__ = ["anthropomorphic_arm", "fingertip_7dof", "planar_two_link"]
 

@@ -1,0 +1,69 @@
+"""Run the generic singular-set analysis on the source papers' models and report counts and runtime.
+
+    sph4-singular-report  # all models
+    sph4-singular-report --model fingertip_7dof --list
+
+Models: the arm of the straight-path paper (eq. 19), the lecture's planar two-link and anthropomorphic arms, and
+the reach-envelope paper's 7-DOF fingertip model (eq. 26). Nothing in the analysis knows these models. From a
+checkout, ``python scripts/singular_report.py`` and ``python -m agents.commands.singular_report`` are the same command.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+
+from sph4_env.analysis import reference_models
+from sph4_env.analysis.catalogue import arm_model
+from sph4_env.analysis.rank_deficiency import analyse
+from sph4_env.cli import ArgumentParser
+
+PROG = "sph4-singular-report"
+
+MODELS = {
+    "spherical_arm": arm_model,
+    "planar_two_link": reference_models.planar_two_link,
+    "anthropomorphic_arm": reference_models.anthropomorphic_arm,
+    "fingertip_7dof": reference_models.fingertip_7dof,
+}
+
+
+def report(name: str, show: bool) -> None:
+    start = time.perf_counter()
+    result = analyse(*MODELS[name]())
+    elapsed = time.perf_counter() - start
+    sets = result.sets
+    minimal = [s for s in sets if s.implied_by is None]
+    by_type = Counter(s.type for s in sets)
+    by_type_min = Counter(s.type for s in minimal)
+    print(f"== {name}: {len(sets)} sets ({len(minimal)} not implied by another) in {elapsed:.1f} s; "
+          f"{result.systems_solved} rank systems, {result.branches} branches")
+    for t in (1, 2, 3):
+        print(f"   type {t}: {by_type[t]:4d} sets, {by_type_min[t]:4d} not implied")
+    n_rel = sum(bool(s.relations) for s in sets)
+    n_inc = sum(not s.complete for s in sets)
+    print(f"   constant-coordinate sets: {len(sets) - n_rel}; with relations among free joints: {n_rel} "
+          f"(of which {n_inc} left as unsolved minors)")
+    if result.inert_joints:
+        print(f"   joints absent from phi (left out): {', '.join(map(str, result.inert_joints))}")
+    if show:
+        for i, s in enumerate(sets):
+            text = s.describe()
+            print(f"   #{i}: {text if len(text) < 200 else text[:197] + '...'}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``sph4-singular-report``: exit status 0 once every model is reported (a mistake exits with 2)."""
+    parser = ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
+    parser.add_argument("--model", choices=sorted(MODELS), action="append", help="model(s) to analyse (default all)")
+    parser.add_argument("--list", action="store_true", help="list every set")
+    args = parser.parse_args(argv)
+    for name in args.model or list(MODELS):
+        report(name, args.list)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""Offline-RL datasets of the classical trackers, in Minari's format (``minari.load_dataset`` reads them).
+
+:func:`write_expert_dataset` runs a tracker of :mod:`agents.trackers` (``paper_ik``, ``clik``, any name of
+:data:`~agents.trackers.TRACKERS`) through :class:`~agents.trackers.EnvTracker` on
+``gymnasium.make("Sph4StraightPath-v0", observation_mode=...)`` wrapped in Minari's own ``DataCollector``, and
+writes the episodes with ``DataCollector.create_dataset`` (Minari 0.5's API)::
+
+    from agents.datasets import write_expert_dataset
+
+    dataset = write_expert_dataset("sph4/paper_ik-v0", expert="paper_ik", n_episodes=100)
+    dataset = write_expert_dataset("sph4/clik-goal-v0", expert="clik", observation_mode="goal")
+
+    import minari
+    minari.load_dataset("sph4/paper_ik-v0").total_episodes     # 100
+
+What is stored:
+
+* the episodes: observations (the 24-vector, or goal mode's ``Dict``), the actions the tracker took (float32, the
+  action space's dtype: the env stepped on exactly these), rewards, terminations, truncations; with
+  ``record_infos`` the step infos too (``is_success``, ``deviation_mm``, ``reward_terms``, ...);
+* each episode's reset seed: episode ``i`` is reset with ``seed + i`` (the task it tracks is drawn from that
+  seed), so ``env.reset(seed=seed + i)`` on the dataset's env reproduces it;
+* the env spec, ID ``Sph4StraightPath-v0`` (versioned) with the keywords the env was made with, also as the
+  evaluation env (``dataset.recover_environment()``);
+* ``ref_max_score``: the expert's mean return over the dataset's episodes; ``ref_min_score``: a uniformly random
+  policy's mean return over the same tasks (the same reset seeds; the action space seeded with ``seed``).
+  ``minari.get_normalized_score(dataset, returns)`` maps these to 1 and 0. Minari's own ``expert_policy`` route
+  is not used: it calls a policy on observations alone, and a tracker needs the task the env was reset with;
+* ``algorithm_name`` (the tracker and its options), ``author``, ``code_permalink`` (the project's source),
+  ``requirements`` (``sph4-env>=`` this version) and a description.
+
+Where: Minari's datasets folder, ``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``; ``data_path`` puts one
+dataset elsewhere (:func:`minari_datasets_path` sets the variable for the ``minari`` calls that read it back).
+The command line is :mod:`agents.commands.dataset` (``sph4-dataset``). Minari is the ``minari`` extra
+(``pip install "sph4-env[minari]"``: ``minari[create,hdf5]``, whose ``create`` pulls jax for the collector).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.errors import ConfigError, OutputError
+
+if TYPE_CHECKING:  # the minari extra
+    import minari
+
+__all__ = ["AUTHOR", "CODE_PERMALINK", "OBSERVATION_MODES", "collect_episode", "minari_datasets_path",
+           "random_policy_score", "write_expert_dataset"]
+
+#: The project's source (pyproject's ``[project.urls] Source``; tests/test_ecosystem.py checks they agree).
+CODE_PERMALINK = "https://github.com/sph4-env/sph4-env"
+#: pyproject's ``authors``.
+AUTHOR = "The sph4-env developers"
+#: Where to reach them (Minari asks for an e-mail "or some other obvious contact information").
+CONTACT = "https://github.com/sph4-env/sph4-env/issues"
+OBSERVATION_MODES = ("vector", "goal")
+
+
+def _minari():
+    try:
+        import minari
+    except ImportError as exc:
+        raise ImportError('the datasets need Minari: pip install "sph4-env[minari]"') from exc
+    return minari
+
+
+@contextmanager
+def minari_datasets_path(path: str | os.PathLike | None) -> Iterator[Path]:
+    """Within the block, Minari's datasets folder is ``path`` (``MINARI_DATASETS_PATH``, which every ``minari``
+    call reads when it runs); ``None`` leaves it as it is. The variable is restored afterwards. Yields the folder."""
+    if path is None:
+        current = os.environ.get("MINARI_DATASETS_PATH")
+        yield Path(current) if current else Path.home() / ".minari" / "datasets"
+        return
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(path).resolve())
+    try:
+        yield Path(path).resolve()
+    finally:
+        if previous is None:
+            os.environ.pop("MINARI_DATASETS_PATH", None)
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = previous
+
+
+def collect_episode(env: gym.Env, tracker, seed: int) -> tuple[float, int]:
+    """One episode of ``tracker`` (an :class:`~agents.trackers.EnvTracker`) on ``env`` reset with ``seed``; the
+    actions are cast to the action space's dtype before the step (what the env and a collector see).
+
+    Returns:
+        The episode's return and its length.
+    """
+    obs, _ = env.reset(seed=seed)
+    tracker.reset(env)
+    dtype = env.action_space.dtype
+    total, steps, done = 0.0, 0, False
+    while not done:
+        action = np.asarray(tracker.act(obs, env), dtype=dtype)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total, steps, done = total + float(reward), steps + 1, terminated or truncated
+    return total, steps
+
+
+def random_policy_score(env: gym.Env, seeds: list[int], action_seed: int) -> float:
+    """The mean return of uniformly random actions (``env.action_space`` seeded with ``action_seed``) over the
+    episodes reset with ``seeds``: the dataset's ``ref_min_score``."""
+    env.action_space.seed(action_seed)
+    returns = []
+    for seed in seeds:
+        env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            total, done = total + float(reward), terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: int = 100,
+                         observation_mode: str = "vector", seed: int = 0, *,
+                         data_path: str | os.PathLike | None = None, env_kwargs: Mapping[str, Any] | None = None,
+                         expert_options: Mapping[str, Any] | None = None, record_infos: bool = True,
+                         description: str | None = None, overwrite: bool = False,
+                         data_format: str | None = None) -> minari.MinariDataset:
+    """Collect ``n_episodes`` of the tracker ``expert`` with Minari's ``DataCollector`` and write them as the Minari
+    dataset ``dataset_id`` (what is stored: the module docstring).
+
+    Args:
+        dataset_id: Minari's ``(namespace/)name-vN``, e.g. ``"sph4/paper_ik-v0"``, ``"sph4/clik-goal-v0"``.
+        expert: A tracker's name (:data:`~agents.trackers.TRACKERS`): ``"paper_ik"``, ``"clik"``, ...
+        n_episodes: Episodes to collect (>= 1); episode ``i`` is reset with ``seed + i``.
+        observation_mode: ``"vector"`` (the 24-vector) or ``"goal"`` (the ``Dict`` of HER).
+        seed: The first episode's reset seed, and the random reference policy's action seed.
+        data_path: Minari's datasets folder for this dataset (default ``$MINARI_DATASETS_PATH`` or
+            ``~/.minari/datasets``).
+        env_kwargs: More keywords of ``gymnasium.make("Sph4StraightPath-v0", ...)`` (``backend``,
+            ``reward_weights``, ``max_episode_steps``, ...); stored in the dataset's env spec.
+        expert_options: The tracker's options (:func:`~agents.trackers.make_tracker`), e.g. ``clik``'s
+            ``reference="projection"``.
+        record_infos: Store the step infos too.
+        description: The dataset's description (default: one naming the expert, the mode and the seeds).
+        overwrite: Replace a dataset of that ID in the folder (else that is an error).
+        data_format: Minari's storage format (``"hdf5"``, the default, or ``"arrow"`` with pyarrow).
+
+    Returns:
+        The written dataset (``minari.MinariDataset``).
+
+    Raises:
+        ConfigError: an unknown expert, expert option, env keyword or observation mode, ``n_episodes < 1``, a
+            malformed dataset ID (no ``-vN``), or an ``observation_mode`` in ``env_kwargs`` too.
+        OutputError: the dataset exists and ``overwrite`` is false.
+        ImportError: Minari is not installed (the message names the extra).
+    """
+    from agents.trackers import TRACKERS, EnvTracker
+    from sph4_env import ENV_ID, __version__
+
+    if expert not in TRACKERS:
+        raise ConfigError(f"expert = {expert!r} is not a tracker; the trackers are: {', '.join(TRACKERS)}")
+    if observation_mode not in OBSERVATION_MODES:
+        raise ConfigError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
+    if int(n_episodes) != n_episodes or n_episodes < 1:
+        raise ConfigError(f"n_episodes = {n_episodes!r} must be an integer >= 1")
+    env_kwargs = dict(env_kwargs or {})
+    if "observation_mode" in env_kwargs:
+        raise ConfigError("observation_mode is write_expert_dataset's own argument, not one of env_kwargs")
+    minari = _minari()
+    from minari.dataset.minari_dataset import parse_dataset_id
+
+    try:
+        ok = parse_dataset_id(dataset_id)[2] is not None
+    except (ValueError, TypeError):  # Minari 0.5.4 raises TypeError for an ID without a version
+        ok = False
+    if not ok:
+        raise ConfigError(f"dataset ID {dataset_id!r} is not Minari's (namespace/)name-vN, e.g. sph4/paper_ik-v0")
+    try:
+        tracker = EnvTracker(expert, **dict(expert_options or {}))  # a bad option fails here
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"expert_options {dict(expert_options or {})} of {expert}: {err}") from None
+    seeds = [int(seed) + i for i in range(int(n_episodes))]
+    options = ", ".join(f"{k}={v!r}" for k, v in sorted((expert_options or {}).items()))
+    algorithm = f"{expert}({options})" if options else expert
+
+    with minari_datasets_path(data_path) as root:
+        if (root / dataset_id).exists():
+            if not overwrite:
+                raise OutputError(f"a Minari dataset {dataset_id} exists in {root}: pass overwrite=True "
+                                  "(sph4-dataset --force) to replace it, or bump its version (-vN)")
+            minari.delete_dataset(dataset_id)
+        try:
+            made = gym.make(ENV_ID, observation_mode=observation_mode, **env_kwargs)
+        except (TypeError, ValueError) as err:  # an unknown keyword, a value out of range
+            raise ConfigError(f"env_kwargs {env_kwargs}: {err}") from None
+        env = minari.DataCollector(made, record_infos=record_infos, data_format=data_format)
+        try:
+            returns = [collect_episode(env, tracker, s)[0] for s in seeds]
+            reference = gym.make(ENV_ID, observation_mode=observation_mode, **env_kwargs)
+            try:
+                ref_min = random_policy_score(reference, seeds, int(seed))
+            finally:
+                reference.close()
+            text = description or (
+                f"{n_episodes} episodes of the classical tracker {algorithm} (agents.trackers) on {ENV_ID} "
+                f"({observation_mode} observations), reset with seeds {seeds[0]}..{seeds[-1]} (episode i: seed "
+                f"{seeds[0]} + i). ref_max_score: the tracker's mean return over these episodes; ref_min_score: "
+                f"uniformly random actions' mean return on the same tasks. Written by "
+                f"agents.datasets.write_expert_dataset, sph4-env {__version__}.")
+            return env.create_dataset(
+                dataset_id=dataset_id, eval_env=made.spec, algorithm_name=algorithm, author=AUTHOR,
+                author_email=CONTACT, code_permalink=CODE_PERMALINK, ref_min_score=ref_min,
+                ref_max_score=float(np.mean(returns)), num_episodes_average_score=len(seeds), description=text,
+                requirements=[f"sph4-env>={__version__}"])
+        finally:
+            env.close()
