@@ -111,7 +111,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     Progress and success are what a tracker that finishes earns (≈ 300); what separates trackers is the
     deviation (1 per mm and step) and the two proximity penalties: the singular penalty costs the exact tracker
     more than its deviation does, so the reward's optimum is not ``paper_ik`` but a tracker that is as exact and
-    keeps farther from the singular sets (``paper_ik_safe`` earns 2.1 more).
+    keeps farther from the singular sets (``paper_ik_safe`` earns 1.9 more).
 
     ## Starting State
     A task sampled from the env's RNG among configuration pairs the paper's geometric generator can plan
