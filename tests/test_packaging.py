@@ -97,6 +97,10 @@ def test_the_readme_links_and_images_work_off_the_repository():
     assert not relative, relative
     home = PYPROJECT["project"]["urls"]["Source"]
     assert all(t.startswith((home, "https://")) for t in targets)
+    # the report's pointer to the definitions goes to the same home
+    from agents.evaluation.report import DOCS_URL, UNITS
+
+    assert DOCS_URL.startswith(home) and DOCS_URL in UNITS
 
 
 def test_the_env_runs_without_sympy_and_the_analysis_says_which_extra_it_needs():
