@@ -61,6 +61,7 @@ assert "site-packages" in sph4_env.__file__, sph4_env.__file__
 for backend in ("analytic", "mujoco"):
     env = gym.make("Sph4StraightPath-v0", backend=backend)
     obs, info = env.reset(seed=0)
+    env.action_space.seed(0)  # random actions, the same each run
     steps, done = 0, False
     while not done:
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
