@@ -66,7 +66,8 @@ def build_parser() -> ArgumentParser:
                     "SECURITY: --model zips and the vecnormalize.pkl beside them are unpickled, which runs arbitrary "
                     "code: only load paths you trust.")
     p.add_argument("--model", action="append", default=[], metavar="PATH",
-                   help="SB3 PPO zip (repeatable); loads vecnormalize.pkl from its folder. UNPICKLES: trusted files only")
+                   help="SB3 model zip, or a shipped model's name (ppo_analytic, ppo_mujoco; repeatable); loads "
+                        "vecnormalize.pkl from its folder. UNPICKLES: trusted files only")
     p.add_argument("--agents", nargs="*", default=None, choices=BASELINES,
                    help="baselines to run (default: geometric clik paper_ik; paper_ik_servo, the model-based one, by name; "
                         "pass --agents with no names for none)")

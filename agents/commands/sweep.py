@@ -30,7 +30,7 @@ PROG = "sph4-sweep"
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Sweep configurations x seeds on Ray Tune (see agents.sweeps). "
                        "SECURITY: --resume unpickles the trials' checkpoints: only resume sweeps you trust.")
-    p.add_argument("sweep", type=Path, nargs="?", default=None, help="the sweep file (YAML; see configs/sweeps/)")
+    p.add_argument("sweep", type=Path, nargs="?", default=None, help="the sweep file (YAML), or a shipped one's name (sweeps/singular_weight, ...)")
     p.add_argument("--out", type=Path, default=None, help="the sweep folder (default sweeps/<sweep file stem>)")
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="finish the sweep in DIR")
     p.add_argument("--address", default=None, help="join a running Ray cluster: auto or HOST:PORT (default: a "

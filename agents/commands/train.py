@@ -50,7 +50,8 @@ def build_parser() -> ArgumentParser:
                        "agents.training). SECURITY: --resume unpickles the run's files: only resume runs you trust.")
     p.add_argument("--algo", choices=ALGORITHMS, default=None,
                    help="train.algo; without --config, configs/<algo>.yaml (default ppo)")
-    p.add_argument("--config", type=Path, default=None, help=f"YAML config (default {DEFAULT_CONFIG.name})")
+    p.add_argument("--config", type=Path, default=None, help="YAML config file, or a shipped recipe's name (ppo_mujoco, sac_her, ...: agents.shipped.recipes; "
+                        "default ppo)")
     p.add_argument("--total-timesteps", type=float, default=None, help="PPO's env steps (train.total_timesteps)")
     p.add_argument("--seed", type=int, default=None, help="train.seed")
     p.add_argument("--backend", choices=("analytic", "mujoco"), default=None, help="env.backend")

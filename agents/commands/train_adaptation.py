@@ -30,7 +30,8 @@ PROG = "sph4-train-adaptation"
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     p.add_argument("--config", default=str(DEFAULT_ADAPTATION_CONFIG),
-                   help="the run's config (YAML; default: configs/adaptation/mujoco.yaml, the shipped module's)")
+                   help="the run's config (YAML, or a recipe's name; default: the recipe adaptation/mujoco, the "
+                        "shipped module's)")
     p.add_argument("--out", required=True, help="the run folder")
     p.add_argument("--seed", type=int, help="override the config's seed")
     p.add_argument("--history", type=int, help="override the config's history (control steps the module sees)")
