@@ -17,8 +17,16 @@ python="${PYTHON:-python3}"
 if [[ $# -ge 1 ]]; then work="$1"; mkdir -p "$work"; else work="$(mktemp -d)"; trap 'rm -rf "$work"' EXIT; fi
 work="$(cd "$work" && pwd)"
 echo "== wheel check in $work"
+logged() {  # logged NAME CMD...: run CMD with its output in $work/NAME.log, shown (its end) only if it fails
+    local log="$work/$1.log"; shift
+    "$@" >"$log" 2>&1 || { tail -30 "$log"; exit 1; }
+}
+need_file() {  # need_file PATH MESSAGE: fail unless PATH is a file (a bare `test -f X && echo` cannot fail under -e)
+    [[ -f "$1" ]] || { echo "missing: $1" >&2; exit 1; }
+    echo "   $2"
+}
 
-"$python" -m build --outdir "$work/dist" "$repo" >"$work/build.log" 2>&1 || { tail -30 "$work/build.log"; exit 1; }
+logged build "$python" -m build --outdir "$work/dist" "$repo"
 wheel="$(ls "$work"/dist/*.whl)"
 sdist="$(ls "$work"/dist/*.tar.gz)"
 echo "== built $(basename "$wheel") ($(du -k "$wheel" | cut -f1) KiB), $(basename "$sdist")"
@@ -89,20 +97,18 @@ EOF
 tiny=(--no-imitation --total-timesteps 2048 --n-envs 4 --set ppo.n_steps=128 --set ppo.batch_size=128
       --set train.checkpoint_freq=1024 --set eval.freq=0 --set eval.final_n_tasks=2 --set eval.final_plots=false
       --set eval.final_baselines=[] --set train.progress_bar=false)
-(cd "$outside" && "$work/train/bin/sph4-train" "${tiny[@]}" --out run >"$work/train.log" 2>&1) \
-    || { tail -30 "$work/train.log"; exit 1; }
-test -f "$outside/run/model.zip" && echo "   sph4-train: 2,048 steps, run/model.zip"
-(cd "$outside" && "$work/train/bin/sph4-evaluate" --model run/model.zip --n-tasks 2 --agents paper_ik --no-plots \
-    --out ev >"$work/eval.log" 2>&1) || { tail -30 "$work/eval.log"; exit 1; }
-test -f "$outside/ev/eval.md" && echo "   sph4-evaluate --model run/model.zip: ev/eval.md"
-(cd "$outside" && "$work/train/bin/sph4-evaluate" --model ppo_analytic --n-tasks 2 --agents --no-plots \
-    >"$work/eval2.log" 2>&1) || { tail -30 "$work/eval2.log"; exit 1; }
-test -f "$outside/eval/ppo_analytic/eval.md" && echo "   sph4-evaluate --model ppo_analytic: eval/ppo_analytic/eval.md"
+cd "$outside"
+logged train "$work/train/bin/sph4-train" "${tiny[@]}" --out run
+need_file run/model.zip "sph4-train: 2,048 steps, run/model.zip"
+logged eval "$work/train/bin/sph4-evaluate" --model run/model.zip --n-tasks 2 --agents paper_ik --no-plots --out ev
+need_file ev/eval.md "sph4-evaluate --model run/model.zip: ev/eval.md"
+logged eval2 "$work/train/bin/sph4-evaluate" --model ppo_analytic --n-tasks 2 --agents --no-plots
+need_file eval/ppo_analytic/eval.md "sph4-evaluate --model ppo_analytic: eval/ppo_analytic/eval.md"
+cd "$work"
 
 echo "== a wheel from the sdist"
 mkdir -p "$work/from_sdist" && tar -xzf "$sdist" -C "$work/from_sdist"
-"$python" -m build --wheel --outdir "$work/dist2" "$(ls -d "$work"/from_sdist/*/)" >"$work/build2.log" 2>&1 \
-    || { tail -30 "$work/build2.log"; exit 1; }
+logged build2 "$python" -m build --wheel --outdir "$work/dist2" "$(ls -d "$work"/from_sdist/*/)"
 "$python" - "$wheel" "$(ls "$work"/dist2/*.whl)" <<'EOF'
 import sys, zipfile
 a, b = (sorted(n for n in zipfile.ZipFile(p).namelist() if ".dist-info/" not in n) for p in sys.argv[1:])

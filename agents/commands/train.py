@@ -32,8 +32,8 @@ from agents.algorithms import ALGORITHMS
 from agents.cli import ArgumentParser, main_guard
 from agents.errors import ConfigError
 from agents.imitation import EXPERTS
+from agents.shipped import recipe_path
 from agents.training import (
-    DEFAULT_CONFIG,
     TrainResult,
     default_run_folder,
     load_config,
@@ -94,7 +94,7 @@ def run(argv: Sequence[str] | None = None) -> TrainResult:
         if args.algo is not None:
             overrides.setdefault("train", {})["algo"] = args.algo
             if config is None:
-                config = DEFAULT_CONFIG.parent / f"{args.algo}.yaml"
+                config = recipe_path(args.algo)
         cfg = load_config(config, overrides)
         out = args.out
         if out is None:
