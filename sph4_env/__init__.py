@@ -20,4 +20,9 @@ if ENV_ID not in registry:
         entry_point="sph4_env.env:make_env",
         vector_entry_point="sph4_env.vector_env:make_vector_env",
         max_episode_steps=MAX_EPISODE_STEPS,
+        # Gymnasium's PassiveEnvChecker (1.x) marks its reset check done before calling reset, so a first reset that
+        # raises (a bad option: a ValueError by design) leaves the wrapper unable to step ever after (TypeError in its
+        # data-reuse check). The env passes the full gymnasium.utils.env_checker.check_env in its tests (a superset of
+        # the passive checks), so gymnasium.make leaves the passive checker out; disable_env_checker=False adds it back.
+        disable_env_checker=True,
     )

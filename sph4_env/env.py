@@ -61,7 +61,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     (default 90°/s, 200 mm/s, 90°/s, 200 mm/s), held for one ``control_period`` (default 0.05 s).
     Actions outside [−1, 1] are clipped, as Gymnasium's envs do. The joint box is never left: a slide or
     the elevation joint that would pass a limit stops at it (the mechanical stop); q1 turns freely.
-    NaN or infinite actions raise ``ValueError`` and leave the state untouched.
+    NaN or infinite actions raise ``ValueError``, complex or non-numeric ones ``TypeError``, each naming the value
+    and leaving the state untouched.
 
     ## Observation Space
     ``Box(-1, 1, (24,), float32)`` (``observation_mode="vector"``), finite and bounded:
@@ -88,7 +89,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     ``achieved_goal`` of the same episode — still names the line to follow), and :meth:`compute_reward`
     recomputes the reward for any goal from the two goals alone (vectorized; ``info`` is not read), as
     SB3's ``HerReplayBuffer`` with its defaults (no info dicts kept) and Gymnasium-Robotics' ``GoalEnv``
-    expect. ``info["line_start"]`` (mm) is still there.
+    expect (the env is then a :class:`Sph4StraightPathGoalEnv`, whichever of the two classes is called).
+    ``info["line_start"]`` (mm) is still there.
 
     ## Rewards
     ``r = −w_dev·deviation_mm − w_sing·singular_penalty − w_lim·limit_penalty − w_act·mean(a²)
@@ -178,6 +180,12 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
 
     metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
+    def __new__(cls, *args, **kwargs):
+        # observation_mode="goal" is the goal class (its compute_reward is what HER and the checkers look for): the
+        # plain class called with it builds that one, as gymnasium.make does.
+        built = Sph4StraightPathGoalEnv if cls is Sph4StraightPathEnv and kwargs.get("observation_mode") == "goal" else cls
+        return super().__new__(built)
+
     def __init__(
         self,
         *,
@@ -207,6 +215,9 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self.catalogue = catalogue(arm)
         #: The simulation backend (:mod:`sph4_env.backends`): the analytic integrator or a MuJoCo model.
         self.simulation = make_backend(self.params)
+        if self.params.plant_distribution is not None:  # a range no plant can be built from fails now, not at a reset
+            for corner in self.params.plant_distribution.corners():
+                make_backend(self.params, corner)
         #: This episode's plant: its drawn fields (``plant_distribution``), ``{}`` for the plant of ``mujoco_options``.
         self.plant: dict = {}
         self._encoders = self._make_encoders()
@@ -231,12 +242,11 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
 
     # ================================================================== gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        # A pinned task is checked and planned before the RNG is reseeded: a rejected reset changes nothing.
         pinned = pinned_options(options)
-        if pinned is not None:
-            self.task = pinned_task(*pinned, spec=self.arm, n_div=self.task_distribution.n_div)
-        else:
-            self.task = self._next_sampled_task(reseeded=seed is not None)
+        task = None if pinned is None else pinned_task(*pinned, spec=self.arm, n_div=self.task_distribution.n_div)
+        super().reset(seed=seed)
+        self.task = task if task is not None else self._next_sampled_task(reseeded=seed is not None)
         self._set_line(self.task)
         if self.params.plant_distribution is not None:  # a new plant for every episode, from the env's RNG
             self.plant = self.params.plant_distribution.draw(self.np_random)
@@ -260,13 +270,10 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     def step(self, action):
         if self.task is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        if type(action) is np.ndarray and action.shape == (N_JOINTS,):
+        if type(action) is np.ndarray and action.shape == (N_JOINTS,) and action.dtype.kind == "f":
             a = action.tolist()  # plain floats: scalar numpy arithmetic costs ~10x more per operation
         else:
-            arr = np.asarray(action, dtype=np.float64)
-            if arr.size != N_JOINTS:
-                raise ValueError(f"action must have shape ({N_JOINTS},), got {np.shape(action)}")
-            a = arr.reshape(-1).tolist()
+            a = real_action(action)
         for j in range(N_JOINTS):
             v = a[j]
             if not math.isfinite(v):
@@ -466,6 +473,24 @@ class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
                              f"/ R), got shapes {achieved.shape} and {desired.shape}")
         return goal_reward(self.weights, self.success_tolerance, achieved[..., GOAL.point] * reach,
                            desired[..., GOAL.point] * reach, desired[..., GOAL.segment_start] * reach)
+
+
+def real_action(action) -> list[float]:
+    """``action`` as 4 plain floats (unclipped), or a ``ValueError`` / ``TypeError`` that says which value is wrong:
+    a shape other than (4,), a complex or non-numeric value (actions are real joint-velocity fractions in [-1, 1])."""
+    try:
+        arr = np.asarray(action)
+    except (TypeError, ValueError) as err:  # ragged lists
+        raise ValueError(f"action = {action!r} is not an array of {N_JOINTS} numbers ({err})") from None
+    if arr.dtype.kind == "c":
+        raise TypeError(f"action = {arr.tolist()!r} is complex: an action is {N_JOINTS} real joint-velocity fractions "
+                        "in [-1, 1]; state unchanged")
+    if arr.dtype.kind not in "biuf":
+        raise TypeError(f"action = {action!r} has dtype {arr.dtype}: an action is {N_JOINTS} real numbers in [-1, 1]; "
+                        "state unchanged")
+    if arr.size != N_JOINTS:
+        raise ValueError(f"action must have shape ({N_JOINTS},), got {np.shape(action)}")
+    return arr.astype(np.float64).reshape(-1).tolist()
 
 
 def make_env(**kwargs) -> Sph4StraightPathEnv:

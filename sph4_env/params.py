@@ -192,6 +192,23 @@ class EnvParams:
         """A copy with some fields changed (validated again)."""
         return EnvParams.from_kwargs(**{**self.as_kwargs(), **changes})
 
+    def design(self) -> dict:
+        """What a controller of this env's arm knows of it (plain values, compared with ``==``): the backend, the arm,
+        the control period and joint speeds and, on MuJoCo, the model's design, the timestep and every
+        ``MujocoParams`` field but the plant's (:data:`~sph4_env.plants.PLANT_FIELDS`). A learned module is valid for
+        the designs it was trained on; the plant is what it must infer."""
+        design = {"backend": self.backend, "arm": self.arm, "control_period": self.control_period,
+                  "joint_speeds": self.joint_speeds}
+        if self.backend == "mujoco":
+            from .backends.mujoco import DEFAULT_TIMESTEP, MujocoParams
+            from .plants import PLANT_FIELDS
+
+            options = dict(self.mujoco_options or {})
+            design["timestep"] = float(options.pop("timestep", DEFAULT_TIMESTEP))
+            model = MujocoParams(**options)
+            design.update({f: getattr(model, f) for f in MujocoParams.__dataclass_fields__ if f not in PLANT_FIELDS})
+        return design
+
     def as_kwargs(self) -> dict:
         """The fields as keyword arguments of the env (or of :class:`EnvParams`)."""
         kw = {f.name: getattr(self, f.name) for f in fields(self)}

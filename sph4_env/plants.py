@@ -154,6 +154,14 @@ class PlantDistribution:
         plants = [{name: values[k] for name, values in columns.items()} for k in range(count)]
         return plants[0] if n is None else plants
 
+    def corners(self) -> list[dict]:
+        """The box's two extreme plants, every field at its low end and every field at its high end: where a rule
+        that bounds a field on one side (the servos' lag, their damping) fails first, so a box whose corners build
+        builds everywhere."""
+        whole = {"observation_delay"}  # drawn as whole steps
+        return [{name: round(bounds[end]) if name in whole else bounds[end] for name, bounds in self.ranges.items()}
+                for end in (0, 1)]
+
     def pool_plants(self) -> list[dict]:
         """The vector env's pool: :attr:`pool` plants drawn with :attr:`seed`."""
         return self.draw(np.random.default_rng(self.seed), self.pool)

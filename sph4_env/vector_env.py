@@ -406,7 +406,11 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         """
         if not self._reset_done:
             raise gym.error.ResetNeeded("call reset() before step()")
-        actions = np.asarray(actions, dtype=np.float64)
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "biuf":  # a complex value would lose its imaginary part to the cast in silence
+            raise TypeError(f"actions have dtype {raw.dtype}: an action is {N_JOINTS} real joint-velocity fractions in "
+                            "[-1, 1] per sub-env; state unchanged")
+        actions = raw.astype(np.float64, copy=False)
         if actions.shape != (self.num_envs, N_JOINTS):
             raise ValueError(f"actions must have shape ({self.num_envs}, {N_JOINTS}), got {actions.shape}")
         if not np.isfinite(actions).all():
@@ -431,7 +435,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             self._prev_action = np.where(stepping, a, self._prev_action)
         self._steps += stepping
         terminated = success & stepping
-        truncated = (self._steps >= self.max_episode_steps) & stepping & ~terminated
+        # Gymnasium's TimeLimit: truncated at the last allowed step whether or not the episode also terminated there
+        truncated = (self._steps >= self.max_episode_steps) & stepping
         if not everyone:
             reward = np.where(stepping, reward, 0.0)
             for t in REWARD_TERMS:

@@ -142,6 +142,69 @@ def test_bad_reset_options(options, match):
         env.reset(seed=0, options=options)
 
 
+@pytest.mark.parametrize("disable_env_checker", [None, True])
+def test_a_rejected_first_reset_leaves_the_env_usable(disable_env_checker):
+    """A first reset refused for a bad option (a ValueError) changes nothing: the RNG is not reseeded, and a valid
+    reset afterwards gives the episode a fresh env gives (``gymnasium.make``'s default wrappers, and without the
+    passive checker asked for explicitly)."""
+    kwargs = {} if disable_env_checker is None else {"disable_env_checker": disable_env_checker}
+    env = gym.make("Sph4StraightPath-v0", **kwargs)
+    fresh = gym.make("Sph4StraightPath-v0")
+    for options in ({"q_initial": [0, 0, 0, 0], "q_goal": [1, 2]}, {"seedling": 1}):
+        with pytest.raises(ValueError):
+            env.reset(seed=5, options=options)
+    np.testing.assert_array_equal(env.reset(seed=0)[0], fresh.reset(seed=0)[0])
+    action = np.full(4, 0.3, dtype=np.float32)
+    for _ in range(3):
+        got, want = env.step(action), fresh.step(action)
+        np.testing.assert_array_equal(got[0], want[0])
+        assert got[1] == want[1]
+    # an unseeded reset after a refused seeded one continues the stream the refused one did not touch
+    env.reset(seed=11)
+    with pytest.raises(ValueError):
+        env.reset(seed=12, options={"q_initial": [0, 0, 0, 10]})
+    fresh.reset(seed=11)
+    np.testing.assert_array_equal(env.reset()[0], fresh.reset()[0])
+
+
+def test_the_plain_class_called_with_goal_mode_builds_the_goal_env():
+    from sph4_env.env import Sph4StraightPathEnv, Sph4StraightPathGoalEnv
+
+    env = Sph4StraightPathEnv(observation_mode="goal")
+    assert type(env) is Sph4StraightPathGoalEnv
+    obs, _ = env.reset(seed=0)
+    obs, reward, *_ = env.step(np.zeros(4, dtype=np.float32))
+    assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], None)
+    assert type(Sph4StraightPathEnv()) is Sph4StraightPathEnv
+    assert type(Sph4StraightPathEnv(observation_mode="vector")) is Sph4StraightPathEnv
+
+
+@pytest.mark.parametrize("action, error, match", [
+    (np.array([1j, 0, 0, 0]), TypeError, r"action = \[1j, 0j, 0j, 0j\] is complex: an action is 4 real"),
+    ([0.1, "fast", 0, 0], TypeError, "has dtype <U32: an action is 4 real numbers"),
+    ([0.1, None, 0, 0], TypeError, "has dtype object"),
+    ([[0.1, 0.2], [0.3]], ValueError, "is not an array of 4 numbers"),
+    (np.zeros(3), ValueError, r"action must have shape \(4,\), got \(3,\)"),
+])
+def test_a_non_real_action_says_which_and_why_and_changes_nothing(action, error, match):
+    env = gym.make("Sph4StraightPath-v0")
+    env.reset(seed=7)
+    before = env.unwrapped.joints
+    with pytest.raises(error, match=match):
+        env.step(action)
+    np.testing.assert_array_equal(env.unwrapped.joints, before)
+    env.step(np.array([0, 1, 0, True]))  # integers and booleans are real numbers
+
+
+def test_a_complex_action_is_refused_by_the_native_vector_env_too():
+    venv = gym.make_vec("Sph4StraightPath-v0", num_envs=2)
+    venv.reset(seed=0)
+    before = venv.unwrapped.joints
+    with pytest.raises(TypeError, match="actions have dtype complex128: an action is 4 real"):
+        venv.step(np.array([[1j, 0, 0, 0]] * 2))
+    np.testing.assert_array_equal(venv.unwrapped.joints, before)
+
+
 def test_infeasible_pinned_segment_says_why():
     from sph4_env.arm import PAPER_ARM, ArmSpec
     from sph4_env.planner import plan_batch

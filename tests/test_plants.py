@@ -71,6 +71,28 @@ def test_a_bad_plant_distribution_is_refused(option, match):
         gym.make("Sph4StraightPath-v0", backend="mujoco", plant_distribution=option)
 
 
+def test_a_servo_faster_than_the_timestep_allows_is_refused_as_servo_lag_is():
+    """The plant's servos lag ``servo_lag × plant_lag_scale``: that lag obeys servo_lag's own rule (at least twice the
+    timestep), as a field and as a plant distribution's range (at construction, not at a later reset); at the
+    bound the joints stand still under zero commands."""
+    rule = r"plant_lag_scale = 0.1 makes the servos' lag .* = 0.0025 s, which must be >= 2 x timestep = 0.02 s " \
+           r"\(plant_lag_scale >= 0.8 at servo_lag 0.025 s\)"
+    with pytest.raises(ValueError, match=rule):
+        gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"plant_lag_scale": 0.1})
+    with pytest.raises(ValueError, match="plant_lag_scale = 0.5 makes the servos' lag .* >= 2 x timestep = 0.004 s"):
+        gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"timestep": 0.002, "servo_lag": 0.005,
+                                                                          "plant_lag_scale": 0.5})
+    with pytest.raises(ValueError, match=rule):
+        gym.make("Sph4StraightPath-v0", backend="mujoco", plant_distribution={"plant_lag_scale": [0.1, 2.0]})
+    env = gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"plant_lag_scale": 0.8})
+    env.reset(seed=0)
+    joints = []
+    for _ in range(30):
+        env.step(np.zeros(4, dtype=np.float32))
+        joints.append(env.unwrapped.joints)
+    assert np.std(np.array(joints)[10:], axis=0).max() < 1e-6  # at rest (0.1 gave q4 a 10 mm std before the rule)
+
+
 def test_a_plant_distribution_needs_mujoco_and_its_config_keys_are_checked():
     with pytest.raises(ValueError, match="needs backend='mujoco'"):
         gym.make("Sph4StraightPath-v0", plant_distribution=RANGES)

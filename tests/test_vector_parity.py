@@ -233,3 +233,28 @@ def test_batched_buffers_are_the_single_envs_bit_for_bit(distribution, max_rows)
         for f in fields(want.plans):
             assert getattr(a.plans, f.name).tobytes() == getattr(want.plans, f.name).tobytes(), f.name
         assert rng_a.bit_generator.state == rng_b.bit_generator.state
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_an_episode_that_succeeds_on_its_last_allowed_step_is_also_truncated_as_in_sync(mode):
+    """Gymnasium's TimeLimit truncates at the last allowed step even when the episode terminates there too: the
+    native env's ``truncated`` is Sync's (both True) in that step, and the autoreset that follows is the same."""
+    from agents.trackers import EnvTracker
+
+    env = gym.make(ENV_ID)
+    tracker = EnvTracker("paper_ik")
+    obs, _ = env.reset(seed=3)
+    tracker.reset(env)
+    actions, terminated = [], False
+    while not terminated:
+        actions.append(tracker.act(obs, env))
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        assert not truncated
+    length = len(actions)  # paper_ik's episode: it succeeds on step `length`
+    native, sync = make_pair(1, mode, max_episode_steps=length)
+    assert_reset_equal(native.reset(seed=3), sync.reset(seed=3), "reset")
+    for t, action in enumerate([*actions, np.zeros(4), np.zeros(4)]):
+        got, want = native.step(np.asarray(action, dtype=np.float64)[None]), sync.step(np.asarray(action)[None])
+        assert_step_equal(got, want, f"step {t}")
+        if t == length - 1:
+            assert want[2][0] and want[3][0] and got[2][0] and got[3][0], "terminated and truncated on the last step"

@@ -165,6 +165,7 @@ class MujocoParams:
         plant_lag_scale: The servos' actual lag over the lag ``servo_lag`` their gains were tuned for: the gains
             become ``kp / s²`` and ``(kv + b) / s − b`` (the same critically damped servo, ``s`` times slower), and
             the static sag grows by ``s²`` while the controller's :class:`GravitySag` stays the design's. 1 = the design.
+            The lag it gives, ``servo_lag · s``, obeys ``servo_lag``'s rule (at least twice the timestep).
         encoder_noise_deg, encoder_noise_mm: Standard deviation of the joint encoders' Gaussian noise, degrees
             (q1, q3) and mm (q2, q4): what a controller measures, not what moves (the env applies it; the reward
             and the metrics read the true state). 0 = exact encoders.
@@ -302,6 +303,12 @@ def build_spec(
     if params.servo_lag < 2.0 * timestep:
         raise ValueError(f"servo_lag = {params.servo_lag!r} s must be >= 2 x timestep = {2.0 * timestep!r} s: the "
                          "servo's position gain is integrated explicitly and loses accuracy, then stability, beyond that")
+    lag = params.servo_lag * params.plant_lag_scale  # the plant's servos: the same rule holds for what they really do
+    if lag < 2.0 * timestep:
+        raise ValueError(f"plant_lag_scale = {params.plant_lag_scale!r} makes the servos' lag servo_lag x plant_lag_scale "
+                         f"= {lag:.4g} s, which must be >= 2 x timestep = {2.0 * timestep:.4g} s (plant_lag_scale >= "
+                         f"{2.0 * timestep / params.servo_lag:.4g} at servo_lag {params.servo_lag!r} s): the servo's "
+                         "position gain is integrated explicitly and loses accuracy, then stability, beyond that")
     si_speeds = speeds * _TO_SI
     lo_si = np.asarray(arm.lower) * _TO_SI
     hi_si = np.asarray(arm.upper) * _TO_SI
