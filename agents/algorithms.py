@@ -28,7 +28,7 @@ def algorithm_class(name: str):
         try:
             from sb3_contrib import TQC
         except ImportError as exc:
-            raise ImportError('TQC needs sb3-contrib: pip install "sph4-env[tqc]"') from exc
+            raise ImportError('TQC needs sb3-contrib: pip install "sph4-env[tqc]"', name="sb3_contrib") from exc
         return TQC
     import stable_baselines3 as sb3
 

@@ -59,12 +59,14 @@ from gymnasium.vector import AutoresetMode
 from agents.features import PolicyFeatures
 from agents.progress import Progress
 from agents.trackers import Tracker, make_tracker
+from agents.trackers.factory import IMITATION_EXPERTS
 
 __all__ = ["EXPERTS", "Demonstrations", "behaviour_clone", "clamp_log_std", "collect_dagger", "collect_demonstrations",
            "expert_tracker", "fit_log_std", "imitation_loss", "monte_carlo_returns", "update_normalizer", "warmup_value"]
 
-#: The experts imitation can learn from (see the module docstring).
-EXPERTS: tuple[str, ...] = ("geometric", "clik", "plan")
+#: The experts imitation can learn from (see the module docstring; defined with the trackers, where a command's
+#: parser reads them without torch: :data:`agents.trackers.factory.IMITATION_EXPERTS`).
+EXPERTS: tuple[str, ...] = IMITATION_EXPERTS
 
 
 @dataclass

@@ -9,24 +9,45 @@ Before a command computes anything it checks where it will write (:func:`output_
 :func:`output_file`): a file where a folder must go (or a folder where a file must go), a path under a file,
 a folder that cannot be written, or output that would replace what is there is an :class:`OutputError`
 naming the path (and ``--force``); nothing is replaced silently. :func:`fresh_folder` picks the next free name
-(``name-2``, ``name-3``, ...) for a default folder that is taken.
+(``name-2``, ``name-3``, ...) for a default folder that is taken. A write that fails on the way (a full disk, a
+read-only file system, a quota) is a :class:`WriteError` naming the file it was writing, with the file as it was.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import secrets
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["OutputError", "atomic_path", "atomic_write_bytes", "atomic_write_text", "fresh_folder", "held",
-           "output_file", "output_folder", "remove_held"]
+__all__ = ["DISK_ERRNOS", "OutputError", "WriteError", "atomic_path", "atomic_write_bytes", "atomic_write_text",
+           "fresh_folder", "held", "output_file", "output_folder", "remove_held"]
 
 
 class OutputError(ValueError):
     """An output path that cannot be written, or whose contents the command would replace (the message names the
     path, and ``--force`` where that is the way out). The scripts print it as one line and exit with 2."""
+
+
+#: The ``OSError`` numbers that mean "the file system refused the write", not "the code is wrong": the disk or a
+#: quota is full, the file system is read-only, permission is denied, the file is too large.
+DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG})
+
+
+class WriteError(OutputError):
+    """Writing ``path`` failed in the file system (:data:`DISK_ERRNOS`); what was at ``path`` before is unchanged.
+
+    Attributes:
+        path: The file that was being written (not the temporary name it was written under).
+        errno: The ``OSError``'s number (``errno.ENOSPC`` for a full disk).
+    """
+
+    def __init__(self, path: str | os.PathLike, err: OSError):
+        self.path, self.errno = Path(path), err.errno
+        super().__init__(f"cannot write {self.path}: {err.strerror or err} (errno {err.errno}); what was there before "
+                         "is unchanged: free some space or choose another folder, then run it again")
 
 
 @contextmanager
@@ -38,18 +59,25 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     parent folder is created if needed.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp_path = path.with_name(f".{path.name}.tmp{os.getpid()}-{secrets.token_hex(4)}{path.suffix}")
-    # Created here (O_EXCL: never someone else's file) with the mode a plain open() gives (umask applied),
-    # unlike tempfile.mkstemp's private 0600: a report or a plot is meant to be read.
-    os.close(os.open(tmp_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Created here (O_EXCL: never someone else's file) with the mode a plain open() gives (umask applied),
+        # unlike tempfile.mkstemp's private 0600: a report or a plot is meant to be read.
+        os.close(os.open(tmp_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+    except OSError as err:
+        if err.errno in DISK_ERRNOS:
+            raise WriteError(path, err) from None
+        raise
     try:
         yield tmp_path
         with open(tmp_path, "rb+") as f:  # the writer may have closed its own handle: flush through a new one
             os.fsync(f.fileno())
         os.replace(tmp_path, path)
-    except BaseException:
+    except BaseException as err:
         tmp_path.unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.errno in DISK_ERRNOS:
+            raise WriteError(path, err) from None
         raise
 
 

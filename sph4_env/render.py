@@ -123,7 +123,8 @@ class HumanWindow:
         try:
             import matplotlib.pyplot as plt
         except ImportError as err:  # pragma: no cover - depends on the install
-            raise ImportError('render_mode="human" needs matplotlib: pip install "sph4-env[plot]"') from err
+            raise ImportError('render_mode="human" needs matplotlib: pip install "sph4-env[plot]"',
+                              name="matplotlib") from err
         if self._figure is None:
             plt.ion()
             self._figure, ax = plt.subplots()

@@ -6,8 +6,8 @@
 #
 # 1. python -m build: the wheel holds the code, the recipes (agents/configs) and the shipped models (agents/models);
 #    the sdist holds what building needs, and no tests (they need the checkout: docs/, scripts/).
-# 2. The core install (no extras): the env on both backends, one episode each, the shipped data, and no sympy
-#    (the analysis extra's).
+# 2. The core install (no extras): the env on both backends, one episode each, the shipped data, no sympy (the
+#    analysis extra's), and every console script's --help.
 # 3. The train extra: load_config() and a recipe by name, a 2,048-step PPO run and its evaluation with the console
 #    scripts, and a shipped model evaluated by name.
 # 4. A wheel built from the sdist has the same files as the wheel.
@@ -81,6 +81,21 @@ print("   catalogue sets:", len(sph4_env.singular.catalogue().sets))
 EOF
 )
 (cd "$outside" && "$work/core/bin/python" -m sph4_env.singular >/dev/null && echo "   python -m sph4_env.singular: ok")
+# Every console script of pyproject.toml's [project.scripts], --help on the core install: a command imports its
+# extras' packages only when it runs (tests/test_commands.py checks the same with the packages blocked).
+mapfile -t console_scripts < <("$python" - "$repo/pyproject.toml" <<'EOF'
+import sys, tomllib
+with open(sys.argv[1], "rb") as f:
+    print("\n".join(sorted(tomllib.load(f)["project"]["scripts"])))
+EOF
+)
+[[ ${#console_scripts[@]} -gt 0 ]] || { echo "no [project.scripts] in pyproject.toml" >&2; exit 1; }
+for script in "${console_scripts[@]}"; do
+    log="$work/help-$script.log"
+    (cd "$outside" && "$work/core/bin/$script" --help) >"$log" 2>&1 \
+        || { echo "$script --help fails on the core install (no extras):" >&2; tail -30 "$log" >&2; exit 1; }
+done
+echo "   --help of the ${#console_scripts[@]} console scripts: ok"
 
 echo "== train extra"
 "$python" -m venv "$work/train"

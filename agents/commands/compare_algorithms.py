@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
-from agents.sweeps.compare import COMPARISON_FILES, compare_sweeps, write_comparison
 from sph4_env.files import output_folder
 
 PROG = "sph4-compare-algorithms"
@@ -62,6 +61,10 @@ def run(argv: Sequence[str] | None = None) -> dict:
         if not 0.0 < level <= 1.0:
             p.error(f"--reach {level!r} must be in (0, 1]")
     with main_guard(PROG):
+        # The sweep extra's (scipy for the statistics) and the train extra's (the models): imported here, under the
+        # guard, so that --help works without them and a run without them is one line naming the extra.
+        from agents.sweeps.compare import COMPARISON_FILES, compare_sweeps, write_comparison
+
         output_folder(args.out, holds=COMPARISON_FILES, force=args.force, what="a comparison")
         redirect = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
         with redirect:

@@ -23,20 +23,22 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
-
 from agents.cli import ArgumentParser, main_guard
-from agents.datasets import OBSERVATION_MODES, write_expert_dataset
+from agents.datasets import OBSERVATION_MODES, write_expert_dataset  # light: Minari is imported when it writes
 from agents.trackers import TRACKERS
 
 PROG = "sph4-dataset"
 
 
 def _key_value(flag: str):
+    """``flag``'s type: ``KEY=VALUE`` with VALUE parsed as YAML. yaml is imported when a value is parsed, under
+    :func:`run`'s guard: without the train extra the flag is one line naming it, and ``--help`` works."""
     def parse(item: str) -> tuple[str, object]:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise argparse.ArgumentTypeError(f"{flag} {item!r} must look like KEY=VALUE")
+        import yaml
+
         try:
             return key, yaml.safe_load(value)
         except yaml.YAMLError:
@@ -73,16 +75,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def run(argv: Sequence[str] | None = None):
     """What :func:`main` does; returns the written ``minari.MinariDataset``."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes {args.episodes} must be >= 1")
-    with main_guard(PROG):
+    with main_guard(PROG):  # the parsing too: --env and --expert-option import yaml (argparse's exits pass through)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.episodes < 1:
+            parser.error(f"--episodes {args.episodes} must be >= 1")
         dataset = write_expert_dataset(
             args.dataset_id, expert=args.expert, n_episodes=args.episodes, observation_mode=args.observation_mode,
             seed=args.seed, data_path=args.data_path, env_kwargs=dict(args.env),
             expert_options=dict(args.expert_option), record_infos=not args.no_infos, overwrite=args.force,
-            data_format=args.format)
+            data_format=args.format, progress=sys.stderr)
         meta = dataset.storage.metadata
         print(f"wrote {args.dataset_id} to {dataset.spec.data_path}: {dataset.total_episodes} episodes, "
               f"{dataset.total_steps} steps; ref_max_score {meta['ref_max_score']:.2f} ({args.expert}), "

@@ -39,17 +39,17 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
-
 from agents.cli import ArgumentParser, main_guard
-from agents.evaluation import BASELINES, DEFAULT_BASELINES, DEFAULT_N_TASKS, DEFAULT_SEED, evaluate, load_tasks
-from agents.evaluation.plants import load_plants
+from agents.evaluation.defaults import BASELINES, DEFAULT_BASELINES, DEFAULT_N_TASKS, DEFAULT_SEED
 
 PROG = "sph4-evaluate"
 
 
 def _yaml_mapping(text: str) -> dict:
-    """``--mujoco-options``: a YAML mapping (argparse prints the error as a one-line usage error)."""
+    """``--mujoco-options``: a YAML mapping (argparse prints the error as a one-line usage error). yaml is imported
+    here, under :func:`run`'s guard: without the train extra the flag is one line naming it, and ``--help`` works."""
+    import yaml
+
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError as err:
@@ -113,11 +113,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def run(argv: Sequence[str] | None = None) -> dict:
     """What :func:`main` does; returns the ``--json`` object."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.n_tasks < 0:
-        parser.error(f"--n-tasks {args.n_tasks} must be >= 0")
-    with main_guard(PROG):
+    with main_guard(PROG):  # the parsing too: --mujoco-options imports yaml (argparse's exits pass through)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.n_tasks < 0:
+            parser.error(f"--n-tasks {args.n_tasks} must be >= 0")
+        from agents.evaluation import evaluate, load_tasks  # the train extra's stack, loaded here, under the guard
+        from agents.evaluation.plants import load_plants
+
         result = evaluate(args.model, DEFAULT_BASELINES if args.agents is None else args.agents,
                           tasks=load_tasks(args.tasks) if args.tasks else None, backend=args.backend, out=args.out,
                           force=args.force, seed=args.seed, n_tasks=args.n_tasks, plots=not args.no_plots,

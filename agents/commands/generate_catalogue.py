@@ -17,8 +17,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
-from sph4_env.cli import ArgumentParser
-from sph4_env.singular import catalogue, write_shipped_catalogue
+from agents.cli import ArgumentParser, main_guard
 
 PROG = "sph4-generate-catalogue"
 
@@ -28,20 +27,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("--only", choices=("arm", "envelope"), help="regenerate one file only")
     args = parser.parse_args(argv)
-    if args.only in (None, "arm"):
-        path = write_shipped_catalogue()
-        catalogue.cache_clear()
-        cat = catalogue()
-        print(f"wrote {path}: {len(cat)} sets, {len(cat.minimal_sets())} not implied by another")
-    if args.only in (None, "envelope"):
-        from sph4_env.analysis.envelope import envelope_data, write_shipped_envelope_data
+    with main_guard(PROG):  # the derivations need sympy (the analysis extra): without it, one line naming it
+        if args.only in (None, "arm"):
+            from sph4_env.singular import catalogue, write_shipped_catalogue
 
-        path = write_shipped_envelope_data()
-        envelope_data.cache_clear()
-        data = envelope_data()
-        print(f"wrote {path}: {len(data.sets)} sets ({len(data.minimal())} not implied), {len(data.patches)} "
-              f"outer-boundary patches swept into {sum(len(v) for v in data.sweep.values())} sweep sets "
-              f"({data.seconds['fingertip_analysis']:g} s + {data.seconds['sweep_analyses']:g} s of analysis)")
+            path = write_shipped_catalogue()
+            catalogue.cache_clear()
+            cat = catalogue()
+            print(f"wrote {path}: {len(cat)} sets, {len(cat.minimal_sets())} not implied by another")
+        if args.only in (None, "envelope"):
+            from sph4_env.analysis.envelope import envelope_data, write_shipped_envelope_data
+
+            path = write_shipped_envelope_data()
+            envelope_data.cache_clear()
+            data = envelope_data()
+            print(f"wrote {path}: {len(data.sets)} sets ({len(data.minimal())} not implied), {len(data.patches)} "
+                  f"outer-boundary patches swept into {sum(len(v) for v in data.sweep.values())} sweep sets "
+                  f"({data.seconds['fingertip_analysis']:g} s + {data.seconds['sweep_analyses']:g} s of analysis)")
     return 0
 
 

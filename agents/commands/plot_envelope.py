@@ -20,10 +20,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from sph4_env.analysis.envelope import EnvelopeOptions
-from sph4_env.cli import ArgumentParser
+from agents.cli import ArgumentParser, main_guard
 from sph4_env.files import OutputError, output_folder
-from sph4_env.plots.envelope import ENVELOPE_FILES, EnvelopePlotOptions, plot_envelope
 
 PROG = "sph4-plot-envelope"
 
@@ -40,7 +38,13 @@ def _count(text: str) -> int:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    d, p = EnvelopeOptions(), EnvelopePlotOptions()
+    """The options, checked (and where the report goes) before anything is computed. The computation's defaults
+    come from :class:`~sph4_env.analysis.envelope.EnvelopeOptions` (numpy only); the plots' options, which bring
+    matplotlib (the plot extra's), are imported after the parsing, so that ``--help`` works without it (:func:`run`
+    calls this under its guard, where a missing extra is one line)."""
+    from sph4_env.analysis.envelope import EnvelopeOptions
+
+    d = EnvelopeOptions()
     parser = ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("envelope"), help="folder for the images and the report")
     parser.add_argument("--cloud", type=_count, default=d.cloud,
@@ -50,15 +54,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--planes", type=float, nargs="+", default=list(d.planes), help="cross-section heights z")
     parser.add_argument("--rays", type=_count, default=d.rays, help="rays per cross-section plane")
     parser.add_argument("--seed", type=int, default=d.seed, help="seed of the Monte-Carlo clouds")
-    parser.add_argument("--dpi", type=int, default=p.dpi, help="resolution of the PNGs")
+    parser.add_argument("--dpi", type=int, default=None, help="resolution of the PNGs")
     parser.add_argument("--force", action="store_true", help="replace a report already in --out")
     args = parser.parse_args(argv)
     if len(set(args.planes)) != len(args.planes):
         parser.error(f"--planes must be distinct heights, got {args.planes}")
+    from sph4_env.plots.envelope import ENVELOPE_FILES, EnvelopePlotOptions
+
     try:  # every option, and where the report goes, checked before the computation
         args.options = EnvelopeOptions(planes=tuple(args.planes), rays=args.rays, cloud=args.cloud,
                                        plane_cloud=args.plane_cloud, seed=args.seed)
-        args.plot_options = EnvelopePlotOptions(dpi=args.dpi)
+        args.plot_options = EnvelopePlotOptions() if args.dpi is None else EnvelopePlotOptions(dpi=args.dpi)
         output_folder(args.out, holds=ENVELOPE_FILES, force=args.force, what="an envelope report")
     except (ValueError, OutputError) as err:
         parser.exit(2, f"{parser.prog}: error: {err}\n")
@@ -73,8 +79,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def run(argv: Sequence[str] | None = None) -> dict:
     """What :func:`main` does; returns :func:`~sph4_env.plots.envelope.plot_envelope`'s result."""
-    args = parse_args(argv)
-    return plot_envelope(args.out, args.options, args.plot_options, force=args.force)
+    with main_guard(PROG):
+        args = parse_args(argv)
+        from sph4_env.plots.envelope import plot_envelope
+
+        return plot_envelope(args.out, args.options, args.plot_options, force=args.force)
 
 
 if __name__ == "__main__":

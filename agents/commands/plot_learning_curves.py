@@ -20,7 +20,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
-from agents.evaluation.curves import plot, reach_table, read_curve
 from sph4_env.files import output_file
 
 PROG = "sph4-plot-learning-curves"
@@ -49,6 +48,8 @@ def run(argv: Sequence[str] | None = None) -> list[dict]:
     """What :func:`main` does; returns the table's rows."""
     args = parse_args(argv)
     with main_guard(PROG):
+        from agents.evaluation.curves import plot, reach_table, read_curve  # matplotlib: the plot extra's
+
         output_file(args.out, force=args.force)
         curves = [read_curve(Path(folder), label or None)
                   for folder, _, label in (item.partition("=") for item in args.runs)]

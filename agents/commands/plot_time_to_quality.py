@@ -17,7 +17,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
-from agents.evaluation.curves import plot_time_to_quality, suite_over_time
 from sph4_env.files import output_file
 
 PROG = "sph4-plot-time-to-quality"
@@ -41,17 +40,20 @@ def run(argv: Sequence[str] | None = None) -> dict[str, list[dict]]:
     args = p.parse_args(argv)
     result = {}
     with main_guard(PROG):
+        # The train extra's (the checkpoints' models) and the plot extra's: imported here, under the guard.
+        from agents.evaluation.curves import plot_time_to_quality, suite_over_time
+
         output_file(args.out, force=args.force)
         for item in args.runs:
             folder, _, label = item.partition("=")
             result[label or Path(folder).name] = suite_over_time(Path(folder), n_tasks=args.n_tasks)
-    print("| run | PPO env steps | wall s | success | mean deviation mm | largest deviation mm |")
-    print("|---|---|---|---|---|---|")
-    for label, rows in result.items():
-        for r in rows:
-            print(f"| {label} | {r['steps']:,} | {r['wall_s']:.0f} | {r['success_rate']:.3f} | "
-                  f"{r['mean_deviation_mm']:.2f} | {r['max_deviation_mm']:.2f} |")
-    print(f"wrote {plot_time_to_quality(list(result.items()), args.out)}")
+        print("| run | PPO env steps | wall s | success | mean deviation mm | largest deviation mm |")
+        print("|---|---|---|---|---|---|")
+        for label, rows in result.items():
+            for r in rows:
+                print(f"| {label} | {r['steps']:,} | {r['wall_s']:.0f} | {r['success_rate']:.3f} | "
+                      f"{r['mean_deviation_mm']:.2f} | {r['max_deviation_mm']:.2f} |")
+        print(f"wrote {plot_time_to_quality(list(result.items()), args.out)}")  # matplotlib, under the guard too
     return result
 
 

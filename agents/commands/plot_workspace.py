@@ -15,9 +15,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from sph4_env.cli import ArgumentParser
+from agents.cli import ArgumentParser, main_guard
 from sph4_env.files import OutputError, output_file
-from sph4_env.plots.workspace import WorkspacePlotOptions, plot_workspace
 
 PROG = "sph4-plot-workspace"
 
@@ -41,6 +40,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--azim", type=float, default=-50.0, help="3-D view azimuth, degrees")
     parser.add_argument("--seed", type=int, default=0, help="seed of the joint sampling")
     args = parser.parse_args(argv)
+    # matplotlib (the plot extra's) comes with the options: imported after the parsing, so that --help works
+    # without it (run() calls this under its guard, where a missing extra is one line).
+    from sph4_env.plots.workspace import WorkspacePlotOptions
+
     try:  # the options and the output, checked before anything is sampled
         args.options = WorkspacePlotOptions(**{k: v for k, v in vars(args).items() if k not in ("out", "force")})
         output_file(args.out, force=args.force)
@@ -57,8 +60,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def run(argv: Sequence[str] | None = None) -> Path:
     """What :func:`main` does; returns the PNG's path."""
-    args = parse_args(argv)
-    return plot_workspace(args.out, args.options)
+    with main_guard(PROG):
+        args = parse_args(argv)
+        from sph4_env.plots.workspace import plot_workspace
+
+        return plot_workspace(args.out, args.options)
 
 
 if __name__ == "__main__":

@@ -26,16 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
-from agents.evaluation import (
-    BASELINES,
-    PAPER_CASES,
-    build_agents,
-    check_tasks,
-    make_eval_env,
-    record_video,
-    run_episode,
-)
-from agents.evaluation.agents import read_run_config
+from agents.evaluation.defaults import BASELINES, PAPER_CASES
 from sph4_env.files import output_file, output_folder, remove_held
 
 #: The files --out writes (and --force replaces).
@@ -97,6 +88,10 @@ def _render(args: argparse.Namespace) -> dict:
         output_file(args.video, force=args.force, flag="--video")
     if args.out is not None:
         output_folder(args.out, holds=FRAME_FILES, force=args.force, what="frames")
+    # The evaluation's agents and env (the train extra's stack for a model): imported here, under run()'s guard.
+    from agents.evaluation import build_agents, check_tasks, make_eval_env, record_video
+    from agents.evaluation.agents import read_run_config
+
     is_model = args.agent.endswith(".zip")
     (agent,) = build_agents([args.agent] if is_model else [], [] if is_model else [args.agent])
     env_kwargs = dict((read_run_config(args.agent) or {}).get("env") or {}) if is_model else {}
@@ -123,6 +118,8 @@ def _frames(env, agent, task, out: Path, every: int, seed: int):
     """PNG frames every ``every`` steps and ``last.png``, from a wrapper around the episode runner's env."""
     import gymnasium as gym
     import matplotlib
+
+    from agents.evaluation import run_episode
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

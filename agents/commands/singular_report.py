@@ -10,29 +10,33 @@ checkout, ``python scripts/singular_report.py`` and ``python -m agents.commands.
 
 from __future__ import annotations
 
+import importlib
 import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
 
-from sph4_env.analysis import reference_models
-from sph4_env.analysis.catalogue import arm_model
-from sph4_env.analysis.rank_deficiency import analyse
-from sph4_env.cli import ArgumentParser
+from agents.cli import ArgumentParser, main_guard
 
 PROG = "sph4-singular-report"
 
+#: The models by name: the module and function that build each (its position map and joint limits). They are
+#: sympy (the analysis extra's), imported when a model is analysed, so that ``--help`` works without it.
 MODELS = {
-    "spherical_arm": arm_model,
-    "planar_two_link": reference_models.planar_two_link,
-    "anthropomorphic_arm": reference_models.anthropomorphic_arm,
-    "fingertip_7dof": reference_models.fingertip_7dof,
+    "spherical_arm": ("sph4_env.analysis.catalogue", "arm_model"),
+    "planar_two_link": ("sph4_env.analysis.reference_models", "planar_two_link"),
+    "anthropomorphic_arm": ("sph4_env.analysis.reference_models", "anthropomorphic_arm"),
+    "fingertip_7dof": ("sph4_env.analysis.reference_models", "fingertip_7dof"),
 }
 
 
 def report(name: str, show: bool) -> None:
+    from sph4_env.analysis.rank_deficiency import analyse
+
+    module, function = MODELS[name]
+    model = getattr(importlib.import_module(module), function)  # imported before the clock starts, as it was
     start = time.perf_counter()
-    result = analyse(*MODELS[name]())
+    result = analyse(*model())
     elapsed = time.perf_counter() - start
     sets = result.sets
     minimal = [s for s in sets if s.implied_by is None]
@@ -60,8 +64,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--model", choices=sorted(MODELS), action="append", help="model(s) to analyse (default all)")
     parser.add_argument("--list", action="store_true", help="list every set")
     args = parser.parse_args(argv)
-    for name in args.model or list(MODELS):
-        report(name, args.list)
+    with main_guard(PROG):
+        for name in args.model or list(MODELS):
+            report(name, args.list)
     return 0
 
 

@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
-from agents.sweeps import SweepError, SweepInterrupted, SweepTrialsFailed, run_sweep
 
 PROG = "sph4-sweep"
 
@@ -54,6 +53,10 @@ def run(argv: Sequence[str] | None = None) -> dict:
     """What :func:`main` does; returns the report (``report.json``'s content)."""
     args = build_parser().parse_args(argv)
     with main_guard(PROG):
+        # agents.sweeps needs the sweep extra (Ray Tune, scipy): imported here, under the guard, so that --help works
+        # without it and a run without it is one line naming it.
+        from agents.sweeps import SweepError, SweepInterrupted, SweepTrialsFailed, run_sweep
+
         if args.resume is not None and args.out not in (None, args.resume):
             raise SweepError("--resume DIR is the sweep folder: drop --out")
         if args.sweep is None and args.resume is None:

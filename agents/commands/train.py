@@ -27,20 +27,16 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from agents.algorithms import ALGORITHMS
 from agents.cli import ArgumentParser, main_guard
 from agents.errors import ConfigError
-from agents.imitation import EXPERTS
 from agents.shipped import recipe_path
-from agents.training import (
-    TrainResult,
-    default_run_folder,
-    load_config,
-    overrides_from_cli,
-    resume_config,
-    train,
-)
+from agents.trackers.factory import IMITATION_EXPERTS
+
+if TYPE_CHECKING:  # agents.training needs the train extra: imported in run(), under its guard
+    from agents.training import TrainResult
 
 PROG = "sph4-train"
 
@@ -63,7 +59,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--resume", type=Path, default=None, metavar="DIR", help="continue the run in DIR")
     p.add_argument("--bc", action="store_true", help="behaviour cloning only before PPO (bc.enabled, no DAgger)")
     p.add_argument("--dagger", action="store_true", help="BC, then DAgger (bc.enabled, dagger.enabled)")
-    p.add_argument("--expert", choices=EXPERTS, default=None, help="the expert BC and DAgger imitate (bc.expert)")
+    p.add_argument("--expert", choices=IMITATION_EXPERTS, default=None,
+                   help="the expert BC and DAgger imitate (bc.expert)")
     p.add_argument("--no-imitation", action="store_true",
                    help="PPO from scratch: no BC, no DAgger (bc.enabled = dagger.enabled = false)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -82,6 +79,8 @@ def run(argv: Sequence[str] | None = None) -> TrainResult:
     """What :func:`main` does; returns the trained run."""
     args = build_parser().parse_args(argv)
     with main_guard(PROG):
+        from agents.training import default_run_folder, load_config, overrides_from_cli, resume_config, train
+
         overrides = overrides_from_cli(args.set, total_timesteps=args.total_timesteps, seed=args.seed,
                                        n_envs=args.n_envs, device=args.device, backend=args.backend, bc=args.bc,
                                        dagger=args.dagger, expert=args.expert, no_imitation=args.no_imitation)

@@ -9,15 +9,47 @@ Modules, in data-flow order: :mod:`~agents.evaluation.tasks` (the default suite,
 :mod:`~agents.evaluation.agents` (the agents: models and the baseline trackers), :mod:`~agents.evaluation.episodes`
 (the episode runner and the metrics), :mod:`~agents.evaluation.report` (tables, CSVs, plots),
 :mod:`~agents.evaluation.runner` (:func:`evaluate`), and :mod:`~agents.evaluation.curves` (learning curves of
-run folders). ``scripts/evaluate.py`` and ``scripts/plot_learning_curves.py`` are the command lines over it.
+run folders); :mod:`~agents.evaluation.defaults` holds the names and defaults the command lines offer (the
+baselines, the default suite). ``scripts/evaluate.py`` and ``scripts/plot_learning_curves.py`` are the command lines
+over it.
+
+The names below are loaded on first use (``from agents.evaluation import evaluate`` imports the runner then), so
+that a command's parser can import :mod:`~agents.evaluation.defaults` on a core install (no stable-baselines3, no
+yaml) and ``--help`` works there.
 """
 
-from agents.evaluation.agents import BASELINES, DEFAULT_BASELINES, ModelAgent, build_agents
-from agents.evaluation.episodes import METRICS, EpisodeRecord, make_eval_env, run_agents, run_episode, summarize
-from agents.evaluation.report import plot_case, record_video, report_folder, write_report
-from agents.evaluation.runner import evaluate
-from agents.evaluation.tasks import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES, check_tasks, default_tasks, load_tasks
+from __future__ import annotations
 
+import importlib
+import importlib.util
+
+#: Where each name of :data:`__all__` is defined: loaded on first use (PEP 562), so that importing one light
+#: submodule (:mod:`~agents.evaluation.defaults`, a command's parser) does not load stable-baselines3 or yaml.
+_SOURCES = {
+    **dict.fromkeys(("BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES"), "defaults"),
+    **dict.fromkeys(("ModelAgent", "build_agents"), "agents"),
+    **dict.fromkeys(("METRICS", "EpisodeRecord", "make_eval_env", "run_agents", "run_episode", "summarize"), "episodes"),
+    **dict.fromkeys(("plot_case", "record_video", "report_folder", "write_report"), "report"),
+    "evaluate": "runner",
+    **dict.fromkeys(("check_tasks", "default_tasks", "load_tasks"), "tasks"),
+}
 __all__ = ["BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "METRICS", "PAPER_CASES", "EpisodeRecord",
            "ModelAgent", "build_agents", "check_tasks", "default_tasks", "evaluate", "load_tasks", "make_eval_env",
            "plot_case", "record_video", "report_folder", "run_agents", "run_episode", "summarize", "write_report"]
+
+
+def __getattr__(name: str):
+    if name in _SOURCES:
+        value = getattr(importlib.import_module(f"{__name__}.{_SOURCES[name]}"), name)
+    elif not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        # A submodule as an attribute (``agents.evaluation.curves`` after ``import agents.evaluation``), as when
+        # this package imported them all.
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # once loaded, a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -22,30 +22,40 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import yaml
 
 from agents.errors import RunDataError, RunFolderError
+from agents.evaluation.defaults import BASELINES, DEFAULT_BASELINES
 from agents.features import PolicyFeatures
 from agents.policy_input import PolicyInput
 from agents.shipped import resolve_model
-from agents.trackers import TRACKERS, EnvTracker
+from agents.trackers import EnvTracker
 from sph4_env.params import OBS_SIZE
 
 __all__ = ["BASELINES", "DEFAULT_BASELINES", "ModelAgent", "build_agents", "read_run_config"]
 
-#: The baselines an evaluation can run beside the models: the trackers (:data:`agents.trackers.TRACKERS`).
-BASELINES = TRACKERS
-#: The baselines an evaluation runs when none are named (``paper_ik_servo``, model-based, is asked for by name).
-DEFAULT_BASELINES = ("geometric", "clik", "paper_ik")
-
 
 def read_run_config(model_path: str | os.PathLike) -> dict | None:
-    """The ``config.yaml`` beside a model (a training run writes it), as a mapping; ``None`` if there is none."""
+    """The ``config.yaml`` beside a model (a training run writes it), as a mapping; ``None`` if there is none.
+
+    Raises:
+        RunFolderError: the file is not YAML, or not a mapping (naming it and what is wrong), so that a corrupt
+            config is one line of the commands, not a parser's traceback.
+    """
     path = Path(model_path).parent / "config.yaml"
     if not path.is_file():
         return None
-    with open(path) as f:
-        return yaml.safe_load(f) or {}
+    import yaml  # the train extra's: imported here, where a model's folder is read, not with the module
+
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except yaml.YAMLError as err:
+        raise RunFolderError(f"{path} is not YAML ({str(err).splitlines()[0]})") from None
+    if data is None:  # an empty file: no settings
+        return {}
+    if not isinstance(data, dict):
+        raise RunFolderError(f"{path} is not a YAML mapping of a run's settings (it holds a {type(data).__name__})")
+    return data
 
 
 class ModelAgent:

@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from agents.errors import TaskFileError
+from agents.evaluation.defaults import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES
 from agents.evaluation.episodes import run_agents
 from agents.trackers.adapter import EnvTracker
 from sph4_env.arm import PAPER_ARM
@@ -25,13 +26,6 @@ from sph4_env.tasks import TaskDistribution, pinned_task, sample_tasks
 __all__ = ["DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES", "check_tasks", "default_tasks", "kinematic_settings",
            "load_tasks", "near_singular_tasks", "planning_settings", "trackable_tasks"]
 
-DEFAULT_SEED = 2024
-DEFAULT_N_TASKS = 50
-#: The paper's printed cases, [q1 deg, q2 mm, q3 deg, q4 mm].
-PAPER_CASES: tuple[dict, ...] = (
-    {"q_initial": [100.0, 120.0, 110.0, 30.0], "q_goal": [10.0, 40.0, -15.0, 120.0]},
-    {"q_initial": [300.0, 0.0, 80.0, 30.0], "q_goal": [47.0, 400.0, -75.0, 100.0]},
-)
 
 
 def default_tasks(seed: int = DEFAULT_SEED, n_tasks: int = DEFAULT_N_TASKS,

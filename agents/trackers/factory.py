@@ -1,4 +1,5 @@
-"""The trackers by name: :data:`TRACKERS` and :func:`make_tracker` (what each one is: :mod:`agents.trackers`)."""
+"""The trackers by name: :data:`TRACKERS` and :func:`make_tracker` (what each one is: :mod:`agents.trackers`), and the
+names of imitation's experts (:data:`IMITATION_EXPERTS`)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,16 @@ from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 from .safe import SafeTracker
 
-__all__ = ["TRACKERS", "make_tracker"]
+__all__ = ["IMITATION_EXPERTS", "TRACKERS", "make_tracker"]
 
 #: The trackers by name (see :mod:`agents.trackers`).
 TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_learned",
                               "paper_ik_oracle", "paper_ik_safe")
+#: The experts imitation learns from (:data:`agents.imitation.EXPERTS`, where each is described; ``bc.expert`` of
+#: the training config): ``geometric`` (the paper's IK closed loop, ``paper_ik``), ``clik`` (CLIK's projection
+#: law) and ``plan`` (the paper's open-loop plan). Named here, beside the trackers they stand for, so that
+#: ``sph4-train``'s parser offers them without importing torch.
+IMITATION_EXPERTS: tuple[str, ...] = ("geometric", "clik", "plan")
 
 
 def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:

@@ -10,6 +10,6 @@ try:
     import sympy
 except ImportError as err:  # pragma: no cover - the core install's path (tests/test_packaging.py runs it)
     raise ImportError("sph4_env.analysis needs sympy, which the package's analysis extra installs: "
-                      "pip install 'sph4-env[analysis]'") from err
+                      "pip install 'sph4-env[analysis]'", name="sympy") from err
 
 __all__ = ["mpmath", "sympy"]
