@@ -1,10 +1,12 @@
 """Named plant sets: the plants ``evaluate.py --plants FILE`` runs every agent on (a YAML list of ``{name,
-mujoco_options}``; the design is ``mujoco_options: {}``). What a plant field is: :mod:`sph4_env.plants`.
+mujoco_options}``; the design is ``mujoco_options: {}``; a name is a plain name, :data:`PLANT_NAME`). What a plant
+field is: :mod:`sph4_env.plants`.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,7 +14,11 @@ from types import MappingProxyType
 
 from agents.errors import UserError
 
-__all__ = ["Plant", "PlantFileError", "load_plants", "plant_options"]
+__all__ = ["PLANT_NAME", "Plant", "PlantFileError", "check_plant_name", "load_plants", "plant_options"]
+
+#: What a plant's name may be: it names the folder of the plant's report (``plants/<name>/``), so a plain name of
+#: letters, digits, ``-``, ``_``, ``.`` and ``+``, not starting with ``.`` (no path, no hidden folder, never empty).
+PLANT_NAME = re.compile(r"[A-Za-z0-9_+-][A-Za-z0-9._+-]*")
 
 
 class PlantFileError(UserError, ValueError):
@@ -27,7 +33,16 @@ class Plant:
     mujoco_options: Mapping
 
     def __post_init__(self) -> None:
+        check_plant_name(self.name)  # it becomes a folder name: a path is refused however the plant was made
         object.__setattr__(self, "mujoco_options", MappingProxyType(dict(self.mujoco_options)))
+
+
+def check_plant_name(name, where: str = "plant") -> str:
+    """``name`` if it is a plain name (:data:`PLANT_NAME`), else a :class:`PlantFileError` saying what a name may be."""
+    if isinstance(name, bool) or not isinstance(name, (str, int, float)) or not PLANT_NAME.fullmatch(str(name)):
+        raise PlantFileError(f"{where}: the plant name {name!r} is not a plain name (letters, digits, '-', '_', '.' "
+                             "and '+', not starting with '.'): it names the folder plants/<name>/ of its report")
+    return str(name)
 
 
 def plant_options(options: Mapping, where: str = "plant") -> dict:
@@ -71,7 +86,7 @@ def load_plants(path: str | os.PathLike) -> list[Plant]:
         if not isinstance(entry, Mapping) or set(entry) - {"name", "mujoco_options"} or "name" not in entry:
             raise PlantFileError(f"plant file {path}: entry {i} must be {{name: ..., mujoco_options: {{...}}}}, "
                              f"got {entry!r}")
-        name = str(entry["name"])
+        name = check_plant_name(entry["name"], f"plant file {path}: entry {i}")
         if name in names:
             raise PlantFileError(f"plant file {path}: the name {name!r} is given twice")
         names.add(name)

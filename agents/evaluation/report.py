@@ -5,16 +5,24 @@ segment; ``deviation.png`` and ``singular_distance.png`` over time), GIFs of an 
 file is written atomically.
 
 A report folder is never overwritten silently: :func:`report_folder` refuses a folder that holds a report
-unless asked to replace it (``force``), and picks a fresh one (``eval-2``, ``eval-3``, ...) for the default.
+unless asked to replace it (``force``), and picks a fresh one (``eval-2``, ``eval-3``, ...) for the default. A report
+is written under :func:`writing_report`, which marks the folder (:data:`IN_PROGRESS`) before its first file and
+unmarks it after its last: a folder still marked once its writer has gone holds an *unfinished* report (the
+evaluation was killed), which the next evaluation into it redoes without ``force``; one whose writer still runs is
+refused.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 import os
+import socket
+import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +32,8 @@ from agents.evaluation.episodes import METRICS, EpisodeRecord
 from sph4_env.files import atomic_path, atomic_write_text, fresh_folder, output_folder
 from sph4_env.reward import REWARD_TERMS
 
-__all__ = ["REPORT_FILES", "animate_episode", "has_report", "plot_case", "record_video", "report_folder",
-           "write_report"]
+__all__ = ["IN_PROGRESS", "REPORT_FILES", "animate_episode", "has_report", "plot_case", "record_video", "report_folder",
+           "report_writer", "write_report", "writing_report"]
 
 #: The documentation's home (pyproject's ``Documentation`` URL): the report points a reader there.
 DOCS_URL = "https://github.com/sph4-env/sph4-env/blob/main/docs"
@@ -37,30 +45,90 @@ UNITS = ("Units: mm; singular distance normalized; max_joint_step in degrees (q1
          f"{DOCS_URL}/tasks-and-evaluation.md#the-metrics")
 
 
+#: The mark of a report folder being written (:func:`writing_report`): JSON ``{"pid", "host", "started"}``.
+IN_PROGRESS = ".report-in-progress"
+
+
 def has_report(folder: str | os.PathLike) -> bool:
     """Whether ``folder`` holds any file of a report."""
     return any((Path(folder) / name).exists() for name in REPORT_FILES)
 
 
+def report_writer(folder: str | os.PathLike) -> dict | None:
+    """The mark of the evaluation writing ``folder`` (``{"pid", "host", "started", "running"}``; ``running``: that
+    process is alive on this host), or ``None`` if no evaluation is writing it or was killed while writing it."""
+    mark = Path(folder) / IN_PROGRESS
+    try:
+        writer = json.loads(mark.read_text())
+        pid, host = int(writer["pid"]), str(writer["host"])
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError):  # a mark cut short by the kill itself
+        return {"pid": None, "host": None, "started": None, "running": False}
+    running = host == socket.gethostname() and pid != os.getpid() and _alive(pid)
+    return {"pid": pid, "host": host, "started": writer.get("started"), "running": running}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def _finished_report(folder: Path) -> bool:
+    """A report that an evaluation finished (or one that is being written now): what a fresh folder must not hold."""
+    writer = report_writer(folder)
+    return (has_report(folder) and writer is None) or bool(writer and writer["running"])
+
+
+@contextmanager
+def writing_report(folder: str | os.PathLike) -> Iterator[Path]:
+    """Mark ``folder`` as being written (:data:`IN_PROGRESS`, first) while the block writes its report; unmark it
+    after the block's last file. An exception (Ctrl-C, a kill, a full disk) leaves the mark: the report is
+    unfinished, and :func:`report_folder` lets the next evaluation redo it."""
+    folder = Path(folder)
+    mark = folder / IN_PROGRESS
+    atomic_write_text(mark, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                        "started": time.strftime("%Y-%m-%dT%H:%M:%S")}))
+    yield folder
+    mark.unlink(missing_ok=True)
+
+
 def report_folder(out: str | os.PathLike | None, default: str | os.PathLike, *, force: bool = False) -> Path:
     """Where to write a report, checked before anything is evaluated.
 
-    ``out`` given: that folder; if it holds a report, ``force`` replaces it, else :class:`ReportExistsError`.
-    ``out`` None: ``default`` if it holds no report (or ``force``), else the first of ``default-2``,
-    ``default-3``, ... that holds none. Either way :class:`~sph4_env.files.OutputError` if the folder cannot be
-    written (a file in its place or above it, no permission).
+    ``out`` given: that folder; if it holds a finished report, ``force`` replaces it, else
+    :class:`ReportExistsError`; an unfinished one (its evaluation was killed: :func:`writing_report`) is redone, with
+    a warning; one an evaluation is writing now is an error. ``out`` None: ``default`` if it holds no finished
+    report (or ``force``), else the first of ``default-2``, ``default-3``, ... that holds none. Either way
+    :class:`~sph4_env.files.OutputError` if the folder cannot be written (a file in its place or above it, no
+    permission).
     """
     if out is not None:
         out = Path(out)
         output_folder(out)
-        if has_report(out) and not force:
+        writer = report_writer(out)
+        if writer and writer["running"]:
+            raise ReportExistsError(f"{out} is being written by another evaluation (process {writer['pid']}, started "
+                                    f"{writer['started']}); wait for it, or choose another --out")
+        if writer is not None and has_report(out):
+            warnings.warn(f"{out} holds an unfinished report (its evaluation was stopped before the end): redoing it",
+                          stacklevel=3)
+        elif has_report(out) and not force:
             raise ReportExistsError(f"{out} already holds a report ({', '.join(REPORT_FILES)}); pass --force to "
                                     "replace it, or choose another --out")
         return out
-    fresh = Path(default) if force else fresh_folder(default, has_report)
+    fresh = Path(default) if force else fresh_folder(default, _finished_report)
     output_folder(fresh)
     if fresh != Path(default):
         warnings.warn(f"{default} already holds a report: writing this one to {fresh} (--force replaces it)",
+                      stacklevel=3)
+    elif report_writer(fresh) is not None and has_report(fresh):
+        warnings.warn(f"{fresh} holds an unfinished report (its evaluation was stopped before the end): redoing it",
                       stacklevel=3)
     return fresh
 
@@ -196,7 +264,8 @@ def record_video(env, agent, task: Mapping, path: str | os.PathLike, *, seed: in
     try:
         import moviepy  # noqa: F401 -- RecordVideo imports it only when the episode ends
     except ImportError as exc:
-        raise ImportError('videos need moviepy: pip install "sph4-env[video]" (gymnasium[other])') from exc
+        raise ImportError('videos need moviepy: pip install "sph4-env[video]" (gymnasium[other])',
+                          name="moviepy") from exc
     path.parent.mkdir(parents=True, exist_ok=True)
     folder = Path(tempfile.mkdtemp(prefix=f".{path.stem}-", dir=path.parent))
     try:

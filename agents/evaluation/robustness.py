@@ -16,13 +16,14 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from agents.evaluation.episodes import run_agents
+from agents.errors import ReportExistsError, UserError
+from agents.evaluation.episodes import make_eval_env, run_agents
 from agents.evaluation.plants import Plant
-from agents.evaluation.report import save_png, write_report
-from sph4_env.files import atomic_write_text
+from agents.evaluation.report import has_report, save_png, write_report
+from sph4_env.files import atomic_write_text, remove_held
 
-__all__ = ["ORACLE", "PLANT_METRICS", "evaluate_plants", "optimality_gap", "optimality_gap_markdown",
-           "plants_markdown", "plot_robustness", "write_plants_report"]
+__all__ = ["ORACLE", "PLANT_METRICS", "check_plant_envs", "evaluate_plants", "optimality_gap", "optimality_gap_markdown",
+           "plant_env_kwargs", "plant_reports_in_the_way", "plants_markdown", "plot_robustness", "write_plants_report"]
 
 #: The tracker the others are compared with on each plant.
 ORACLE = "paper_ik_oracle"
@@ -30,14 +31,44 @@ ORACLE = "paper_ik_oracle"
 PLANT_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length")
 
 
+def plant_env_kwargs(env_kwargs: Mapping, plant: Plant) -> dict:
+    """The env settings of ``plant``: ``env_kwargs`` on MuJoCo with the plant's options over its ``mujoco_options``
+    (what the plant really is: a ``--mujoco-options`` or a model's config shows in every plant)."""
+    return {**env_kwargs, "backend": "mujoco",
+            "mujoco_options": {**(env_kwargs.get("mujoco_options") or {}), **plant.mujoco_options}}
+
+
+def check_plant_envs(plants: Sequence[Plant], env_kwargs: Mapping) -> None:
+    """Build every plant's env once: an option no model can be built with (a timestep the control period is not a
+    multiple of, servos faster than the timestep allows) is a :class:`~agents.errors.UserError` naming the plant,
+    before any episode runs."""
+    for plant in plants:
+        kwargs = plant_env_kwargs(env_kwargs, plant)
+        try:
+            make_eval_env(kwargs, "mujoco").close()
+        except (TypeError, ValueError) as err:
+            raise UserError(f"plant {plant.name!r} (mujoco_options {dict(kwargs['mujoco_options'])}): {err}") from None
+
+
+def plant_reports_in_the_way(plants: Sequence[Plant], out: Path, *, force: bool) -> None:
+    """Refuse (:class:`~agents.errors.ReportExistsError`) a plant report already in ``out/plants/<name>/`` unless
+    ``force``; with ``force`` the old plant reports are removed first (none of them stays mixed with the new)."""
+    if force:
+        remove_held(out, ("plants",))
+        return
+    there = [p.name for p in plants if has_report(out / "plants" / p.name)]
+    if there:
+        raise ReportExistsError(f"{out / 'plants'} already holds the reports of plant(s) {', '.join(there)}; pass "
+                                "--force to replace them, or choose another --out")
+
+
 def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence[Plant], *, env_kwargs: Mapping,
                     seed: int, out: Path, title: str, progress=False) -> dict[str, dict[str, dict]]:
-    """``{plant: {agent: metrics}}``: the agents on ``tasks`` on each plant (MuJoCo), each plant's own report
-    (:func:`~agents.evaluation.report.write_report`) in ``out/plants/<name>/``."""
+    """``{plant: {agent: metrics}}``: the agents on ``tasks`` on each plant (MuJoCo; :func:`plant_env_kwargs`), each
+    plant's own report (:func:`~agents.evaluation.report.write_report`) in ``out/plants/<name>/``."""
     results = {}
     for plant in plants:
-        kwargs = {**env_kwargs, "backend": "mujoco",
-                  "mujoco_options": {**(env_kwargs.get("mujoco_options") or {}), **plant.mujoco_options}}
+        kwargs = plant_env_kwargs(env_kwargs, plant)
         ran = run_agents(agents, tasks, env_kwargs=kwargs, backend="mujoco", seed=seed, progress=progress)
         write_report(ran, out / "plants" / plant.name, title=f"{title}: plant {plant.name}",
                      note=f"{len(tasks)} tasks, MuJoCo, mujoco_options {dict(kwargs['mujoco_options'])}, seed {seed}.")
@@ -45,9 +76,13 @@ def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence
     return results
 
 
-def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequence[Plant]) -> str:
-    """The per-plant table: a row per plant and agent (the oracle's ratio where it ran)."""
-    options = {p.name: dict(p.mujoco_options) for p in plants}
+def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequence[Plant],
+                    base_options: Mapping | None = None) -> str:
+    """The per-plant table: a row per plant and agent (the oracle's ratio where it ran), and what each plant was:
+    its options over ``base_options`` (the env settings' ``mujoco_options``), "(the design)" only where both are
+    empty."""
+    base = dict(base_options or {})
+    options = {p.name: {**base, **p.mujoco_options} for p in plants}
     lines = ["## Every agent on every plant", "",
              (f"Deviation ratio: the agent's mean deviation over `{ORACLE}`'s on the same plant (the tracker that knows "
              "the plant)."), "",
@@ -59,7 +94,8 @@ def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequen
             ratio = f"{m['mean_deviation_mm'] / oracle:.2f}" if oracle else "—"
             lines.append(f"| {plant} | {name} | {m['success_rate']:.4f} | {m['mean_deviation_mm']:.3f} | "
                          f"{m['max_deviation_mm']:.3f} | {m['episode_length']:.1f} | {ratio} |")
-    lines += ["", "Plants: " + "; ".join(f"`{name}` {opts or '(the design)'}" for name, opts in options.items()), ""]
+    lines += ["", "Plants (their mujoco_options" + (f", each over the env settings' {base}" if base else "") + "): "
+              + "; ".join(f"`{name}` {opts or '(the design)'}" for name, opts in options.items()), ""]
     return "\n".join(lines)
 
 
@@ -90,10 +126,11 @@ def plot_robustness(results: Mapping[str, Mapping[str, Mapping]], path: str | os
 
 
 def write_plants_report(results: Mapping[str, Mapping[str, Mapping]], plants: Sequence[Plant], out: Path, *,
-                        title: str, note: str, plot: bool) -> dict[str, Path]:
-    """``eval.md`` (the per-plant table), ``plants.json`` and (``plot``) ``robustness.png`` into ``out``."""
+                        title: str, note: str, plot: bool, base_options: Mapping | None = None) -> dict[str, Path]:
+    """``eval.md`` (the per-plant table; ``base_options``: as :func:`plants_markdown`'s), ``plants.json`` and
+    (``plot``) ``robustness.png`` into ``out``."""
     files = {"markdown": out / "eval.md", "json": out / "plants.json"}
-    atomic_write_text(files["markdown"], f"# {title}\n\n{note}\n\n" + plants_markdown(results, plants)
+    atomic_write_text(files["markdown"], f"# {title}\n\n{note}\n\n" + plants_markdown(results, plants, base_options)
                       + "\nEach plant's own report: `plants/<name>/eval.md`.\n")
     atomic_write_text(files["json"], json.dumps(results, indent=1))
     if plot:

@@ -10,7 +10,7 @@ from typing import IO
 
 import numpy as np
 
-from agents.errors import UserError
+from agents.errors import Interrupted, UserError
 from agents.evaluation.agents import DEFAULT_BASELINES, ModelAgent, build_agents, read_run_config
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
 from agents.evaluation.frontier import (
@@ -23,8 +23,15 @@ from agents.evaluation.frontier import (
 )
 from agents.evaluation.margin import margin_markdown, plot_deviation_vs_margin, task_margin_bounds, write_margin_bounds
 from agents.evaluation.plants import Plant
-from agents.evaluation.report import animate_episode, plot_case, report_folder, write_report
-from agents.evaluation.robustness import evaluate_plants, optimality_gap, optimality_gap_markdown, write_plants_report
+from agents.evaluation.report import animate_episode, plot_case, report_folder, write_report, writing_report
+from agents.evaluation.robustness import (
+    check_plant_envs,
+    evaluate_plants,
+    optimality_gap,
+    optimality_gap_markdown,
+    plant_reports_in_the_way,
+    write_plants_report,
+)
 from agents.evaluation.tasks import (
     DEFAULT_N_TASKS,
     DEFAULT_SEED,
@@ -151,16 +158,38 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         make_eval_env(env_kwargs, backend).close()
     except (TypeError, ValueError) as err:
         raise UserError(f"env settings {env_kwargs} (backend {backend}): {err}") from None
+    if plants is not None:
+        check_plant_envs(plants, env_kwargs)  # every plant's model builds, before any episode
     default_out = Path(models[0]).parent / "eval" if models else Path("eval")
     if models and Path(models[0]).resolve().is_relative_to(models_dir().resolve()):
         default_out = Path("eval") / Path(models[0]).stem  # never into the shipped models' folder (or site-packages)
     out = report_folder(out, default_out, force=force)
     if plants is not None:
+        plant_reports_in_the_way(plants, out, force=force)
+    try:
+        with writing_report(out):
+            return _evaluate_into(out, agents, models, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed,
+                                  plots=plots, title=title, progress=progress, frontier=frontier,
+                                  frontier_speeds=frontier_speeds, animations=animations, plants=plants,
+                                  margin_bounds=margin_bounds, mujoco_options=mujoco_options, selection=selection)
+    except KeyboardInterrupt:
+        raise Interrupted(f"the report in {out} is unfinished (an evaluation is deterministic: the same command "
+                          "redoes it, without --force)") from None
+
+
+def _evaluate_into(out: Path, agents: Sequence, models: Sequence[str], tasks: Sequence[Mapping], *,
+                   env_kwargs: dict, backend: str | None, seed: int, plots: bool, title: str,
+                   progress: bool | IO[str], frontier: bool, frontier_speeds: Sequence[float], animations: bool,
+                   plants: Sequence[Plant] | None, margin_bounds: bool, mujoco_options: Mapping | None,
+                   selection: str) -> dict:
+    """:func:`evaluate`'s work once its inputs are checked and ``out`` is chosen: every file of the report."""
+    if plants is not None:
         per_plant = evaluate_plants(agents, tasks, plants, env_kwargs=env_kwargs, seed=seed, out=out, title=title,
                                     progress=progress)
         note = (f"{len(tasks)} tasks{selection}, MuJoCo, {len(plants)} plants, "
                 f"seed {seed}; agents: {', '.join(a.name for a in agents)}.")
-        files = write_plants_report(per_plant, plants, out, title=title, note=note, plot=plots)
+        files = write_plants_report(per_plant, plants, out, title=title, note=note, plot=plots,
+                                    base_options=env_kwargs.get("mujoco_options"))
         return {"plants": per_plant, "n_tasks": len(tasks), "backend": "mujoco", "seed": seed,
                 "report": str(files["markdown"])}
     results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
