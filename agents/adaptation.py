@@ -24,6 +24,8 @@ import io
 import json
 import math
 import time
+import warnings
+import zipfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -31,7 +33,7 @@ import numpy as np
 import yaml
 from gymnasium.vector import AutoresetMode
 
-from agents.errors import UserError
+from agents.errors import Interrupted, UserError
 from agents.progress import Progress
 from agents.shipped import recipe_path, resolve_recipe
 from agents.trackers.learned import LATENT, LearnedAdaptiveTracker, SagEstimator, SagHistory
@@ -40,8 +42,8 @@ from agents.trackers.sag import SagModels, sag_latent
 from sph4_env.files import atomic_write_bytes, atomic_write_text, output_folder, remove_held
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
-__all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigError", "collect", "fit", "load_adaptation_config",
-           "train_adaptation"]
+__all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigError", "collect", "fit",
+           "load_adaptation_config", "resume_adaptation_config", "train_adaptation"]
 
 #: The shipped module's config.
 DEFAULT_ADAPTATION_CONFIG = recipe_path("adaptation/mujoco")
@@ -134,6 +136,8 @@ def load_adaptation_config(path: str | Path, overrides: dict | None = None) -> A
         raise AdaptationConfigError(f"config {path} cannot be read ({err.strerror})") from None
     except yaml.YAMLError as err:
         raise AdaptationConfigError(f"config {path} is not YAML ({str(err).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise AdaptationConfigError(f"config {path} is not a mapping of config keys (it holds a {type(data).__name__})")
     data = {**data, **dict(overrides or {})}
     unknown = sorted(set(data) - {f.name for f in fields(AdaptationConfig)})
     if unknown:
@@ -253,9 +257,9 @@ def train_adaptation(cfg: AdaptationConfig, out: str | Path, *, force: bool = Fa
     out = Path(out)
     config_text = yaml.safe_dump(asdict(cfg), sort_keys=False)
     if resume and (out / "config.yaml").is_file():
-        if yaml.safe_load((out / "config.yaml").read_text()) != yaml.safe_load(config_text):
+        if asdict(resume_adaptation_config(out)) != yaml.safe_load(config_text):
             raise AdaptationConfigError(f"--resume {out}: the run's config.yaml differs from this config; resume "
-                                        "with the run's own (sph4-train-adaptation --resume only)")
+                                        f"with the run's own: sph4-train-adaptation --out {out} --resume (no --config)")
     else:
         output_folder(out, holds=RUN_FILES, force=force)
         if force:
@@ -264,46 +268,98 @@ def train_adaptation(cfg: AdaptationConfig, out: str | Path, *, force: bool = Fa
     rounds = out / "rounds"
     started = time.perf_counter()
     rows, xs, ys, estimator = [], [], [], None
-    for r in range(cfg.rounds):
-        data_path, model_path = rounds / f"data_{r}.npz", rounds / f"estimator_{r}.npz"
-        if data_path.is_file() and model_path.is_file():  # saved by an earlier run of this config
-            with np.load(data_path, allow_pickle=False) as saved:
-                data = {k: saved[k] for k in saved.files}
-            estimator = SagEstimator.load(model_path)
-            row = estimator.meta["round"]
-        else:
-            t0 = time.perf_counter()
-            data = collect(cfg, r, estimator, progress)
-            t1 = time.perf_counter()
-            # an episode's first step is left out: nothing of the arm has been seen (the tracker takes the design)
+    try:
+        for r in range(cfg.rounds):
+            saved = _saved_round(rounds, r)  # an earlier run of this config saved it
+            if saved is not None:
+                data, estimator = saved
+                row = estimator.meta["round"]
+            else:
+                data, estimator, row = _run_round(cfg, r, estimator, xs, ys, rounds, progress)
             seen = data["age"] > 0
-            x_all = np.concatenate([*xs, data["x"][seen]])
-            y_all = np.concatenate([*ys, data["y"][seen]])
-            row = {"round": r, "driver": "paper_ik_oracle" if r == 0 else "paper_ik_learned",
-                   "samples": len(x_all), "driver_mean_deviation_mm": float(np.mean(data["deviation"])),
-                   "driver_success_rate": float(data["success"][0] / max(data["success"][1], 1)),
-                   "collect_seconds": t1 - t0}
-            estimator, figures = fit(cfg, x_all, y_all, r, meta={"config": asdict(cfg)})
-            row |= figures | {"fit_seconds": time.perf_counter() - t1}
-            estimator.meta["round"] = row
-            buffer = io.BytesIO()
-            np.savez(buffer, **data)
-            atomic_write_bytes(data_path, buffer.getvalue())
-            estimator.save(model_path)
-        seen = data["age"] > 0
-        xs.append(data["x"][seen])
-        ys.append(data["y"][seen])
-        rows.append(row)
-        _write_progress(out / "progress.csv", rows)
-        if progress:
-            print(f"adaptation round {r}: driver {row['driver']} mean deviation {row['driver_mean_deviation_mm']:.3f} mm;"
-                  f" fit on {row['samples']:,} samples, validation RMS {np.round(row['validation_rms'], 3).tolist()} "
-                  f"(label RMS {np.round(row['label_rms'], 3).tolist()}) of (a, b kg)", flush=True)
+            xs.append(data["x"][seen])
+            ys.append(data["y"][seen])
+            rows.append(row)
+            _write_progress(out / "progress.csv", rows)
+            if progress:
+                print(f"adaptation round {r}: driver {row['driver']} mean deviation "
+                      f"{row['driver_mean_deviation_mm']:.3f} mm; fit on {row['samples']:,} samples, validation RMS "
+                      f"{np.round(row['validation_rms'], 3).tolist()} (label RMS {np.round(row['label_rms'], 3).tolist()})"
+                      " of (a, b kg)", flush=True)
+    except KeyboardInterrupt:
+        kept = f"rounds 0-{len(rows) - 1} of {cfg.rounds} are saved in {rounds}" if rows else "no round was finished"
+        raise Interrupted(f"{kept}; finish the run with: sph4-train-adaptation --out {out} --resume") from None
     estimator.save(out / "estimator.npz")
     summary = {"rounds": rows, "wall_seconds_this_run": time.perf_counter() - started,
                "estimator": str(out / "estimator.npz"), "history": cfg.history}
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
+
+
+def resume_adaptation_config(out: str | Path) -> AdaptationConfig:
+    """The config of the run in ``out`` (its ``config.yaml``), to resume it with.
+
+    Raises:
+        AdaptationConfigError: no run there, or a ``config.yaml`` that cannot be read or is not a config (naming it).
+    """
+    path = Path(out) / "config.yaml"
+    if not path.is_file():
+        raise AdaptationConfigError(f"--resume {out}: there is no run there ({path} does not exist)")
+    try:
+        return load_adaptation_config(path)
+    except AdaptationConfigError as err:
+        raise AdaptationConfigError(f"--resume {out}: the run's {err}; restore it, or start the run again with "
+                                    "--force") from None
+
+
+#: What a saved round's data file holds.
+ROUND_KEYS = ("x", "y", "delta", "age", "deviation", "success")
+
+
+def _saved_round(rounds: Path, r: int) -> tuple[dict, SagEstimator] | None:
+    """Round ``r``'s saved data and estimator, or ``None`` if it was not saved or its files cannot be read whole (a
+    copy or a save cut short: the round is then run again, with a warning; each round is seeded, so it comes out
+    the same)."""
+    data_path, model_path = rounds / f"data_{r}.npz", rounds / f"estimator_{r}.npz"
+    if not (data_path.is_file() and model_path.is_file()):
+        return None
+    try:
+        with np.load(data_path, allow_pickle=False) as saved:
+            data = {k: saved[k] for k in ROUND_KEYS}
+        estimator = SagEstimator.load(model_path)
+        if "round" not in estimator.meta:
+            raise KeyError("round")
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError, ValueError) as err:
+        warnings.warn(f"round {r}'s saved files ({data_path.name}, {model_path.name}) cannot be read whole "
+                      f"({type(err).__name__}: {err}): round {r} is run again", stacklevel=3)
+        return None
+    return data, estimator
+
+
+def _run_round(cfg: AdaptationConfig, r: int, estimator: SagEstimator | None, xs: list, ys: list, rounds: Path,
+               progress: bool) -> tuple[dict, SagEstimator, dict]:
+    """Collect round ``r`` (driven by ``estimator``, the oracle for None), fit on it and the earlier rounds' samples
+    (``xs``, ``ys``), save both; returns its data, the new estimator and its progress row."""
+    data_path, model_path = rounds / f"data_{r}.npz", rounds / f"estimator_{r}.npz"
+    t0 = time.perf_counter()
+    data = collect(cfg, r, estimator, progress)
+    t1 = time.perf_counter()
+    # an episode's first step is left out: nothing of the arm has been seen (the tracker takes the design)
+    seen = data["age"] > 0
+    x_all = np.concatenate([*xs, data["x"][seen]])
+    y_all = np.concatenate([*ys, data["y"][seen]])
+    row = {"round": r, "driver": "paper_ik_oracle" if r == 0 else "paper_ik_learned",
+           "samples": len(x_all), "driver_mean_deviation_mm": float(np.mean(data["deviation"])),
+           "driver_success_rate": float(data["success"][0] / max(data["success"][1], 1)),
+           "collect_seconds": t1 - t0}
+    estimator, figures = fit(cfg, x_all, y_all, r, meta={"config": asdict(cfg)})
+    row |= figures | {"fit_seconds": time.perf_counter() - t1}
+    estimator.meta["round"] = row
+    buffer = io.BytesIO()
+    np.savez(buffer, **data)
+    atomic_write_bytes(data_path, buffer.getvalue())
+    estimator.save(model_path)
+    return data, estimator, row
 
 
 def _write_progress(path: Path, rows: list[dict]) -> None:

@@ -37,16 +37,21 @@ The command line is :mod:`agents.commands.dataset` (``sph4-dataset``). Minari is
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
+import socket
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
-from agents.errors import ConfigError, OutputError
+from agents.errors import ConfigError, Interrupted, InterruptWatch, OutputError
+from agents.progress import Progress
+from sph4_env.files import DISK_ERRNOS, output_folder
 
 if TYPE_CHECKING:  # the minari extra
     import minari
@@ -61,13 +66,18 @@ AUTHOR = "The sph4-env developers"
 #: Where to reach them (Minari asks for an e-mail "or some other obvious contact information").
 CONTACT = "https://github.com/sph4-env/sph4-env/issues"
 OBSERVATION_MODES = ("vector", "goal")
+#: The folder, inside the datasets folder, where each collection keeps Minari's working files (``<pid>-<host>/``):
+#: Minari's ``DataCollector`` makes a ``tmp*`` folder in the datasets folder and removes it only on ``close()``, so a
+#: killed collection would leave it beside the datasets for good. Here a collection's working folder is its own,
+#: and a later collection removes the ones whose process is gone.
+STAGING = ".sph4-collecting"
 
 
 def _minari():
     try:
         import minari
     except ImportError as exc:
-        raise ImportError('the datasets need Minari: pip install "sph4-env[minari]"') from exc
+        raise ImportError('the datasets need Minari: pip install "sph4-env[minari]"', name="minari") from exc
     return minari
 
 
@@ -88,6 +98,39 @@ def minari_datasets_path(path: str | os.PathLike | None) -> Iterator[Path]:
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = previous
+
+
+@contextmanager
+def staging_folder(root: Path) -> Iterator[Path]:
+    """A working folder of this process under ``root / STAGING`` for Minari's collector (removed afterwards, however
+    the block ends); first, the folders of collections on this host whose process has gone (killed) are removed."""
+    staging = root / STAGING
+    host = socket.gethostname()
+    for folder in staging.glob("*") if staging.is_dir() else []:
+        pid, _, folder_host = folder.name.partition("-")
+        if folder_host == host and pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(folder, ignore_errors=True)
+    mine = staging / f"{os.getpid()}-{host}"
+    mine.mkdir(parents=True, exist_ok=True)
+    (mine / "owner.json").write_text(json.dumps({"pid": os.getpid(), "host": host}))
+    try:
+        yield mine
+    finally:
+        shutil.rmtree(mine, ignore_errors=True)
+        try:
+            staging.rmdir()  # only if no other collection is using it
+        except OSError:
+            pass
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def collect_episode(env: gym.Env, tracker, seed: int) -> tuple[float, int]:
@@ -128,7 +171,7 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
                          data_path: str | os.PathLike | None = None, env_kwargs: Mapping[str, Any] | None = None,
                          expert_options: Mapping[str, Any] | None = None, record_infos: bool = True,
                          description: str | None = None, overwrite: bool = False,
-                         data_format: str | None = None) -> minari.MinariDataset:
+                         data_format: str | None = None, progress: bool | IO[str] = False) -> minari.MinariDataset:
     """Collect ``n_episodes`` of the tracker ``expert`` with Minari's ``DataCollector`` and write them as the Minari
     dataset ``dataset_id`` (what is stored: the module docstring).
 
@@ -148,6 +191,7 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
         description: The dataset's description (default: one naming the expert, the mode and the seeds).
         overwrite: Replace a dataset of that ID in the folder (else that is an error).
         data_format: Minari's storage format (``"hdf5"``, the default, or ``"arrow"`` with pyarrow).
+        progress: Show the episodes collected with rate and ETA, on stdout (``True``) or a stream.
 
     Returns:
         The written dataset (``minari.MinariDataset``).
@@ -155,7 +199,8 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
     Raises:
         ConfigError: an unknown expert, expert option, env keyword or observation mode, ``n_episodes < 1``, a
             malformed dataset ID (no ``-vN``), or an ``observation_mode`` in ``env_kwargs`` too.
-        OutputError: the dataset exists and ``overwrite`` is false.
+        OutputError: the dataset exists and ``overwrite`` is false; ``data_path`` is a file, under one, or not writable.
+        Interrupted: Ctrl-C (nothing written; a dataset replaced with ``overwrite`` is still there).
         ImportError: Minari is not installed (the message names the extra).
     """
     from agents.trackers import TRACKERS, EnvTracker
@@ -167,6 +212,10 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
         raise ConfigError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
     if int(n_episodes) != n_episodes or n_episodes < 1:
         raise ConfigError(f"n_episodes = {n_episodes!r} must be an integer >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed = {seed!r} must be an integer >= 0 (episode i is reset with seed + i)")
+    if data_path is not None:
+        output_folder(data_path, flag="--data-path")  # a file in the way, or above it, or a folder not writable
     env_kwargs = dict(env_kwargs or {})
     if "observation_mode" in env_kwargs:
         raise ConfigError("observation_mode is write_expert_dataset's own argument, not one of env_kwargs")
@@ -188,33 +237,56 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
     algorithm = f"{expert}({options})" if options else expert
 
     with minari_datasets_path(data_path) as root:
-        if (root / dataset_id).exists():
-            if not overwrite:
-                raise OutputError(f"a Minari dataset {dataset_id} exists in {root}: pass overwrite=True "
-                                  "(sph4-dataset --force) to replace it, or bump its version (-vN)")
-            minari.delete_dataset(dataset_id)
+        if (root / dataset_id).exists() and not overwrite:
+            raise OutputError(f"a Minari dataset {dataset_id} exists in {root}: pass overwrite=True "
+                              "(sph4-dataset --force) to replace it, or bump its version (-vN)")
         try:
             made = gym.make(ENV_ID, observation_mode=observation_mode, **env_kwargs)
         except (TypeError, ValueError) as err:  # an unknown keyword, a value out of range
             raise ConfigError(f"env_kwargs {env_kwargs}: {err}") from None
-        env = minari.DataCollector(made, record_infos=record_infos, data_format=data_format)
-        try:
-            returns = [collect_episode(env, tracker, s)[0] for s in seeds]
-            reference = gym.make(ENV_ID, observation_mode=observation_mode, **env_kwargs)
+        with staging_folder(root) as staging:
+            with minari_datasets_path(staging):  # Minari's working files: this collection's own folder
+                env = minari.DataCollector(made, record_infos=record_infos, data_format=data_format)
+            returns = []
             try:
-                ref_min = random_policy_score(reference, seeds, int(seed))
+                with (InterruptWatch() as watch,
+                      Progress(f"dataset {dataset_id}: {expert}", len(seeds), "episodes", enabled=bool(progress),
+                               stream=None if progress is True or not progress else progress) as shown):
+                    for s in seeds:
+                        returns.append(collect_episode(env, tracker, s)[0])
+                        shown.update(1)
+                        watch.check()
+                reference = gym.make(ENV_ID, observation_mode=observation_mode, **env_kwargs)
+                try:
+                    ref_min = random_policy_score(reference, seeds, int(seed))
+                finally:
+                    reference.close()
+                replaced = (root / dataset_id).exists()
+                if replaced:  # overwrite: the old dataset goes once the new one is collected
+                    minari.delete_dataset(dataset_id)
+                text = description or (
+                    f"{n_episodes} episodes of the classical tracker {algorithm} (agents.trackers) on {ENV_ID} "
+                    f"({observation_mode} observations), reset with seeds {seeds[0]}..{seeds[-1]} (episode i: seed "
+                    f"{seeds[0]} + i). ref_max_score: the tracker's mean return over these episodes; ref_min_score: "
+                    f"uniformly random actions' mean return on the same tasks. Written by "
+                    f"agents.datasets.write_expert_dataset, sph4-env {__version__}.")
+                try:
+                    return env.create_dataset(
+                        dataset_id=dataset_id, eval_env=made.spec, algorithm_name=algorithm, author=AUTHOR,
+                        author_email=CONTACT, code_permalink=CODE_PERMALINK, ref_min_score=ref_min,
+                        ref_max_score=float(np.mean(returns)), num_episodes_average_score=len(seeds),
+                        description=text, requirements=[f"sph4-env>={__version__}"])
+                except OSError as err:  # Minari and h5py do not always name the file: name the dataset
+                    if err.errno not in DISK_ERRNOS:
+                        raise
+                    shutil.rmtree(root / dataset_id, ignore_errors=True)  # a part-written dataset is no dataset
+                    raise OutputError(
+                        f"cannot write the dataset {dataset_id} in {root}: {err.strerror or err} (errno {err.errno})"
+                        f"{'; the dataset it replaced was already deleted' if replaced else ''}: free some space or "
+                        "choose another --data-path, then run it again") from None
+            except KeyboardInterrupt:
+                kept = "the dataset that was there is kept" if (root / dataset_id).exists() else "nothing was written"
+                raise Interrupted(f"{len(returns)} of {len(seeds)} episodes collected and dropped (Minari writes a "
+                                  f"dataset at the end), {kept}; run the same command again") from None
             finally:
-                reference.close()
-            text = description or (
-                f"{n_episodes} episodes of the classical tracker {algorithm} (agents.trackers) on {ENV_ID} "
-                f"({observation_mode} observations), reset with seeds {seeds[0]}..{seeds[-1]} (episode i: seed "
-                f"{seeds[0]} + i). ref_max_score: the tracker's mean return over these episodes; ref_min_score: "
-                f"uniformly random actions' mean return on the same tasks. Written by "
-                f"agents.datasets.write_expert_dataset, sph4-env {__version__}.")
-            return env.create_dataset(
-                dataset_id=dataset_id, eval_env=made.spec, algorithm_name=algorithm, author=AUTHOR,
-                author_email=CONTACT, code_permalink=CODE_PERMALINK, ref_min_score=ref_min,
-                ref_max_score=float(np.mean(returns)), num_episodes_average_score=len(seeds), description=text,
-                requirements=[f"sph4-env>={__version__}"])
-        finally:
-            env.close()
+                env.close()

@@ -19,6 +19,12 @@ knows, over plants drawn from a distribution and the states the tracker visits (
 Inference is numpy (the weights are a ``.npz``; no torch at run time). On the analytic backend there is no sag:
 it is ``paper_ik``.
 
+The estimator knows the design it was trained for (its training config, in the file): an env whose design differs
+(:meth:`~sph4_env.params.EnvParams.design`: servos tuned for another lag, other part masses, another timestep —
+what a controller knows of its arm) is outside what it learned, so the tracker does not extrapolate there in
+silence: it warns and steers as ``paper_ik_adaptive`` does (``outside_design="adaptive"``, the default), or refuses
+(``outside_design="refuse"``).
+
 Units: joints [rad, mm, rad, mm]; ``a`` a factor, ``b`` kg.
 """
 
@@ -26,22 +32,29 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
+import zipfile
 from collections.abc import Mapping, Sequence
+from dataclasses import fields
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
+from agents.errors import UserError
 from agents.shipped import models_dir
 from sph4_env.arm import short_way
 from sph4_env.files import atomic_path
+from sph4_env.params import EnvParams
 from sph4_env.tasks import Task
 
+from .adaptive import AdaptiveTracker
 from .base import Tracker
 from .paper_ik import closed_loop_tracker
 from .sag import SagModels
 
-__all__ = ["DEFAULT_ESTIMATOR", "FEATURES", "LATENT", "LearnedAdaptiveTracker", "SagEstimator", "SagHistory"]
+__all__ = ["DEFAULT_ESTIMATOR", "FEATURES", "LATENT", "OUTSIDE_DESIGN", "EstimatorError", "LearnedAdaptiveTracker",
+           "SagEstimator", "SagHistory"]
 
 #: The shipped estimator (``models/adaptation_mujoco/``), the tracker's default.
 DEFAULT_ESTIMATOR = models_dir() / "adaptation_mujoco" / "estimator.npz"
@@ -49,6 +62,13 @@ DEFAULT_ESTIMATOR = models_dir() / "adaptation_mujoco" / "estimator.npz"
 FEATURES = 18
 #: The estimator's outputs: the plant's (a, b).
 LATENT = 2
+#: What :class:`LearnedAdaptiveTracker` does on a design its estimator was not trained for.
+OUTSIDE_DESIGN = ("adaptive", "refuse")
+
+
+class EstimatorError(UserError, ValueError):
+    """A sag estimator file that is missing, unreadable, cut short, not an estimator or holds non-finite weights;
+    or a design it was not trained for, with ``outside_design="refuse"`` (the message names the file or the fields)."""
 
 
 class SagHistory:
@@ -138,19 +158,37 @@ class SagEstimator:
         """Read :meth:`save`'s file (plain arrays: no pickle).
 
         Raises:
-            ValueError: a file that is missing or not an estimator (naming it).
+            EstimatorError: (a ``ValueError``) a file that is missing, unreadable, cut short or not an estimator, or
+                whose weights or statistics are not all finite (naming it).
         """
         path = Path(path)
         if not path.is_file():
-            raise ValueError(f"sag estimator {path} does not exist (sph4-train-adaptation writes one)")
+            raise EstimatorError(f"sag estimator {path} does not exist (sph4-train-adaptation writes one)")
         try:
             with np.load(path, allow_pickle=False) as data:
                 layers = sum(1 for k in data.files if k.startswith("W"))
                 weights = [(data[f"W{i}"], data[f"b{i}"]) for i in range(layers)]
-                return cls(weights, data["x_mean"], data["x_std"], data["y_mean"], data["y_std"], int(data["history"]),
-                           str(data["activation"]), json.loads(str(data["meta"])))
-        except (OSError, KeyError, ValueError) as err:
-            raise ValueError(f"{path} is not a sag estimator ({type(err).__name__}: {err})") from None
+                estimator = cls(weights, data["x_mean"], data["x_std"], data["y_mean"], data["y_std"],
+                                int(data["history"]), str(data["activation"]), json.loads(str(data["meta"])))
+        except (OSError, EOFError, zipfile.BadZipFile, KeyError, ValueError, IndexError, TypeError) as err:
+            # BadZipFile / EOFError: a file cut short (a copy or a save interrupted); ValueError: pickled or bad arrays
+            raise EstimatorError(f"{path} is not a sag estimator ({type(err).__name__}: {err})") from None
+        arrays = [a for pair in estimator.weights for a in pair]
+        arrays += [estimator.x_mean, estimator.x_std, estimator.y_mean, estimator.y_std]
+        if not all(np.isfinite(a).all() for a in arrays) or not (estimator.x_std > 0).all():
+            raise EstimatorError(f"{path} is not a usable sag estimator: its weights or statistics are not all finite "
+                                 "(or a standard deviation is not > 0); train it again (sph4-train-adaptation)")
+        return estimator
+
+    def trained_design(self) -> dict | None:
+        """The design (:meth:`~sph4_env.params.EnvParams.design`) of the env it was trained on, from its training
+        config; ``None`` for an estimator whose file does not say."""
+        env = (self.meta.get("config") or {}).get("env")
+        if not isinstance(env, Mapping):
+            return None
+        known = {f.name for f in fields(EnvParams)}  # the vector env's own keywords aside
+        return EnvParams.from_kwargs(**{k: v for k, v in env.items() if k in known and k != "plant_distribution"}
+                                     ).design()
 
 
 class LearnedAdaptiveTracker(Tracker):
@@ -161,24 +199,40 @@ class LearnedAdaptiveTracker(Tracker):
             the design).
         num_envs: N.
         estimator: A :class:`SagEstimator`, or the path of one (default: :data:`DEFAULT_ESTIMATOR`).
+        outside_design: On a design other than the one the estimator was trained for: ``"adaptive"`` (warn, and steer
+            as ``paper_ik_adaptive`` does: :attr:`handed_over`) or ``"refuse"`` (:class:`EstimatorError`).
         clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
 
     Raises:
-        ValueError: (MuJoCo) an estimator file that is missing or not an estimator.
+        EstimatorError: (MuJoCo) an estimator file that is missing or not a usable estimator; a design outside its
+            training with ``outside_design="refuse"``.
     """
 
     name = "paper_ik_learned"
     steers_by = "servo_readings"
 
     def __init__(self, params, num_envs: int = 1, *, estimator: SagEstimator | str | os.PathLike | None = None,
-                 clik_options: dict | None = None, **options):
+                 outside_design: str = "adaptive", clik_options: dict | None = None, **options):
+        if outside_design not in OUTSIDE_DESIGN:
+            raise ValueError(f"outside_design = {outside_design!r} is not one of {list(OUTSIDE_DESIGN)}")
         self.num_envs = int(num_envs)
         self.law = closed_loop_tracker(params, self.num_envs, clik_options, **options)
         self.dynamic = params.backend == "mujoco"
         self.estimator = None
+        #: The adaptive loop this tracker hands over to on a design its estimator was not trained for (else None).
+        self.handed_over: AdaptiveTracker | None = None
         if self.dynamic:
             self.estimator = (estimator if isinstance(estimator, SagEstimator)
                               else SagEstimator.load(DEFAULT_ESTIMATOR if estimator is None else estimator))
+            outside = _design_difference(self.estimator.trained_design(), params.design())
+            if outside:
+                message = (f"paper_ik_learned's estimator was trained for another design than this env's ({outside}): "
+                           "it would extrapolate")
+                if outside_design == "refuse":
+                    raise EstimatorError(f"{message}; train one for this design (sph4-train-adaptation with these "
+                                         "mujoco_options), or pass outside_design='adaptive'")
+                warnings.warn(f"{message}, so it steers as paper_ik_adaptive does", stacklevel=2)
+                self.handed_over = AdaptiveTracker(params, self.num_envs, clik_options=clik_options, **options)
             self.sag = SagModels(params)
             self.inputs = SagHistory(self.num_envs, self.estimator.history, self.sag)
         #: (N, 2): the plants' (a, b) as last inferred (the design's (1, 0) before the first step).
@@ -186,6 +240,9 @@ class LearnedAdaptiveTracker(Tracker):
         self._age = np.zeros(self.num_envs, dtype=np.intp)  # steps since the arm's task began
 
     def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
+        if self.handed_over is not None:
+            self.handed_over.reset(idx, tasks)
+            return
         idx = np.asarray(idx, dtype=np.intp).reshape(-1)
         q0 = np.array([t.q_initial for t in tasks]).reshape(-1, 4)
         self.law.reset(idx, q0, np.array([t.q_goal for t in tasks]).reshape(-1, 4))
@@ -204,6 +261,8 @@ class LearnedAdaptiveTracker(Tracker):
 
     def reference(self, readings: np.ndarray) -> np.ndarray:
         """The joints (N, 4) it steered by in its last :meth:`act` (its estimate then) for ``readings`` (N, 8)."""
+        if self.handed_over is not None:
+            return self.handed_over.reference(readings)
         return self.settled(np.asarray(readings, dtype=np.float64), self.latent)
 
     def infer(self, readings: np.ndarray) -> np.ndarray:
@@ -211,7 +270,9 @@ class LearnedAdaptiveTracker(Tracker):
         if self.dynamic:
             readings = np.asarray(readings, dtype=np.float64)
             inferred = self.estimator(self.inputs.push(readings[:, :4], readings[:, 4:]))
-            self.latent = np.where((self._age > 0)[:, None], inferred, [1.0, 0.0])  # nothing seen yet: the design
+            # nothing seen yet, or an estimate that is not a number (inputs far outside training): the design
+            seen = (self._age > 0)[:, None] & np.isfinite(inferred).all(axis=1, keepdims=True)
+            self.latent = np.where(seen, inferred, [1.0, 0.0])
             self._age += 1
         return self.latent
 
@@ -219,4 +280,15 @@ class LearnedAdaptiveTracker(Tracker):
         readings = np.asarray(readings, dtype=np.float64)
         if readings.shape != (self.num_envs, 8):
             raise ValueError(f"servo readings must have shape ({self.num_envs}, 8), got {readings.shape}")
+        if self.handed_over is not None:
+            return self.handed_over.act(readings)
         return self.law.act(self.settled(readings, self.infer(readings)))
+
+
+def _design_difference(trained: Mapping | None, design: Mapping) -> str:
+    """The fields in which ``design`` differs from ``trained`` (``"servo_lag 0.05 (trained: 0.025)"``), or ``""``
+    where they agree or the estimator does not say what it was trained for."""
+    if trained is None:
+        return ""
+    return ", ".join(f"{k} {design.get(k)!r} (trained: {trained.get(k)!r})"
+                     for k in sorted(set(trained) | set(design)) if trained.get(k) != design.get(k))
