@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import socket
 from collections.abc import Iterator, Mapping
@@ -131,6 +132,28 @@ def _alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def _refused_write(err: BaseException) -> int | None:
+    """The errno of a write the file system refused (:data:`~sph4_env.files.DISK_ERRNOS`), else ``None``.
+
+    Minari's collector writes through h5py, whose HDF5 errors are a ``RuntimeError`` carrying the errno only in
+    its text (``"... errno = 28, error message = 'No space left on device' ..."``), and an ``OSError`` without a
+    file name: both are read here so that a full disk is one line naming the dataset, not HDF5's traceback.
+    """
+    if isinstance(err, OSError) and err.errno in DISK_ERRNOS:
+        return err.errno
+    found = re.search(r"errno = (\d+)", str(err)) if isinstance(err, RuntimeError | OSError) else None
+    if found and int(found.group(1)) in DISK_ERRNOS:
+        return int(found.group(1))
+    return None
+
+
+def _write_failed(dataset_id: str, root: Path, err: BaseException, replaced: bool) -> OutputError:
+    number = _refused_write(err)
+    return OutputError(f"cannot write the dataset {dataset_id} in {root}: {os.strerror(number)} (errno {number})"
+                       f"{'; the dataset it replaced was already deleted' if replaced else ''}: free some space or "
+                       "choose another --data-path, then run it again")
 
 
 def collect_episode(env: gym.Env, tracker, seed: int) -> tuple[float, int]:
@@ -276,14 +299,15 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
                         author_email=CONTACT, code_permalink=CODE_PERMALINK, ref_min_score=ref_min,
                         ref_max_score=float(np.mean(returns)), num_episodes_average_score=len(seeds),
                         description=text, requirements=[f"sph4-env>={__version__}"])
-                except OSError as err:  # Minari and h5py do not always name the file: name the dataset
-                    if err.errno not in DISK_ERRNOS:
+                except (OSError, RuntimeError) as err:
+                    if _refused_write(err) is None:
                         raise
                     shutil.rmtree(root / dataset_id, ignore_errors=True)  # a part-written dataset is no dataset
-                    raise OutputError(
-                        f"cannot write the dataset {dataset_id} in {root}: {err.strerror or err} (errno {err.errno})"
-                        f"{'; the dataset it replaced was already deleted' if replaced else ''}: free some space or "
-                        "choose another --data-path, then run it again") from None
+                    raise _write_failed(dataset_id, root, err, replaced) from None
+            except (OSError, RuntimeError) as err:  # while collecting: Minari's files in the working folder
+                if _refused_write(err) is None:
+                    raise
+                raise _write_failed(dataset_id, root, err, False) from None
             except KeyboardInterrupt:
                 kept = "the dataset that was there is kept" if (root / dataset_id).exists() else "nothing was written"
                 raise Interrupted(f"{len(returns)} of {len(seeds)} episodes collected and dropped (Minari writes a "

@@ -438,6 +438,22 @@ def test_a_full_disk_under_a_dataset_is_one_line_naming_it_and_leaves_no_part_wr
     assert not (workdir / "ds" / "sph4" / "n-v0").exists() and not (workdir / "ds" / "sph4" / "d-v0").exists(), line
 
 
+def test_a_dataset_on_a_real_full_disk_is_one_line(workdir, capsys):
+    """The same on a 48 kB tmpfs, where h5py fails while the episodes are collected (a ``RuntimeError`` carrying
+    the errno in its text). Needs root to mount one; the test above injects the error everywhere else."""
+    pytest.importorskip("minari")
+    from agents.commands import dataset
+
+    if not _mount_tmpfs(workdir / "full", "48k"):
+        pytest.skip("needs root to mount a tmpfs (the injected full disk above covers the message)")
+    try:
+        line = one_line(capsys, dataset.main, ["sph4/f-v0", "--episodes", "3", "--data-path", "full/ds"],
+                        f"cannot write the dataset sph4/f-v0 in {workdir / 'full' / 'ds'}: No space left on device")
+        assert not any((workdir / "full" / "ds").rglob("*.hdf5")), line
+    finally:
+        subprocess.run(["umount", str(workdir / "full")], check=False)
+
+
 # ============================================================================================== Ctrl-C
 @pytest.mark.parametrize("argv, ready, said", [
     (["agents.commands.evaluate", "--agents", "paper_ik", "clik", "--n-tasks", "400", "--out", "out"], "out/" + IN_PROGRESS,
