@@ -497,3 +497,40 @@ def test_train_with_bc_and_dagger_flags(tmp_path):
     stats = train.train(cfg, tmp_path).summary["imitation"]
     assert stats["bc/loss_after"] < stats["bc/loss_before"]
     assert "dagger/iter0_loss" in stats and stats["bc/log_std_min"] >= cfg.bc.log_std_floor - 1e-6
+
+
+# --- a budget below the recipe's --------------------------------------------------------------------------------
+def test_a_smaller_budget_scales_the_imitation_and_the_report_in_proportion():
+    from agents.training.config import MIN_IMITATION_EPISODES, scale_to_budget
+
+    recipe = train.load_config()
+    total = recipe.train.total_timesteps
+    tenth, said = scale_to_budget(train.load_config(None, {"train": {"total_timesteps": total // 10}}), total)
+    assert (tenth.bc.enabled, tenth.bc.n_episodes, tenth.dagger.episodes_per_iteration, tenth.eval.final_n_tasks) \
+        == (True, round(recipe.bc.n_episodes / 10), round(recipe.dagger.episodes_per_iteration / 10),
+            round(recipe.eval.final_n_tasks / 10))
+    assert said.startswith(f"train.total_timesteps {total // 10} is 10 % of the recipe's {total}")
+    # the rest of the recipe is the recipe's
+    assert (tenth.ppo, tenth.policy, tenth.dagger.iterations) == (recipe.ppo, recipe.policy, recipe.dagger.iterations)
+    smoke, said = scale_to_budget(train.load_config(None, {"train": {"total_timesteps": 4096}}), total)
+    assert not smoke.bc.enabled and not smoke.dagger.enabled and smoke.eval.final_n_tasks == 5
+    assert f"no imitation (it would be 1 of the recipe's 800 expert episodes, under {MIN_IMITATION_EPISODES})" in said
+    fixed = {"train": {"total_timesteps": 4096}, "bc": {"n_episodes": 64}, "eval": {"final_n_tasks": 20}}
+    chosen, _ = scale_to_budget(train.load_config(None, fixed), total, fixed)
+    assert (chosen.bc.enabled, chosen.bc.n_episodes, chosen.eval.final_n_tasks) == (True, 64, 20)
+    assert chosen.dagger.episodes_per_iteration == 1  # 300 x 0.063 % rounds to 0: at least one
+    assert scale_to_budget(recipe, total) == (recipe, None)
+    longer = train.load_config(None, {"train": {"total_timesteps": 2 * total}})
+    assert scale_to_budget(longer, total) == (longer, None)
+
+
+def test_the_train_command_scales_only_for_a_budget_it_was_given(monkeypatch, capsys):
+    from agents.commands import train as command
+
+    seen = []
+    monkeypatch.setattr(train, "train", lambda cfg, out, **kw: seen.append(cfg))
+    command.run(["--total-timesteps", "4096", "--out", "unused"])
+    command.run(["--set", "train.seed=3", "--out", "unused"])
+    assert (seen[0].bc.enabled, seen[0].eval.final_n_tasks) == (False, 5)
+    assert (seen[1].bc.enabled, seen[1].eval.final_n_tasks) == (True, 50)
+    assert capsys.readouterr().err.count("so is what goes with it") == 1

@@ -48,7 +48,11 @@ def build_parser() -> ArgumentParser:
                    help="train.algo; without --config, configs/<algo>.yaml (default ppo)")
     p.add_argument("--config", type=Path, default=None, help="YAML config file, or a shipped recipe's name (ppo_mujoco, sac_her, ...: agents.shipped.recipes; "
                         "default ppo)")
-    p.add_argument("--total-timesteps", type=float, default=None, help="PPO's env steps (train.total_timesteps)")
+    p.add_argument("--total-timesteps", type=float, default=None,
+                   help="PPO's env steps (train.total_timesteps). Below the recipe's, the imitation's episodes and "
+                        "the final report's tasks shrink in proportion (no imitation under 32 expert episodes, at "
+                        "least 5 report tasks; --set one of them to choose it): --total-timesteps 4096 is a smoke "
+                        "run of seconds")
     p.add_argument("--seed", type=int, default=None, help="train.seed")
     p.add_argument("--backend", choices=("analytic", "mujoco"), default=None, help="env.backend")
     p.add_argument("--n-envs", type=int, default=None, help="train.n_envs")
@@ -80,6 +84,7 @@ def run(argv: Sequence[str] | None = None) -> TrainResult:
     args = build_parser().parse_args(argv)
     with main_guard(PROG):
         from agents.training import default_run_folder, load_config, overrides_from_cli, resume_config, train
+        from agents.training.config import scale_to_budget
 
         overrides = overrides_from_cli(args.set, total_timesteps=args.total_timesteps, seed=args.seed,
                                        n_envs=args.n_envs, device=args.device, backend=args.backend, bc=args.bc,
@@ -95,6 +100,10 @@ def run(argv: Sequence[str] | None = None) -> TrainResult:
             if config is None:
                 config = recipe_path(args.algo)
         cfg = load_config(config, overrides)
+        if "total_timesteps" in overrides.get("train", {}):  # a smoke run of N steps is not the recipe's minutes
+            cfg, scaled = scale_to_budget(cfg, load_config(config).train.total_timesteps, overrides)
+            if scaled:
+                print(scaled, file=sys.stderr)
         out = args.out
         if out is None:
             out = default_run_folder(cfg, config)

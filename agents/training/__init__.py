@@ -25,9 +25,10 @@ from agents.training.config import (
     overrides_from_cli,
     parse_set,
     save_config,
+    scale_to_budget,
 )
 from agents.training.run import TrainResult, build_model, default_run_folder, resume_config, train
 
 __all__ = ["DEFAULT_CONFIG", "RESUME_MUTABLE", "Config", "ConfigError", "TrainResult", "build_model",
            "config_from_dict", "default_run_folder", "env_kwargs", "load_config", "overrides_from_cli", "parse_set",
-           "resume_config", "save_config", "train"]
+           "resume_config", "save_config", "scale_to_budget", "train"]

@@ -25,7 +25,7 @@ import types
 import typing
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import yaml
@@ -43,9 +43,10 @@ from sph4_env.params import BACKENDS, EnvParams
 from sph4_env.reward import RewardWeights
 from sph4_env.tasks import TaskDistribution
 
-__all__ = ["BASELINES", "DEFAULT_CONFIG", "RESUME_MUTABLE", "BCSection", "Config", "ConfigError", "DaggerSection",
-           "EnvConfig", "EvalSection", "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection",
-           "config_from_dict", "env_kwargs", "load_config", "overrides_from_cli", "parse_set", "save_config"]
+__all__ = ["BASELINES", "BUDGET_SCALED", "DEFAULT_CONFIG", "MIN_FINAL_TASKS", "MIN_IMITATION_EPISODES",
+           "RESUME_MUTABLE", "BCSection", "Config", "ConfigError", "DaggerSection", "EnvConfig", "EvalSection",
+           "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection", "config_from_dict", "env_kwargs",
+           "load_config", "overrides_from_cli", "parse_set", "save_config", "scale_to_budget"]
 
 #: The default config file (``sph4-train`` with no ``--config``): the recipe ``ppo`` (``configs/ppo.yaml``; its
 #: values are this module's defaults, so ``config_from_dict({})`` equals it).
@@ -620,3 +621,60 @@ def overrides_from_cli(set_items: Sequence[str] = (), *, total_timesteps: float 
         put("bc", "enabled", False)
         put("dagger", "enabled", False)
     return o
+
+
+#: The fewest expert episodes a scaled imitation keeps: below it the warm start is dropped (a clone of a handful of
+#: episodes is no warm start, and its cost is then most of a small run's).
+MIN_IMITATION_EPISODES = 32
+#: The fewest sampled tasks of a scaled run's final report (the paper's two cases come on top).
+MIN_FINAL_TASKS = 5
+#: The keys :func:`scale_to_budget` scales with the PPO steps (the rest of a recipe is the recipe).
+BUDGET_SCALED = ("bc.n_episodes", "dagger.episodes_per_iteration", "eval.final_n_tasks")
+
+
+def scale_to_budget(cfg: Config, recipe_timesteps: int, fixed: Mapping | None = None) -> tuple[Config, str | None]:
+    """``cfg`` asked for fewer PPO steps than its recipe's: what goes with the steps scaled in proportion.
+
+    A run asked for ``cfg.train.total_timesteps`` = ``s × recipe_timesteps`` (``s < 1``, ``--total-timesteps``)
+    collects ``s ×`` the recipe's expert episodes (``bc.n_episodes``, ``dagger.episodes_per_iteration``; none, and no
+    imitation, below :data:`MIN_IMITATION_EPISODES`) and writes its final report on ``s ×`` the tasks (at least
+    :data:`MIN_FINAL_TASKS`), so that a smoke run of 4,096 steps takes seconds, not the recipe's minutes of
+    imitation and report. A key named in ``fixed`` (the overrides, ``--set bc.n_episodes=...``) is left as given;
+    ``s >= 1`` changes nothing.
+
+    Returns:
+        The config, and a line saying what was scaled (``None`` if nothing was).
+    """
+    fixed = fixed or {}
+    share = cfg.train.total_timesteps / recipe_timesteps
+    if share >= 1:
+        return cfg, None
+
+    def given(dotted: str) -> bool:
+        section, key = dotted.split(".")
+        return key in (fixed.get(section) or {})
+
+    said = []
+    bc, dagger, ev = cfg.bc, cfg.dagger, cfg.eval
+    if bc.enabled and not given("bc.n_episodes"):
+        episodes = round(bc.n_episodes * share)
+        if episodes < MIN_IMITATION_EPISODES and not given("bc.enabled"):
+            bc, dagger = replace(bc, enabled=False), replace(dagger, enabled=False)
+            said.append(f"no imitation (it would be {episodes} of the recipe's {cfg.bc.n_episodes} expert "
+                        f"episodes, under {MIN_IMITATION_EPISODES})")
+        else:
+            bc = replace(bc, n_episodes=max(episodes, 1))
+            said.append(f"bc.n_episodes {cfg.bc.n_episodes} -> {bc.n_episodes}")
+    if bc.enabled and dagger.enabled and not given("dagger.episodes_per_iteration"):
+        dagger = replace(dagger, episodes_per_iteration=max(round(dagger.episodes_per_iteration * share), 1))
+        said.append(f"dagger.episodes_per_iteration {cfg.dagger.episodes_per_iteration} -> "
+                    f"{dagger.episodes_per_iteration}")
+    if ev.final and not given("eval.final_n_tasks") and ev.final_n_tasks > MIN_FINAL_TASKS:
+        ev = replace(ev, final_n_tasks=max(round(ev.final_n_tasks * share), MIN_FINAL_TASKS))
+        if ev.final_n_tasks != cfg.eval.final_n_tasks:
+            said.append(f"eval.final_n_tasks {cfg.eval.final_n_tasks} -> {ev.final_n_tasks}")
+    if not said:
+        return cfg, None
+    line = (f"train.total_timesteps {cfg.train.total_timesteps} is {100 * share:.3g} % of the recipe's "
+            f"{recipe_timesteps}, so is what goes with it: {'; '.join(said)} (--set a key to choose it)")
+    return replace(cfg, bc=bc, dagger=dagger, eval=ev), line
