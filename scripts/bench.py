@@ -97,9 +97,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=0, help="seed of the random configurations")
     parser.add_argument("--train-steps", type=int, default=262_144,
                         help="env steps of the train part's PPO measurement (whole rollouts, at least one)")
+    parser.add_argument("--imitation-episodes", type=int, default=None, metavar="N",
+                        help="expert episodes of the train part's imitation measurement (default the config's "
+                             "bc.n_episodes, 800; DAgger's rounds scaled with it)")
     args = parser.parse_args(argv)
-    for flag in ("repeat", "batch", "train_steps"):
-        if getattr(args, flag) < 1:
+    for flag in ("repeat", "batch", "train_steps", "imitation_episodes"):
+        if getattr(args, flag) is not None and getattr(args, flag) < 1:
             parser.error(f"--{flag.replace('_', '-')} {getattr(args, flag)} must be >= 1")
     for flag in ("min_time", "round_time"):  # a round loops until it has run this long: inf would never end
         value = getattr(args, flag)
@@ -923,6 +926,11 @@ def bench_train(ctx: Context) -> list[Figure]:
 
     threads = th.get_num_threads()
     cfg = load_config(None, {"train": {"progress_bar": False, "verbose": 0}})
+    episodes = ctx.args.imitation_episodes
+    imitation_cfg = cfg if episodes is None else load_config(None, {
+        "train": {"progress_bar": False, "verbose": 0}, "bc": {"n_episodes": episodes},
+        "dagger": {"episodes_per_iteration": max(1, round(cfg.dagger.episodes_per_iteration * episodes
+                                                          / cfg.bc.n_episodes))}})
     th.set_num_threads(cfg.train.torch_threads or threads)
     venv = make_train_env(cfg)
     model = build_model(cfg, venv)
@@ -932,7 +940,7 @@ def bench_train(ctx: Context) -> list[Figure]:
     ppo_s = _timed(lambda: model.learn(steps, reset_num_timesteps=False))
     fresh = make_train_env(cfg)
     t0 = time.perf_counter()
-    stats = pretrain(build_model(cfg, fresh), fresh, cfg, configure(None, []))
+    stats = pretrain(build_model(imitation_cfg, fresh), fresh, imitation_cfg, configure(None, []))
     imitation_s = time.perf_counter() - t0
     th.set_num_threads(threads)
     reference = PPO("MlpPolicy", gym.make("Pendulum-v1"), seed=0, device="cpu")
@@ -945,7 +953,9 @@ def bench_train(ctx: Context) -> list[Figure]:
                f"default config's PPO: {steps} env steps, n_envs {cfg.train.n_envs}, rollout {rollout}, "
                f"batch {cfg.ppo.batch_size}, {cfg.ppo.n_epochs} epochs, {cfg.train.torch_threads} torch threads"),
         Figure("imitation_env_steps_per_s", stats["imitation/env_steps"] / imitation_s, "steps/s",
-               f"default warm start: {stats['imitation/env_steps']} env steps in {imitation_s:.1f} s, cloning included"),
+               f"default warm start ({imitation_cfg.bc.n_episodes} expert episodes, {imitation_cfg.dagger.iterations} "
+               f"DAgger rounds of {imitation_cfg.dagger.episodes_per_iteration}): {stats['imitation/env_steps']} env "
+               f"steps in {imitation_s:.1f} s, cloning included"),
         Figure("imitation_rollout_env_steps_per_s", stats["imitation/env_steps"] / stats["imitation/rollout_seconds"],
                "steps/s", f"its rollouts alone: {stats['imitation/rollout_seconds']:.1f} s (the cloning excluded)"),
         Figure("sb3_ppo_reference_steps_per_s", reference_steps / reference_s, "steps/s",

@@ -4,6 +4,7 @@ checkout forms of sph4-train, sph4-evaluate and sph4-plot-learning-curves, whose
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -56,13 +57,39 @@ CASES = [
 ]
 
 
+#: The command each checkout script is a shim of (scripts/<name>.py runs agents.commands.<name>.main).
+COMMANDS = {"train.py": "train", "evaluate.py": "evaluate", "plot_learning_curves.py": "plot_learning_curves"}
+
+
+def nothing_written(files: Path, before: list) -> None:
+    assert sorted(p.relative_to(files) for p in files.rglob("*")) == before
+    assert (files / "report" / "eval.md").read_text() == "# a report someone made\n"
+
+
 @pytest.mark.parametrize(("script", "args", "message"), CASES, ids=[" ".join(c[1]) for c in CASES])
-def test_a_mistake_is_one_line_and_exit_status_2(files, script, args, message):
+def test_a_mistake_is_one_line_and_exit_status_2(files, script, args, message, monkeypatch, capsys):
+    """In the test's process (a second each less than a fresh interpreter): the command's main, as the script runs it."""
+    before = sorted(p.relative_to(files) for p in files.rglob("*"))
+    monkeypatch.chdir(files)
+    main = importlib.import_module(f"agents.commands.{COMMANDS[script]}").main
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    out, err = capsys.readouterr()
+    assert exit_.value.code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message), err
+    assert "Traceback" not in err and out == ""
+    nothing_written(files, before)
+
+
+@pytest.mark.parametrize("script", sorted(COMMANDS))
+def test_each_script_answers_a_mistake_as_its_command_does(files, script):
+    """The scripts themselves, in a fresh interpreter: their first case's one line, exit status 2."""
+    _, args, message = next(case for case in CASES if case[0] == script)
     before = sorted(p.relative_to(files) for p in files.rglob("*"))
     proc = run(script, *args, cwd=files)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(message), proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""
-    assert sorted(p.relative_to(files) for p in files.rglob("*")) == before  # nothing written
-    assert (files / "report" / "eval.md").read_text() == "# a report someone made\n"
+    nothing_written(files, before)

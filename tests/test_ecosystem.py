@@ -20,6 +20,9 @@ from agents.shipped import recipe_path
 from agents.training import load_config
 from agents.training.config import env_kwargs
 
+#: With pytest-xdist: the Ray tests on the worker of the other Ray tests (one local Ray at a time).
+pytestmark = pytest.mark.xdist_group("ray")
+
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 ENV_ID = "Sph4StraightPath-v0"

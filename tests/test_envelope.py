@@ -29,6 +29,9 @@ import sympy as sp
 from sph4_env.analysis import envelope as E
 from sph4_env.analysis.catalogue import find_singular_sets
 
+#: With pytest-xdist: one worker runs every test of the 7-DOF analysis (conftest's session fixture, ~40 s).
+pytestmark = pytest.mark.xdist_group("fingertip")
+
 q1, q2, u, v = sp.symbols("q1 q2 u v", real=True)
 PI = sp.pi
 ZETAS = {  # the paper's ζ1 … ζ6

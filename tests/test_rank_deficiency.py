@@ -13,6 +13,9 @@ from sph4_env.analysis.catalogue import find_singular_sets
 from sph4_env.analysis.rank_deficiency import analyse
 from sph4_env.analysis.reference_models import anthropomorphic_arm, planar_two_link
 
+#: With pytest-xdist: one worker runs every test of the 7-DOF analysis (conftest's session fixture, ~40 s).
+pytestmark = pytest.mark.xdist_group("fingertip")
+
 
 def _constant_sets(sets):
     return {tuple(sorted((str(j), float(v)) for j, v in s.fixed.items())) for s in sets if not s.relations}

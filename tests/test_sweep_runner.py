@@ -19,12 +19,15 @@ import yaml
 
 from agents.sweeps import init_ray, read_trials, run_sweep, trial_folder, trial_state
 
+#: With pytest-xdist: one worker runs the module's tests (its Ray and its finished sweep are module fixtures).
+pytestmark = pytest.mark.xdist_group("ray")
+
 ROOT = Path(__file__).resolve().parents[1]
 BASE = str(ROOT / "configs" / "ppo_residual.yaml")
 # A training of seconds: no imitation (the residual recipe), 2048 steps, a checkpoint every 1024, 2 final tasks.
 TINY = {"train.total_timesteps": 2048, "train.n_envs": 4, "ppo.n_steps": 128, "ppo.batch_size": 128,
         "train.checkpoint_freq": 1024, "eval.freq": 0, "eval.final_n_tasks": 2, "eval.final_plots": False,
-        "eval.final_baselines": []}
+        "eval.final_baselines": [], "train.torch_threads": 1}  # one thread: a test worker per core
 VARIANTS = {"scale-0.1": {}, "scale-0.05": {"policy.residual_scale": 0.05}}
 
 
@@ -157,15 +160,33 @@ def test_a_search_samples_its_configurations_with_optuna_and_names_the_best(loca
     (["good.yaml", "--max-concurrent", "0"], "max_concurrent = 0 must be >= 1"),
     (["good.yaml", "--address", "127.0.0.1:1"], "--address 127.0.0.1:1: no Ray cluster there"),
 ])
-def test_the_command_line_refuses_mistakes_with_one_line_before_any_trial(tmp_path, args, message):
+def test_the_command_line_refuses_mistakes_with_one_line_before_any_trial(tmp_path, args, message, monkeypatch,
+                                                                          capsys):
+    """The command's main in the test's process (the script in a fresh interpreter for the Ray address, which
+    must not touch the module's Ray)."""
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump({"base": BASE, "sedes": [0]}))
     (tmp_path / "good.yaml").write_text(yaml.safe_dump({"base": BASE}))
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken" / "sweep.yaml").write_text("base: x\n")
-    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep.py"), *args], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=120, check=False)
-    assert done.returncode == 2 and message in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    if "--address" in args:
+        done = subprocess.run([sys.executable, str(ROOT / "scripts" / "sweep.py"), *args], capture_output=True,
+                              text=True, cwd=tmp_path, timeout=120, check=False)
+        status, err = done.returncode, done.stderr
+    else:
+        from agents.commands import sweep
+
+        status, err = refused_in_process(sweep.main, args, tmp_path, monkeypatch, capsys)
+    assert status == 2 and message in err and err.count("\n") == 1, err
     assert not (tmp_path / "sweeps").exists()
+
+
+def refused_in_process(main, args: list[str], cwd: Path, monkeypatch, capsys) -> tuple[int, str]:
+    """``main(args)`` run in ``cwd``: its exit status and its stderr."""
+    monkeypatch.chdir(cwd)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    return exit_.value.code, capsys.readouterr().err
 
 
 # --- agents.sweeps.compare: configurations compared across sweeps ---------------------------------------
@@ -260,12 +281,19 @@ def test_compare_sweeps_evaluates_each_trial_along_the_run_and_on_held_out_tasks
     ([".", "--held-out-tasks", "0"], "--held-out-tasks 0 must be >= 1"),
     ([".", "--reach", "0.5", "1.5"], "--reach 1.5 must be in (0, 1]"),
 ])
-def test_the_comparison_command_line_refuses_mistakes_with_one_line(tmp_path, args, message):
+def test_the_comparison_command_line_refuses_mistakes_with_one_line(tmp_path, args, message, monkeypatch, capsys):
+    """The command's main in the test's process; the first case also as the script, in a fresh interpreter."""
     (tmp_path / "empty").mkdir()
     (tmp_path / "empty" / "sweep.yaml").write_text("base: x\n")
-    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "compare_algorithms.py"), *args],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False)
-    assert done.returncode == 2 and message in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    if args == ["."]:
+        done = subprocess.run([sys.executable, str(ROOT / "scripts" / "compare_algorithms.py"), *args],
+                              capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False)
+        status, err = done.returncode, done.stderr
+    else:
+        from agents.commands import compare_algorithms
+
+        status, err = refused_in_process(compare_algorithms.main, args, tmp_path, monkeypatch, capsys)
+    assert status == 2 and message in err and err.count("\n") == 1, err
     assert not (tmp_path / "comparison").exists()
 
 

@@ -92,7 +92,7 @@ def test_train_script_algo_flag_picks_the_config(tmp_path):
     args = ["--algo", "sac", "--total-timesteps", "400", "--n-envs", "2", "--out", str(out),
             "--set", "offpolicy.learning_starts=100", "--set", "offpolicy.buffer_size=1000",
             "--set", "policy.net_arch=[16, 16]", "--set", "eval.final=false", "--set", "eval.freq=0",
-            "--set", "train.progress_bar=false", "--set", "train.verbose=0"]
+            "--set", "train.progress_bar=false", "--set", "train.verbose=0", "--set", "train.torch_threads=1"]
     proc = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True, timeout=300,
                           check=False)
     assert proc.returncode == 0, proc.stderr

@@ -6,7 +6,9 @@ from agents import training as train
 TINY = {
     "ppo": {"n_steps": 64, "batch_size": 256, "n_epochs": 2},
     "policy": {"net_arch": [16, 16]},
-    "train": {"total_timesteps": 2048, "n_envs": 8, "checkpoint_freq": 1024, "progress_bar": False, "verbose": 0},
+    # one torch thread: the suite runs on two pytest-xdist workers, one per core (two threads each would contend)
+    "train": {"total_timesteps": 2048, "n_envs": 8, "checkpoint_freq": 1024, "progress_bar": False, "verbose": 0,
+              "torch_threads": 1},
     "eval": {"freq": 1024, "n_tasks": 2, "final": False},
     "bc": {"enabled": False},  # the default warm start costs minutes; its own tests switch it on, small
     "dagger": {"enabled": False},
