@@ -210,7 +210,7 @@ def full_disk(workdir, monkeypatch):
     folder = workdir / "full"
     if _mount_tmpfs(folder, "48k"):
         yield folder
-        subprocess.run(["umount", str(folder)], check=False)
+        subprocess.run(["umount", "--lazy", str(folder)], check=False)
         return
     from sph4_env import files
 
@@ -256,7 +256,7 @@ def test_a_read_only_file_system_is_one_line(workdir, capsys):
         one_line(capsys, command.main, ["--agents", "paper_ik", "--n-tasks", "0", "--out", "ro/e"],
                  "--out ro/e: the folder ro is not writable")
     finally:
-        subprocess.run(["umount", str(folder)], check=False)
+        subprocess.run(["umount", "--lazy", str(folder)], check=False)
 
 
 def test_a_write_refused_by_the_file_system_names_the_target_not_the_temporary_file(tmp_path, monkeypatch):
@@ -451,7 +451,7 @@ def test_a_dataset_on_a_real_full_disk_is_one_line(workdir, capsys):
                         f"cannot write the dataset sph4/f-v0 in {workdir / 'full' / 'ds'}: No space left on device")
         assert not any((workdir / "full" / "ds").rglob("*.hdf5")), line
     finally:
-        subprocess.run(["umount", str(workdir / "full")], check=False)
+        subprocess.run(["umount", "--lazy", str(workdir / "full")], check=False)
 
 
 # ============================================================================================== Ctrl-C
