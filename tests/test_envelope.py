@@ -164,12 +164,22 @@ def small():
     return E.EnvelopeOptions(cloud=200_000, plane_cloud=2_000_000, rays=72, coarse=0.25, fine=0.7)
 
 
+@pytest.fixture(scope="module")
+def small_envelopes(small) -> dict:
+    """Each model's envelope at ``small`` and its Monte-Carlo validation, computed once (~8 s each) for the test of
+    their accuracy and the test of the report drawn from them."""
+    out = {}
+    for name, build in (("7-DOF", E.seven_dof_envelope), ("9-DOF", E.nine_dof_envelope)):
+        env = build(opts=small)
+        out[name] = (env, E.validate(env, small))
+    return out
+
+
 @pytest.mark.parametrize("which", ["7-DOF", "9-DOF"])
-def test_envelope_against_monte_carlo(which, small):
-    env = E.seven_dof_envelope(opts=small) if which == "7-DOF" else E.nine_dof_envelope(opts=small)
+def test_envelope_against_monte_carlo(which, small, small_envelopes):
+    env, val = small_envelopes[which]
     reach = 45.0 if which == "7-DOF" else 45.0 + 1.5 * math.sqrt(2)
     assert env.boundary.reach == pytest.approx(reach, rel=1e-4)
-    val = E.validate(env, small)
     assert val.outside == 0 and val.largest_excess <= val.tolerance
     for plane in val.planes:
         # Every cloud point lies inside: along no ray does the slab reach beyond the boundary by more than
@@ -186,9 +196,19 @@ def test_envelope_against_monte_carlo(which, small):
         np.testing.assert_allclose(val.planes[1].envelope, math.sqrt(45**2 - 20**2), atol=0.05)
 
 
-def test_plot_envelope_writes_images_and_report(tmp_path, small):
+def test_plot_envelope_writes_images_and_report(tmp_path, small, small_envelopes, monkeypatch):
+    """The report's files and contents; the envelopes and their validation are the ones the test above checks
+    (the same functions at the same options, computed once: ``plot_envelope``'s own calls are handed them)."""
+    from sph4_env.plots import envelope as plots
     from sph4_env.plots.envelope import EnvelopePlotOptions, plot_envelope
 
+    def cached(name):
+        return lambda data=None, opts=None: small_envelopes[name][0] if opts == small else pytest.fail(str(opts))
+
+    validations = {id(env): val for env, val in small_envelopes.values()}
+    monkeypatch.setattr(plots, "seven_dof_envelope", cached("7-DOF"))
+    monkeypatch.setattr(plots, "nine_dof_envelope", cached("9-DOF"))
+    monkeypatch.setattr(plots, "validate", lambda env, opts: validations[id(env)])
     report = plot_envelope(tmp_path / "out", small, EnvelopePlotOptions(dpi=40, boundary_points=3000, slab_points=3000))
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == ["envelope.json", "envelope.md", "envelope_7dof.png", "envelope_7dof_surfaces.png",
