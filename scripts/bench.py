@@ -97,11 +97,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=0, help="seed of the random configurations")
     parser.add_argument("--train-steps", type=int, default=262_144,
                         help="env steps of the train part's PPO measurement (whole rollouts, at least one)")
+    parser.add_argument("--torch-threads", type=int, default=None, metavar="N",
+                        help="torch threads of the train part (default the config's train.torch_threads, 2)")
     parser.add_argument("--imitation-episodes", type=int, default=None, metavar="N",
                         help="expert episodes of the train part's imitation measurement (default the config's "
                              "bc.n_episodes, 800; DAgger's rounds scaled with it)")
     args = parser.parse_args(argv)
-    for flag in ("repeat", "batch", "train_steps", "imitation_episodes"):
+    for flag in ("repeat", "batch", "train_steps", "imitation_episodes", "torch_threads"):
         if getattr(args, flag) is not None and getattr(args, flag) < 1:
             parser.error(f"--{flag.replace('_', '-')} {getattr(args, flag)} must be >= 1")
     for flag in ("min_time", "round_time"):  # a round loops until it has run this long: inf would never end
@@ -931,7 +933,8 @@ def bench_train(ctx: Context) -> list[Figure]:
         "train": {"progress_bar": False, "verbose": 0}, "bc": {"n_episodes": episodes},
         "dagger": {"episodes_per_iteration": max(1, round(cfg.dagger.episodes_per_iteration * episodes
                                                           / cfg.bc.n_episodes))}})
-    th.set_num_threads(cfg.train.torch_threads or threads)
+    used_threads = ctx.args.torch_threads or cfg.train.torch_threads or threads
+    th.set_num_threads(used_threads)
     venv = make_train_env(cfg)
     model = build_model(cfg, venv)
     rollout = cfg.ppo.n_steps * cfg.train.n_envs
@@ -951,7 +954,7 @@ def bench_train(ctx: Context) -> list[Figure]:
     return [
         Figure("ppo_env_steps_per_s", ppo, "steps/s",
                f"default config's PPO: {steps} env steps, n_envs {cfg.train.n_envs}, rollout {rollout}, "
-               f"batch {cfg.ppo.batch_size}, {cfg.ppo.n_epochs} epochs, {cfg.train.torch_threads} torch threads"),
+               f"batch {cfg.ppo.batch_size}, {cfg.ppo.n_epochs} epochs, {used_threads} torch threads"),
         Figure("imitation_env_steps_per_s", stats["imitation/env_steps"] / imitation_s, "steps/s",
                f"default warm start ({imitation_cfg.bc.n_episodes} expert episodes, {imitation_cfg.dagger.iterations} "
                f"DAgger rounds of {imitation_cfg.dagger.episodes_per_iteration}): {stats['imitation/env_steps']} env "

@@ -99,7 +99,7 @@ def test_bench_trackers_json():
 def test_bench_train_json():
     """The train part: the default config's PPO and imitation throughput and SB3's Pendulum-v1 reference."""
     cmd = [sys.executable, str(SCRIPTS / "bench.py"), "--only", "train", "--json", "--train-steps", "8192",
-           "--imitation-episodes", "32"]
+           "--imitation-episodes", "32", "--torch-threads", "1"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
     result = json.loads(proc.stdout)
     for key in ("ppo_env_steps_per_s", "imitation_env_steps_per_s", "imitation_rollout_env_steps_per_s",
