@@ -38,7 +38,8 @@ Parts (``--only``):
 * ``trackers`` — the batched experts per arm and step at N = 256: the paper's IK closed loop and the CLIK
   expert, against a native vector-env step. See :func:`bench_trackers`.
 * ``train`` — the default config's PPO and imitation throughput against SB3's PPO defaults on Pendulum-v1
-  (``--train-steps``). See :func:`bench_train`.
+  (``--train-steps``; ``--imitation-episodes`` and ``--torch-threads`` size it down for a test, the figures are
+  the defaults'). See :func:`bench_train`.
 * ``vector`` — env-steps/s of the native vector env (``make_vec(..., "vector_entry_point")``) and of a
   ``SyncVectorEnv`` of the single env at N = 1, 64, 4096 sub-envs (``--batch`` caps N), auto-resets
   included, and the native env's peak memory at the largest N. See :func:`bench_vector`.
