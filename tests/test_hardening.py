@@ -12,7 +12,6 @@ from __future__ import annotations
 import errno
 import json
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -24,6 +23,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from one_line import one_line as _one_line
 
 import sph4_env  # noqa: F401 - registers the env
 from agents.evaluation import evaluate
@@ -36,26 +36,11 @@ from sph4_env.params import EnvParams
 
 CASE = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}
 PYTHON = sys.executable
-PROGRESS_LINE = re.compile(r" \d+%  .*/s ")
 
 
 def one_line(capsys, main, argv, message: str, status: int = 2) -> str:
-    """``main(argv)`` exits with ``status`` and exactly one line on stderr, containing ``message``, no traceback.
-
-    Warnings and the progress display's lines (``... 100%  17 episodes/s ...``) are not failures and are skipped.
-    """
-    with pytest.raises(SystemExit) as exit_:
-        main(argv)
-    assert exit_.value.code == status
-    err = capsys.readouterr().err
-    lines = [line for line in err.strip().splitlines() if line and not line.startswith("warning: ")
-             and not PROGRESS_LINE.search(line)]
-    assert len(lines) == 1 and message in lines[0] and "Traceback" not in err, err
-    return lines[0]
-
-
-def snapshot(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+    """The shared check (tests/one_line.py), warnings and the progress display's lines skipped (not failures)."""
+    return _one_line(capsys, main, argv, message, status, skip_notes=True)
 
 
 @pytest.fixture

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from one_line import one_line
 from tiny_config import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,13 +33,7 @@ def script(name: str):
 
 def refused(capsys, main, argv, message: str) -> str:
     """``main(argv)`` exits with 2 and one line on stderr that contains ``message``, no traceback."""
-    with pytest.raises(SystemExit) as exit_:
-        main(argv)
-    assert exit_.value.code == 2
-    err = capsys.readouterr().err
-    lines = [line for line in err.strip().splitlines() if line]
-    assert len(lines) == 1 and message in lines[0] and "Traceback" not in err, err
-    return lines[0]
+    return one_line(capsys, main, argv, message)
 
 
 def snapshot(folder: Path) -> dict[str, bytes]:
