@@ -87,7 +87,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
 
 train:
   algo: ppo                       # ppo | sac | td3 | tqc (agents/algorithms.py)
-  total_timesteps: 6500000         # PPO's env steps, after about 0.21 M of imitation
+  total_timesteps: 6000000         # PPO's env steps, after about 0.21 M of imitation
   n_envs: 256
   seed: 0
   device: cpu
@@ -117,7 +117,7 @@ bc:                               # behaviour cloning of an expert before PPO (-
   n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
   n_episodes: 800                 # expert episodes (~60 k transitions)
   seed: 100
-  epochs: 20
+  epochs: 10
   batch_size: 1024
   learning_rate: 1.0e-3
   loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
@@ -129,8 +129,8 @@ bc:                               # behaviour cloning of an expert before PPO (-
 
 dagger:                           # DAgger after BC (--no-imitation: off)
   enabled: true
-  iterations: 6
-  episodes_per_iteration: 300
-  epochs: 5                       # BC epochs on the aggregate after each iteration
+  iterations: 5
+  episodes_per_iteration: 360
+  epochs: 2                       # BC epochs on the aggregate after each iteration
   final_epochs: 0                 # BC epochs on the whole aggregate after the last iteration
   beta: 0.3                       # probability of the expert's action, decaying linearly to 0

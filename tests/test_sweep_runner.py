@@ -116,7 +116,7 @@ def test_resume_runs_only_what_is_missing_and_an_interrupted_trial_from_its_chec
 
 
 def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, tmp_path):
-    sweep = write_sweep(tmp_path / "files", set={**TINY, "train.total_timesteps": 8192}, seeds=[0])
+    sweep = write_sweep(tmp_path / "files", set={**TINY, "train.total_timesteps": 4096}, seeds=[0])
     out = tmp_path / "out"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "sweep.py"), str(sweep), "--out", str(out)],
@@ -131,12 +131,12 @@ def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, 
     (state,) = read_trials(out)
     assert state.status == "interrupted"
     stopped_at = int((state.folder / "checkpoints" / "latest").read_text())
-    assert 0 < stopped_at < 8192
+    assert 0 < stopped_at < 4096
 
     report = run_sweep(None, out, resume=True, progress=None)
     assert report["trials_completed_now"] == 1
     summary = json.loads((state.folder / "summary.json").read_text())
-    assert summary["resumed_from"] == stopped_at and summary["num_timesteps"] == 8192
+    assert summary["resumed_from"] == stopped_at and summary["num_timesteps"] == 4096
 
 
 def test_a_search_samples_its_configurations_with_optuna_and_names_the_best(local_ray, tmp_path):

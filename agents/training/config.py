@@ -219,7 +219,7 @@ class NormalizeConfig:
 @dataclass
 class TrainSection:
     algo: str = "ppo"  # ppo | sac | td3 | tqc (agents.algorithms); the off-policy ones read the offpolicy section
-    total_timesteps: int = _f(6_500_000, **AT_LEAST_ONE)  # PPO's env steps (imitation's come on top)
+    total_timesteps: int = _f(6_000_000, **AT_LEAST_ONE)  # PPO's env steps (imitation's come on top)
     n_envs: int = _f(256, **AT_LEAST_ONE)
     seed: int = _f(0, **SEED)
     device: str = "cpu"  # a torch device ("cpu", "cuda", "cuda:1", ...) or "auto"
@@ -260,7 +260,7 @@ class BCSection:
     n_envs: int = _f(256, **AT_LEAST_ONE)  # sub-envs of the native vector env the demonstrations and DAgger run on
     n_episodes: int = _f(800, **AT_LEAST_ONE)  # expert episodes on sampled tasks
     seed: int = _f(100, **SEED)  # task seed of the demonstrations
-    epochs: int = _f(20, **NON_NEGATIVE)
+    epochs: int = _f(10, **NON_NEGATIVE)
     batch_size: int = _f(1024, **AT_LEAST_ONE)
     learning_rate: float = _f(1e-3, **POSITIVE)
     loss: str = _f("mse", choices=("mse", "nll"))  # mse (mean action) | nll (log-likelihood, fits log_std too)
@@ -278,9 +278,9 @@ class DaggerSection:
     """DAgger after BC: the learner drives, the expert labels (needs bc.enabled)."""
 
     enabled: bool = True
-    iterations: int = _f(6, **NON_NEGATIVE)
-    episodes_per_iteration: int = _f(300, **AT_LEAST_ONE)
-    epochs: int = _f(5, **NON_NEGATIVE)  # BC epochs on the aggregate after each iteration
+    iterations: int = _f(5, **NON_NEGATIVE)
+    episodes_per_iteration: int = _f(360, **AT_LEAST_ONE)
+    epochs: int = _f(2, **NON_NEGATIVE)  # BC epochs on the aggregate after each iteration
     final_epochs: int = _f(0, **NON_NEGATIVE)  # BC epochs on the whole aggregate after the last iteration
     beta: float = _f(0.3, **UNIT)  # probability of executing the expert's action, decaying linearly to 0
 
