@@ -25,6 +25,7 @@ env:
     max_tries: 1000
     trackable_only: true
   mujoco_options: null
+  plant_distribution: null
 ppo:
   learning_rate: 0.0001
   n_steps: 32
@@ -40,6 +41,26 @@ ppo:
   max_grad_norm: 0.5
   target_kl: 0.03
   learning_rate_final: 3.0e-05
+offpolicy:
+  learning_rate: 0.0003
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: null
+  target_entropy: null
+  n_quantiles: 25
+  top_quantiles_to_drop_per_net: 2
+  action_noise_std: 0.1
+  policy_delay: 2
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  her: false
+  her_n_sampled_goal: 4
+  her_goal_selection_strategy: future
 policy:
   net_arch:
   - 128
@@ -54,13 +75,15 @@ policy:
   null_features: true
   residual: null
   residual_scale: 0.25
+  history: 1
 normalize:
   norm_obs: true
   norm_reward: true
   clip_obs: 10.0
   clip_reward: 10.0
 train:
-  total_timesteps: 6500000
+  algo: ppo
+  total_timesteps: 6000000
   n_envs: 256
   seed: 0
   device: cpu
@@ -91,7 +114,7 @@ bc:
   n_envs: 256
   n_episodes: 800
   seed: 100
-  epochs: 20
+  epochs: 10
   batch_size: 1024
   learning_rate: 0.001
   loss: mse
@@ -102,8 +125,8 @@ bc:
   value_learning_rate: 0.001
 dagger:
   enabled: true
-  iterations: 6
-  episodes_per_iteration: 300
-  epochs: 5
+  iterations: 5
+  episodes_per_iteration: 360
+  epochs: 2
   final_epochs: 0
   beta: 0.3
