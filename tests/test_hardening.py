@@ -87,12 +87,66 @@ def test_a_plant_report_in_the_way_is_refused_and_force_replaces_the_plants_repo
     (out / "plants" / "old-plant").mkdir()
     (out / "plants" / "old-plant" / "eval.md").write_text("an earlier run's plant\n")
     plants = [Plant("design", {})]
-    with pytest.raises(Exception, match=r"plants already holds the reports of plant\(s\) design; pass --force"):
+    with pytest.raises(Exception, match=r"plants already holds the reports of plant\(s\) design; pass --resume .*--force"):
         evaluate([], ["paper_ik"], tasks=[CASE], plants=plants, out=out, plots=False)
     assert (out / "plants" / "design" / "eval.md").read_text() == "kept\n"
     evaluate([], ["paper_ik"], tasks=[CASE], plants=plants, out=out, plots=False, force=True)
     assert (out / "plants" / "design" / "eval.md").read_text().startswith("# Evaluation: plant design")
     assert not (out / "plants" / "old-plant").exists()  # nothing of the old run stays mixed with the new
+
+
+def test_an_interrupted_plants_run_resumes_keeping_the_plants_it_finished(tmp_path, monkeypatch):
+    """Ctrl-C on the third plant: without --resume the same command is refused (nothing lost), with it only the
+    third plant runs, and the report equals an uninterrupted run's; another command's plants are not mixed in."""
+    from agents.errors import Interrupted, ReportExistsError, UserError
+    from agents.evaluation import robustness
+
+    plants = [Plant("design", {}), Plant("light", {"plant_mass_scale": 0.5}), Plant("heavy", {"plant_mass_scale": 2.0})]
+    kwargs = {"tasks": [CASE], "plants": plants, "plots": False}
+    whole = evaluate([], ["paper_ik"], out=tmp_path / "whole", **kwargs)
+    real, ran = robustness.run_agents, []
+
+    def run_agents(agents, tasks, *, env_kwargs, interrupt_at=None, **kw):
+        options = dict(env_kwargs["mujoco_options"])
+        if options == interrupt_at:
+            raise KeyboardInterrupt
+        ran.append(options)
+        return real(agents, tasks, env_kwargs=env_kwargs, **kw)
+
+    out = tmp_path / "out"
+    monkeypatch.setattr(robustness, "run_agents",
+                        lambda *a, **kw: run_agents(*a, interrupt_at={"plant_mass_scale": 2.0}, **kw))
+    with pytest.raises(Interrupted, match="the same command with --resume finishes it"):
+        evaluate([], ["paper_ik"], out=out, **kwargs)
+    assert ran == [{}, {"plant_mass_scale": 0.5}]
+    assert (out / "plants" / "light" / robustness.PLANT_RESULT).is_file()
+    assert not (out / "plants" / "heavy").exists()
+    with pytest.raises(ReportExistsError, match="design, light; pass --resume"):
+        evaluate([], ["paper_ik"], out=out, **kwargs)
+
+    ran.clear()
+    monkeypatch.setattr(robustness, "run_agents", run_agents)
+    result = evaluate([], ["paper_ik"], out=out, resume=True, **kwargs)
+    assert ran == [{"plant_mass_scale": 2.0}]  # the finished plants were read back, not run again
+    assert result["plants"] == whole["plants"]
+    for name in ("eval.md", "plants.json"):
+        assert (out / name).read_text() == (tmp_path / "whole" / name).read_text(), name
+    again = evaluate([], ["paper_ik"], out=out, resume=True, **kwargs)  # a finished run: nothing to run
+    assert ran == [{"plant_mass_scale": 2.0}] and again["plants"] == whole["plants"]
+
+    with pytest.raises(UserError, match=r"plants/design was made with other agents, tasks, seed or options"):
+        evaluate([], ["paper_ik"], out=out, resume=True, seed=1, **kwargs)
+    with pytest.raises(UserError, match="give --plants"):
+        evaluate([], ["paper_ik"], tasks=[CASE], out=tmp_path / "plain", resume=True, plots=False)
+    with pytest.raises(UserError, match="give one of them"):
+        evaluate([], ["paper_ik"], out=out, resume=True, force=True, **kwargs)
+
+
+def test_the_resume_flag_without_plants_is_one_line(workdir, capsys):
+    from agents.commands import evaluate as command
+
+    one_line(capsys, command.main, ["--agents", "paper_ik", "--n-tasks", "0", "--resume", "--out", "out/a",
+                                    "--no-plots"], "--resume finishes an interrupted --plants run: give --plants")
 
 
 def test_each_plant_is_labelled_with_what_it_really_was(tmp_path):

@@ -23,7 +23,8 @@ JSON. ``--trackable-only`` keeps the tasks that can be followed along the whole 
 ``--n-tasks 400 --seed 99 --trackable-only``; ``--near-singular-only`` keeps those whose line brings the exact
 tracker inside the singular margin, the near-singular split); ``--mujoco-options "{servo_lag: 0.05}"`` perturbs the
 plant for every agent; ``--plants FILE`` runs every agent on every plant of a named set (a per-plant table and
-``robustness.png``; ``configs/plants/evaluation.yaml`` ships one). ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
+``robustness.png``; ``configs/plants/evaluation.yaml`` ships one), and an interrupted ``--plants`` run is finished by
+the same command with ``--resume``, which keeps the plants it finished. ``--animations`` writes a GIF of each of the paper's cases per agent and lists them in ``eval.md``. A
 mistake (a missing model, a task file that is not a task list, a report in the way) is one line on
 stderr and exit status 2.
 
@@ -101,6 +102,9 @@ def build_parser() -> ArgumentParser:
                    help="run every agent on every plant of FILE (a YAML list of {name, mujoco_options}; MuJoCo): a "
                         "per-plant table in eval.md, robustness.png, each plant's report in plants/<name>/ "
                         "(e.g. configs/plants/evaluation.yaml)")
+    p.add_argument("--resume", action="store_true",
+                   help="with --plants: finish an interrupted run into --out, keeping each plant it finished with the "
+                        "same agents, tasks, seed and options, running the rest")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON to stdout")
     return p
 
@@ -128,7 +132,7 @@ def run(argv: Sequence[str] | None = None) -> dict:
                           animations=args.animations, trackable_only=args.trackable_only,
                           near_singular_only=args.near_singular_only, margin_bounds=args.margin_bounds,
                           mujoco_options=args.mujoco_options,
-                          plants=load_plants(args.plants) if args.plants else None)
+                          plants=load_plants(args.plants) if args.plants else None, resume=args.resume)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -22,13 +23,16 @@ from agents.evaluation.plants import Plant
 from agents.evaluation.report import has_report, save_png, write_report
 from sph4_env.files import atomic_write_text, remove_held
 
-__all__ = ["ORACLE", "PLANT_METRICS", "check_plant_envs", "evaluate_plants", "optimality_gap", "optimality_gap_markdown",
-           "plant_env_kwargs", "plant_reports_in_the_way", "plants_markdown", "plot_robustness", "write_plants_report"]
+__all__ = ["ORACLE", "PLANT_METRICS", "PLANT_RESULT", "check_plant_envs", "evaluate_plants", "optimality_gap",
+           "optimality_gap_markdown", "plant_env_kwargs", "plant_fingerprint", "plant_reports_in_the_way",
+           "plants_markdown", "plot_robustness", "write_plants_report"]
 
 #: The tracker the others are compared with on each plant.
 ORACLE = "paper_ik_oracle"
 #: The metrics of the per-plant table.
 PLANT_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length")
+#: Written last into a plant's folder: its metrics and the fingerprint of what made them (``--resume`` keeps it).
+PLANT_RESULT = "plant.json"
 
 
 def plant_env_kwargs(env_kwargs: Mapping, plant: Plant) -> dict:
@@ -50,29 +54,83 @@ def check_plant_envs(plants: Sequence[Plant], env_kwargs: Mapping) -> None:
             raise UserError(f"plant {plant.name!r} (mujoco_options {dict(kwargs['mujoco_options'])}): {err}") from None
 
 
-def plant_reports_in_the_way(plants: Sequence[Plant], out: Path, *, force: bool) -> None:
+def plant_reports_in_the_way(plants: Sequence[Plant], out: Path, *, force: bool, resume: bool = False) -> None:
     """Refuse (:class:`~agents.errors.ReportExistsError`) a plant report already in ``out/plants/<name>/`` unless
-    ``force``; with ``force`` the old plant reports are removed first (none of them stays mixed with the new)."""
+    ``force`` or ``resume``; with ``force`` the old plant reports are removed first (none of them stays mixed with the
+    new); with ``resume`` they stay, for :func:`evaluate_plants` to keep the finished ones."""
     if force:
         remove_held(out, ("plants",))
+        return
+    if resume:
         return
     there = [p.name for p in plants if has_report(out / "plants" / p.name)]
     if there:
         raise ReportExistsError(f"{out / 'plants'} already holds the reports of plant(s) {', '.join(there)}; pass "
-                                "--force to replace them, or choose another --out")
+                                "--resume to keep the finished ones and run the rest, --force to replace them, or "
+                                "choose another --out")
+
+
+def plant_fingerprint(agents: Sequence, tasks: Sequence[Mapping], env_kwargs: Mapping, seed: int) -> str:
+    """A digest of everything a plant's figures depend on: the agents (names, and each model file's bytes), the
+    tasks, the plant's env settings and the seed. Two runs with the same fingerprint give the same figures (the
+    evaluation is deterministic), so ``--resume`` may keep a plant whose fingerprint matches."""
+    digest = hashlib.sha256()
+    for agent in agents:
+        digest.update(agent.name.encode())
+        path = getattr(agent, "path", None)  # ModelAgent: the zip and the statistics beside it
+        for file in ([Path(path), Path(path).parent / "vecnormalize.pkl"] if path is not None else []):
+            if file.is_file():
+                digest.update(hashlib.sha256(file.read_bytes()).digest())
+    digest.update(json.dumps({"tasks": list(tasks), "env": env_kwargs, "seed": seed}, sort_keys=True,
+                             default=repr).encode())
+    return digest.hexdigest()
+
+
+def _finished_plant(folder: Path, fingerprint: str) -> dict | None:
+    """The metrics a finished run left in ``folder`` (:data:`PLANT_RESULT`), or None if it did not finish there.
+    A plant finished with another fingerprint is a :class:`~agents.errors.UserError` (resuming would mix runs)."""
+    try:
+        stored = json.loads((folder / PLANT_RESULT).read_text())
+        kept, metrics = stored["fingerprint"], stored["metrics"]
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError):  # cut short by the interrupt itself: redo the plant
+        return None
+    if kept != fingerprint:
+        raise UserError(f"--resume: the plant report in {folder} was made with other agents, tasks, seed or options "
+                        "than this command's; give the command that made it, or --force to redo every plant")
+    return metrics
 
 
 def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence[Plant], *, env_kwargs: Mapping,
-                    seed: int, out: Path, title: str, progress=False) -> dict[str, dict[str, dict]]:
+                    seed: int, out: Path, title: str, progress=False, resume: bool = False,
+                    say=None) -> dict[str, dict[str, dict]]:
     """``{plant: {agent: metrics}}``: the agents on ``tasks`` on each plant (MuJoCo; :func:`plant_env_kwargs`), each
-    plant's own report (:func:`~agents.evaluation.report.write_report`) in ``out/plants/<name>/``."""
+    plant's own report (:func:`~agents.evaluation.report.write_report`) in ``out/plants/<name>/``, its metrics and
+    fingerprint (:func:`plant_fingerprint`) last in :data:`PLANT_RESULT`.
+
+    ``resume``: a plant whose :data:`PLANT_RESULT` is there with this run's fingerprint is kept (its metrics read
+    back, ``say`` told so), the others run; one made by another run is a :class:`~agents.errors.UserError`.
+    """
     results = {}
     for plant in plants:
         kwargs = plant_env_kwargs(env_kwargs, plant)
+        folder = out / "plants" / plant.name
+        fingerprint = plant_fingerprint(agents, tasks, kwargs, seed)
+        kept = _finished_plant(folder, fingerprint) if resume else None
+        if kept is not None:
+            results[plant.name] = kept
+            if say is not None:
+                say(f"plant {plant.name}: finished before, kept ({folder / PLANT_RESULT})")
+            continue
         ran = run_agents(agents, tasks, env_kwargs=kwargs, backend="mujoco", seed=seed, progress=progress)
-        write_report(ran, out / "plants" / plant.name, title=f"{title}: plant {plant.name}",
+        write_report(ran, folder, title=f"{title}: plant {plant.name}",
                      note=f"{len(tasks)} tasks, MuJoCo, mujoco_options {dict(kwargs['mujoco_options'])}, seed {seed}.")
         results[plant.name] = {name: res["metrics"] for name, res in ran.items()}
+        # Round-tripped through JSON, as a resumed run reads it back: both give the same report.
+        results[plant.name] = json.loads(json.dumps(results[plant.name]))
+        atomic_write_text(folder / PLANT_RESULT, json.dumps({"fingerprint": fingerprint,
+                                                             "metrics": results[plant.name]}, indent=1))
     return results
 
 

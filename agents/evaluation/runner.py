@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -62,7 +63,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
              frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False,
              trackable_only: bool = False, near_singular_only: bool = False, mujoco_options: Mapping | None = None,
-             plants: Sequence[Plant] | None = None, margin_bounds: bool = False) -> dict:
+             plants: Sequence[Plant] | None = None, margin_bounds: bool = False, resume: bool = False) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -103,6 +104,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             to ``plants/<name>/``, and ``robustness.png`` draws the deviations against the plants.
         margin_bounds: Also compute each task's path bound on the singular margin
             (:func:`~agents.evaluation.margin.task_margin_bounds`; the pointwise bound is always there).
+        resume: With ``plants``: finish an interrupted run into ``out``, keeping each plant it finished with the
+            same agents, tasks, seed and options (:func:`~agents.evaluation.robustness.plant_fingerprint`) and running
+            the others; a plant made by another command is an error. Not with ``force``.
 
     Returns:
         ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``, with
@@ -163,16 +167,25 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
     default_out = Path(models[0]).parent / "eval" if models else Path("eval")
     if models and Path(models[0]).resolve().is_relative_to(models_dir().resolve()):
         default_out = Path("eval") / Path(models[0]).stem  # never into the shipped models' folder (or site-packages)
-    out = report_folder(out, default_out, force=force)
+    if resume and plants is None:
+        raise UserError("--resume finishes an interrupted --plants run: give --plants (a plain evaluation is redone by "
+                        "the same command)")
+    if resume and force:
+        raise UserError("--resume keeps the plants a run finished, --force removes them: give one of them")
+    out = report_folder(out, default_out, force=force or resume)  # resume: a finished report there is rewritten
     if plants is not None:
-        plant_reports_in_the_way(plants, out, force=force)
+        plant_reports_in_the_way(plants, out, force=force, resume=resume)
     try:
         with writing_report(out):
             return _evaluate_into(out, agents, models, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed,
                                   plots=plots, title=title, progress=progress, frontier=frontier,
                                   frontier_speeds=frontier_speeds, animations=animations, plants=plants,
-                                  margin_bounds=margin_bounds, mujoco_options=mujoco_options, selection=selection)
+                                  margin_bounds=margin_bounds, mujoco_options=mujoco_options, selection=selection,
+                                  resume=resume)
     except KeyboardInterrupt:
+        if plants is not None:
+            raise Interrupted(f"the report in {out} is unfinished: the same command with --resume finishes it, "
+                              "keeping the plants it finished") from None
         raise Interrupted(f"the report in {out} is unfinished (an evaluation is deterministic: the same command "
                           "redoes it, without --force)") from None
 
@@ -181,11 +194,13 @@ def _evaluate_into(out: Path, agents: Sequence, models: Sequence[str], tasks: Se
                    env_kwargs: dict, backend: str | None, seed: int, plots: bool, title: str,
                    progress: bool | IO[str], frontier: bool, frontier_speeds: Sequence[float], animations: bool,
                    plants: Sequence[Plant] | None, margin_bounds: bool, mujoco_options: Mapping | None,
-                   selection: str) -> dict:
+                   selection: str, resume: bool = False) -> dict:
     """:func:`evaluate`'s work once its inputs are checked and ``out`` is chosen: every file of the report."""
     if plants is not None:
+        stream = progress if hasattr(progress, "write") else sys.stderr if progress else None
         per_plant = evaluate_plants(agents, tasks, plants, env_kwargs=env_kwargs, seed=seed, out=out, title=title,
-                                    progress=progress)
+                                    progress=progress, resume=resume,
+                                    say=None if stream is None else lambda line: print(line, file=stream, flush=True))
         note = (f"{len(tasks)} tasks{selection}, MuJoCo, {len(plants)} plants, "
                 f"seed {seed}; agents: {', '.join(a.name for a in agents)}.")
         files = write_plants_report(per_plant, plants, out, title=title, note=note, plot=plots,
