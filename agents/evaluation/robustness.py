@@ -71,9 +71,10 @@ def plant_reports_in_the_way(plants: Sequence[Plant], out: Path, *, force: bool,
 
 
 def plant_fingerprint(agents: Sequence, tasks: Sequence[Mapping], env_kwargs: Mapping, seed: int) -> str:
-    """A digest of everything a plant's figures depend on: the agents (names, and each model file's bytes), the
-    tasks, the plant's env settings and the seed. Two runs with the same fingerprint give the same figures (the
-    evaluation is deterministic), so ``--resume`` may keep a plant whose fingerprint matches."""
+    """A digest of what a plant's figures depend on besides the code: the agents (names, and each model file's
+    bytes), the tasks, the plant's env settings and the seed. Two runs with the same fingerprint and the same package
+    version give the same figures (the evaluation is deterministic), so ``--resume`` may keep a plant whose
+    fingerprint matches."""
     digest = hashlib.sha256()
     for agent in agents:
         digest.update(agent.name.encode())
@@ -126,9 +127,8 @@ def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence
         ran = run_agents(agents, tasks, env_kwargs=kwargs, backend="mujoco", seed=seed, progress=progress)
         write_report(ran, folder, title=f"{title}: plant {plant.name}",
                      note=f"{len(tasks)} tasks, MuJoCo, mujoco_options {dict(kwargs['mujoco_options'])}, seed {seed}.")
-        results[plant.name] = {name: res["metrics"] for name, res in ran.items()}
         # Round-tripped through JSON, as a resumed run reads it back: both give the same report.
-        results[plant.name] = json.loads(json.dumps(results[plant.name]))
+        results[plant.name] = json.loads(json.dumps({name: res["metrics"] for name, res in ran.items()}))
         atomic_write_text(folder / PLANT_RESULT, json.dumps({"fingerprint": fingerprint,
                                                              "metrics": results[plant.name]}, indent=1))
     return results
