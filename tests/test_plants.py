@@ -279,6 +279,31 @@ def test_plant_files_are_checked_and_the_shipped_set_spans_the_ranges(tmp_path):
     assert any(len(p.mujoco_options) >= 2 for p in shipped)  # combinations
 
 
+def test_the_design_set_varies_what_a_controller_knows_and_every_entry_builds():
+    """configs/plants/designs.yaml: servos re-tuned for 0.6-2x the lag, lighter and heavier parts, each entry off the
+    design in a design field (what the adaptation module never trained on: its config leaves them at the design)
+    and some with off-design plants on top; every entry's MuJoCo model builds."""
+    from agents.adaptation import load_adaptation_config
+    from agents.evaluation.robustness import check_plant_envs
+    from sph4_env.backends.mujoco import DEFAULT_TIMESTEP, MujocoParams
+
+    designs = load_plants(os.path.join(ROOT, "configs", "plants", "designs.yaml"))
+    design = MujocoParams()
+    design_values = {f: getattr(design, f) for f in set(MujocoParams.__dataclass_fields__) - set(PLANT_FIELDS)}
+    design_values["timestep"] = DEFAULT_TIMESTEP
+    for plant in designs:
+        changed = {k for k, v in plant.mujoco_options.items() if k in design_values and v != design_values[k]}
+        assert changed, plant.name  # a design variant, not a plant of the design
+    lags = [p.mujoco_options.get("servo_lag", design.servo_lag) / design.servo_lag for p in designs]
+    assert min(lags) == pytest.approx(0.6) and max(lags) == pytest.approx(2.0)
+    masses = [p.mujoco_options.get("carriage_mass", design.carriage_mass) / design.carriage_mass for p in designs]
+    assert min(masses) < 1 < max(masses)
+    assert sum(any(k in PLANT_FIELDS for k in p.mujoco_options) for p in designs) >= len(designs) // 2
+    trained = load_adaptation_config(os.path.join(ROOT, "configs", "adaptation", "mujoco.yaml"))
+    assert not (trained.env.get("mujoco_options") or {})  # trained on the design's fields only
+    check_plant_envs(designs, {"backend": "mujoco"})
+
+
 def test_the_optimality_gap_is_each_models_distance_to_the_reference():
     metrics = {"paper_ik": {"mean_return": 10.0, "mean_deviation_mm": 0.0, "episode_length": 30.0},
                "m": {"mean_return": 7.5, "mean_deviation_mm": 0.25, "episode_length": 33.0}}
