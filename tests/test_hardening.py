@@ -140,6 +140,12 @@ def test_an_interrupted_plants_run_resumes_keeping_the_plants_it_finished(tmp_pa
         evaluate([], ["paper_ik"], tasks=[CASE], out=tmp_path / "plain", resume=True, plots=False)
     with pytest.raises(UserError, match="give one of them"):
         evaluate([], ["paper_ik"], out=out, resume=True, force=True, **kwargs)
+    plain = tmp_path / "plain-report"
+    evaluate([], ["paper_ik"], tasks=[CASE], out=plain, plots=False)
+    before = (plain / "eval.md").read_text()
+    with pytest.raises(ReportExistsError, match="holds a finished report that is not a --plants run's"):
+        evaluate([], ["paper_ik"], out=plain, resume=True, **kwargs)
+    assert (plain / "eval.md").read_text() == before and not (plain / "plants").exists()
 
 
 def test_the_resume_flag_without_plants_is_one_line(workdir, capsys):

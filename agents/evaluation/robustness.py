@@ -93,9 +93,7 @@ def _finished_plant(folder: Path, fingerprint: str) -> dict | None:
     try:
         stored = json.loads((folder / PLANT_RESULT).read_text())
         kept, metrics = stored["fingerprint"], stored["metrics"]
-    except FileNotFoundError:
-        return None
-    except (OSError, ValueError, KeyError, TypeError):  # cut short by the interrupt itself: redo the plant
+    except (OSError, ValueError, KeyError, TypeError):  # not there, or cut short by the interrupt itself: (re)do it
         return None
     if kept != fingerprint:
         raise UserError(f"--resume: the plant report in {folder} was made with other agents, tasks, seed or options "

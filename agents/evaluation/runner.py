@@ -11,7 +11,7 @@ from typing import IO
 
 import numpy as np
 
-from agents.errors import Interrupted, UserError
+from agents.errors import Interrupted, ReportExistsError, UserError
 from agents.evaluation.agents import DEFAULT_BASELINES, ModelAgent, build_agents, read_run_config
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
 from agents.evaluation.frontier import (
@@ -24,7 +24,15 @@ from agents.evaluation.frontier import (
 )
 from agents.evaluation.margin import margin_markdown, plot_deviation_vs_margin, task_margin_bounds, write_margin_bounds
 from agents.evaluation.plants import Plant
-from agents.evaluation.report import animate_episode, plot_case, report_folder, write_report, writing_report
+from agents.evaluation.report import (
+    animate_episode,
+    has_report,
+    plot_case,
+    report_folder,
+    report_writer,
+    write_report,
+    writing_report,
+)
 from agents.evaluation.robustness import (
     check_plant_envs,
     evaluate_plants,
@@ -172,7 +180,12 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
                         "the same command)")
     if resume and force:
         raise UserError("--resume keeps the plants a run finished, --force removes them: give one of them")
-    out = report_folder(out, default_out, force=force or resume)  # resume: a finished report there is rewritten
+    if resume:  # a --plants run's folder only: a finished report of another kind is not resumed over
+        target = Path(out) if out is not None else default_out
+        if has_report(target) and report_writer(target) is None and not (target / "plants.json").is_file():
+            raise ReportExistsError(f"--resume: {target} holds a finished report that is not a --plants run's; "
+                                    "choose another --out (or --force, without --resume, to replace it)")
+    out = report_folder(out, default_out, force=force or resume)  # resume: a plants report there is rewritten
     if plants is not None:
         plant_reports_in_the_way(plants, out, force=force, resume=resume)
     try:
