@@ -23,12 +23,14 @@ from agents.evaluation.plants import Plant
 from agents.evaluation.report import has_report, save_png, write_report
 from sph4_env.files import atomic_write_text, remove_held
 
-__all__ = ["ORACLE", "PLANT_METRICS", "PLANT_RESULT", "check_plant_envs", "evaluate_plants", "optimality_gap",
+__all__ = ["FULL_ORACLE", "ORACLE", "PLANT_METRICS", "PLANT_RESULT", "check_plant_envs", "evaluate_plants", "optimality_gap",
            "optimality_gap_markdown", "plant_env_kwargs", "plant_fingerprint", "plant_reports_in_the_way",
            "plants_markdown", "plot_robustness", "write_plants_report"]
 
 #: The tracker the others are compared with on each plant.
 ORACLE = "paper_ik_oracle"
+#: The reference that knows everything (``agents.trackers.mpc``): its ratio is the second column, where it ran.
+FULL_ORACLE = "paper_ik_mpc"
 #: The metrics of the per-plant table.
 PLANT_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "episode_length")
 #: Written last into a plant's folder: its metrics and the fingerprint of what made them (``--resume`` keeps it).
@@ -140,16 +142,20 @@ def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequen
     base = dict(base_options or {})
     options = {p.name: {**base, **p.mujoco_options} for p in plants}
     lines = ["## Every agent on every plant", "",
-             (f"Deviation ratio: the agent's mean deviation over `{ORACLE}`'s on the same plant (the tracker that knows "
-             "the plant)."), "",
-             "| plant | agent | success | mean deviation (mm) | mean largest (mm) | steps | mean dev. / oracle's |",
-             "|---|---|---|---|---|---|---|"]
+             (f"Deviation ratios: the agent's mean deviation over `{ORACLE}`'s on the same plant (the tracker that knows "
+              f"the plant's sag) and over `{FULL_ORACLE}`'s (the reference that knows everything: sag, lag, delay; "
+              "\"—\" where it did not run)."), "",
+             ("| plant | agent | success | mean deviation (mm) | mean largest (mm) | steps | mean dev. / oracle's "
+              "| mean dev. / full oracle's |"),
+             "|---|---|---|---|---|---|---|---|"]
     for plant, agents in results.items():
         oracle = agents.get(ORACLE, {}).get("mean_deviation_mm")
+        full = agents.get(FULL_ORACLE, {}).get("mean_deviation_mm")
         for name, m in agents.items():
             ratio = f"{m['mean_deviation_mm'] / oracle:.2f}" if oracle else "—"
+            full_ratio = f"{m['mean_deviation_mm'] / full:.2f}" if full else "—"
             lines.append(f"| {plant} | {name} | {m['success_rate']:.4f} | {m['mean_deviation_mm']:.3f} | "
-                         f"{m['max_deviation_mm']:.3f} | {m['episode_length']:.1f} | {ratio} |")
+                         f"{m['max_deviation_mm']:.3f} | {m['episode_length']:.1f} | {ratio} | {full_ratio} |")
     lines += ["", "Plants (their mujoco_options" + (f", each over the env settings' {base}" if base else "") + "): "
               + "; ".join(f"`{name}` {opts or '(the design)'}" for name, opts in options.items()), ""]
     return "\n".join(lines)

@@ -25,6 +25,11 @@
 ``paper_ik_oracle``
     ``paper_ik_servo`` on the true plant's settled joints (``plant_settled_joints``): what a tracker that knew the
     arm would do, the per-plant limit of model-based tracking.
+``paper_ik_mpc``
+    The reference that knows everything (:mod:`agents.trackers.mpc`): the exact motion, computed at reset, tracked
+    by model-predictive control on a copy of the true plant's simulator state (its sag, its servos' lag, its
+    friction and force limits, the joints without encoder delay or noise). Slow, and it reads what no controller
+    can: the bound of any tracker's deviation on a plant; ``paper_ik`` on the analytic backend.
 ``paper_ik_safe``
     ``paper_ik`` with its redundant joint (q2, and the branch where a crossing allows it) planned at reset to keep
     the singular sets as far as possible within the speed box (:mod:`agents.trackers.safe`: a bottleneck dynamic
@@ -43,9 +48,10 @@ from .base import STEERS_BY, Tracker
 from .clik import ClikTracker
 from .factory import TRACKERS, make_tracker
 from .learned import LearnedAdaptiveTracker
+from .mpc import MPCTracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 from .safe import SafeTracker
 
 __all__ = ["STEERS_BY", "TRACKERS", "AdaptiveTracker", "ClikTracker", "EnvTracker", "LearnedAdaptiveTracker",
-           "PaperIKTracker", "PlanTracker", "SafeTracker", "Tracker", "make_tracker"]
+           "MPCTracker", "PaperIKTracker", "PlanTracker", "SafeTracker", "Tracker", "make_tracker"]

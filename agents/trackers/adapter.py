@@ -42,4 +42,4 @@ class EnvTracker:
         return getattr(env.unwrapped, self.tracker.steers_by)
 
     def act(self, obs, env: gym.Env) -> np.ndarray:
-        return self.tracker.act(self.joint_state(env)[None, :])[0]
+        return self.tracker.act_on_env(env)

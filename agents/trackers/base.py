@@ -5,7 +5,9 @@ env's :class:`~sph4_env.tasks.Task` objects), :meth:`Tracker.act` maps the joint
 actions. :attr:`Tracker.steers_by` names the joint reading it expects, an attribute both envs have:
 ``"joints"`` (measured), ``"settled_joints"`` (where the joints come to rest if the commands stop: MuJoCo's
 servo targets less the design's gravity sag), ``"plant_settled_joints"`` (the same with the plant's own sag: an
-oracle's) or ``"servo_readings"`` (the commanded joints and the joints read, (8,) per arm: an adaptive tracker's). The same object serves a native vector env (:meth:`Tracker.reset_from`,
+oracle's) or ``"servo_readings"`` (the commanded joints and the joints read, (8,) per arm: an adaptive tracker's) or
+``"simulation"`` (the true plant's simulator state itself, per arm: ``paper_ik_mpc``, a reference that knows
+everything; such a tracker reads the env through :meth:`Tracker.act_on` / :meth:`Tracker.act_on_env`). The same object serves a native vector env (:meth:`Tracker.reset_from`,
 :meth:`Tracker.act_on`: imitation's experts, a residual policy's expert) and, through :class:`EnvTracker`, a
 single env (the evaluation's baselines, :class:`agents.trackers.adapter.EnvTracker`).
 """
@@ -24,7 +26,7 @@ __all__ = ["STEERS_BY", "Tracker"]
 
 #: The joint readings a tracker can steer by (attributes of both envs; (4,) on the single env, (N, 4) on the
 #: vector env).
-STEERS_BY = ("joints", "settled_joints", "plant_settled_joints", "servo_readings")
+STEERS_BY = ("joints", "settled_joints", "plant_settled_joints", "servo_readings", "simulation")
 
 
 class Tracker(ABC):
@@ -62,6 +64,10 @@ class Tracker(ABC):
     def act_on(self, venv) -> np.ndarray:
         """:meth:`act` on a native vector env's joints, read as :attr:`steers_by` says: (N, 4)."""
         return self.act(getattr(venv, self.steers_by))
+
+    def act_on_env(self, env) -> np.ndarray:
+        """The action (4,) of a one-arm tracker on a single env, its joints read as :attr:`steers_by` says."""
+        return self.act(np.asarray(getattr(env.unwrapped, self.steers_by))[None, :])[0]
 
     # ------------------------------------------------------------------ checkpoints
     def get_state(self) -> dict:

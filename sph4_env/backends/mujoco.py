@@ -766,6 +766,14 @@ class MujocoBackend:
         """Action fraction -> actuator control, per joint (4,) [rad/s, m/s, rad/s, m/s] (a copy)."""
         return self._ctrl_scale.copy()
 
+    def plant_state(self, k: int = 0) -> tuple[MujocoBackend, mujoco.MjData]:
+        """The backend of arm ``k``'s plant (this one: ``k`` is 0) and the MjData holding its state, to read (or to
+        copy the state from, ``mj_getState``): what an oracle that rolls the true plant forward needs
+        (``agents.trackers.mpc``); the batch classes give the same for their sub-envs."""
+        if k != 0:
+            raise IndexError(f"a single backend has one arm (k = 0), not k = {k}")
+        return self, self.data
+
     # ------------------------------------------------------------------ rendering
     def make_renderer(self) -> MujocoRenderer:
         """A :class:`MujocoRenderer` of this model (creates the OpenGL context)."""
@@ -884,6 +892,11 @@ class MujocoBatch:
         """Simulation ``k``'s whole MjData (a copy: for rendering or inspection)."""
         return self._batch.get_data(k)
 
+    def plant_state(self, k: int) -> tuple[MujocoBackend, mujoco.MjData]:
+        """Sub-env ``k``'s plant (its :class:`MujocoBackend`: model, frame skip, control scale) and a copy of its
+        MjData, as :meth:`MujocoBackend.plant_state`."""
+        return self.backends[int(self.plant_of[k])], self.data(k)
+
     #: The MjData state fields a step depends on (the rest is derived from them).
     STATE_FIELDS = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")
 
@@ -994,6 +1007,10 @@ class MujocoMixture:
     def data(self, k: int) -> mujoco.MjData:
         """Sub-env ``k``'s MjData (a copy)."""
         return self.parts[int(self._plant[k])].data(int(self._local[k]))
+
+    def plant_state(self, k: int) -> tuple[MujocoBackend, mujoco.MjData]:
+        """As :meth:`MujocoBatch.plant_state`."""
+        return self.parts[int(self._plant[k])].plant_state(int(self._local[k]))
 
     def get_state(self) -> dict[str, dict[str, np.ndarray]]:
         """``{"plant<p>": that plant's MujocoBatch.get_state()}``."""
