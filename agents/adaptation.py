@@ -42,7 +42,7 @@ from agents.trackers.sag import SagModels, sag_latent
 from sph4_env.files import atomic_write_bytes, atomic_write_text, output_folder, remove_held
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
-__all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigError", "collect", "fit",
+__all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigError", "calibrate_check", "collect", "fit",
            "load_adaptation_config", "resume_adaptation_config", "train_adaptation"]
 
 #: The shipped module's config.
@@ -71,6 +71,11 @@ class AdaptationConfig:
         validation_fraction: Share of the samples held out to report the fit on.
         seed: Seeds the envs (round r: ``seed + 1000 r``) and the fit (``seed + r``).
         torch_threads: ``torch.set_num_threads`` for the fit.
+        check_quantile: The validity check's threshold (``paper_ik_learned``'s ``check``) is this quantile of the
+            episodes' largest measured deviation (mean of :data:`~agents.trackers.learned.CHECK_WINDOW` steps) on the
+            training plants, the final estimator driving (:func:`calibrate_check`): about ``1 − check_quantile`` of
+            the training domain's episodes are handed over, and a plant where the module is worse than it ever was
+            there is. In (0, 1].
     """
 
     env: dict = field(default_factory=dict)
@@ -86,6 +91,7 @@ class AdaptationConfig:
     validation_fraction: float = 0.1
     seed: int = 0
     torch_threads: int = 2
+    check_quantile: float = 0.99
 
     def __post_init__(self) -> None:
         checks = {"history": (1, 64), "n_envs": (1, 100_000), "rounds": (1, 100), "steps_per_round": (1, 10**6),
@@ -106,6 +112,9 @@ class AdaptationConfig:
         if not (isinstance(self.validation_fraction, (int, float)) and 0.0 <= self.validation_fraction < 0.5):
             raise AdaptationConfigError(f"config key validation_fraction = {self.validation_fraction!r} must be in "
                                         "[0, 0.5)")
+        if not (isinstance(self.check_quantile, (int, float)) and not isinstance(self.check_quantile, bool)
+                and 0.0 < self.check_quantile <= 1.0):
+            raise AdaptationConfigError(f"config key check_quantile = {self.check_quantile!r} must be in (0, 1]")
         if not isinstance(self.env, dict) or self.env.get("backend") != "mujoco" \
                 or not self.env.get("plant_distribution"):
             raise AdaptationConfigError(f"config key env = {self.env!r} needs backend: mujoco and a "
@@ -162,7 +171,7 @@ def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | N
     if estimator is None:
         driver = PaperIKTracker(params, n, name="paper_ik_oracle")
     else:
-        driver = LearnedAdaptiveTracker(params, n, estimator=estimator)
+        driver = LearnedAdaptiveTracker(params, n, estimator=estimator, check="off")  # its own states, all of them
     driver.reset_from(venv, range(n))
     inputs = SagHistory(n, cfg.history, SagModels(params))
     latents = np.array([sag_latent(p) for p in venv.simulation.pool])  # (pool, 2): each plant's (a, b)
@@ -194,6 +203,54 @@ def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | N
     return {"x": np.concatenate(xs), "y": np.concatenate(ys), "delta": np.concatenate(deltas), "age": np.concatenate(ages),
             "deviation": np.asarray(deviation).ravel(),
             "success": np.array([successes, episodes])}
+
+
+# ============================================================================= the validity check's threshold
+def calibrate_check(cfg: AdaptationConfig, estimator: SagEstimator, progress: bool = True) -> dict:
+    """The threshold of ``paper_ik_learned``'s validity check for ``estimator`` on ``cfg``'s training plants.
+
+    The learned tracker (check off) drives the native vector env for ``steps_per_round`` steps on a stream no
+    round used (seed ``seed + 1000 · rounds``); for every episode the largest mean, over
+    :data:`~agents.trackers.learned.CHECK_WINDOW` steps from step :data:`~agents.trackers.learned.CHECK_AFTER` on,
+    of the tip's distance from the line as the encoders show it (the episodes still running at the end count as far
+    as they came). Returns ``{"threshold_mm": the check_quantile
+    quantile of those peaks, "quantile", "episodes", "peak_median_mm", "peak_max_mm"}`` (kept in the estimator's
+    ``meta["check"]``, where the tracker reads it).
+    """
+    from agents.trackers.learned import CHECK_AFTER, CHECK_WINDOW
+
+    venv = Sph4StraightPathVectorEnv(cfg.n_envs, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared",
+                                     **cfg.env)
+    n = cfg.n_envs
+    venv.reset(seed=cfg.seed + 1000 * cfg.rounds)
+    driver = LearnedAdaptiveTracker(venv.params, n, estimator=estimator, check="off")
+    driver.reset_from(venv, range(n))
+    window = np.zeros((n, CHECK_WINDOW))
+    age, peak, peaks = np.zeros(n, dtype=np.intp), np.zeros(n), []
+    shown = Progress("adaptation: calibrating the check", cfg.steps_per_round, "steps", enabled=progress)
+    for _ in range(cfg.steps_per_round):
+        readings = venv.servo_readings
+        window[:, :-1] = window[:, 1:]
+        window[:, -1] = driver.measured_deviation(readings[:, 4:])
+        counted = age >= CHECK_AFTER + CHECK_WINDOW - 1  # as the tracker's check: the window full after the settling
+        peak = np.where(counted, np.maximum(peak, window.mean(axis=1)), peak)
+        _, _, terminated, truncated, _ = venv.step(driver.act(readings))
+        age += 1
+        done = np.flatnonzero(terminated | truncated)
+        if len(done):
+            peaks += peak[done][age[done] > CHECK_AFTER + CHECK_WINDOW - 1].tolist()
+            driver.reset_from(venv, done)
+            age[done], peak[done], window[done] = 0, 0.0, 0.0
+        shown.update(1)
+    shown.close()
+    venv.close()
+    peaks += peak[age > CHECK_AFTER + CHECK_WINDOW - 1].tolist()  # the episodes still running, as far as they came
+    if not peaks:
+        raise AdaptationConfigError(f"steps_per_round = {cfg.steps_per_round} gives no episode past the check's first "
+                                    f"{CHECK_AFTER + CHECK_WINDOW - 1} steps: the check cannot be calibrated")
+    peaks = np.asarray(peaks)
+    return {"threshold_mm": float(np.quantile(peaks, cfg.check_quantile)), "quantile": cfg.check_quantile,
+            "episodes": len(peaks), "peak_median_mm": float(np.median(peaks)), "peak_max_mm": float(peaks.max())}
 
 
 # ============================================================================= fitting
@@ -289,8 +346,15 @@ def train_adaptation(cfg: AdaptationConfig, out: str | Path, *, force: bool = Fa
     except KeyboardInterrupt:
         kept = f"rounds 0-{len(rows) - 1} of {cfg.rounds} are saved in {rounds}" if rows else "no round was finished"
         raise Interrupted(f"{kept}; finish the run with: sph4-train-adaptation --out {out} --resume") from None
+    if "check" not in estimator.meta:  # a resumed run's last round was calibrated when it ended
+        estimator.meta["check"] = calibrate_check(cfg, estimator, progress)
+        if progress:
+            check = estimator.meta["check"]
+            print(f"adaptation: validity check threshold {check['threshold_mm']:.3f} mm (the {cfg.check_quantile} "
+                  f"quantile of {check['episodes']} training episodes' largest measured deviation; median "
+                  f"{check['peak_median_mm']:.3f}, largest {check['peak_max_mm']:.3f})", flush=True)
     estimator.save(out / "estimator.npz")
-    summary = {"rounds": rows, "wall_seconds_this_run": time.perf_counter() - started,
+    summary = {"rounds": rows, "check": estimator.meta["check"], "wall_seconds_this_run": time.perf_counter() - started,
                "estimator": str(out / "estimator.npz"), "history": cfg.history}
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary

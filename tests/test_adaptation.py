@@ -22,7 +22,7 @@ from agents.adaptation import (
 )
 from agents.evaluation.tasks import PAPER_CASES
 from agents.trackers.adapter import EnvTracker
-from agents.trackers.learned import DEFAULT_ESTIMATOR, FEATURES, LATENT, SagEstimator
+from agents.trackers.learned import DEFAULT_ESTIMATOR, FEATURES, LATENT, LearnedAdaptiveTracker, SagEstimator
 from agents.trackers.sag import SagModels, sag_latent
 from sph4_env.backends import make_backend
 from sph4_env.files import OutputError
@@ -102,6 +102,39 @@ def test_the_learned_tracker_starts_on_the_design_and_steers_by_the_plant_it_inf
     assert np.abs(u.settled_joints - u.plant_settled_joints).max() > 1.0  # which the design's model misses
 
 
+def _episode(env, agent) -> tuple[bool, float]:
+    obs, _ = env.reset(options=_case())
+    agent.reset(env)
+    deviations = []
+    for _ in range(200):
+        obs, _, terminated, truncated, info = env.step(agent.act(obs, env))
+        deviations.append(info["deviation_mm"])
+        if terminated or truncated:
+            break
+    return bool(info["is_success"]), float(np.mean(deviations))
+
+
+def test_the_check_hands_a_silently_wrong_module_over_and_not_a_right_one():
+    """A module that knows the plant is never handed over; one whose estimate is eight times the plant's sag (what a
+    module extrapolating in silence does) is, from the step its measured tip leaves the line: the episode then
+    ends on the adaptive loop, closer to the line than the same module unchecked."""
+    env = gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options=PLANT)
+    right = EnvTracker("paper_ik_learned", estimator=_constant_estimator(sag_latent(PLANT)))
+    assert _episode(env, right)[0] and right.tracker.handovers == 0 and right.tracker.handover_rate == 0.0
+    assert right.tracker.check_threshold_mm == env.unwrapped.params.success_tolerance  # a file without calibration
+    wrong_latent = 8 * np.asarray(sag_latent(PLANT))
+    wrong = EnvTracker("paper_ik_learned", estimator=_constant_estimator(wrong_latent))
+    unchecked = EnvTracker("paper_ik_learned", estimator=_constant_estimator(wrong_latent), check="off")
+    success, deviation = _episode(env, wrong)
+    assert success and wrong.tracker.handing[0] and wrong.tracker.handover_rate == 1.0
+    _, unchecked_deviation = _episode(env, unchecked)
+    assert unchecked.tracker.handovers == 0 and deviation < 0.5 * unchecked_deviation
+    with pytest.raises(ValueError, match="check = 'sometimes' is not one of"):
+        EnvTracker("paper_ik_learned", check="sometimes")
+    with pytest.raises(ValueError, match="check_threshold_mm = -1.0 must be a finite number > 0 mm"):
+        EnvTracker("paper_ik_learned", check_threshold_mm=-1.0)
+
+
 def test_the_learned_tracker_is_paper_ik_on_the_analytic_backend():
     assert_same_actions(gym.make("Sph4StraightPath-v0"), EnvTracker("paper_ik_learned"), EnvTracker("paper_ik"),
                         _case(), 10)
@@ -128,6 +161,12 @@ def test_a_short_adaptation_run_saves_each_round_and_resumes_to_the_same_estimat
     assert whole["rounds"][1]["samples"] > whole["rounds"][0]["samples"]  # DAgger aggregates
     for name in ("estimator.npz", "config.yaml", "summary.json", "progress.csv", "rounds/data_1.npz"):
         assert (tmp_path / "whole" / name).is_file()
+    # the check's threshold, calibrated on the training plants, is in the file, and the tracker takes it from there
+    check = whole["check"]
+    assert check["threshold_mm"] > 0 and check["quantile"] == cfg.check_quantile and check["episodes"] >= cfg.n_envs
+    assert check["threshold_mm"] <= check["peak_max_mm"]
+    tracker = LearnedAdaptiveTracker(EnvParams(backend="mujoco"), estimator=tmp_path / "whole" / "estimator.npz")
+    assert tracker.check_threshold_mm == check["threshold_mm"]
     with pytest.raises(OutputError, match="already holds"):
         train_adaptation(cfg, tmp_path / "whole", progress=False)
 
@@ -150,6 +189,7 @@ def test_a_short_adaptation_run_saves_each_round_and_resumes_to_the_same_estimat
     ({"env": {"backend": "analytic"}}, "needs backend: mujoco and a plant_distribution"),
     ({"validation_fraction": 0.7}, r"validation_fraction = 0.7 must be in \[0, 0.5\)"),
     ({"hidden": []}, "must be a non-empty list"),
+    ({"check_quantile": 0.0}, r"check_quantile = 0.0 must be in \(0, 1\]"),
 ])
 def test_adaptation_config_values_are_checked(override, match):
     with pytest.raises(AdaptationConfigError, match=match):

@@ -139,13 +139,19 @@ class AdaptiveTracker(Tracker):
         return self.settled(readings[:, :4], readings[:, 4:])
 
     def act(self, readings: np.ndarray) -> np.ndarray:
+        return self.law.act(self.observe(readings))
+
+    def observe(self, readings: np.ndarray) -> np.ndarray:
+        """Take the step read now (``readings`` (N, 8): targets, joints) into the estimate and return the estimated
+        settled joints (N, 4) it steers by: :meth:`act` without the step (a tracker that hands over to this one
+        keeps it warm so)."""
         readings = np.asarray(readings, dtype=np.float64)
         if readings.shape != (self.num_envs, 8):
             raise ValueError(f"servo readings must have shape ({self.num_envs}, 8), got {readings.shape}")
         targets, q = readings[:, :4], readings[:, 4:]
         if self.dynamic:
             self._update(targets, q)
-        return self.law.act(self.settled(targets, q))
+        return self.settled(targets, q)
 
     def _update(self, targets: np.ndarray, q: np.ndarray) -> None:
         """One RLS step per arm and joint on this step's servo error."""

@@ -45,6 +45,7 @@ from agents.errors import UserError
 from agents.shipped import models_dir
 from sph4_env.arm import short_way
 from sph4_env.files import atomic_path
+from sph4_env.kinematics import forward
 from sph4_env.params import EnvParams
 from sph4_env.tasks import Task
 
@@ -53,7 +54,7 @@ from .base import Tracker
 from .paper_ik import closed_loop_tracker
 from .sag import SagModels
 
-__all__ = ["DEFAULT_ESTIMATOR", "FEATURES", "LATENT", "OUTSIDE_DESIGN", "EstimatorError", "LearnedAdaptiveTracker",
+__all__ = ["CHECKS", "CHECK_AFTER", "CHECK_WINDOW", "DEFAULT_ESTIMATOR", "FEATURES", "LATENT", "OUTSIDE_DESIGN", "EstimatorError", "LearnedAdaptiveTracker",
            "SagEstimator", "SagHistory"]
 
 #: The shipped estimator (``models/adaptation_mujoco/``), the tracker's default.
@@ -64,6 +65,11 @@ FEATURES = 18
 LATENT = 2
 #: What :class:`LearnedAdaptiveTracker` does on a design its estimator was not trained for.
 OUTSIDE_DESIGN = ("adaptive", "refuse")
+#: Its validity checks: the tip the encoders show against the line (``"measured"``), or none (``"off"``).
+CHECKS = ("measured", "off")
+#: Steps over which the check averages the measured deviation, and the steps of an episode before it counts (the
+#: arm starts at rest on its targets and sags into its load first).
+CHECK_WINDOW, CHECK_AFTER = 5, 6
 
 
 class EstimatorError(UserError, ValueError):
@@ -201,7 +207,20 @@ class LearnedAdaptiveTracker(Tracker):
         estimator: A :class:`SagEstimator`, or the path of one (default: :data:`DEFAULT_ESTIMATOR`).
         outside_design: On a design other than the one the estimator was trained for: ``"adaptive"`` (warn, and steer
             as ``paper_ik_adaptive`` does: :attr:`handed_over`) or ``"refuse"`` (:class:`EstimatorError`).
+        check: ``"measured"`` (the default): the validity check of the module docstring hands an episode over to
+            the adaptive loop when the tip the encoders show leaves the line by more than ``check_threshold_mm``
+            (mean of the last :data:`CHECK_WINDOW` steps); ``"off"``: never (the module steers whatever it sees:
+            DAgger's collection, the ablation).
+        check_threshold_mm: The check's threshold, mm (> 0); default the estimator's calibration (its file's
+            ``meta["check"]``), or the env's success tolerance for a file that has none.
         clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
+
+    Attributes:
+        handed_over: The adaptive loop this tracker hands *every* episode to, on a design its estimator was not
+            trained for (else None).
+        handing: (N,) bool: which arms the adaptive loop steers in this episode (the design, or the check fired).
+        episodes, handovers: Episodes begun, and of them those handed over (by the design or by the check), since
+            construction: :attr:`handover_rate` is their ratio.
 
     Raises:
         EstimatorError: (MuJoCo) an estimator file that is missing or not a usable estimator; a design outside its
@@ -212,19 +231,29 @@ class LearnedAdaptiveTracker(Tracker):
     steers_by = "servo_readings"
 
     def __init__(self, params, num_envs: int = 1, *, estimator: SagEstimator | str | os.PathLike | None = None,
-                 outside_design: str = "adaptive", clik_options: dict | None = None, **options):
+                 outside_design: str = "adaptive", check: str = "measured", check_threshold_mm: float | None = None,
+                 clik_options: dict | None = None, **options):
         if outside_design not in OUTSIDE_DESIGN:
             raise ValueError(f"outside_design = {outside_design!r} is not one of {list(OUTSIDE_DESIGN)}")
-        self.num_envs = int(num_envs)
+        if check not in CHECKS:
+            raise ValueError(f"check = {check!r} is not one of {list(CHECKS)}")
+        if check_threshold_mm is not None and not (np.isfinite(check_threshold_mm) and check_threshold_mm > 0):
+            raise ValueError(f"check_threshold_mm = {check_threshold_mm!r} must be a finite number > 0 mm")
+        self.num_envs, self.arm = int(num_envs), params.arm
         self.law = closed_loop_tracker(params, self.num_envs, clik_options, **options)
         self.dynamic = params.backend == "mujoco"
         self.estimator = None
-        #: The adaptive loop this tracker hands over to on a design its estimator was not trained for (else None).
         self.handed_over: AdaptiveTracker | None = None
+        self.check = check
+        self.handing = np.zeros(self.num_envs, dtype=bool)
+        self.episodes = self.handovers = 0
         if self.dynamic:
             self.estimator = (estimator if isinstance(estimator, SagEstimator)
                               else SagEstimator.load(DEFAULT_ESTIMATOR if estimator is None else estimator))
             outside = _design_difference(self.estimator.trained_design(), params.design())
+            # the adaptive loop runs beside the module from every episode's start, so that a hand-over mid-episode
+            # finds it warm (its estimate made from the same steps)
+            self.fallback = AdaptiveTracker(params, self.num_envs, clik_options=clik_options, **options)
             if outside:
                 message = (f"paper_ik_learned's estimator was trained for another design than this env's ({outside}): "
                            "it would extrapolate")
@@ -232,24 +261,44 @@ class LearnedAdaptiveTracker(Tracker):
                     raise EstimatorError(f"{message}; train one for this design (sph4-train-adaptation with these "
                                          "mujoco_options), or pass outside_design='adaptive'")
                 warnings.warn(f"{message}, so it steers as paper_ik_adaptive does", stacklevel=2)
-                self.handed_over = AdaptiveTracker(params, self.num_envs, clik_options=clik_options, **options)
+                self.handed_over = self.fallback
             self.sag = SagModels(params)
             self.inputs = SagHistory(self.num_envs, self.estimator.history, self.sag)
+            calibrated = (self.estimator.meta.get("check") or {}).get("threshold_mm")
+            self.check_threshold_mm = float(check_threshold_mm if check_threshold_mm is not None
+                                            else calibrated if calibrated is not None else params.success_tolerance)
         #: (N, 2): the plants' (a, b) as last inferred (the design's (1, 0) before the first step).
         self.latent = np.tile([1.0, 0.0], (self.num_envs, 1))
         self._age = np.zeros(self.num_envs, dtype=np.intp)  # steps since the arm's task began
+        self._measured = np.zeros((self.num_envs, CHECK_WINDOW))  # the last steps' measured deviations, mm
+        self._start, self._axis = np.zeros((self.num_envs, 3)), np.zeros((self.num_envs, 3))
+
+    @property
+    def handover_rate(self) -> float:
+        """The share of the episodes begun that the adaptive loop steered (from their start, or from when the check
+        fired); 0 before any."""
+        return self.handovers / self.episodes if self.episodes else 0.0
 
     def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
+        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
+        self.episodes += len(idx)
         if self.handed_over is not None:
             self.handed_over.reset(idx, tasks)
+            self.handing[idx] = True
+            self.handovers += len(idx)
             return
-        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
         q0 = np.array([t.q_initial for t in tasks]).reshape(-1, 4)
-        self.law.reset(idx, q0, np.array([t.q_goal for t in tasks]).reshape(-1, 4))
+        q_goal = np.array([t.q_goal for t in tasks]).reshape(-1, 4)
+        self.law.reset(idx, q0, q_goal)
         if self.dynamic:
+            self.fallback.reset(idx, tasks)
             self.inputs.reset(idx, q0)
+            start, end = forward(q0, spec=self.arm), forward(q_goal, spec=self.arm)
+            self._start[idx], self._axis[idx] = start, (end - start) / np.linalg.norm(end - start, axis=1, keepdims=True)
         self.latent[idx] = [1.0, 0.0]
         self._age[idx] = 0
+        self._measured[idx] = 0.0
+        self.handing[idx] = False
 
     def settled(self, readings: np.ndarray, latent: np.ndarray) -> np.ndarray:
         """The joints it steers by (N, 4): the targets of ``readings`` (N, 8) less the sag of the plants ``latent``
@@ -263,7 +312,11 @@ class LearnedAdaptiveTracker(Tracker):
         """The joints (N, 4) it steered by in its last :meth:`act` (its estimate then) for ``readings`` (N, 8)."""
         if self.handed_over is not None:
             return self.handed_over.reference(readings)
-        return self.settled(np.asarray(readings, dtype=np.float64), self.latent)
+        readings = np.asarray(readings, dtype=np.float64)
+        own = self.settled(readings, self.latent)
+        if not self.dynamic:
+            return own
+        return np.where(self.handing[:, None], self.fallback.reference(readings), own)
 
     def infer(self, readings: np.ndarray) -> np.ndarray:
         """Take the step read now (``readings`` (N, 8)) into the history and return ``(â, b̂)`` (N, 2)."""
@@ -276,13 +329,37 @@ class LearnedAdaptiveTracker(Tracker):
             self._age += 1
         return self.latent
 
+    def measured_deviation(self, q: np.ndarray) -> np.ndarray:
+        """The distance (N,) mm of the tip the encoders show (the forward kinematics of the joints read ``q``
+        (N, 4)) from each arm's line: what the check compares with its threshold."""
+        offset = forward(q, spec=self.arm) - self._start
+        along = np.einsum("ni,ni->n", offset, self._axis)
+        return np.linalg.norm(offset - along[:, None] * self._axis, axis=1)
+
+    def _check(self, q: np.ndarray) -> None:
+        """Hand over the arms whose tip, as measured, has left the line by more than the threshold over the last
+        :data:`CHECK_WINDOW` steps, once the servos have settled into their load (:data:`CHECK_AFTER` steps)."""
+        self._measured[:, :-1] = self._measured[:, 1:]
+        self._measured[:, -1] = self.measured_deviation(q)
+        ready = self._age >= CHECK_AFTER + CHECK_WINDOW
+        fired = ready & ~self.handing & (self._measured.mean(axis=1) > self.check_threshold_mm)
+        if fired.any():
+            self.handing |= fired
+            self.handovers += int(fired.sum())
+
     def act(self, readings: np.ndarray) -> np.ndarray:
         readings = np.asarray(readings, dtype=np.float64)
         if readings.shape != (self.num_envs, 8):
             raise ValueError(f"servo readings must have shape ({self.num_envs}, 8), got {readings.shape}")
         if self.handed_over is not None:
             return self.handed_over.act(readings)
-        return self.law.act(self.settled(readings, self.infer(readings)))
+        own = self.settled(readings, self.infer(readings))
+        if not self.dynamic:
+            return self.law.act(own)
+        adaptive = self.fallback.observe(readings)
+        if self.check == "measured":
+            self._check(readings[:, 4:])
+        return self.law.act(np.where(self.handing[:, None], adaptive, own))
 
 
 def _design_difference(trained: Mapping | None, design: Mapping) -> str:

@@ -37,3 +37,4 @@ learning_rate: 1.0e-3
 validation_fraction: 0.1
 seed: 0
 torch_threads: 2
+check_quantile: 0.99              # the validity check's threshold: this quantile of the training episodes' largest measured deviation
