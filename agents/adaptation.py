@@ -36,10 +36,12 @@ from gymnasium.vector import AutoresetMode
 from agents.errors import Interrupted, UserError
 from agents.progress import Progress
 from agents.shipped import recipe_path, resolve_recipe
-from agents.trackers.learned import LATENT, LearnedAdaptiveTracker, SagEstimator, SagHistory
+from agents.trackers.design_domain import DesignDistribution, design_vector, slowest_lag_fraction
+from agents.trackers.learned import FEATURES, LATENT, LearnedAdaptiveTracker, SagEstimator, SagHistory
 from agents.trackers.paper_ik import PaperIKTracker
 from agents.trackers.sag import SagModels, sag_latent
 from sph4_env.files import atomic_write_bytes, atomic_write_text, output_folder, remove_held
+from sph4_env.params import EnvParams
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 __all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigError", "calibrate_check", "collect", "fit",
@@ -71,6 +73,10 @@ class AdaptationConfig:
         validation_fraction: Share of the samples held out to report the fit on.
         seed: Seeds the envs (round r: ``seed + 1000 r``) and the fit (``seed + r``).
         torch_threads: ``torch.set_num_threads`` for the fit.
+        design_distribution: The designs to train over (:class:`~agents.trackers.design_domain.DesignDistribution`:
+            ``ranges`` of design fields, ``designs`` drawn once, ``seed``, ``design_probability``), each with the
+            ``plant_distribution``'s plants on top; the module then takes the design as an input. None: ``env``'s
+            design only.
         check_quantile: The validity check's threshold (``paper_ik_learned``'s ``check``) is this quantile of the
             episodes' largest measured deviation (mean of :data:`~agents.trackers.learned.CHECK_WINDOW` steps) on the
             training plants, the final estimator driving (:func:`calibrate_check`): about ``1 − check_quantile`` of
@@ -92,6 +98,7 @@ class AdaptationConfig:
     seed: int = 0
     torch_threads: int = 2
     check_quantile: float = 0.99
+    design_distribution: dict | None = None
 
     def __post_init__(self) -> None:
         checks = {"history": (1, 64), "n_envs": (1, 100_000), "rounds": (1, 100), "steps_per_round": (1, 10**6),
@@ -115,6 +122,13 @@ class AdaptationConfig:
         if not (isinstance(self.check_quantile, (int, float)) and not isinstance(self.check_quantile, bool)
                 and 0.0 < self.check_quantile <= 1.0):
             raise AdaptationConfigError(f"config key check_quantile = {self.check_quantile!r} must be in (0, 1]")
+        try:
+            box = DesignDistribution.from_option(self.design_distribution)
+        except (TypeError, ValueError) as err:
+            raise AdaptationConfigError(f"config key {err}") from None
+        if box is not None and self.n_envs < box.designs:
+            raise AdaptationConfigError(f"config key n_envs = {self.n_envs} must be >= design_distribution designs = "
+                                        f"{box.designs} (every design collects on a sub-env at least)")
         if not isinstance(self.env, dict) or self.env.get("backend") != "mujoco" \
                 or not self.env.get("plant_distribution"):
             raise AdaptationConfigError(f"config key env = {self.env!r} needs backend: mujoco and a "
@@ -155,30 +169,82 @@ def load_adaptation_config(path: str | Path, overrides: dict | None = None) -> A
 
 
 # ============================================================================= collecting
+def training_envs(cfg: AdaptationConfig) -> list[tuple[dict, int, int]]:
+    """The native vector envs a round collects on: ``(env keywords, sub-envs, index)`` each. One, ``cfg.env`` with
+    ``n_envs`` sub-envs, for a config without ``design_distribution``; else one per drawn design (its fields and
+    timestep over ``cfg.env``'s ``mujoco_options``), the sub-envs shared out and each with a plant pool of its own
+    (``pool / designs`` plants at least 4, seeded by the design's index)."""
+    box = DesignDistribution.from_option(cfg.design_distribution)
+    if box is None:
+        return [(cfg.env, cfg.n_envs, 0)]
+    plants = _as_mapping(cfg.env["plant_distribution"])
+    pool = max(4, math.ceil(int(plants.get("pool", 32)) / box.designs))
+    base = dict(cfg.env.get("mujoco_options") or {})
+    counts = np.full(box.designs, cfg.n_envs // box.designs) + (np.arange(box.designs) < cfg.n_envs % box.designs)
+    return [({**cfg.env, "mujoco_options": {**base, **design},
+              "plant_distribution": {**plants, "pool": pool, "seed": int(plants.get("seed", 0)) + i}}, int(count), i)
+            for i, (design, count) in enumerate(zip(_drawn_designs(cfg, box), counts))]
+
+
+def _drawn_designs(cfg: AdaptationConfig, box: DesignDistribution) -> list[dict]:
+    """The box's designs, each one whose plants at the training ranges' slowest, most damped corner still build
+    (a slow design's servos would need a negative velocity gain there: drawn again)."""
+    from sph4_env.backends import make_backend
+
+    plants = _as_mapping(cfg.env["plant_distribution"])["ranges"]
+    corner = {f: float(plants[f][1]) for f in ("plant_lag_scale", "plant_damping_scale", "plant_mass_scale",
+                                               "payload_mass") if f in plants}
+    known = {f.name for f in fields(EnvParams)}
+    base = {k: v for k, v in cfg.env.items() if k in known and k != "plant_distribution"}
+
+    def buildable(design: dict) -> bool:
+        try:
+            params = EnvParams.from_kwargs(**{**base, "mujoco_options": {**(base.get("mujoco_options") or {}),
+                                                                         **design}})
+            make_backend(params, corner)
+        except ValueError:
+            return False
+        return True
+
+    return box.draw(slowest_lag_fraction(cfg.env), buildable)
+
+
 def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | None,
             progress: bool = True) -> dict[str, np.ndarray]:
-    """One round's samples: ``x`` (n_envs · steps_per_round, history · FEATURES), float32, ``y`` (…, 2) float64
-    (the plant's ``(a, b)`` at each step), the sag error ``delta`` (…, 4) of the design's model (plant settled
-    joints less the design's), the step of its episode ``age`` (…,), and the driver's ``deviation`` (mm) and
-    episode successes (``success``) for the record.
+    """One round's samples: ``x`` (n_envs · steps_per_round, history · FEATURES + design inputs), float32, ``y``
+    (…, 2) float64 (the plant's ``(a, b)`` at each step), the sag error ``delta`` (…, 4) of the design's model
+    (plant settled joints less the design's), the step of its episode ``age`` (…,), and the driver's ``deviation``
+    (mm) and episode successes (``success``) for the record; over every env of :func:`training_envs`.
 
     ``estimator`` None: the oracle drives; else the learned tracker with it.
     """
-    venv = Sph4StraightPathVectorEnv(cfg.n_envs, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared",
-                                     **cfg.env)  # the stream the shipped estimator was fitted on
-    params, n = venv.params, cfg.n_envs
-    venv.reset(seed=cfg.seed + 1000 * round_index)
+    envs = training_envs(cfg)
+    shown = Progress(f"adaptation round {round_index}: collecting", cfg.steps_per_round * len(envs), "steps",
+                     enabled=progress)
+    parts = [_collect_on(cfg, env, n, round_index, index, estimator, shown) for env, n, index in envs]
+    shown.close()
+    return {k: (np.concatenate([p[k] for p in parts]) if k != "success" else np.sum([p[k] for p in parts], axis=0))
+            for k in parts[0]}
+
+
+def _collect_on(cfg: AdaptationConfig, env: dict, n: int, round_index: int, index: int,
+                estimator: SagEstimator | None, shown: Progress) -> dict[str, np.ndarray]:
+    """:func:`collect` on one env (``n`` sub-envs; ``index`` of :func:`training_envs`)."""
+    venv = Sph4StraightPathVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared",
+                                     **env)  # the stream the shipped estimator was fitted on
+    params = venv.params
+    venv.reset(seed=cfg.seed + 1000 * round_index + 100_000 * index)
     if estimator is None:
         driver = PaperIKTracker(params, n, name="paper_ik_oracle")
     else:
         driver = LearnedAdaptiveTracker(params, n, estimator=estimator, check="off")  # its own states, all of them
     driver.reset_from(venv, range(n))
-    inputs = SagHistory(n, cfg.history, SagModels(params))
+    inputs = SagHistory(n, cfg.history, SagModels(params),
+                        design_vector(params.design()) if cfg.design_distribution else None)
     latents = np.array([sag_latent(p) for p in venv.simulation.pool])  # (pool, 2): each plant's (a, b)
     inputs.reset(np.arange(n), venv.commanded_joints)
     xs, ys, deltas, ages, deviation, successes, episodes = [], [], [], [], [], 0, 0
     age = np.zeros(n, dtype=np.int32)
-    shown = Progress(f"adaptation round {round_index}: collecting", cfg.steps_per_round, "steps", enabled=progress)
     for _ in range(cfg.steps_per_round):
         readings = venv.servo_readings
         xs.append(inputs.push(readings[:, :4], readings[:, 4:]).astype(np.float32))
@@ -198,7 +264,6 @@ def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | N
             driver.reset_from(venv, done)
             inputs.reset(done, venv.commanded_joints[done])
         shown.update(1)
-    shown.close()
     venv.close()
     return {"x": np.concatenate(xs), "y": np.concatenate(ys), "delta": np.concatenate(deltas), "age": np.concatenate(ages),
             "deviation": np.asarray(deviation).ravel(),
@@ -207,27 +272,40 @@ def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | N
 
 # ============================================================================= the validity check's threshold
 def calibrate_check(cfg: AdaptationConfig, estimator: SagEstimator, progress: bool = True) -> dict:
-    """The threshold of ``paper_ik_learned``'s validity check for ``estimator`` on ``cfg``'s training plants.
+    """The threshold of ``paper_ik_learned``'s validity check for ``estimator`` on ``cfg``'s training plants (and
+    designs).
 
-    The learned tracker (check off) drives the native vector env for ``steps_per_round`` steps on a stream no
-    round used (seed ``seed + 1000 · rounds``); for every episode the largest mean, over
+    The learned tracker (check off) drives every env of :func:`training_envs` for ``steps_per_round`` steps on a
+    stream no round used (seed ``seed + 1000 · rounds``); for every episode the largest mean, over
     :data:`~agents.trackers.learned.CHECK_WINDOW` steps from step :data:`~agents.trackers.learned.CHECK_AFTER` on,
     of the tip's distance from the line as the encoders show it (the episodes still running at the end count as far
-    as they came). Returns ``{"threshold_mm": the check_quantile
-    quantile of those peaks, "quantile", "episodes", "peak_median_mm", "peak_max_mm"}`` (kept in the estimator's
-    ``meta["check"]``, where the tracker reads it).
+    as they came). Returns ``{"threshold_mm": the check_quantile quantile of those peaks, "quantile", "episodes",
+    "peak_median_mm", "peak_max_mm"}`` (kept in the estimator's ``meta["check"]``, where the tracker reads it).
     """
+    envs = training_envs(cfg)
+    shown = Progress("adaptation: calibrating the check", cfg.steps_per_round * len(envs), "steps", enabled=progress)
+    peaks = np.concatenate([_episode_peaks(cfg, env, n, index, estimator, shown) for env, n, index in envs])
+    shown.close()
+    if not peaks.size:
+        from agents.trackers.learned import CHECK_AFTER, CHECK_WINDOW
+
+        raise AdaptationConfigError(f"steps_per_round = {cfg.steps_per_round} gives no episode past the check's first "
+                                    f"{CHECK_AFTER + CHECK_WINDOW - 1} steps: the check cannot be calibrated")
+    return {"threshold_mm": float(np.quantile(peaks, cfg.check_quantile)), "quantile": cfg.check_quantile,
+            "episodes": int(peaks.size), "peak_median_mm": float(np.median(peaks)), "peak_max_mm": float(peaks.max())}
+
+
+def _episode_peaks(cfg: AdaptationConfig, env: dict, n: int, index: int, estimator: SagEstimator,
+                   shown: Progress) -> np.ndarray:
+    """:func:`calibrate_check`'s episode peaks (mm) on one env."""
     from agents.trackers.learned import CHECK_AFTER, CHECK_WINDOW
 
-    venv = Sph4StraightPathVectorEnv(cfg.n_envs, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared",
-                                     **cfg.env)
-    n = cfg.n_envs
-    venv.reset(seed=cfg.seed + 1000 * cfg.rounds)
+    venv = Sph4StraightPathVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared", **env)
+    venv.reset(seed=cfg.seed + 1000 * cfg.rounds + 100_000 * index)
     driver = LearnedAdaptiveTracker(venv.params, n, estimator=estimator, check="off")
     driver.reset_from(venv, range(n))
     window = np.zeros((n, CHECK_WINDOW))
     age, peak, peaks = np.zeros(n, dtype=np.intp), np.zeros(n), []
-    shown = Progress("adaptation: calibrating the check", cfg.steps_per_round, "steps", enabled=progress)
     for _ in range(cfg.steps_per_round):
         readings = venv.servo_readings
         window[:, :-1] = window[:, 1:]
@@ -242,15 +320,9 @@ def calibrate_check(cfg: AdaptationConfig, estimator: SagEstimator, progress: bo
             driver.reset_from(venv, done)
             age[done], peak[done], window[done] = 0, 0.0, 0.0
         shown.update(1)
-    shown.close()
     venv.close()
     peaks += peak[age > CHECK_AFTER + CHECK_WINDOW - 1].tolist()  # the episodes still running, as far as they came
-    if not peaks:
-        raise AdaptationConfigError(f"steps_per_round = {cfg.steps_per_round} gives no episode past the check's first "
-                                    f"{CHECK_AFTER + CHECK_WINDOW - 1} steps: the check cannot be calibrated")
-    peaks = np.asarray(peaks)
-    return {"threshold_mm": float(np.quantile(peaks, cfg.check_quantile)), "quantile": cfg.check_quantile,
-            "episodes": len(peaks), "peak_median_mm": float(np.median(peaks)), "peak_max_mm": float(peaks.max())}
+    return np.asarray(peaks, dtype=np.float64)
 
 
 # ============================================================================= fitting
@@ -294,7 +366,8 @@ def fit(cfg: AdaptationConfig, x: np.ndarray, y: np.ndarray, round_index: int,
     linear = [m for m in net if isinstance(m, th.nn.Linear)]
     weights = [(m.weight.detach().numpy().T.astype(np.float64), m.bias.detach().numpy().astype(np.float64))
                for m in linear]
-    estimator = SagEstimator(weights, x_mean, x_std, y_mean, y_std, cfg.history, cfg.activation, meta)
+    estimator = SagEstimator(weights, x_mean, x_std, y_mean, y_std, cfg.history, cfg.activation, meta,
+                             x.shape[1] - cfg.history * FEATURES)
     held = val if n_val else train
     error = estimator(x[held]) - y[held]
     rms = np.sqrt(np.mean(error ** 2, axis=0))

@@ -80,7 +80,7 @@ def test_the_estimator_file_round_trips_and_a_bad_one_is_refused(tmp_path):
         SagEstimator.load(tmp_path / "bad.npz")
     with pytest.raises(ValueError, match="does not exist"):
         SagEstimator.load(tmp_path / "missing.npz")
-    with pytest.raises(ValueError, match="history 3 takes 54 inputs and gives 2 outputs; these weights take 36"):
+    with pytest.raises(ValueError, match="history 3 and 0 design inputs takes 54 inputs and gives 2 outputs; these weights take 36"):
         SagEstimator(est.weights, est.x_mean, est.x_std, est.y_mean, est.y_std, 3)
 
 

@@ -51,6 +51,7 @@ from sph4_env.tasks import Task
 
 from .adaptive import AdaptiveTracker
 from .base import Tracker
+from .design_domain import DesignDistribution, design_vector, slowest_lag_fraction
 from .paper_ik import closed_loop_tracker
 from .sag import SagModels
 
@@ -78,18 +79,23 @@ class EstimatorError(UserError, ValueError):
 
 
 class SagHistory:
-    """The last ``history`` steps' inputs of N arms, newest last: ``(N, history · FEATURES)`` float64.
+    """The last ``history`` steps' inputs of N arms, newest last, and the design's: ``(N, history · FEATURES + D)``
+    float64.
 
     Args:
         num_envs: N.
         history: Steps kept (>= 1).
         sag: The design's sag shapes (:class:`~agents.trackers.sag.SagModels`).
+        design: The design's D inputs (a module trained over designs), or None.
     """
 
-    def __init__(self, num_envs: int, history: int, sag: SagModels):
+    def __init__(self, num_envs: int, history: int, sag: SagModels, design: np.ndarray | None = None):
         self.num_envs, self.history, self.sag = int(num_envs), int(history), sag
         self.buffer = np.zeros((self.num_envs, self.history, FEATURES))
         self._targets = np.zeros((self.num_envs, 4))
+        #: The design's inputs appended to every row ((D,): :func:`~agents.trackers.design_domain.design_vector`), or
+        #: none (D = 0: a module trained on one design).
+        self.design = np.zeros(0) if design is None else np.asarray(design, dtype=np.float64).reshape(-1)
 
     def reset(self, idx: np.ndarray, q0: np.ndarray) -> None:
         """Arms ``idx`` (k,) begin an episode at rest at ``q0`` (k, 4) with their targets there."""
@@ -108,7 +114,10 @@ class SagHistory:
                               design[:, 1:], self.sag.per_kg_sag(q)[:, 1:], np.ones((self.num_envs, 1))], axis=1)
         self.buffer[:, :-1] = self.buffer[:, 1:]
         self.buffer[:, -1] = row
-        return self.buffer.reshape(self.num_envs, -1)
+        flat = self.buffer.reshape(self.num_envs, -1)
+        if not self.design.size:
+            return flat
+        return np.concatenate([flat, np.broadcast_to(self.design, (self.num_envs, self.design.size))], axis=1)
 
 
 class SagEstimator:
@@ -119,27 +128,30 @@ class SagEstimator:
         weights: ``[(W, b), ...]`` per layer, ``W`` (n_in, n_out).
         x_mean, x_std: The inputs' statistics (n_in,).
         y_mean, y_std: The outputs' statistics (2,).
-        history: Steps of input (the inputs are ``history · FEATURES`` long).
+        history: Steps of input (the inputs are ``history · FEATURES + design_inputs`` long).
         activation: Of the hidden layers: ``"relu"`` or ``"tanh"``.
         meta: What made it (the training config, its figures), kept in the file.
+        design_inputs: Inputs after the history that say the design (0: a module trained on one design; else
+            :func:`~agents.trackers.design_domain.design_vector`'s).
     """
 
     ACTIVATIONS: ClassVar[dict] = {"relu": lambda h: np.maximum(h, 0.0), "tanh": np.tanh}
 
     def __init__(self, weights: Sequence[tuple[np.ndarray, np.ndarray]], x_mean: np.ndarray, x_std: np.ndarray,
                  y_mean: np.ndarray, y_std: np.ndarray, history: int, activation: str = "relu",
-                 meta: Mapping | None = None):
+                 meta: Mapping | None = None, design_inputs: int = 0):
         if activation not in self.ACTIVATIONS:
             raise ValueError(f"activation = {activation!r} is not one of {list(self.ACTIVATIONS)}")
         self.activation, self._act = activation, self.ACTIVATIONS[activation]
         self.weights = [(np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64)) for w, b in weights]
         self.x_mean, self.x_std = np.asarray(x_mean, np.float64), np.asarray(x_std, np.float64)
         self.y_mean, self.y_std = np.asarray(y_mean, np.float64), np.asarray(y_std, np.float64)
-        self.history, self.meta = int(history), dict(meta or {})
-        n_in = self.history * FEATURES
+        self.history, self.meta, self.design_inputs = int(history), dict(meta or {}), int(design_inputs)
+        n_in = self.history * FEATURES + self.design_inputs
         if self.weights[0][0].shape[0] != n_in or self.x_mean.shape != (n_in,) or self.weights[-1][0].shape[1] != LATENT:
-            raise ValueError(f"an estimator of history {self.history} takes {n_in} inputs and gives {LATENT} outputs; these "
-                             f"weights take {self.weights[0][0].shape[0]} and give {self.weights[-1][0].shape[1]}")
+            raise ValueError(f"an estimator of history {self.history} and {self.design_inputs} design inputs takes {n_in} "
+                             f"inputs and gives {LATENT} outputs; these weights take {self.weights[0][0].shape[0]} and "
+                             f"give {self.weights[-1][0].shape[1]}")
 
     def __call__(self, inputs: np.ndarray) -> np.ndarray:
         h = (np.asarray(inputs, dtype=np.float64) - self.x_mean) / self.x_std
@@ -154,6 +166,7 @@ class SagEstimator:
         arrays |= {f"b{i}": b for i, (_, b) in enumerate(self.weights)}
         arrays |= {"x_mean": self.x_mean, "x_std": self.x_std, "y_mean": self.y_mean, "y_std": self.y_std,
                    "history": np.array(self.history), "activation": np.array(self.activation),
+                   "design_inputs": np.array(self.design_inputs),
                    "meta": np.array(json.dumps(self.meta, default=str))}
         with atomic_path(path) as tmp, open(tmp, "wb") as f:
             np.savez(f, **arrays)
@@ -174,8 +187,10 @@ class SagEstimator:
             with np.load(path, allow_pickle=False) as data:
                 layers = sum(1 for k in data.files if k.startswith("W"))
                 weights = [(data[f"W{i}"], data[f"b{i}"]) for i in range(layers)]
+                design_inputs = int(data["design_inputs"]) if "design_inputs" in data.files else 0  # older files: none
                 estimator = cls(weights, data["x_mean"], data["x_std"], data["y_mean"], data["y_std"],
-                                int(data["history"]), str(data["activation"]), json.loads(str(data["meta"])))
+                                int(data["history"]), str(data["activation"]), json.loads(str(data["meta"])),
+                                design_inputs)
         except (OSError, EOFError, zipfile.BadZipFile, KeyError, ValueError, IndexError, TypeError) as err:
             # BadZipFile / EOFError: a file cut short (a copy or a save interrupted); ValueError: pickled or bad arrays
             raise EstimatorError(f"{path} is not a sag estimator ({type(err).__name__}: {err})") from None
@@ -195,6 +210,21 @@ class SagEstimator:
         known = {f.name for f in fields(EnvParams)}  # the vector env's own keywords aside
         return EnvParams.from_kwargs(**{k: v for k, v in env.items() if k in known and k != "plant_distribution"}
                                      ).design()
+
+    def trained_designs(self) -> DesignDistribution | None:
+        """The box of designs it was trained over (its config's ``design_distribution``), or None (one design)."""
+        return DesignDistribution.from_option((self.meta.get("config") or {}).get("design_distribution"))
+
+    def outside(self, design: Mapping) -> str:
+        """Where ``design`` (:meth:`~sph4_env.params.EnvParams.design`) lies outside what it was trained on (``""``:
+        inside; also for a file that does not say what it was trained on)."""
+        trained = self.trained_design()
+        if trained is None:
+            return ""
+        box = self.trained_designs()
+        if box is None:
+            return _design_difference(trained, design)
+        return box.outside(design, trained, slowest_lag_fraction(self.meta["config"]["env"]))
 
 
 class LearnedAdaptiveTracker(Tracker):
@@ -250,7 +280,7 @@ class LearnedAdaptiveTracker(Tracker):
         if self.dynamic:
             self.estimator = (estimator if isinstance(estimator, SagEstimator)
                               else SagEstimator.load(DEFAULT_ESTIMATOR if estimator is None else estimator))
-            outside = _design_difference(self.estimator.trained_design(), params.design())
+            outside = self.estimator.outside(params.design())
             # the adaptive loop runs beside the module from every episode's start, so that a hand-over mid-episode
             # finds it warm (its estimate made from the same steps)
             self.fallback = AdaptiveTracker(params, self.num_envs, clik_options=clik_options, **options)
@@ -263,7 +293,11 @@ class LearnedAdaptiveTracker(Tracker):
                 warnings.warn(f"{message}, so it steers as paper_ik_adaptive does", stacklevel=2)
                 self.handed_over = self.fallback
             self.sag = SagModels(params)
-            self.inputs = SagHistory(self.num_envs, self.estimator.history, self.sag)
+            design = design_vector(params.design()) if self.estimator.design_inputs else None
+            if design is not None and design.size != self.estimator.design_inputs:
+                raise EstimatorError(f"the estimator takes {self.estimator.design_inputs} design inputs; this package "
+                                     f"gives {design.size}: train it again (sph4-train-adaptation)")
+            self.inputs = SagHistory(self.num_envs, self.estimator.history, self.sag, design)
             calibrated = (self.estimator.meta.get("check") or {}).get("threshold_mm")
             self.check_threshold_mm = float(check_threshold_mm if check_threshold_mm is not None
                                             else calibrated if calibrated is not None else params.success_tolerance)
