@@ -20,6 +20,7 @@ from agents.adaptation import (
     load_adaptation_config,
     train_adaptation,
 )
+from agents.evaluation.episodes import run_episode, summarize
 from agents.evaluation.tasks import PAPER_CASES
 from agents.trackers.adapter import EnvTracker
 from agents.trackers.learned import DEFAULT_ESTIMATOR, FEATURES, LATENT, LearnedAdaptiveTracker, SagEstimator
@@ -129,6 +130,11 @@ def test_the_check_hands_a_silently_wrong_module_over_and_not_a_right_one():
     assert success and wrong.tracker.handing[0] and wrong.tracker.handover_rate == 1.0
     _, unchecked_deviation = _episode(env, unchecked)
     assert unchecked.tracker.handovers == 0 and deviation < 0.5 * unchecked_deviation
+    # the evaluation records it per episode, and its metrics give the share
+    records = [run_episode(env, agent, _case(), seed=0) for agent in (right, wrong)]
+    assert [r.handed_over for r in records] == [False, True]
+    assert summarize(records)["handover_rate"] == 0.5 and "handover_rate" not in summarize(
+        [run_episode(env, EnvTracker("paper_ik_servo"), _case(), seed=0)])
     with pytest.raises(ValueError, match="check = 'sometimes' is not one of"):
         EnvTracker("paper_ik_learned", check="sometimes")
     with pytest.raises(ValueError, match="check_threshold_mm = -1.0 must be a finite number > 0 mm"):

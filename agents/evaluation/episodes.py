@@ -75,6 +75,9 @@ class EpisodeRecord:
     deviation: np.ndarray = field(repr=False)  # (T,) mm, after each step
     singular_distance: np.ndarray = field(repr=False)  # (T,)
     line: np.ndarray = field(repr=False)  # (2, 3) mm: the segment's start and end
+    #: Whether a tracker that can hand over (``paper_ik_learned``) ended the episode on its fallback; None for an
+    #: agent that cannot.
+    handed_over: bool | None = None
 
     #: The fields that are not columns of ``episodes.csv``: the per-step traces and the per-term sums.
     TRACES = ("tip", "deviation", "singular_distance", "line", "return_terms")
@@ -134,7 +137,8 @@ def run_episode(env: gym.Env, agent, task: Mapping, index: int = 0, seed: int | 
         limit_contacts=int(contacts), max_joint_step=max_step, max_joint_step_ratio=max_ratio, episode_return=ret,
         return_terms=terms,
         tip=tip, deviation=np.array(devs), singular_distance=np.array(sings),
-        line=np.stack([np.asarray(u.task.start, dtype=np.float64), end]))
+        line=np.stack([np.asarray(u.task.start, dtype=np.float64), end]),
+        handed_over=getattr(agent, "handed_over_now", lambda: None)())
 
 
 def summarize(records: Sequence[EpisodeRecord]) -> dict[str, float]:
@@ -157,7 +161,14 @@ def summarize(records: Sequence[EpisodeRecord]) -> dict[str, float]:
         "max_joint_step_ratio": float(max(r.max_joint_step_ratio for r in records)),
         "episode_length": mean("length"),
         "mean_return": mean("episode_return"),
+        **_handover_rate(records),
     }
+
+
+def _handover_rate(records: Sequence[EpisodeRecord]) -> dict[str, float]:
+    """``{"handover_rate": share of the episodes ended on the fallback}`` for an agent that can hand over, else {}."""
+    flags = [r.handed_over for r in records if r.handed_over is not None]
+    return {"handover_rate": float(np.mean(flags))} if flags else {}
 
 
 def run_agents(agents: Sequence, tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = None,

@@ -144,10 +144,11 @@ def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequen
     lines = ["## Every agent on every plant", "",
              (f"Deviation ratios: the agent's mean deviation over `{ORACLE}`'s on the same plant (the tracker that knows "
               f"the plant's sag) and over `{FULL_ORACLE}`'s (the reference that knows everything: sag, lag, delay; "
-              "\"—\" where it did not run)."), "",
+              "\"—\" where it did not run); handed over: the share of a tracker's episodes that ended on its fallback "
+              "(`paper_ik_learned`: the adaptive loop, for a design outside its training or when its check fired)."), "",
              ("| plant | agent | success | mean deviation (mm) | mean largest (mm) | steps | mean dev. / oracle's "
-              "| mean dev. / full oracle's |"),
-             "|---|---|---|---|---|---|---|---|"]
+              "| mean dev. / full oracle's | handed over |"),
+             "|---|---|---|---|---|---|---|---|---|"]
     for plant, agents in results.items():
         oracle = agents.get(ORACLE, {}).get("mean_deviation_mm")
         full = agents.get(FULL_ORACLE, {}).get("mean_deviation_mm")
@@ -155,7 +156,8 @@ def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequen
             ratio = f"{m['mean_deviation_mm'] / oracle:.2f}" if oracle else "—"
             full_ratio = f"{m['mean_deviation_mm'] / full:.2f}" if full else "—"
             lines.append(f"| {plant} | {name} | {m['success_rate']:.4f} | {m['mean_deviation_mm']:.3f} | "
-                         f"{m['max_deviation_mm']:.3f} | {m['episode_length']:.1f} | {ratio} | {full_ratio} |")
+                         f"{m['max_deviation_mm']:.3f} | {m['episode_length']:.1f} | {ratio} | {full_ratio} | "
+                         + (f"{m['handover_rate']:.3f} |" if "handover_rate" in m else "— |"))
     lines += ["", "Plants (their mujoco_options" + (f", each over the env settings' {base}" if base else "") + "): "
               + "; ".join(f"`{name}` {opts or '(the design)'}" for name, opts in options.items()), ""]
     return "\n".join(lines)

@@ -43,3 +43,9 @@ class EnvTracker:
 
     def act(self, obs, env: gym.Env) -> np.ndarray:
         return self.tracker.act_on_env(env)
+
+    def handed_over_now(self) -> bool | None:
+        """Whether the tracker steers its arm by its fallback now (a tracker with a validity check:
+        ``paper_ik_learned``'s ``handing``); None for one that has none."""
+        handing = getattr(self.tracker, "handing", None)
+        return None if handing is None else bool(handing[0])
