@@ -77,11 +77,13 @@ class AdaptationConfig:
             ``ranges`` of design fields, ``designs`` drawn once, ``seed``, ``design_probability``), each with the
             ``plant_distribution``'s plants on top; the module then takes the design as an input. None: ``env``'s
             design only.
-        check_quantile: The validity check's threshold (``paper_ik_learned``'s ``check``) is this quantile of the
-            episodes' largest measured deviation (mean of :data:`~agents.trackers.learned.CHECK_WINDOW` steps) on the
-            training plants, the final estimator driving (:func:`calibrate_check`): about ``1 − check_quantile`` of
-            the training domain's episodes are handed over, and a plant where the module is worse than it ever was
-            there is. In (0, 1].
+        design_input: Whether the module is told the design (with ``design_distribution``; False: the ablation
+            that must infer it from the history alone).
+        check_quantile: The validity check's thresholds (``paper_ik_learned``'s ``check``, one per bin of the
+            module's estimate) are this quantile of the episodes' largest measured deviation (mean of
+            :data:`~agents.trackers.learned.CHECK_WINDOW` steps) on the training plants, the final estimator driving
+            (:func:`calibrate_check`): about ``1 − check_quantile`` of the training domain's episodes are handed over
+            per bin, and a plant where the module is worse than any it believes alike was there is. In (0, 1].
     """
 
     env: dict = field(default_factory=dict)
@@ -99,6 +101,7 @@ class AdaptationConfig:
     torch_threads: int = 2
     check_quantile: float = 0.99
     design_distribution: dict | None = None
+    design_input: bool = True
 
     def __post_init__(self) -> None:
         checks = {"history": (1, 64), "n_envs": (1, 100_000), "rounds": (1, 100), "steps_per_round": (1, 10**6),
@@ -126,6 +129,8 @@ class AdaptationConfig:
             box = DesignDistribution.from_option(self.design_distribution)
         except (TypeError, ValueError) as err:
             raise AdaptationConfigError(f"config key {err}") from None
+        if not isinstance(self.design_input, bool):
+            raise AdaptationConfigError(f"config key design_input = {self.design_input!r} must be true or false")
         if box is not None and self.n_envs < box.designs:
             raise AdaptationConfigError(f"config key n_envs = {self.n_envs} must be >= design_distribution designs = "
                                         f"{box.designs} (every design collects on a sub-env at least)")
@@ -240,7 +245,7 @@ def _collect_on(cfg: AdaptationConfig, env: dict, n: int, round_index: int, inde
         driver = LearnedAdaptiveTracker(params, n, estimator=estimator, check="off")  # its own states, all of them
     driver.reset_from(venv, range(n))
     inputs = SagHistory(n, cfg.history, SagModels(params),
-                        design_vector(params.design()) if cfg.design_distribution else None)
+                        design_vector(params.design()) if cfg.design_distribution and cfg.design_input else None)
     latents = np.array([sag_latent(p) for p in venv.simulation.pool])  # (pool, 2): each plant's (a, b)
     inputs.reset(np.arange(n), venv.commanded_joints)
     xs, ys, deltas, ages, deviation, successes, episodes = [], [], [], [], [], 0, 0
@@ -272,57 +277,70 @@ def _collect_on(cfg: AdaptationConfig, env: dict, n: int, round_index: int, inde
 
 # ============================================================================= the validity check's threshold
 def calibrate_check(cfg: AdaptationConfig, estimator: SagEstimator, progress: bool = True) -> dict:
-    """The threshold of ``paper_ik_learned``'s validity check for ``estimator`` on ``cfg``'s training plants (and
+    """The thresholds of ``paper_ik_learned``'s validity check for ``estimator`` on ``cfg``'s training plants (and
     designs).
 
     The learned tracker (check off) drives every env of :func:`training_envs` for ``steps_per_round`` steps on a
-    stream no round used (seed ``seed + 1000 · rounds``); for every episode the largest mean, over
-    :data:`~agents.trackers.learned.CHECK_WINDOW` steps from step :data:`~agents.trackers.learned.CHECK_AFTER` on,
-    of the tip's distance from the line as the encoders show it (the episodes still running at the end count as far
-    as they came). Returns ``{"threshold_mm": the check_quantile quantile of those peaks, "quantile", "episodes",
+    stream no round used (seed ``seed + 1000 · rounds``). At every step from
+    :data:`~agents.trackers.learned.CHECK_AFTER` on it reads what the check reads: the mean over
+    :data:`~agents.trackers.learned.CHECK_WINDOW` steps of the tip's distance from the line as the encoders show it,
+    and the bin of the module's estimate ``â`` (:data:`~agents.trackers.learned.CHECK_A_EDGES`). Per episode and bin,
+    the largest such distance (the episodes still running at the end count as far as they came). Returns
+    ``{"thresholds_mm": per bin the check_quantile quantile of its episodes' largest (None for a bin no episode
+    visited), "threshold_mm": the same over every bin, "quantile", "episodes", "episodes_per_bin",
     "peak_median_mm", "peak_max_mm"}`` (kept in the estimator's ``meta["check"]``, where the tracker reads it).
     """
     envs = training_envs(cfg)
     shown = Progress("adaptation: calibrating the check", cfg.steps_per_round * len(envs), "steps", enabled=progress)
     peaks = np.concatenate([_episode_peaks(cfg, env, n, index, estimator, shown) for env, n, index in envs])
     shown.close()
-    if not peaks.size:
+    visited = peaks >= 0  # (episodes, bins): -1 where an episode never had its estimate in that bin
+    if not visited.any():
         from agents.trackers.learned import CHECK_AFTER, CHECK_WINDOW
 
         raise AdaptationConfigError(f"steps_per_round = {cfg.steps_per_round} gives no episode past the check's first "
                                     f"{CHECK_AFTER + CHECK_WINDOW - 1} steps: the check cannot be calibrated")
-    return {"threshold_mm": float(np.quantile(peaks, cfg.check_quantile)), "quantile": cfg.check_quantile,
-            "episodes": int(peaks.size), "peak_median_mm": float(np.median(peaks)), "peak_max_mm": float(peaks.max())}
+    overall = peaks.max(axis=1)[visited.any(axis=1)]
+    per_bin = [float(np.quantile(peaks[visited[:, j], j], cfg.check_quantile)) if visited[:, j].any() else None
+               for j in range(peaks.shape[1])]
+    return {"thresholds_mm": per_bin, "threshold_mm": float(np.quantile(overall, cfg.check_quantile)),
+            "quantile": cfg.check_quantile, "episodes": int(overall.size),
+            "episodes_per_bin": visited.sum(axis=0).tolist(), "peak_median_mm": float(np.median(overall)),
+            "peak_max_mm": float(overall.max())}
 
 
 def _episode_peaks(cfg: AdaptationConfig, env: dict, n: int, index: int, estimator: SagEstimator,
                    shown: Progress) -> np.ndarray:
-    """:func:`calibrate_check`'s episode peaks (mm) on one env."""
-    from agents.trackers.learned import CHECK_AFTER, CHECK_WINDOW
+    """:func:`calibrate_check`'s peaks on one env: (episodes, bins) mm, -1 where an episode did not visit a bin."""
+    from agents.trackers.learned import CHECK_A_EDGES, CHECK_AFTER, CHECK_WINDOW, check_bin
 
+    bins = len(CHECK_A_EDGES) - 1
     venv = Sph4StraightPathVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared", **env)
     venv.reset(seed=cfg.seed + 1000 * cfg.rounds + 100_000 * index)
     driver = LearnedAdaptiveTracker(venv.params, n, estimator=estimator, check="off")
     driver.reset_from(venv, range(n))
     window = np.zeros((n, CHECK_WINDOW))
-    age, peak, peaks = np.zeros(n, dtype=np.intp), np.zeros(n), []
+    age, peak, peaks = np.zeros(n, dtype=np.intp), np.full((n, bins), -1.0), []
+    rows = np.arange(n)
     for _ in range(cfg.steps_per_round):
         readings = venv.servo_readings
         window[:, :-1] = window[:, 1:]
         window[:, -1] = driver.measured_deviation(readings[:, 4:])
+        action = driver.act(readings)  # its estimate of this step: what the check would bin by
         counted = age >= CHECK_AFTER + CHECK_WINDOW - 1  # as the tracker's check: the window full after the settling
-        peak = np.where(counted, np.maximum(peak, window.mean(axis=1)), peak)
-        _, _, terminated, truncated, _ = venv.step(driver.act(readings))
+        b = check_bin(driver.latent[:, 0])
+        peak[rows[counted], b[counted]] = np.maximum(peak[rows[counted], b[counted]], window.mean(axis=1)[counted])
+        _, _, terminated, truncated, _ = venv.step(action)
         age += 1
         done = np.flatnonzero(terminated | truncated)
         if len(done):
-            peaks += peak[done][age[done] > CHECK_AFTER + CHECK_WINDOW - 1].tolist()
+            peaks.append(peak[done])
             driver.reset_from(venv, done)
-            age[done], peak[done], window[done] = 0, 0.0, 0.0
+            age[done], peak[done], window[done] = 0, -1.0, 0.0
         shown.update(1)
     venv.close()
-    peaks += peak[age > CHECK_AFTER + CHECK_WINDOW - 1].tolist()  # the episodes still running, as far as they came
-    return np.asarray(peaks, dtype=np.float64)
+    peaks.append(peak)  # the episodes still running, as far as they came
+    return np.concatenate(peaks)
 
 
 # ============================================================================= fitting
@@ -423,9 +441,11 @@ def train_adaptation(cfg: AdaptationConfig, out: str | Path, *, force: bool = Fa
         estimator.meta["check"] = calibrate_check(cfg, estimator, progress)
         if progress:
             check = estimator.meta["check"]
-            print(f"adaptation: validity check threshold {check['threshold_mm']:.3f} mm (the {cfg.check_quantile} "
-                  f"quantile of {check['episodes']} training episodes' largest measured deviation; median "
-                  f"{check['peak_median_mm']:.3f}, largest {check['peak_max_mm']:.3f})", flush=True)
+            shown = ", ".join("-" if t is None else f"{t:.2f}" for t in check["thresholds_mm"])
+            print(f"adaptation: validity check thresholds per bin of the estimate a: [{shown}] mm (the "
+                  f"{cfg.check_quantile} quantile of {check['episodes']} training episodes' largest measured deviation; "
+                  f"over all {check['threshold_mm']:.3f}, median {check['peak_median_mm']:.3f}, largest "
+                  f"{check['peak_max_mm']:.3f})", flush=True)
     estimator.save(out / "estimator.npz")
     summary = {"rounds": rows, "check": estimator.meta["check"], "wall_seconds_this_run": time.perf_counter() - started,
                "estimator": str(out / "estimator.npz"), "history": cfg.history}

@@ -23,7 +23,15 @@ from agents.adaptation import (
 from agents.evaluation.episodes import run_episode, summarize
 from agents.evaluation.tasks import PAPER_CASES
 from agents.trackers.adapter import EnvTracker
-from agents.trackers.learned import DEFAULT_ESTIMATOR, FEATURES, LATENT, LearnedAdaptiveTracker, SagEstimator
+from agents.trackers.learned import (
+    CHECK_A_EDGES,
+    DEFAULT_ESTIMATOR,
+    FEATURES,
+    LATENT,
+    LearnedAdaptiveTracker,
+    SagEstimator,
+    check_bin,
+)
 from agents.trackers.sag import SagModels, sag_latent
 from sph4_env.backends import make_backend
 from sph4_env.files import OutputError
@@ -171,8 +179,13 @@ def test_a_short_adaptation_run_saves_each_round_and_resumes_to_the_same_estimat
     check = whole["check"]
     assert check["threshold_mm"] > 0 and check["quantile"] == cfg.check_quantile and check["episodes"] >= cfg.n_envs
     assert check["threshold_mm"] <= check["peak_max_mm"]
+    assert len(check["thresholds_mm"]) == len(CHECK_A_EDGES) - 1 == len(check["episodes_per_bin"])
+    assert all((t is None) == (k == 0) for t, k in zip(check["thresholds_mm"], check["episodes_per_bin"]))
     tracker = LearnedAdaptiveTracker(EnvParams(backend="mujoco"), estimator=tmp_path / "whole" / "estimator.npz")
     assert tracker.check_threshold_mm == check["threshold_mm"]
+    assert tracker.check_thresholds_mm.tolist() == [check["threshold_mm"] if t is None else t
+                                                    for t in check["thresholds_mm"]]
+    np.testing.assert_array_equal(check_bin(np.array([0.2, 1.0, 1.2, 50.0])), [0, 3, 3, len(CHECK_A_EDGES) - 2])
     with pytest.raises(OutputError, match="already holds"):
         train_adaptation(cfg, tmp_path / "whole", progress=False)
 

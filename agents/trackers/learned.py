@@ -19,11 +19,28 @@ knows, over plants drawn from a distribution and the states the tracker visits (
 Inference is numpy (the weights are a ``.npz``; no torch at run time). On the analytic backend there is no sag:
 it is ``paper_ik``.
 
-The estimator knows the design it was trained for (its training config, in the file): an env whose design differs
-(:meth:`~sph4_env.params.EnvParams.design`: servos tuned for another lag, other part masses, another timestep —
-what a controller knows of its arm) is outside what it learned, so the tracker does not extrapolate there in
-silence: it warns and steers as ``paper_ik_adaptive`` does (``outside_design="adaptive"``, the default), or refuses
-(``outside_design="refuse"``).
+The estimator knows the designs it was trained for (its training config, in the file): one design, or a box of
+them (:mod:`agents.trackers.design_domain`: servos tuned for another lag, other part masses, another force margin,
+the timestep that goes with the lag), in which case the design is its input beside the history
+(:func:`~agents.trackers.design_domain.design_vector`). An env whose design lies outside
+(:meth:`~sph4_env.params.EnvParams.design`, :meth:`SagEstimator.outside`) is outside what it learned, so the tracker
+does not extrapolate there in silence: it warns and steers as ``paper_ik_adaptive`` does
+(``outside_design="adaptive"``, the default), or refuses (``outside_design="refuse"``).
+
+*It knows where it stands.* A plant outside the training plants (another delay, a payload never seen) can still
+make the module wrong, and then the tip leaves the line. So ``paper_ik_adaptive``'s estimator runs beside the module
+from every episode's start, and the tracker watches the tip the encoders show (the forward kinematics of the joints
+read, what a controller has): once its distance from the line, averaged over :data:`CHECK_WINDOW` steps from step
+:data:`CHECK_AFTER` on, exceeds a threshold, the rest of the episode is steered by the adaptive loop's estimate
+(warm: made from the same steps). The threshold is calibrated where the module was trained
+(:func:`agents.adaptation.calibrate_check`: a high quantile of the training episodes' largest such distance, kept in
+the estimator file), and it depends on what the module believes: one threshold per bin of its estimate ``â``
+(:data:`CHECK_A_EDGES`), since a plant that sags much deviates more than one that sags little, whoever steers. A
+module that believes its plant is light and stiff while the tip leaves the line by more than such plants ever did
+in training is then caught, where a single threshold, set by the training domain's heaviest and slowest corners,
+would let it be.
+:attr:`LearnedAdaptiveTracker.handing` says which arms are handed over, :attr:`LearnedAdaptiveTracker.handover_rate`
+how often it happened; ``check="off"`` lets the module steer whatever it sees (DAgger's collection, the ablation).
 
 Units: joints [rad, mm, rad, mm]; ``a`` a factor, ``b`` kg.
 """
@@ -31,6 +48,7 @@ Units: joints [rad, mm, rad, mm]; ``a`` a factor, ``b`` kg.
 from __future__ import annotations
 
 import json
+import math
 import os
 import warnings
 import zipfile
@@ -55,8 +73,8 @@ from .design_domain import DesignDistribution, design_vector, slowest_lag_fracti
 from .paper_ik import closed_loop_tracker
 from .sag import SagModels
 
-__all__ = ["CHECKS", "CHECK_AFTER", "CHECK_WINDOW", "DEFAULT_ESTIMATOR", "FEATURES", "LATENT", "OUTSIDE_DESIGN", "EstimatorError", "LearnedAdaptiveTracker",
-           "SagEstimator", "SagHistory"]
+__all__ = ["CHECKS", "CHECK_AFTER", "CHECK_A_EDGES", "CHECK_WINDOW", "DEFAULT_ESTIMATOR", "FEATURES", "LATENT",
+           "OUTSIDE_DESIGN", "EstimatorError", "LearnedAdaptiveTracker", "SagEstimator", "SagHistory", "check_bin"]
 
 #: The shipped estimator (``models/adaptation_mujoco/``), the tracker's default.
 DEFAULT_ESTIMATOR = models_dir() / "adaptation_mujoco" / "estimator.npz"
@@ -71,6 +89,9 @@ CHECKS = ("measured", "off")
 #: Steps over which the check averages the measured deviation, and the steps of an episode before it counts (the
 #: arm starts at rest on its targets and sags into its load first).
 CHECK_WINDOW, CHECK_AFTER = 5, 6
+#: The check's threshold depends on what the module believes of its plant: the bins of its estimate ``â`` (the
+#: factor on the design's sag) that the calibration gives a threshold each (√2 apart around the design's 1).
+CHECK_A_EDGES = (0.0, 0.5, 0.71, 1.0, 1.41, 2.0, 2.83, 4.0, 5.66, 8.0, 11.3, math.inf)
 
 
 class EstimatorError(UserError, ValueError):
@@ -241,8 +262,9 @@ class LearnedAdaptiveTracker(Tracker):
             the adaptive loop when the tip the encoders show leaves the line by more than ``check_threshold_mm``
             (mean of the last :data:`CHECK_WINDOW` steps); ``"off"``: never (the module steers whatever it sees:
             DAgger's collection, the ablation).
-        check_threshold_mm: The check's threshold, mm (> 0); default the estimator's calibration (its file's
-            ``meta["check"]``), or the env's success tolerance for a file that has none.
+        check_threshold_mm: The check's threshold, mm (> 0), the same whatever the module believes; default the
+            estimator's calibration (its file's ``meta["check"]``: a threshold per bin of the estimate ``â``,
+            :data:`CHECK_A_EDGES`), or the env's success tolerance for a file that has none.
         clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
 
     Attributes:
@@ -298,9 +320,16 @@ class LearnedAdaptiveTracker(Tracker):
                 raise EstimatorError(f"the estimator takes {self.estimator.design_inputs} design inputs; this package "
                                      f"gives {design.size}: train it again (sph4-train-adaptation)")
             self.inputs = SagHistory(self.num_envs, self.estimator.history, self.sag, design)
-            calibrated = (self.estimator.meta.get("check") or {}).get("threshold_mm")
+            calibration = self.estimator.meta.get("check") or {}
+            calibrated = calibration.get("threshold_mm")
             self.check_threshold_mm = float(check_threshold_mm if check_threshold_mm is not None
                                             else calibrated if calibrated is not None else params.success_tolerance)
+            #: The threshold per bin of the estimate â (:data:`CHECK_A_EDGES`), mm: the calibration's, where it gives
+            #: one per bin and no threshold is passed; else :attr:`check_threshold_mm` in every bin.
+            per_bin = calibration.get("thresholds_mm") if check_threshold_mm is None else None
+            self.check_thresholds_mm = np.array(
+                [self.check_threshold_mm if t is None else float(t) for t in per_bin] if per_bin
+                else [self.check_threshold_mm] * (len(CHECK_A_EDGES) - 1))
         #: (N, 2): the plants' (a, b) as last inferred (the design's (1, 0) before the first step).
         self.latent = np.tile([1.0, 0.0], (self.num_envs, 1))
         self._age = np.zeros(self.num_envs, dtype=np.intp)  # steps since the arm's task began
@@ -371,12 +400,14 @@ class LearnedAdaptiveTracker(Tracker):
         return np.linalg.norm(offset - along[:, None] * self._axis, axis=1)
 
     def _check(self, q: np.ndarray) -> None:
-        """Hand over the arms whose tip, as measured, has left the line by more than the threshold over the last
-        :data:`CHECK_WINDOW` steps, once the servos have settled into their load (:data:`CHECK_AFTER` steps)."""
+        """Hand over the arms whose tip, as measured, has left the line by more than the threshold of their estimate's
+        bin over the last :data:`CHECK_WINDOW` steps, once the servos have settled into their load
+        (:data:`CHECK_AFTER` steps)."""
         self._measured[:, :-1] = self._measured[:, 1:]
         self._measured[:, -1] = self.measured_deviation(q)
         ready = self._age >= CHECK_AFTER + CHECK_WINDOW
-        fired = ready & ~self.handing & (self._measured.mean(axis=1) > self.check_threshold_mm)
+        threshold = self.check_thresholds_mm[check_bin(self.latent[:, 0])]
+        fired = ready & ~self.handing & (self._measured.mean(axis=1) > threshold)
         if fired.any():
             self.handing |= fired
             self.handovers += int(fired.sum())
@@ -394,6 +425,12 @@ class LearnedAdaptiveTracker(Tracker):
         if self.check == "measured":
             self._check(readings[:, 4:])
         return self.law.act(np.where(self.handing[:, None], adaptive, own))
+
+
+def check_bin(a: np.ndarray) -> np.ndarray:
+    """The bin (N,) ints of :data:`CHECK_A_EDGES` of the estimates ``a`` (N,)."""
+    return np.clip(np.searchsorted(CHECK_A_EDGES, np.asarray(a, dtype=np.float64), side="right") - 1, 0,
+                   len(CHECK_A_EDGES) - 2)
 
 
 def _design_difference(trained: Mapping | None, design: Mapping) -> str:

@@ -122,6 +122,10 @@ class MPCTracker(Tracker):
         ramp: Control steps over which the motion's speed rises from rest to ``pace`` (>= 1; 1: no ramp).
         horizon: Control steps the MPC looks ahead, >= 1.
         smoothing: Weight of the commands' step-to-step change, mm² per (action fraction)², >= 0.
+        deviation_weight: Weight of the tip's distance from the line (mm²), > 0.
+        progress_weight: Weight of the tip's progress along the line against the reference's (mm²), >= 0.
+        joint_weight: Weight of the joints' distance from the reference (mm², the revolute joints through the
+            lever), > 0.
         max_steps: Steps of the exact motion at most (it ends at the goal before, on any trackable task).
         clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s (the exact motion's law).
 
@@ -160,7 +164,6 @@ class MPCTracker(Tracker):
         speeds = np.asarray(params.joint_speeds)
         self._motion_laws = [closed_loop_tracker(params.replace(joint_speeds=tuple(speeds * self.pace * min(
             1.0, (i + 1) / self.ramp))), 1, clik_options, **options) for i in range(self.ramp)]
-        self._step = np.asarray(params.step_size)
         self.reference: list[np.ndarray] = [np.zeros((1, N_JOINTS)) for _ in range(self.num_envs)]
         self._plan = np.zeros((self.num_envs, self.horizon, N_JOINTS))
         self._last = np.zeros((self.num_envs, N_JOINTS))
@@ -169,7 +172,7 @@ class MPCTracker(Tracker):
         self._start, self._axis = np.zeros((self.num_envs, 3)), np.zeros((self.num_envs, 3))  # the segments, mm
         weight = np.where(REVOLUTE, LEVER_MM, 1.0)
         self._weight = np.tile(weight, self.horizon)  # (4H,)
-        self._scratch: dict[int, mujoco.MjData] = {}  # a rollout MjData per plant model
+        self._scratch: dict[int, tuple[mujoco.MjModel, mujoco.MjData]] = {}  # a rollout MjData per plant model
         to_si = 1.0 / _FROM_SI
         self._stops = (np.where(self.arm.limited_mask, self.arm.lower_array, -np.inf) * to_si,
                        np.where(self.arm.limited_mask, self.arm.upper_array, np.inf) * to_si)
@@ -284,9 +287,10 @@ class MPCTracker(Tracker):
         the same of the tip, (3H,) mm and (3H, 4H); those commands (H, 4); and the bounds (2, 4H) of commands
         that keep the targets inside the stops, given the nominal's earlier commands."""
         model = backend.model
-        scratch = self._scratch.get(id(model))
-        if scratch is None:
-            scratch = self._scratch[id(model)] = mujoco.MjData(model)
+        kept = self._scratch.get(id(model))
+        if kept is None or kept[0] is not model:  # (an id is reused once its model is gone)
+            kept = self._scratch[id(model)] = (model, mujoco.MjData(model))
+        scratch = kept[1]
         state = np.empty(mujoco.mj_stateSize(model, _STATE))
         mujoco.mj_getState(model, data, state, _STATE)
         h_n, scale, skip = self.horizon, backend.ctrl_scale, backend.frame_skip
