@@ -102,3 +102,16 @@ def test_the_tracker_takes_a_design_inside_its_box_and_hands_over_one_outside():
     assert outside.handed_over is not None
     with pytest.raises(EstimatorError, match="servo_lag 0.1"):
         LearnedAdaptiveTracker(params, estimator=est, outside_design="refuse")
+
+
+def test_the_shipped_designs_module_knows_its_box_and_its_check():
+    from agents.trackers.learned import CHECK_A_EDGES, DEFAULT_DESIGNS_ESTIMATOR, DEFAULT_ESTIMATOR
+
+    box_module, specialist = SagEstimator.load(DEFAULT_DESIGNS_ESTIMATOR), SagEstimator.load(DEFAULT_ESTIMATOR)
+    assert box_module.design_inputs == 7 and specialist.design_inputs == 0
+    assert box_module.trained_designs().ranges["servo_lag"] == (0.0125, 0.0625) and specialist.trained_designs() is None
+    for module in (box_module, specialist):
+        thresholds = module.meta["check"]["thresholds_mm"]
+        assert len(thresholds) == len(CHECK_A_EDGES) - 1 and all(t is None or t > 0 for t in thresholds)
+    assert box_module.outside(_design(servo_lag=0.05, turret_mass=3.0)) == ""
+    assert specialist.outside(_design(servo_lag=0.05)) == "servo_lag 0.05 (trained: 0.025)"

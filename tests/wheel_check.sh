@@ -36,7 +36,8 @@ import sys, tarfile, zipfile
 names = zipfile.ZipFile(sys.argv[1]).namelist()
 need = ["agents/configs/ppo.yaml", "agents/configs/ppo_mujoco.yaml", "agents/configs/sweeps/singular_weight.yaml",
         "agents/configs/adaptation/mujoco.yaml", "agents/configs/plants/evaluation.yaml",
-        "agents/configs/plants/designs.yaml",
+        "agents/configs/plants/designs.yaml", "agents/configs/adaptation/mujoco_designs.yaml",
+        "agents/models/adaptation_mujoco_designs/estimator.npz",
         "agents/models/ppo_analytic/ppo_analytic.zip", "agents/models/ppo_analytic/vecnormalize.pkl",
         "agents/models/ppo_mujoco/ppo_mujoco.zip", "agents/models/adaptation_mujoco/estimator.npz",
         "agents/commands/train.py", "sph4_env/data/singular_catalogue.json", "sph4_env/data/envelope_7dof.json"]

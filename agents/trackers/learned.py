@@ -73,11 +73,16 @@ from .design_domain import DesignDistribution, design_vector, slowest_lag_fracti
 from .paper_ik import closed_loop_tracker
 from .sag import SagModels
 
-__all__ = ["CHECKS", "CHECK_AFTER", "CHECK_A_EDGES", "CHECK_WINDOW", "DEFAULT_ESTIMATOR", "FEATURES", "LATENT",
+__all__ = ["CHECKS", "CHECK_AFTER", "CHECK_A_EDGES", "CHECK_WINDOW", "DEFAULT_DESIGNS_ESTIMATOR", "DEFAULT_ESTIMATOR",
+           "DEFAULT_ESTIMATORS", "FEATURES", "LATENT",
            "OUTSIDE_DESIGN", "EstimatorError", "LearnedAdaptiveTracker", "SagEstimator", "SagHistory", "check_bin"]
 
-#: The shipped estimator (``models/adaptation_mujoco/``), the tracker's default.
+#: The shipped estimators: the default design's specialist (``models/adaptation_mujoco/``) and the module trained
+#: over a box of designs (``models/adaptation_mujoco_designs/``); the tracker takes the first whose designs hold
+#: the env's.
 DEFAULT_ESTIMATOR = models_dir() / "adaptation_mujoco" / "estimator.npz"
+DEFAULT_DESIGNS_ESTIMATOR = models_dir() / "adaptation_mujoco_designs" / "estimator.npz"
+DEFAULT_ESTIMATORS = (DEFAULT_ESTIMATOR, DEFAULT_DESIGNS_ESTIMATOR)
 #: Inputs per step of history.
 FEATURES = 18
 #: The estimator's outputs: the plant's (a, b).
@@ -255,7 +260,9 @@ class LearnedAdaptiveTracker(Tracker):
         params: The env's :class:`~sph4_env.params.EnvParams` (its ``mujoco_options`` less their plant fields are
             the design).
         num_envs: N.
-        estimator: A :class:`SagEstimator`, or the path of one (default: :data:`DEFAULT_ESTIMATOR`).
+        estimator: A :class:`SagEstimator` or the path of one, or several: the first whose trained designs hold the
+            env's is used (default: :data:`DEFAULT_ESTIMATORS`, the default design's specialist, then the module
+            trained over a box of designs).
         outside_design: On a design other than the one the estimator was trained for: ``"adaptive"`` (warn, and steer
             as ``paper_ik_adaptive`` does: :attr:`handed_over`) or ``"refuse"`` (:class:`EstimatorError`).
         check: ``"measured"`` (the default): the validity check of the module docstring hands an episode over to
@@ -300,9 +307,8 @@ class LearnedAdaptiveTracker(Tracker):
         self.handing = np.zeros(self.num_envs, dtype=bool)
         self.episodes = self.handovers = 0
         if self.dynamic:
-            self.estimator = (estimator if isinstance(estimator, SagEstimator)
-                              else SagEstimator.load(DEFAULT_ESTIMATOR if estimator is None else estimator))
-            outside = self.estimator.outside(params.design())
+            self.estimator, outside = _choose_estimator(DEFAULT_ESTIMATORS if estimator is None else estimator,
+                                                        params.design())
             # the adaptive loop runs beside the module from every episode's start, so that a hand-over mid-episode
             # finds it warm (its estimate made from the same steps)
             self.fallback = AdaptiveTracker(params, self.num_envs, clik_options=clik_options, **options)
@@ -425,6 +431,20 @@ class LearnedAdaptiveTracker(Tracker):
         if self.check == "measured":
             self._check(readings[:, 4:])
         return self.law.act(np.where(self.handing[:, None], adaptive, own))
+
+
+def _choose_estimator(given, design: Mapping) -> tuple[SagEstimator, str]:
+    """The first of ``given`` (an estimator, a path, or a sequence of them) whose trained designs hold ``design``,
+    and ``""``; or, if none does, the last and where the design lies outside it."""
+    candidates = [given] if isinstance(given, (SagEstimator, str, os.PathLike)) else list(given)
+    if not candidates:
+        raise EstimatorError("no sag estimator given")
+    for candidate in candidates:
+        estimator = candidate if isinstance(candidate, SagEstimator) else SagEstimator.load(candidate)
+        outside = estimator.outside(design)
+        if not outside:
+            return estimator, ""
+    return estimator, outside
 
 
 def check_bin(a: np.ndarray) -> np.ndarray:

@@ -38,3 +38,5 @@ validation_fraction: 0.1
 seed: 0
 torch_threads: 2
 check_quantile: 0.99              # the validity check's threshold: this quantile of the training episodes' largest measured deviation
+design_distribution: null         # this design only (configs/adaptation/mujoco_designs.yaml trains over a box of designs)
+design_input: true                # with a design_distribution: the module is told the design
