@@ -33,6 +33,7 @@ from agents.trackers import EnvTracker
 from agents.trackers.learned import (
     DEFAULT_DESIGNS_ESTIMATOR,
     DEFAULT_ESTIMATOR,
+    SHIPPED_ESTIMATORS,
     EstimatorError,
     LearnedAdaptiveTracker,
     SagEstimator,
@@ -366,25 +367,28 @@ def test_a_broken_estimator_given_to_a_command_is_one_line(broken_estimators, wo
 
 def test_outside_the_design_it_was_trained_for_the_learned_tracker_hands_over_to_the_adaptive_loop():
     """Servos re-tuned for four times the lag (a design field a controller knows): neither shipped estimator saw that
-    design (the specialist knows the default one, the other a box of designs up to 2.5x the lag), so the tracker
-    says so and steers exactly as paper_ik_adaptive (its actions, step by step); on the default design the
-    specialist, on a design inside the box the box's module, and on plants off either (a plant is what they infer),
-    in silence."""
+    design (the specialist, the default, knows the default one; the opt-in other a box of designs up to 2.5x the
+    lag), so the tracker says so and steers exactly as paper_ik_adaptive (its actions, step by step); on the default
+    design the specialist, on a design inside the box the box's module (when offered), and on plants off either (a
+    plant is what they infer), in silence."""
     params = EnvParams(backend="mujoco", mujoco_options={"servo_lag": 0.1})
     with pytest.warns(UserWarning, match=r"trained for another design than this env's \(servo_lag 0.1 \(trained: "
                                          r"0.0125-0.0625\)\): it would extrapolate, so it steers as paper_ik_adaptive "
                                          r"does"):
-        learned = LearnedAdaptiveTracker(params)
+        learned = LearnedAdaptiveTracker(params, estimator=SHIPPED_ESTIMATORS)
     assert learned.handed_over is not None
+    with pytest.warns(UserWarning, match=r"\(servo_lag 0.05 \(trained: 0.025\)\)"):  # the default: the specialist
+        assert LearnedAdaptiveTracker(EnvParams(backend="mujoco", mujoco_options={"servo_lag": 0.05})).handed_over
     with pytest.raises(EstimatorError, match="servo_lag 0.1 .*pass outside_design='adaptive'"):
-        LearnedAdaptiveTracker(params, outside_design="refuse")
+        LearnedAdaptiveTracker(params, estimator=SHIPPED_ESTIMATORS, outside_design="refuse")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         for options, file in (({}, DEFAULT_ESTIMATOR),
                               ({"plant_mass_scale": 1.8, "payload_mass": 0.2, "plant_lag_scale": 1.5}, DEFAULT_ESTIMATOR),
                               ({"servo_lag": 0.05, "rod_mass": 0.4}, DEFAULT_DESIGNS_ESTIMATOR),
                               ({"servo_lag": 0.015, "timestep": 0.005, "plant_mass_scale": 1.5}, DEFAULT_DESIGNS_ESTIMATOR)):
-            tracker = LearnedAdaptiveTracker(EnvParams(backend="mujoco", mujoco_options=options))
+            tracker = LearnedAdaptiveTracker(EnvParams(backend="mujoco", mujoco_options=options),
+                                             estimator=SHIPPED_ESTIMATORS)
             assert tracker.handed_over is None
             assert tracker.estimator.meta == SagEstimator.load(file).meta  # the one whose designs hold the env's
     env = gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options={"servo_lag": 0.1})

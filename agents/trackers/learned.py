@@ -38,7 +38,9 @@ the estimator file), and it depends on what the module believes: one threshold p
 (:data:`CHECK_A_EDGES`), since a plant that sags much deviates more than one that sags little, whoever steers. A
 module that believes its plant is light and stiff while the tip leaves the line by more than such plants ever did
 in training is then caught, where a single threshold, set by the training domain's heaviest and slowest corners,
-would let it be.
+would let it be. And where the loop stands still (it believes the arm has arrived) for :data:`STALL_STEPS` steps
+while the measured tip is farther from the goal than the success tolerance, the module's sag estimate is wrong
+along the line, which the distance from the line does not show: that too hands the episode over.
 :attr:`LearnedAdaptiveTracker.handing` says which arms are handed over, :attr:`LearnedAdaptiveTracker.handover_rate`
 how often it happened; ``check="off"`` lets the module steer whatever it sees (DAgger's collection, the ablation).
 
@@ -74,15 +76,19 @@ from .paper_ik import closed_loop_tracker
 from .sag import SagModels
 
 __all__ = ["CHECKS", "CHECK_AFTER", "CHECK_A_EDGES", "CHECK_WINDOW", "DEFAULT_DESIGNS_ESTIMATOR", "DEFAULT_ESTIMATOR",
-           "DEFAULT_ESTIMATORS", "FEATURES", "LATENT",
-           "OUTSIDE_DESIGN", "EstimatorError", "LearnedAdaptiveTracker", "SagEstimator", "SagHistory", "check_bin"]
+           "DEFAULT_ESTIMATORS", "FEATURES", "LATENT", "OUTSIDE_DESIGN", "SHIPPED_ESTIMATORS", "STALL_STEPS", "STILL",
+           "EstimatorError",
+           "LearnedAdaptiveTracker", "SagEstimator", "SagHistory", "check_bin"]
 
-#: The shipped estimators: the default design's specialist (``models/adaptation_mujoco/``) and the module trained
-#: over a box of designs (``models/adaptation_mujoco_designs/``); the tracker takes the first whose designs hold
-#: the env's.
+#: The shipped estimators: the default design's specialist (``models/adaptation_mujoco/``), the tracker's default,
+#: and the module trained over a box of designs (``models/adaptation_mujoco_designs/``), opt-in
+#: (``estimator=SHIPPED_ESTIMATORS``: the first whose designs hold the env's). Not the default because, measured on
+#: ``configs/plants/designs.yaml``, it is less precise than the adaptive loop on fast-servo designs
+#: (``models/adaptation_mujoco_designs/README.md``), and the adaptive loop is what the specialist hands over to.
 DEFAULT_ESTIMATOR = models_dir() / "adaptation_mujoco" / "estimator.npz"
 DEFAULT_DESIGNS_ESTIMATOR = models_dir() / "adaptation_mujoco_designs" / "estimator.npz"
-DEFAULT_ESTIMATORS = (DEFAULT_ESTIMATOR, DEFAULT_DESIGNS_ESTIMATOR)
+DEFAULT_ESTIMATORS = (DEFAULT_ESTIMATOR,)
+SHIPPED_ESTIMATORS = (DEFAULT_ESTIMATOR, DEFAULT_DESIGNS_ESTIMATOR)
 #: Inputs per step of history.
 FEATURES = 18
 #: The estimator's outputs: the plant's (a, b).
@@ -94,6 +100,9 @@ CHECKS = ("measured", "off")
 #: Steps over which the check averages the measured deviation, and the steps of an episode before it counts (the
 #: arm starts at rest on its targets and sags into its load first).
 CHECK_WINDOW, CHECK_AFTER = 5, 6
+#: Steps the loop may stand still (every action below :data:`STILL`) short of the goal, as measured, before the check
+#: hands over: the module believes the arm has arrived where the encoders say it has not.
+STALL_STEPS, STILL = 3, 1e-3
 #: The check's threshold depends on what the module believes of its plant: the bins of its estimate ``â`` (the
 #: factor on the design's sag) that the calibration gives a threshold each (√2 apart around the design's 1).
 CHECK_A_EDGES = (0.0, 0.5, 0.71, 1.0, 1.41, 2.0, 2.83, 4.0, 5.66, 8.0, 11.3, math.inf)
@@ -261,8 +270,8 @@ class LearnedAdaptiveTracker(Tracker):
             the design).
         num_envs: N.
         estimator: A :class:`SagEstimator` or the path of one, or several: the first whose trained designs hold the
-            env's is used (default: :data:`DEFAULT_ESTIMATORS`, the default design's specialist, then the module
-            trained over a box of designs).
+            env's is used (default: :data:`DEFAULT_ESTIMATORS`, the default design's specialist;
+            :data:`SHIPPED_ESTIMATORS` adds the module trained over a box of designs).
         outside_design: On a design other than the one the estimator was trained for: ``"adaptive"`` (warn, and steer
             as ``paper_ik_adaptive`` does: :attr:`handed_over`) or ``"refuse"`` (:class:`EstimatorError`).
         check: ``"measured"`` (the default): the validity check of the module docstring hands an episode over to
@@ -341,6 +350,9 @@ class LearnedAdaptiveTracker(Tracker):
         self._age = np.zeros(self.num_envs, dtype=np.intp)  # steps since the arm's task began
         self._measured = np.zeros((self.num_envs, CHECK_WINDOW))  # the last steps' measured deviations, mm
         self._start, self._axis = np.zeros((self.num_envs, 3)), np.zeros((self.num_envs, 3))
+        self._goal = np.zeros((self.num_envs, 3))
+        self._still = np.zeros(self.num_envs, dtype=np.intp)  # steps the loop has stood still, in a row
+        self.tolerance = params.success_tolerance
 
     @property
     def handover_rate(self) -> float:
@@ -364,6 +376,8 @@ class LearnedAdaptiveTracker(Tracker):
             self.inputs.reset(idx, q0)
             start, end = forward(q0, spec=self.arm), forward(q_goal, spec=self.arm)
             self._start[idx], self._axis[idx] = start, (end - start) / np.linalg.norm(end - start, axis=1, keepdims=True)
+            self._goal[idx] = end
+            self._still[idx] = 0
         self.latent[idx] = [1.0, 0.0]
         self._age[idx] = 0
         self._measured[idx] = 0.0
@@ -405,6 +419,17 @@ class LearnedAdaptiveTracker(Tracker):
         along = np.einsum("ni,ni->n", offset, self._axis)
         return np.linalg.norm(offset - along[:, None] * self._axis, axis=1)
 
+    def _stalled(self, q: np.ndarray, action: np.ndarray) -> None:
+        """Hand over the arms whose loop has stood still for :data:`STALL_STEPS` steps while the tip the encoders show
+        is farther from the goal than the success tolerance: the module's settled joints say the arm is there, the
+        measurement says it is not (a sag estimate wrong along the line, which the distance from it does not show)."""
+        self._still = np.where(np.abs(action).max(axis=1) < STILL, self._still + 1, 0)
+        short = np.linalg.norm(forward(q, spec=self.arm) - self._goal, axis=1) > self.tolerance
+        fired = (self._still >= STALL_STEPS) & short & ~self.handing
+        if fired.any():
+            self.handing |= fired
+            self.handovers += int(fired.sum())
+
     def _check(self, q: np.ndarray) -> None:
         """Hand over the arms whose tip, as measured, has left the line by more than the threshold of their estimate's
         bin over the last :data:`CHECK_WINDOW` steps, once the servos have settled into their load
@@ -430,7 +455,12 @@ class LearnedAdaptiveTracker(Tracker):
         adaptive = self.fallback.observe(readings)
         if self.check == "measured":
             self._check(readings[:, 4:])
-        return self.law.act(np.where(self.handing[:, None], adaptive, own))
+        action = self.law.act(np.where(self.handing[:, None], adaptive, own))
+        if self.check == "measured" and not self.handing.all():
+            self._stalled(readings[:, 4:], action)
+            if self.handing.any():  # handed over just now: this step's action is the adaptive loop's already
+                action = self.law.act(np.where(self.handing[:, None], adaptive, own))
+        return action
 
 
 def _choose_estimator(given, design: Mapping) -> tuple[SagEstimator, str]:
