@@ -149,6 +149,18 @@ def test_the_check_hands_a_silently_wrong_module_over_and_not_a_right_one():
         EnvTracker("paper_ik_learned", check_threshold_mm=-1.0)
 
 
+def test_the_check_hands_over_a_loop_that_stands_still_short_of_the_goal():
+    """A module that believes the plant is the design (what it would say of a plant it cannot tell apart) steers the
+    heavier, slower PLANT by the design's sag, stands still short of the goal and fails; the check, with its
+    distance threshold out of the way, sees the loop stand still while the measured tip is not at the goal and hands
+    the episode to the adaptive loop, which arrives."""
+    env = gym.make("Sph4StraightPath-v0", backend="mujoco", mujoco_options=PLANT)
+    unchecked = EnvTracker("paper_ik_learned", estimator=_constant_estimator([1.0, 0.0]), check="off")
+    checked = EnvTracker("paper_ik_learned", estimator=_constant_estimator([1.0, 0.0]), check_threshold_mm=1000.0)
+    assert not _episode(env, unchecked)[0]
+    assert _episode(env, checked)[0] and checked.tracker.handovers == 1
+
+
 def test_the_learned_tracker_is_paper_ik_on_the_analytic_backend():
     assert_same_actions(gym.make("Sph4StraightPath-v0"), EnvTracker("paper_ik_learned"), EnvTracker("paper_ik"),
                         _case(), 10)
