@@ -83,7 +83,7 @@ class AdaptationConfig:
             module's estimate) are this quantile of the episodes' largest measured deviation (mean of
             :data:`~agents.trackers.learned.CHECK_WINDOW` steps) on the training plants, the final estimator driving
             (:func:`calibrate_check`): about ``1 − check_quantile`` of the training domain's episodes are handed over
-            per bin, and a plant where the module is worse than any it believes alike was there is. In (0, 1].
+            per bin, and one where the module does worse than on any training plant it took for alike is. In (0, 1].
     """
 
     env: dict = field(default_factory=dict)

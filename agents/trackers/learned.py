@@ -77,8 +77,7 @@ from .sag import SagModels
 
 __all__ = ["CHECKS", "CHECK_AFTER", "CHECK_A_EDGES", "CHECK_WINDOW", "DEFAULT_DESIGNS_ESTIMATOR", "DEFAULT_ESTIMATOR",
            "DEFAULT_ESTIMATORS", "FEATURES", "LATENT", "OUTSIDE_DESIGN", "SHIPPED_ESTIMATORS", "STALL_STEPS", "STILL",
-           "EstimatorError",
-           "LearnedAdaptiveTracker", "SagEstimator", "SagHistory", "check_bin"]
+           "EstimatorError", "LearnedAdaptiveTracker", "SagEstimator", "SagHistory", "check_bin"]
 
 #: The shipped estimators: the default design's specialist (``models/adaptation_mujoco/``), the tracker's default,
 #: and the module trained over a box of designs (``models/adaptation_mujoco_designs/``), opt-in
@@ -275,9 +274,9 @@ class LearnedAdaptiveTracker(Tracker):
         outside_design: On a design other than the one the estimator was trained for: ``"adaptive"`` (warn, and steer
             as ``paper_ik_adaptive`` does: :attr:`handed_over`) or ``"refuse"`` (:class:`EstimatorError`).
         check: ``"measured"`` (the default): the validity check of the module docstring hands an episode over to
-            the adaptive loop when the tip the encoders show leaves the line by more than ``check_threshold_mm``
-            (mean of the last :data:`CHECK_WINDOW` steps); ``"off"``: never (the module steers whatever it sees:
-            DAgger's collection, the ablation).
+            the adaptive loop when the tip the encoders show leaves the line by more than the threshold (mean of the
+            last :data:`CHECK_WINDOW` steps), or when the loop stands still short of the goal as measured;
+            ``"off"``: never (the module steers whatever it sees: DAgger's collection, the ablation).
         check_threshold_mm: The check's threshold, mm (> 0), the same whatever the module believes; default the
             estimator's calibration (its file's ``meta["check"]``: a threshold per bin of the estimate ``â``,
             :data:`CHECK_A_EDGES`), or the env's success tolerance for a file that has none.
@@ -298,7 +297,8 @@ class LearnedAdaptiveTracker(Tracker):
     name = "paper_ik_learned"
     steers_by = "servo_readings"
 
-    def __init__(self, params, num_envs: int = 1, *, estimator: SagEstimator | str | os.PathLike | None = None,
+    def __init__(self, params, num_envs: int = 1, *,
+                 estimator: SagEstimator | str | os.PathLike | Sequence[SagEstimator | str | os.PathLike] | None = None,
                  outside_design: str = "adaptive", check: str = "measured", check_threshold_mm: float | None = None,
                  clik_options: dict | None = None, **options):
         if outside_design not in OUTSIDE_DESIGN:

@@ -241,9 +241,9 @@ class MPCTracker(Tracker):
         h_n, ref = self.horizon, self.reference[k]
         # The clock, unless the arm fell behind: undisturbed the arm is on reference point k at step k; one that
         # fell behind (a plant sagging into its load at the start, a stop) is led on from at most one point ahead
-        # of where its tip is along the line, instead of being pulled across the line towards the clock's point.
-        # "Where it is" is the nearest reference point in joint space (weighted as the objective), searched from the
-        # last index on: the tip's progress along the line alone cannot tell the points of a self-motion apart.
+        # of the reference point nearest to it, instead of being pulled towards the clock's point. "Nearest" is in
+        # joint space (weighted as the objective), searched from the last index on: the tip's progress along the
+        # line alone cannot tell the points of a self-motion apart.
         q_now = np.asarray(data.qpos[:N_JOINTS]) * _FROM_SI
         ahead = ref[int(self._index[k]):int(self._index[k]) + 2 * h_n + 1]
         nearest = int(self._index[k]) + int(np.argmin(np.sum((self._weight[:N_JOINTS] * (ahead - q_now)) ** 2, axis=1)))
@@ -254,7 +254,7 @@ class MPCTracker(Tracker):
         target = ref[rows]  # (H, 4)
         nominal = np.vstack([self._plan[k, 1:], self._plan[k, -1:]])  # the last plan, shifted a step
         q_base, q_gain, tip_base, tip_gain, nominal, bounds = self._linearise(backend, data, nominal)
-        # least squares in δ = a − nominal (bounded: −1 ≤ nominal + δ ≤ 1), block by block
+        # least squares in δ = a − nominal, block by block (bounded below: the box and the stops)
         start, axis = self._start[k], self._axis[k]
         across = np.eye(3) - np.outer(axis, axis)  # the tip's offset from the line
         tip_off = (tip_base.reshape(h_n, 3) - start)  # (H, 3)
