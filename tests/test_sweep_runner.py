@@ -120,7 +120,9 @@ def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, 
     out = tmp_path / "out"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "sweep.py"), str(sweep), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env,
+                            # Ctrl-C at its default in the child, as from a shell (an ignored SIGINT is inherited)
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # noqa: PLW1509 (one call)
     deadline = time.time() + 120
     while not list(out.glob("trials/*/checkpoints/latest")) and time.time() < deadline and proc.poll() is None:
         time.sleep(0.2)
