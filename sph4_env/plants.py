@@ -24,7 +24,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-__all__ = ["MODEL_PLANT_FIELDS", "PLANT_FIELDS", "PlantDistribution", "check_plant_field"]
+__all__ = ["MODEL_PLANT_FIELDS", "PLANT_FIELDS", "PlantDistribution", "check_plant_field", "checked_ranges"]
 
 #: The MuJoCo parameters a plant may depart from its design in (``MujocoParams``' plant fields), and the value
 #: of each on the design.
@@ -62,6 +62,28 @@ def check_plant_field(name: str, value, where: str = "MujocoParams") -> None:
         raise ValueError(f"{where}.{name} = {value!r} must be < {high:g}")
 
 
+def checked_ranges(where: str, ranges, known, kind: str, kinds: str, *, positive: bool = False) -> dict:
+    """``ranges`` (``{field: (low, high)}``) as ``{field: (float, float)}``, each field one of ``known`` and each range
+    two finite numbers ``low <= high`` (``positive``: ``0 < low``); else a ``ValueError`` naming ``where``, the field
+    and the value (``kind``/``kinds``: what a field is called, "a plant field" / "plant fields"). The one check of a
+    box of fields: :class:`PlantDistribution`'s, ``agents.trackers.design_domain.DesignDistribution``'s."""
+    if not isinstance(ranges, Mapping) or not ranges:
+        raise ValueError(f"{where} ranges = {ranges!r} must map {kinds} to [low, high]")
+    checked = {}
+    for name, bounds in ranges.items():
+        if name not in known:
+            raise ValueError(f"{where}: {name!r} is not {kind}; {kinds} are {list(known)}")
+        try:
+            low, high = (float(v) for v in bounds)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where} {name} = {bounds!r} must be [low, high]") from None
+        if not (math.isfinite(low) and math.isfinite(high) and low <= high and (low > 0 or not positive)):
+            rule = "0 < low <= high" if positive else "low <= high"
+            raise ValueError(f"{where} {name} = {bounds!r} must be two finite numbers, {rule}")
+        checked[name] = (low, high)
+    return checked
+
+
 @dataclass(frozen=True)
 class PlantDistribution:
     """Uniform ranges of plant fields; the fields not named keep the design's value.
@@ -86,22 +108,10 @@ class PlantDistribution:
     design_probability: float = 0.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.ranges, Mapping) or not self.ranges:
-            raise ValueError(f"plant_distribution ranges = {self.ranges!r} must map plant fields to [low, high]")
-        checked = {}
-        for name, bounds in self.ranges.items():
-            if name not in PLANT_FIELDS:
-                raise ValueError(f"plant_distribution: {name!r} is not a plant field; plant fields are "
-                                 f"{list(PLANT_FIELDS)}")
-            try:
-                low, high = (float(v) for v in bounds)
-            except (TypeError, ValueError):
-                raise ValueError(f"plant_distribution {name} = {bounds!r} must be [low, high]") from None
-            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-                raise ValueError(f"plant_distribution {name} = {bounds!r} must be two finite numbers, low <= high")
+        checked = checked_ranges("plant_distribution", self.ranges, PLANT_FIELDS, "a plant field", "plant fields")
+        for name, (low, high) in checked.items():
             for end in (low, high):  # every plant of the box must be valid
                 check_plant_field(name, round(end) if name == "observation_delay" else end, "plant_distribution")
-            checked[name] = (low, high)
         object.__setattr__(self, "ranges", MappingProxyType(checked))
         for name, value, low in (("pool", self.pool, 1), ("seed", self.seed, 0)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:

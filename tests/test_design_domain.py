@@ -57,8 +57,8 @@ def test_inside_and_outside_the_box():
 
 
 @pytest.mark.parametrize(("option", "match"), [
-    ({"ranges": {"plant_mass_scale": [1, 2]}}, "'plant_mass_scale' is not a design field it can range over"),
-    ({"ranges": {"servo_lag": [0.05, 0.01]}}, r"servo_lag = \[0.05, 0.01\] must be \[low, high\] with 0 < low <= high"),
+    ({"ranges": {"plant_mass_scale": [1, 2]}}, "'plant_mass_scale' is not a design field a distribution can range over; those are"),
+    ({"ranges": {"servo_lag": [0.05, 0.01]}}, r"servo_lag = \[0.05, 0.01\] must be two finite numbers, 0 < low <= high"),
     ({"ranges": {"servo_lag": [0.01, 0.05]}, "designs": 0}, "designs = 0 must be an integer >= 1"),
     ({"ranges": {"servo_lag": [0.01, 0.05]}, "colour": "red"}, r"unknown keys \['colour'\]"),
 ])

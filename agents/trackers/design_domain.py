@@ -15,11 +15,12 @@ Units: s, kg.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
 import numpy as np
+
+from sph4_env.plants import checked_ranges
 
 __all__ = ["DESIGN_FIELDS", "TIMESTEPS", "DesignDistribution", "design_timestep", "design_vector", "slowest_lag_fraction"]
 
@@ -83,20 +84,8 @@ class DesignDistribution:
     design_probability: float = 0.2
 
     def __post_init__(self) -> None:
-        if not isinstance(self.ranges, Mapping) or not self.ranges:
-            raise ValueError(f"design_distribution ranges = {self.ranges!r} must map design fields to [low, high]")
-        checked = {}
-        for name, bounds in self.ranges.items():
-            if name not in DESIGN_FIELDS:
-                raise ValueError(f"design_distribution: {name!r} is not a design field it can range over; they are "
-                                 f"{list(DESIGN_FIELDS)}")
-            try:
-                low, high = (float(v) for v in bounds)
-            except (TypeError, ValueError):
-                raise ValueError(f"design_distribution {name} = {bounds!r} must be [low, high]") from None
-            if not (math.isfinite(low) and math.isfinite(high) and 0.0 < low <= high):
-                raise ValueError(f"design_distribution {name} = {bounds!r} must be [low, high] with 0 < low <= high")
-            checked[name] = (low, high)
+        checked = checked_ranges("design_distribution", self.ranges, DESIGN_FIELDS,
+                                 "a design field a distribution can range over", "those", positive=True)
         object.__setattr__(self, "ranges", checked)
         for name, value, low in (("designs", self.designs, 1), ("seed", self.seed, 0)):
             if isinstance(value, bool) or not isinstance(value, int) or value < low:

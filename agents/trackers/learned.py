@@ -450,7 +450,7 @@ class LearnedAdaptiveTracker(Tracker):
         if self.handed_over is not None:
             return self.handed_over.act(readings)
         own = self.settled(readings, self.infer(readings))
-        if not self.dynamic:
+        if not self.dynamic or self.check == "off":  # nothing to hand over to: the fallback need not keep up
             return self.law.act(own)
         adaptive = self.fallback.observe(readings)
         if self.check == "measured":
