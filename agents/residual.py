@@ -15,12 +15,18 @@ under dynamics its lag and sag, which a kinematic tracker cannot see.
 
 The expert is ``paper_ik`` (the tracker steered by the measured joints), ``paper_ik_safe`` (the same with its
 redundant q2 planned away from the singular sets; as an expert on the coarse grid of :data:`EXPERT_OPTIONS`),
-``paper_ik_servo`` (steered by where the joints settle: MuJoCo's servo targets less the design's gravity sag) or
-``paper_ik_adaptive`` (the same with the sag estimated online; see :mod:`agents.trackers`). The last two are
-``paper_ik`` on the analytic backend. A policy on a
+``paper_ik_servo`` (steered by where the joints settle: MuJoCo's servo targets less the design's gravity sag),
+``paper_ik_adaptive`` (the same with the sag estimated online) or ``paper_ik_learned`` (the same with the sag
+inferred by the learned adaptation module, handed over to the adaptive loop where its check fails; see
+:mod:`agents.trackers`). The last three are ``paper_ik`` on the analytic backend. A policy on a
 servo-steered expert also sees the state its expert steers by: ``(reference − measured joints) / step_size``
 (:func:`servo_error` of :meth:`~agents.trackers.Tracker.reference`, four more inputs after the expert's action;
 zeros on the analytic backend), the lag and sag a correction has to lead.
+
+*The residual knows where its expert stands* (:func:`residual_gate`): on ``paper_ik_learned`` the correction applies
+only while the module steers. Where the tracker has handed an arm over to the adaptive loop (a design its module was
+not trained for, or its validity check fired) the arm is outside what the module, and so the residual trained on
+top of it, has seen; there the env takes the expert's action alone.
 
 Config: ``policy.residual`` (one of :data:`RESIDUAL_EXPERTS`) and ``policy.residual_scale`` (:mod:`agents.training.config`).
 """
@@ -38,11 +44,11 @@ from agents.trackers import EnvTracker, make_tracker
 from sph4_env.arm import short_way
 
 __all__ = ["EXPERT_OPTIONS", "KINEMATIC_EXPERTS", "RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine",
-           "expert_inputs", "expert_tracker", "extra_inputs", "residual_space", "servo_error", "single_env_inputs",
-           "zero_actor_output"]
+           "expert_inputs", "expert_tracker", "extra_inputs", "residual_gate", "residual_space", "servo_error",
+           "single_env_inputs", "zero_actor_output"]
 
 #: The experts a residual policy can sit on (the names ``policy.residual`` takes).
-RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_safe")
+RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_safe", "paper_ik_learned")
 #: The experts steered by the measured joints (no servo error among the policy's inputs).
 KINEMATIC_EXPERTS = ("paper_ik", "paper_ik_safe")
 #: An expert's options where its defaults are too slow to sit under a policy in training: ``paper_ik_safe`` plans
@@ -63,10 +69,23 @@ def _check_expert(expert: str) -> None:
         raise ValueError(f"residual expert = {expert!r} is not one of {list(RESIDUAL_EXPERTS)}")
 
 
-def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float) -> np.ndarray:
-    """The env's action (..., 4) in [-1, 1]: ``expert + scale · policy``, clipped (the env's own box); float64, so a
-    zero policy steps exactly as its expert (float32 would move the tip off the line by ~1e-7 mm)."""
-    return np.clip(np.asarray(expert_action, np.float64) + scale * np.clip(policy_action, -1.0, 1.0), -1.0, 1.0)
+def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float, gate=1.0) -> np.ndarray:
+    """The env's action (..., 4) in [-1, 1]: ``expert + gate · scale · policy``, clipped (the env's own box); float64,
+    so a zero policy steps exactly as its expert (float32 would move the tip off the line by ~1e-7 mm). ``gate``
+    (a number or (...,)): :func:`residual_gate`."""
+    correction = scale * np.clip(policy_action, -1.0, 1.0) * np.asarray(gate, np.float64)[..., None]
+    return np.clip(np.asarray(expert_action, np.float64) + correction, -1.0, 1.0)
+
+
+def residual_gate(tracker) -> np.ndarray:
+    """(N,) float64: 1 for the arms whose residual correction applies, 0 for those its expert (a
+    :class:`~agents.trackers.LearnedAdaptiveTracker`) has handed over to the adaptive loop (see the module
+    docstring); ones for the other experts. Read after the expert's ``act``: its check may fire there."""
+    from agents.trackers.learned import LearnedAdaptiveTracker
+
+    if isinstance(tracker, LearnedAdaptiveTracker):
+        return (~tracker.handing).astype(np.float64)
+    return np.ones(tracker.num_envs)
 
 
 def extra_inputs(expert: str) -> int:
@@ -93,15 +112,17 @@ def expert_inputs(action: np.ndarray, reference: np.ndarray, q: np.ndarray, serv
     return np.concatenate([action.astype(np.float32), servo_error(reference, q, step_size)], axis=-1)
 
 
-def single_env_inputs(expert: EnvTracker, env: gym.Env) -> tuple[np.ndarray, np.ndarray]:
-    """One env's expert action (4,) float64 and the residual policy's extra inputs (4 or 8,) float32
-    (:func:`expert_inputs`). ``expert`` has been reset on ``env``'s task."""
+def single_env_inputs(expert: EnvTracker, env: gym.Env) -> tuple[np.ndarray, np.ndarray, float]:
+    """One env's expert action (4,) float64, the residual policy's extra inputs (4 or 8,) float32
+    (:func:`expert_inputs`) and the gate of its correction (:func:`residual_gate`). ``expert`` has been reset on
+    ``env``'s task."""
     state = expert.joint_state(env)
     action = np.asarray(expert.act(None, env), dtype=np.float64)
     u = env.unwrapped
     reference = expert.tracker.reference(state[None])[0]
-    return action, expert_inputs(action, reference, u.joints, expert.tracker.name not in KINEMATIC_EXPERTS,
-                                   u.params.step_size)
+    inputs = expert_inputs(action, reference, u.joints, expert.tracker.name not in KINEMATIC_EXPERTS,
+                           u.params.step_size)
+    return action, inputs, float(residual_gate(expert.tracker)[0])
 
 
 def residual_space(space: spaces.Box, extra: int = 4) -> spaces.Box:
@@ -156,17 +177,19 @@ class ResidualVecEnv(VecEnvWrapper):
         else:
             raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
         self._expert_action = np.zeros((self.num_envs, 4))
+        self._gate = np.ones(self.num_envs)
 
     def get_wrapper_state(self) -> dict:
         """The expert's state and its last action (copies), for a checkpoint: a resumed run's first step must
         add the policy's action to the same expert action (:mod:`agents.training.checkpoints`)."""
         if self.native is None:  # (only the training env, always native when checkpointed, has to resume)
             raise ValueError("ResidualVecEnv keeps a checkpointable state under the native batched env only")
-        return {"expert_action": self._expert_action.copy(), "expert": self.batch.get_state()}
+        return {"expert_action": self._expert_action.copy(), "gate": self._gate.copy(), "expert": self.batch.get_state()}
 
     def set_wrapper_state(self, state: dict) -> None:
         """Restore :meth:`get_wrapper_state`."""
         self._expert_action = state["expert_action"].copy()
+        self._gate = state["gate"].copy() if "gate" in state else np.ones(self.num_envs)  # (a checkpoint before it)
         self.batch.set_state(state["expert"])
 
     def _reset_experts(self, idx) -> None:
@@ -178,11 +201,13 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
         if self.native is None:
-            pairs = [single_env_inputs(e, env) for e, env in zip(self.singles, self.envs)]
-            self._expert_action = np.stack([action for action, _ in pairs])
-            return np.concatenate([obs, np.stack([inputs for _, inputs in pairs])], axis=1)
+            triples = [single_env_inputs(e, env) for e, env in zip(self.singles, self.envs)]
+            self._expert_action = np.stack([action for action, _, _ in triples])
+            self._gate = np.array([gate for _, _, gate in triples])
+            return np.concatenate([obs, np.stack([inputs for _, inputs, _ in triples])], axis=1)
         state = getattr(self.native, self.batch.steers_by)
         self._expert_action = np.asarray(self.batch.act(state), dtype=np.float64)
+        self._gate = residual_gate(self.batch)
         inputs = expert_inputs(self._expert_action, self.batch.reference(state), self.native.joints, self.servo,
                                self.native.params.step_size)
         return np.concatenate([obs, inputs], axis=1)
@@ -193,7 +218,7 @@ class ResidualVecEnv(VecEnvWrapper):
         return self._with_expert(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(combine(self._expert_action, actions, self.scale))
+        self.venv.step_async(combine(self._expert_action, actions, self.scale, self._gate))
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
@@ -219,10 +244,10 @@ class ResidualWrapper(gym.Wrapper):
         self.observation_space = residual_space(env.observation_space, extra_inputs(expert))
         self.scale = float(scale)
         self.expert = expert_tracker(expert)
-        self._expert_action = np.zeros(4)
+        self._expert_action, self._gate = np.zeros(4), 1.0
 
     def _with_expert(self, obs: np.ndarray) -> np.ndarray:
-        self._expert_action, inputs = single_env_inputs(self.expert, self.env)
+        self._expert_action, inputs, self._gate = single_env_inputs(self.expert, self.env)
         return np.concatenate([obs, inputs])
 
     def reset(self, **kwargs):
@@ -231,5 +256,6 @@ class ResidualWrapper(gym.Wrapper):
         return self._with_expert(obs), info
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(combine(self._expert_action, action, self.scale))
+        obs, reward, terminated, truncated, info = self.env.step(combine(self._expert_action, action, self.scale,
+                                                                         self._gate))
         return self._with_expert(obs), reward, terminated, truncated, info

@@ -96,7 +96,7 @@ def test_the_config_refuses_a_residual_with_imitation_or_an_unknown_expert():
     with pytest.raises(train.ConfigError, match="policy.residual = 'paper_ik' needs bc.enabled = false"):
         residual_config(bc={"enabled": True})
     with pytest.raises(train.ConfigError, match=r"policy.residual = 'clik' must be one of \[None, 'paper_ik', 'paper_ik_servo', 'paper_ik_adaptive', "
-                       r"'paper_ik_safe'\]"):
+                       r"'paper_ik_safe', 'paper_ik_learned'\]"):
         residual_config(policy={"residual": "clik"})
     with pytest.raises(train.ConfigError, match=r"policy.residual_scale = 0.0 is outside the allowed range"):
         residual_config(policy={"residual_scale": 0.0})
@@ -128,3 +128,45 @@ def test_the_single_env_wrapper_with_a_zero_policy_runs_the_paper_ik_episode():
         tips.append(info["ee_position_mm"])
         done = terminated or truncated
     np.testing.assert_allclose(np.array(tips), reference.tip[1:], atol=1e-9)
+
+
+def _tips(env, agent_or_action, case) -> np.ndarray:
+    """The tips (T, 3) of one episode of ``env`` on ``case``, steered by an EnvTracker or by a constant action."""
+    obs, _ = env.reset(options=case)
+    tracker = hasattr(agent_or_action, "act")
+    if tracker:
+        agent_or_action.reset(env)
+    tips, done = [], False
+    while not done:
+        action = agent_or_action.act(obs, env) if tracker else agent_or_action
+        obs, _, terminated, truncated, info = env.step(action)
+        tips.append(info["ee_position_mm"])
+        done = terminated or truncated
+    return np.array(tips)
+
+
+def test_on_paper_ik_learned_the_residual_acts_only_while_the_module_steers():
+    """residual_gate: on a design its module was not trained for, paper_ik_learned hands the arm to the adaptive
+    loop, and a residual on it adds nothing whatever the policy says (the episode is paper_ik_adaptive's, to the
+    bit); on the design the same policy action moves the arm elsewhere. The other experts' gate is always open."""
+    import warnings
+
+    import gymnasium as gym
+
+    from agents.residual import ResidualWrapper, residual_gate
+    from agents.trackers import EnvTracker
+
+    case, push = dict(PAPER_CASES[1]), np.full(4, 0.5, np.float32)
+    other = {"backend": "mujoco", "mujoco_options": {"servo_lag": 0.04}}
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="paper_ik_learned's estimator was trained for another design")
+        gated = _tips(ResidualWrapper(gym.make("Sph4StraightPath-v0", **other), 0.25, "paper_ik_learned"), push, case)
+    np.testing.assert_array_equal(gated, _tips(gym.make("Sph4StraightPath-v0", **other),
+                                               EnvTracker("paper_ik_adaptive"), case))
+    design = gym.make("Sph4StraightPath-v0", backend="mujoco")
+    pushed = _tips(ResidualWrapper(design, 0.25, "paper_ik_learned"), push, case)
+    alone = _tips(design, EnvTracker("paper_ik_learned"), case)
+    assert pushed.shape != alone.shape or np.abs(pushed - alone).max() > 1.0
+    assert residual_gate(EnvTracker("paper_ik_servo").tracker).tolist() == [1.0]
+    assert np.array_equal(combine(np.array([[0.3, 0.0, 0.0, 0.0]] * 2), np.ones((2, 4)), 0.5, np.array([0.0, 1.0])),
+                          [[0.3, 0.0, 0.0, 0.0], [0.8, 0.5, 0.5, 0.5]])

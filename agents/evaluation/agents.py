@@ -184,9 +184,14 @@ class ModelAgent:
             return action
         from agents.residual import combine, single_env_inputs
 
-        expert_action, inputs = single_env_inputs(self._expert, env)
+        expert_action, inputs, gate = single_env_inputs(self._expert, env)
         residual, _ = self.model.predict(self.normalize(obs, inputs), deterministic=True)
-        return combine(expert_action, residual, self.residual_scale)
+        return combine(expert_action, residual, self.residual_scale, gate)
+
+    def handed_over_now(self) -> bool | None:
+        """Whether a residual policy's expert steers by its fallback now (and so the policy adds nothing:
+        :func:`agents.residual.residual_gate`); None for a policy without such an expert."""
+        return None if self._expert is None else self._expert.handed_over_now()
 
 
 def build_agents(models: Sequence[str | os.PathLike], baselines: Sequence[str], device: str = "cpu") -> list:

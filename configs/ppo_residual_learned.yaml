@@ -1,0 +1,148 @@
+# Residual learning with memory on paper_ik_learned, the hybrid (agents/residual.py; issue 36's item 4): the env takes
+# clip(paper_ik_learned + 0.25 * policy) while the learned module steers, the expert's action alone where it has
+# handed the arm over to the adaptive loop (agents.residual.residual_gate). The policy sees the last 4 steps of the
+# observation, the expert's action and its servo error (policy.history), and starts as its expert (output layer at 0).
+# Trained on the plants the adaptation module was trained on (configs/adaptation/mujoco.yaml's plant_distribution,
+# none of configs/plants/*.yaml's points), otherwise configs/ppo_residual_mujoco.yaml's recipe, 3 M PPO steps.
+# (python scripts/train.py --config configs/ppo_residual_learned.yaml --out models/ppo_residual_learned, seed 0)
+# Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
+env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
+  backend: mujoco
+  max_episode_steps: 200          # 10 s at the control period
+  control_period: 0.05            # s
+  joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
+  success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
+  reward_weights:                 # sph4_env.reward.RewardWeights
+    deviation: 10.0               # per mm from the segment, per step: 10x the default, the residual's one job (docs/experiments.md)
+    singular: 1.0
+    limit: 1.0
+    action: 0.01
+    progress: 200.0               # over the whole segment
+    success: 100.0
+    singular_margin: 0.05
+    limit_margin: 0.02
+  task_distribution:              # sph4_env.tasks.TaskDistribution
+    lower: null                   # [deg, mm, deg, mm]; null = the arm's limits
+    upper: null
+    min_length_mm: 50.0
+    n_div: 20
+    max_tries: 1000
+    trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
+  mujoco_options: null            # backend mujoco: timestep and sph4_env.backends.mujoco.MujocoParams fields; null = defaults
+  plant_distribution:             # a plant drawn per episode from configs/adaptation/mujoco.yaml's (sph4_env.plants.PlantDistribution)
+    ranges:
+      plant_mass_scale: [0.4, 2.4]
+      payload_mass: [0.0, 0.36]      # kg at the tip
+      plant_lag_scale: [0.8, 2.4]
+      plant_damping_scale: [0.7, 3.6]
+      plant_frictionloss: [0.0, 0.012]
+    pool: 256                     # plants, drawn once with seed
+    seed: 0
+    design_probability: 0.3
+
+ppo:                              # stable_baselines3.PPO
+  learning_rate: 1.0e-4           # fine-tuning the clone
+  n_steps: 32                     # per env: a rollout is n_steps * n_envs = 8192 steps
+  batch_size: 2048
+  n_epochs: 3
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: null
+  normalize_advantage: true
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03                 # stops an update's epochs early
+  learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
+
+offpolicy:                        # SAC / TD3 / TQC only (train.algo; configs/sac.yaml): not read by PPO
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: null
+  target_entropy: null            # SAC, TQC: the entropy "auto" tunes to (nats); null = -dim(action) = -4
+  n_quantiles: 25
+  top_quantiles_to_drop_per_net: 2
+  action_noise_std: 0.1
+  policy_delay: 2
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  her: false                      # goal mode + HerReplayBuffer (configs/sac_her.yaml)
+  her_n_sampled_goal: 4           # relabelled goals per real one
+  her_goal_selection_strategy: future   # future | final | episode
+
+policy:                           # MlpPolicy: separate actor and critic MLPs
+  net_arch: [128, 128]
+  vf_net_arch: null                # the critic's hidden layers; null = net_arch
+  activation: tanh
+  log_std_init: -2.5              # of the residual: a correction of tenths of a mm needs little noise
+  log_std_final: -4.5             # ceiling on log_std, falling linearly from log_std_init to this; null = none
+  ortho_init: true
+  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
+  null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
+  residual: paper_ik_learned      # residual learning on this expert (agents/residual.py; RESIDUAL_EXPERTS); null = off
+  residual_scale: 0.25             # the residual's share of the full action range per joint
+  history: 4                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
+
+normalize:                        # VecNormalize (gamma = ppo.gamma)
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  clip_reward: 10.0
+
+train:
+  algo: ppo                       # ppo | sac | td3 | tqc (agents/algorithms.py)
+  total_timesteps: 3000000         # PPO's env steps (no imitation)
+  n_envs: 256
+  seed: 0
+  device: cpu
+  torch_threads: 2                # torch.set_num_threads (the update runs alone on both cores)
+  subproc: false                  # MuJoCo only: SubprocVecEnv
+  success_tolerance: 1.0          # mm, the training envs' success ball: a margin inside the 2 mm benchmark (null = env's)
+  checkpoint_freq: 1000000        # env steps
+  keep_checkpoints: 2
+  log_interval: 10                # rollouts between log dumps
+  progress_bar: true
+  verbose: 1
+  plant_variants: null            # MuJoCo domain randomisation: [mujoco_options, ...], sub-env k on plant k mod len; null = one plant
+
+eval:
+  freq: 500000                    # env steps between validations
+  n_tasks: 10                     # validation tasks (sampled once with eval.seed)
+  seed: 7
+  final: true                     # the evaluation report into <run>/eval at the end
+  final_n_tasks: 50
+  final_seed: 2024
+  final_baselines: [paper_ik_servo, paper_ik_adaptive, paper_ik_learned]
+  final_plots: true
+
+bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
+  enabled: false
+  expert: clik                    # clik (projection-reference DLS) | geometric (the paper's IK closed loop) | plan (its open-loop plan)
+  n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
+  n_episodes: 800                 # expert episodes (~60 k transitions)
+  seed: 100
+  epochs: 20
+  batch_size: 1024
+  learning_rate: 1.0e-3
+  loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
+  log_std_floor: -2.3             # log(0.1)
+  clik_null_gain: 2.0             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/clik.py;
+  clik_limit_weight: 5.0          # its defaults 0.5 and 1): keeps q2 and q4 off their stops
+  value_epochs: 10
+  value_learning_rate: 1.0e-3
+
+dagger:                           # DAgger after BC (--no-imitation: off)
+  enabled: false
+  iterations: 6
+  episodes_per_iteration: 300
+  epochs: 5                       # BC epochs on the aggregate after each iteration
+  final_epochs: 0                 # BC epochs on the whole aggregate after the last iteration
+  beta: 0.3                       # probability of the expert's action, decaying linearly to 0
