@@ -175,7 +175,7 @@ def plot_robustness(results: Mapping[str, Mapping[str, Mapping]], path: str | os
     agents = list(dict.fromkeys(name for per_plant in results.values() for name in per_plant))
     fig, axes = plt.subplots(1, 2, figsize=(max(9.0, 0.9 * len(plants) + 4.0), 4.2), sharex=True)
     for ax, metric, label in zip(axes, ("mean_deviation_mm", "max_deviation_mm"),
-                                 ("mean deviation (mm)", "mean of episodes' largest deviation (mm)")):
+                                 ("mean deviation (mm)", "mean largest deviation (mm)")):
         for name in agents:
             values = [results[p][name][metric] if name in results[p] else float("nan") for p in plants]  # a gap
             ax.plot(range(len(plants)), values, marker="o", label=name, lw=2.0 if name == ORACLE else 1.4)
@@ -183,9 +183,12 @@ def plot_robustness(results: Mapping[str, Mapping[str, Mapping]], path: str | os
         ax.set_ylabel(label)
         ax.set_xticks(range(len(plants)), plants, rotation=35, ha="right")
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=8)
+    # one legend under both panels: inside either it hides the lines of some plants
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(agents), 4), fontsize=8, frameon=False)
     fig.suptitle(title)
-    fig.tight_layout()
+    rows = -(-len(agents) // 4)
+    fig.tight_layout(rect=(0.0, 0.04 + 0.045 * rows, 1.0, 1.0))
     return save_png(fig, path)
 
 
