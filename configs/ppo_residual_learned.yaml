@@ -4,7 +4,9 @@
 # observation, the expert's action and its servo error (policy.history), and starts as its expert (output layer at 0).
 # Trained on the plants the adaptation module was trained on (configs/adaptation/mujoco.yaml's plant_distribution,
 # none of configs/plants/*.yaml's points), otherwise configs/ppo_residual_mujoco.yaml's recipe, 3 M PPO steps.
-# (python scripts/train.py --config configs/ppo_residual_learned.yaml --out models/ppo_residual_learned, seed 0)
+# (python scripts/train.py --config configs/ppo_residual_learned.yaml; seed 0: 3 M steps, 1,598 s with other jobs
+# beside it). No model of it ships: 1.11-1.22x the hybrid's mean deviation on the default design's tuned-lag plants,
+# level on the slower ones (docs/trackers.md, "Over three seeds, with the check and without it; and RL in the loop").
 # Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: mujoco
