@@ -43,7 +43,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     design_probability: 0.3
 
 ppo:                              # stable_baselines3.PPO
-  learning_rate: 1.0e-4           # fine-tuning the clone
+  learning_rate: 1.0e-4           # small: the policy starts as its expert
   n_steps: 32                     # per env: a rollout is n_steps * n_envs = 8192 steps
   batch_size: 2048
   n_epochs: 3
