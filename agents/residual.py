@@ -40,7 +40,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-from agents.trackers import EnvTracker, LearnedAdaptiveTracker, make_tracker
+from agents.trackers import EnvTracker, make_tracker
 from sph4_env.arm import short_way
 
 __all__ = ["EXPERT_OPTIONS", "KINEMATIC_EXPERTS", "RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine",
@@ -78,12 +78,12 @@ def combine(expert_action: np.ndarray, policy_action: np.ndarray, scale: float, 
 
 
 def residual_gate(tracker) -> np.ndarray:
-    """(N,) float64: 1 for the arms whose residual correction applies, 0 for those its expert (a
-    :class:`~agents.trackers.LearnedAdaptiveTracker`) has handed over to the adaptive loop (see the module
-    docstring); ones for the other experts. Read after the expert's ``act``: its check may fire there."""
-    if isinstance(tracker, LearnedAdaptiveTracker):
-        return (~tracker.handing).astype(np.float64)
-    return np.ones(tracker.num_envs)
+    """(N,) float64: 1 for the arms whose residual correction applies, 0 for those its expert has handed over to
+    its fallback (:attr:`~agents.trackers.Tracker.handing`: ``paper_ik_learned``'s adaptive loop; see the module
+    docstring); ones for an expert without a fallback. Read after the expert's ``act``: its check may fire there."""
+    if tracker.handing is None:
+        return np.ones(tracker.num_envs)
+    return (~tracker.handing).astype(np.float64)
 
 
 def extra_inputs(expert: str) -> int:

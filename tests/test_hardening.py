@@ -23,6 +23,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from interrupted_child import default_sigint
 from one_line import one_line as _one_line
 
 import sph4_env  # noqa: F401 - registers the env
@@ -518,11 +519,6 @@ def test_a_dataset_on_a_real_full_disk_is_one_line(workdir, capsys):
 
 
 # ============================================================================================== Ctrl-C
-def _default_sigint() -> None:
-    """In a child before it runs: SIGINT at its default disposition (what a shell gives a command)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 @pytest.mark.parametrize("argv, ready, said", [
     (["agents.commands.evaluate", "--agents", "paper_ik", "clik", "--n-tasks", "400", "--out", "out"], "out/" + IN_PROGRESS,
      "interrupted: the report in out is unfinished (an evaluation is deterministic: the same command redoes it"),
@@ -538,11 +534,8 @@ def test_ctrl_c_says_what_was_kept_and_how_to_go_on(workdir, tiny_adaptation, ar
         pytest.importorskip("minari")
     tiny_adaptation.write_text(tiny_adaptation.read_text().replace("steps_per_round: 15", "steps_per_round: 5000"))
     argv = [str(tiny_adaptation) if a == "TINY" else a for a in argv]
-    # The child starts with Ctrl-C at its default, as from a shell: an xdist worker whose SIGINT an earlier test left
-    # ignored (SIG_IGN is inherited, and Python then installs no KeyboardInterrupt handler) would otherwise pass the
-    # ignore on, and the job would run to its end through the signal.
     proc = subprocess.Popen([PYTHON, "-m", *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "MUJOCO_GL": "egl"}, preexec_fn=_default_sigint)  # noqa: PLW1509 (one signal call before exec)
+                            env={**os.environ, "MUJOCO_GL": "egl"}, preexec_fn=default_sigint)  # noqa: PLW1509 (one signal call before exec)
     deadline = time.monotonic() + 120
     while not (workdir / ready).exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)

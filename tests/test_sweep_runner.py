@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from interrupted_child import default_sigint
 
 from agents.sweeps import init_ray, read_trials, run_sweep, trial_folder, trial_state
 
@@ -121,8 +122,7 @@ def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, 
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "sweep.py"), str(sweep), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env,
-                            # Ctrl-C at its default in the child, as from a shell (an ignored SIGINT is inherited)
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # noqa: PLW1509 (one call)
+                            preexec_fn=default_sigint)  # noqa: PLW1509 (one signal call before exec)
     deadline = time.time() + 120
     while not list(out.glob("trials/*/checkpoints/latest")) and time.time() < deadline and proc.poll() is None:
         time.sleep(0.2)

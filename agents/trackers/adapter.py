@@ -47,5 +47,5 @@ class EnvTracker:
     def handed_over_now(self) -> bool | None:
         """Whether the tracker steers its arm by its fallback now (a tracker with a validity check:
         ``paper_ik_learned``'s ``handing``); None for one that has none."""
-        handing = getattr(self.tracker, "handing", None)
+        handing = self.tracker.handing
         return None if handing is None else bool(handing[0])

@@ -36,11 +36,14 @@ class Tracker(ABC):
         name: The tracker's name (its name in :data:`agents.trackers.TRACKERS` and in reports).
         num_envs: N.
         steers_by: The joint reading :meth:`act` expects (one of :data:`STEERS_BY`).
+        handing: (N,) bool: the arms it has handed over to a fallback this episode (a tracker with a validity
+            check, ``paper_ik_learned``), or None for a tracker that has no fallback.
     """
 
     name: str
     num_envs: int
     steers_by: str = "joints"
+    handing: np.ndarray | None = None
 
     @abstractmethod
     def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
