@@ -20,9 +20,6 @@ from agents.shipped import recipe_path
 from agents.training import load_config
 from agents.training.config import env_kwargs
 
-#: With pytest-xdist: the Ray tests on the worker of the other Ray tests (one local Ray at a time).
-pytestmark = pytest.mark.xdist_group("ray")
-
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 ENV_ID = "Sph4StraightPath-v0"
@@ -200,6 +197,7 @@ def test_register_rllib_env_gives_a_creator_that_works_where_sph4_env_was_never_
         ENV_ID]
 
 
+@pytest.mark.xdist_group("ray")  # with pytest-xdist: on the worker of the sweep runner's tests (one Ray at a time)
 def test_rllib_ppo_runs_one_iteration_on_the_registered_env():
     """RLlib's new API stack, one local EnvRunner process (num_env_runners=1: the env is built where sph4_env was
     never imported). Needs the ray[rllib] extra's packages (dm-tree, lz4, ormsgpack): the rllib extra, and dev,

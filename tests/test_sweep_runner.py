@@ -142,7 +142,8 @@ def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, 
 
 
 def test_a_search_samples_its_configurations_with_optuna_and_names_the_best(local_ray, tmp_path):
-    sweep = write_sweep(tmp_path / "files", seeds=[0], num_samples=2, metric="mean_deviation_mm", mode="min",
+    sweep = write_sweep(tmp_path / "files", set={**TINY, "train.total_timesteps": 1024}, seeds=[0], num_samples=2,
+                        metric="mean_deviation_mm", mode="min",
                         search={"ppo.learning_rate": {"loguniform": [1e-5, 1e-3]},
                                 "policy.residual_scale": {"choice": [0.05, 0.1]}})
     report = run_sweep(sweep, tmp_path / "out", progress=None)
