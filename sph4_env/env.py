@@ -9,43 +9,30 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from .arm import DEFAULT_JOINT_SPEEDS, N_JOINTS, PAPER_ARM, ArmSpec
 from .backends import make_backend
 from .kinematics import forward_single
+from .line_task import LineTask, TaskBuffers, goal_reward_of_goals
+from .line_task import single_observation_space as _single_observation_space
 from .params import (
     BACKENDS,
     DEFAULT_CONTROL_PERIOD,
     DEFAULT_SUCCESS_TOLERANCE,
-    GOAL,
     OBS,
     OBS_SIZE,
     EnvParams,
     EnvParamsView,
     action_space,
-    goal_space,
-    observation_space,
-    observe_single,
-    step_info,
 )
-from .reward import (
-    REWARD_TERMS,
-    RewardWeights,
-    goal_reward,
-    reward_terms_single,
-    segment_state_single,
-    total_reward,
-)
+from .reward import RewardWeights
 from .sensor import Encoders
-from .singular import catalogue
-from .tasks import Task, TaskBatch, TaskDistribution, pinned_options, pinned_task, sample_task_batch
+from .tasks import Task, TaskDistribution, pinned_options, pinned_task
 
 __all__ = ["BACKENDS", "DEFAULT_CONTROL_PERIOD", "DEFAULT_JOINT_SPEEDS", "DEFAULT_SUCCESS_TOLERANCE", "OBS",
            "OBS_SIZE", "Sph4StraightPathEnv", "Sph4StraightPathGoalEnv", "make_env"]
 
-TASK_BUFFER = 64  # tasks sampled (and planned) at once for the coming resets
-OBSERVATION_MODES = ("vector", "goal")
+_ROW = np.zeros(1, dtype=np.intp)  # the single env is its task's row 0
 
 
 class Sph4StraightPathEnv(EnvParamsView, gym.Env):
@@ -201,8 +188,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         mujoco_options: dict | None = None,
         plant_distribution: dict | None = None,
     ):
-        if observation_mode not in OBSERVATION_MODES:
-            raise ValueError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
+        observation_space = _single_observation_space(observation_mode)  # checks the mode
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r} is not one of {self.metadata['render_modes']} or None")
         #: The validated parameters every part of the step reads (:class:`~sph4_env.params.EnvParams`).
@@ -212,7 +198,9 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
                                 mujoco_options=mujoco_options, plant_distribution=plant_distribution)
         self.observation_mode = observation_mode
         self.render_mode = render_mode
-        self.catalogue = catalogue(arm)
+        #: The task (:class:`~sph4_env.line_task.LineTask` with one row): segment, observation, reward, info.
+        self.line = LineTask(self.params, 1, observation_mode)
+        self.catalogue = self.line.catalogue
         #: The simulation backend (:mod:`sph4_env.backends`): the analytic integrator or a MuJoCo model.
         self.simulation = make_backend(self.params)
         if self.params.plant_distribution is not None:  # a range no plant can be built from fails now, not at a reset
@@ -223,12 +211,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self._encoders = self._make_encoders()
 
         self.action_space = action_space()
-        vector = observation_space()
-        if observation_mode == "vector":
-            self.observation_space = vector
-        else:
-            self.observation_space = spaces.Dict({"observation": vector, "achieved_goal": goal_space(),
-                                                  "desired_goal": goal_space()})
+        self.observation_space = observation_space
 
         self.task: Task | None = None
         self._q: list[float] = self.simulation.joints().tolist()
@@ -237,8 +220,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self._renderer = None
         self._framed: Task | None = None
         self._window = None
-        self._task_buffer: TaskBatch | None = None
-        self._buffer_pos = 0
+        self._task_buffers = TaskBuffers(1, spec=self.arm, distribution=self.task_distribution)
 
     # ================================================================== gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -247,7 +229,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         task = None if pinned is None else pinned_task(*pinned, spec=self.arm, n_div=self.task_distribution.n_div)
         super().reset(seed=seed)
         self.task = task if task is not None else self._next_sampled_task(reseeded=seed is not None)
-        self._set_line(self.task)
+        self.line.set_lines(_ROW, self.task.start[None], self.task.end[None])
         if self.params.plant_distribution is not None:  # a new plant for every episode, from the env's RNG
             self.plant = self.params.plant_distribution.draw(self.np_random)
             self._use_simulation(make_backend(self.params, self.plant))
@@ -255,12 +237,16 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self._q = self.simulation.joints().tolist()
         if self._encoders is not None:
             self._encoders.start(np.arange(1), np.array(self._q)[:, None])
-        self._prev_action = [0.0] * N_JOINTS
         tip = forward_single(self._q, self.arm)
-        dev, dv, self._progress, g, goal_dist = segment_state_single(tip, self._a, self._u, self._b, self._length)
         self._trace = [tip]
-        zero = {term: 0.0 for term in REWARD_TERMS}
-        obs, info = self._observe(tip, dev, dv, g, goal_dist, self.catalogue.distance_single(self._q), zero, False)
+        encoders = self._encoders
+        obs, reading, info = self.line.begin_single(self._q, tip, self.catalogue.distance_single(self._q), encoders,
+                                                    None if encoders is None else self.np_random)
+        self._tip_mm = tip
+        if reading is not None:
+            self._reading = reading
+        if self.observation_mode == "goal":
+            obs = self._with_goals(obs)
         if self.params.plant_distribution is not None:
             info["plant"] = dict(self.plant)
         if self.render_mode == "human":
@@ -281,19 +267,17 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
             a[j] = -1.0 if v < -1.0 else (min(v, 1.0))  # clipped like Gymnasium's Box actions
         q, tip = self.simulation.advance(a)  # the analytic integrator, or the servo targets under MuJoCo
         self._q = q
-        dev, dv, progress, g, goal_dist = segment_state_single(tip, self._a, self._u, self._b, self._length)
         sing = self.catalogue.distance_single(q, check=False)  # q is finite: the action was checked
-        p = self.params
-        success = goal_dist <= p.success_tolerance
-        terms = reward_terms_single(p.reward_weights, p.arm, q, a, dev, sing, progress - self._progress, success)
-        self._progress = progress
-        self._prev_action = a
+        encoders = self._encoders
+        obs, reading, reward, success, info = self.line.step_single(
+            q, a, tip, sing, encoders, None if encoders is None else self.np_random)  # np_random is a property
         self._trace.append(tip)
-        obs, info = self._observe(tip, dev, dv, g, goal_dist, sing, terms, success)
+        self._tip_mm = tip
+        if reading is not None:
+            self._reading = reading
         if self.observation_mode == "goal":
+            obs = self._with_goals(obs)
             reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))  # GoalEnv only
-        else:
-            reward = total_reward(terms)
         if self.render_mode == "human":
             self.render()
         return obs, reward, bool(success), False, info
@@ -364,13 +348,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         """Goal mode's ``achieved_goal`` [tip, segment start] / R and ``desired_goal`` [goal, segment start] / R,
         (6,) float32 each, of the current state; in either observation mode (a goal-mode policy evaluated in a
         vector-mode env builds its input with it)."""
-        r = self.params.reach
-        achieved = np.empty(GOAL.size, dtype=np.float32)
-        desired = np.empty(GOAL.size, dtype=np.float32)
-        achieved[GOAL.point] = [c / r for c in self._tip_mm]
-        desired[GOAL.point] = [c / r for c in self._b]
-        achieved[GOAL.segment_start] = desired[GOAL.segment_start] = [c / r for c in self._a]
-        return achieved, desired
+        return self.line.goals_single(self._tip_mm)
 
     @property
     def tip(self) -> np.ndarray:
@@ -379,26 +357,13 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
 
     # ================================================================== internals
     def _next_sampled_task(self, reseeded: bool) -> Task:
-        """The next task from a buffer sampled in batches of TASK_BUFFER from the env's RNG.
-
-        Planning tasks one by one costs ~0.4 ms per reset, in a batch of 64 ~25 µs each; a seed still
-        fixes the whole sequence (the buffer is refilled from ``np_random`` and dropped on reseeding).
-        """
-        if reseeded or self._task_buffer is None or self._buffer_pos >= len(self._task_buffer):
-            self._task_buffer = sample_task_batch(self.np_random, TASK_BUFFER, spec=self.arm,
-                                                  distribution=self.task_distribution)
-            self._buffer_pos = 0
-        task = self._task_buffer.task(self._buffer_pos)
-        self._buffer_pos += 1
-        return task
-
-    def _set_line(self, task: Task) -> None:
-        self._a = [float(v) for v in task.start]
-        self._b = [float(v) for v in task.end]
-        d = [b - a for a, b in zip(self._a, self._b)]
-        self._length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        self._u = [c / self._length for c in d]
-        self._line_start = tuple(self._a)  # immutable: safe to hand out in every info
+        """The next task of the env's buffer (:class:`~sph4_env.line_task.TaskBuffers`): 64 tasks sampled at once
+        from the env's RNG (:data:`~sph4_env.line_task.TASK_BUFFER`), dropped on reseeding, so a seed fixes the whole
+        sequence."""
+        if reseeded:
+            self._task_buffers.drop(0)
+        *_, refs = self._task_buffers.next(_ROW, lambda _: self.np_random)
+        return TaskBuffers.task_of(refs[0])
 
     def _make_encoders(self) -> Encoders | None:
         """The simulation's encoders (:class:`~sph4_env.sensor.Encoders`), or None where they are exact."""
@@ -416,24 +381,10 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self.simulation = simulation
         self._encoders = self._make_encoders()
 
-    def _observe(self, tip, dev: float, dv, g, goal_dist: float, sing: float, terms: dict, success: bool):
-        self._tip_mm = tip
-        if self._encoders is None:
-            obs = observe_single(self.params, self._q, tip, dv, g, self._u, self._progress, goal_dist, sing,
-                                 self._prev_action)
-        else:  # the observation shows the encoders' reading; the reward and the info keep the true state
-            self._reading = self._encoders.read(np.array(self._q)[:, None], self.np_random)[:, 0].tolist()
-            tip_read = forward_single(self._reading, self.arm)
-            _, dv_read, progress_read, g_read, goal_read = segment_state_single(tip_read, self._a, self._u, self._b,
-                                                                                self._length)
-            obs = observe_single(self.params, self._reading, tip_read, dv_read, g_read, self._u, progress_read,
-                                 goal_read, self.catalogue.distance_single(self._reading), self._prev_action)
-        info = step_info(terms, dev, sing, bool(success), np.array(tip), self._progress)
-        info["line_start"] = self._line_start
-        if self.observation_mode == "goal":
-            achieved, desired = self.goals()
-            obs = {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
-        return obs, info
+    def _with_goals(self, obs: np.ndarray) -> dict:
+        """Goal mode's observation: the vector part and the goals of the current tip."""
+        achieved, desired = self.goals()
+        return {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
 
 
 class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
@@ -465,14 +416,7 @@ class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
         Returns:
             (...) float64 rewards.
         """
-        reach = self.params.reach
-        achieved = np.asarray(achieved_goal, dtype=np.float64)
-        desired = np.asarray(desired_goal, dtype=np.float64)
-        if achieved.shape[-1:] != (GOAL.size,) or desired.shape[-1:] != (GOAL.size,):
-            raise ValueError(f"achieved_goal and desired_goal must end in {GOAL.size} values ([point, segment start] "
-                             f"/ R), got shapes {achieved.shape} and {desired.shape}")
-        return goal_reward(self.weights, self.success_tolerance, achieved[..., GOAL.point] * reach,
-                           desired[..., GOAL.point] * reach, desired[..., GOAL.segment_start] * reach)
+        return goal_reward_of_goals(self.params, achieved_goal, desired_goal)
 
 
 def real_action(action) -> list[float]:

@@ -1,6 +1,7 @@
 """How the tip is scored on its segment: the segment state, the reward terms and their total, the goal-mode reward.
 
-Defined once for the single env, the vector env and the goal env's ``compute_reward``: the tip's state relative to
+Defined once for the single env, the vector env and the goal env's ``compute_reward`` (the task that applies them to
+N rows is :class:`sph4_env.line_task.LineTask`): the tip's state relative to
 the segment (:func:`segment_state_single` / :func:`segment_state_batch`), the reward terms (:data:`REWARD_TERMS`,
 :func:`reward_terms_single` / :func:`reward_terms_batch`), their sum (:func:`total_reward`) and the reward of goal
 mode (:func:`goal_reward`). Each per-step function comes as a scalar kernel on plain floats (``env.step``, where a

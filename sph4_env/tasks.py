@@ -23,7 +23,7 @@ from .planner import MAX_N_DIV, BatchPlan, Plan, plan, plan_batch
 from .reachability import trackable
 
 __all__ = ["Task", "TaskBatch", "TaskDistribution", "pinned_options", "pinned_task", "sample_task",
-           "sample_task_batch", "sample_tasks"]
+           "sample_task_batch", "sample_task_batches", "sample_tasks"]
 
 
 @dataclass(frozen=True)
@@ -182,32 +182,72 @@ def sample_task_batch(rng: np.random.Generator, count: int, *, spec: ArmSpec = P
                       distribution: TaskDistribution = TaskDistribution()) -> TaskBatch:
     """``count`` tasks drawn with ``rng``: uniform pairs in the box, kept when long enough and plannable.
 
-    One batched FK and one batched plan per round of draws (rounds repeat until ``count`` are found).
+    One batched FK and one batched plan per round of draws (rounds repeat until ``count`` are found); the same
+    tasks as :func:`sample_task_batches` gives this RNG among others.
+    """
+    return sample_task_batches([rng], count, spec=spec, distribution=distribution)[0]
+
+
+def sample_task_batches(rngs: Sequence[np.random.Generator], count: int, *, spec: ArmSpec = PAPER_ARM,
+                        distribution: TaskDistribution = TaskDistribution(), max_rows: int = 16384) -> list[TaskBatch]:
+    """``count`` tasks from each RNG of ``rngs``, planned together: the draw rule of every sampled task.
+
+    Each RNG draws rounds of uniform pairs sized by what it still needs (``need + need // 8 + 8``, at least 16: ~99 %
+    of the draws are kept, so one round almost always suffices); a pair is kept when its segment is at least
+    ``min_length_mm`` long, the generator can plan it and (``trackable_only``) its segment can be followed. Each
+    round's FK and plan run once for many RNGs (up to ``max_rows`` draws a call): a plan call costs ~1.5 ms whatever
+    its size, more than half of a 64-task batch, so the buffers of a vector env's first reset cost 2-3x less
+    together. Every row of a batched FK and plan is computed on its own, so an RNG gets the same tasks bit for bit
+    whichever RNGs it is sampled with (``tests/test_vector_parity.py`` checks the tasks and the RNG states).
+
+    Args:
+        rngs: one Generator per batch (advanced by exactly its own draws).
+        count: tasks per batch. spec, distribution: the arm and the :class:`TaskDistribution`.
+        max_rows: draws planned in one call at most (bounds the memory of a call, ~2 kB a draw).
+    Returns:
+        One :class:`TaskBatch` of ``count`` tasks per RNG, in order.
+    Raises:
+        RuntimeError: an RNG found no feasible tasks within ``distribution.max_tries · count`` draws.
     """
     lo, hi = distribution.box(spec)
-    found: list[BatchPlan] = []
-    have = tries = 0
-    while have < count:
-        if tries >= distribution.max_tries * max(count, 1):
-            raise RuntimeError(f"no feasible task found in {tries} draws from {distribution}")
-        need = count - have
-        draws = max(need + need // 8 + 8, 16)  # ~99 % of draws are kept: one round almost always suffices
-        q_i = rng.uniform(lo, hi, (draws, 4))
-        q_g = rng.uniform(lo, hi, (draws, 4))
-        tries += draws
-        ends = forward(np.concatenate([q_i, q_g]), spec=spec)
-        keep = np.linalg.norm(ends[draws:] - ends[:draws], axis=-1) >= max(distribution.min_length_mm, 1e-6)
-        if not keep.any():
-            continue
-        b = plan_batch(q_i[keep], q_g[keep], distribution.n_div, spec=spec)
-        ok = b.feasible.copy()
-        if distribution.trackable_only:  # on the plan's start: a re-planned start may be on the other branch
-            ok[ok] = trackable(b.q_initial[ok], b.points[ok, 0], b.points[ok, -1], spec=spec)
-        idx = np.flatnonzero(ok)[:need]
-        if len(idx):
-            found.append(_take(b, idx))
-            have += len(idx)
-    return TaskBatch(_concat(found))
+    min_length = max(distribution.min_length_mm, 1e-6)
+    found: list[list[BatchPlan]] = [[] for _ in rngs]
+    have = [0] * len(rngs)
+    tries = [0] * len(rngs)
+    active = list(range(len(rngs)))
+    while active:
+        group, rows = [], 0  # the RNGs of this call: as many as fit in max_rows draws (one at least)
+        q_i, q_g, owner = [], [], []
+        for k in active:
+            need = count - have[k]
+            draws = max(need + need // 8 + 8, 16)
+            if group and rows + draws > max_rows:
+                break
+            if tries[k] >= distribution.max_tries * max(count, 1):
+                raise RuntimeError(f"no feasible task found in {tries[k]} draws from {distribution}")
+            q_i.append(rngs[k].uniform(lo, hi, (draws, 4)))
+            q_g.append(rngs[k].uniform(lo, hi, (draws, 4)))
+            owner.append(np.full(draws, k))
+            tries[k] += draws
+            group.append(k)
+            rows += draws
+        qi, qg, owners = np.concatenate(q_i), np.concatenate(q_g), np.concatenate(owner)
+        ends = forward(np.concatenate([qi, qg]), spec=spec)
+        keep = np.linalg.norm(ends[rows:] - ends[:rows], axis=-1) >= min_length
+        if keep.any():
+            b = plan_batch(qi[keep], qg[keep], distribution.n_div, spec=spec)
+            ok = b.feasible.copy()
+            if distribution.trackable_only:  # on the plan's start: a re-planned start may be on the other branch
+                ok[ok] = trackable(b.q_initial[ok], b.points[ok, 0], b.points[ok, -1], spec=spec)
+            kept_owner = owners[keep]
+            for k in group:
+                idx = np.flatnonzero(ok & (kept_owner == k))[:count - have[k]]
+                if len(idx):
+                    found[k].append(_take(b, idx))
+                    have[k] += len(idx)
+        done = {k for k in group if have[k] >= count}
+        active = [k for k in active if k not in done]
+    return [TaskBatch(_concat(parts)) for parts in found]
 
 
 def _take(b: BatchPlan, idx: np.ndarray) -> BatchPlan:

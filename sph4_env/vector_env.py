@@ -26,120 +26,25 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from .arm import N_JOINTS, ArmSpec
+from .arm import N_JOINTS
 from .backends import make_batch
-from .env import OBSERVATION_MODES
-from .env import TASK_BUFFER as SINGLE_TASK_BUFFER
-from .kinematics import forward, forward_rows
-from .params import (
-    GOAL,
-    EnvParams,
-    EnvParamsView,
-    action_space,
-    goal_space,
-    observation_space,
-    observe_batch,
-    step_info,
-)
-from .planner import BatchPlan, plan_batch
-from .reachability import trackable
-from .reward import REWARD_TERMS, goal_reward, reward_terms_batch, segment_state_batch, total_reward
+from .line_task import LineTask, TaskBuffers, goal_reward_of_goals, single_observation_space
+from .params import EnvParams, EnvParamsView, action_space
+from .reward import REWARD_TERMS
 from .sensor import Encoders
-from .singular import catalogue
-from .tasks import Task, TaskBatch, TaskDistribution, pinned_options, pinned_task, sample_task_batch
+from .tasks import Task, TaskBatch, pinned_options, pinned_task, sample_task_batch
 
-__all__ = ["TASK_SEEDINGS", "Sph4StraightPathVectorEnv", "make_vector_env", "sample_env_buffers"]
+__all__ = ["TASK_SEEDINGS", "Sph4StraightPathVectorEnv", "make_vector_env"]
 
 #: ``task_seeding="shared"``: tasks sampled (and planned) at once for the coming resets (more when one reset
-#: needs more). ``"per_env"`` sub-envs keep the single env's buffer of ``sph4_env.env.TASK_BUFFER`` each instead.
+#: needs more). ``"per_env"`` sub-envs keep the single env's buffer of ``sph4_env.line_task.TASK_BUFFER`` each instead.
 TASK_BUFFER = 1024
 #: The values of ``task_seeding``.
 TASK_SEEDINGS = ("per_env", "shared")
 _TERM_MASKS = tuple(f"_{t}" for t in REWARD_TERMS)  # info["reward_terms"]'s masks
-
-
-def sample_env_buffers(rngs: Sequence[np.random.Generator], count: int, *, spec: ArmSpec,
-                       distribution: TaskDistribution, max_rows: int = 16384) -> list[TaskBatch]:
-    """``[sample_task_batch(rng, count, spec=spec, distribution=distribution) for rng in rngs]``, planned together.
-
-    Each RNG draws exactly what :func:`~sph4_env.tasks.sample_task_batch` draws from it (its rounds of uniform
-    pairs, sized by what it still needs) and gets the same tasks bit for bit, but each round's FK and plan run
-    once for many RNGs (up to ``max_rows`` draws a call): a plan call costs ~1.5 ms whatever its size, more than
-    half of a single env's 64-task batch, so the per-sub-env buffers of a first reset cost 2-3x less together.
-    Every row of a batched FK and plan is computed on its own, so the batch it sits in does not change it
-    (``tests/test_vector_parity.py`` checks the tasks and the RNG states against ``sample_task_batch``).
-
-    Args:
-        rngs: one Generator per buffer (advanced as ``sample_task_batch`` advances it).
-        count: tasks per buffer. spec, distribution: as ``sample_task_batch``'s.
-        max_rows: draws planned in one call at most (bounds the memory of a call, ~2 kB a draw).
-    Returns:
-        One :class:`~sph4_env.tasks.TaskBatch` of ``count`` tasks per RNG, in order.
-    Raises:
-        RuntimeError: an RNG found no feasible tasks within ``distribution.max_tries · count`` draws.
-    """
-    lo, hi = distribution.box(spec)
-    min_length = max(distribution.min_length_mm, 1e-6)
-    found: list[list[BatchPlan]] = [[] for _ in rngs]
-    have = [0] * len(rngs)
-    tries = [0] * len(rngs)
-    active = list(range(len(rngs)))
-    while active:
-        group, rows = [], 0  # the RNGs of this call: as many as fit in max_rows draws (one at least)
-        q_i, q_g, owner = [], [], []
-        for k in active:
-            need = count - have[k]
-            draws = max(need + need // 8 + 8, 16)  # sample_task_batch's round
-            if group and rows + draws > max_rows:
-                break
-            if tries[k] >= distribution.max_tries * max(count, 1):
-                raise RuntimeError(f"no feasible task found in {tries[k]} draws from {distribution}")
-            q_i.append(rngs[k].uniform(lo, hi, (draws, 4)))
-            q_g.append(rngs[k].uniform(lo, hi, (draws, 4)))
-            owner.append(np.full(draws, k))
-            tries[k] += draws
-            group.append(k)
-            rows += draws
-        qi, qg, owners = np.concatenate(q_i), np.concatenate(q_g), np.concatenate(owner)
-        ends = forward(np.concatenate([qi, qg]), spec=spec)
-        keep = np.linalg.norm(ends[rows:] - ends[:rows], axis=-1) >= min_length
-        if keep.any():
-            b = plan_batch(qi[keep], qg[keep], distribution.n_div, spec=spec)
-            ok = b.feasible.copy()
-            if distribution.trackable_only:  # on the plan's start: a re-planned start may be on the other branch
-                ok[ok] = trackable(b.q_initial[ok], b.points[ok, 0], b.points[ok, -1], spec=spec)
-            kept_owner = owners[keep]
-            for k in group:
-                idx = np.flatnonzero(ok & (kept_owner == k))[:count - have[k]]
-                if len(idx):
-                    found[k].append(BatchPlan(**{f.name: getattr(b, f.name)[idx] for f in fields(BatchPlan)}))
-                    have[k] += len(idx)
-        done = {k for k in group if have[k] >= count}
-        active = [k for k in active if k not in done]
-    return [TaskBatch(parts[0] if len(parts) == 1 else
-                      BatchPlan(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
-                                   for f in fields(BatchPlan)})) for parts in found]
-
-
-class _SubEnvNormals:
-    """Stands in for a ``Generator`` in :meth:`Encoders.read` under ``task_seeding="per_env"``: column ``j`` of
-    ``standard_normal((4, k))`` comes from ``rngs[j]``, the RNG of the sub-env read in that column, and only where
-    it is not ``None`` (that sub-env's encoders are noisy), zeros elsewhere: the draws a single env makes (it reads
-    its noise from its own ``np_random``, and only when its encoders have noise)."""
-
-    def __init__(self, rngs: list[np.random.Generator | None]):
-        self.rngs = rngs
-
-    def standard_normal(self, shape: tuple[int, int]) -> np.ndarray:
-        out = np.zeros(shape)
-        for j, rng in enumerate(self.rngs):
-            if rng is not None:
-                out[:, j] = rng.standard_normal(shape[0])  # = a single env's standard_normal((4, 1))
-        return out
 
 
 class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
@@ -163,10 +68,10 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
               ``reset(seed=s)`` seeds sub-env ``k`` with ``s + k`` (``reset(seed=[s0, s1, ...])``: one each, ``None``
               keeping that sub-env's RNG), and sub-env ``k`` then draws, episode after episode, the tasks (and
               encoder noise) of ``gymnasium.make("Sph4StraightPath-v0", ...)`` reset with that seed. Each sub-env
-              samples the single env's buffer of ``sph4_env.env.TASK_BUFFER`` (64) tasks at its first reset and
+              samples the single env's buffer of ``sph4_env.line_task.TASK_BUFFER`` (64) tasks at its first reset and
               every 64 episodes (the draws of a batch are part of the stream, so its size is too) and holds it
               (~110 kB a sub-env, 470 MB at N = 4096); buffers due in the same call are planned together
-              (:func:`sample_env_buffers`): a first reset of 64 / 256 / 4096 sub-envs takes ~0.1 / 0.25 / 5 s
+              (:func:`~sph4_env.tasks.sample_task_batches`): a first reset of 64 / 256 / 4096 sub-envs takes ~0.1 / 0.25 / 5 s
               (``"shared"``: ~20 ms), and a sub-env's refill ~2.6 ms when it falls alone.
             * ``"shared"``: the historical stream: one RNG for all sub-envs and one buffer of :data:`TASK_BUFFER`
               tasks, handed out in sub-env order; ``reset`` takes one int seed. It exists because the training
@@ -206,8 +111,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                  task_seeding: str | None = None, **env_params):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
-        if observation_mode not in OBSERVATION_MODES:
-            raise ValueError(f"observation_mode = {observation_mode!r} is not one of {list(OBSERVATION_MODES)}")
+        self.single_observation_space = single_observation_space(observation_mode)  # checks the mode
         if render_mode is not None:
             raise ValueError(f"the native vector env does not render (render_mode = {render_mode!r}): use "
                              'gymnasium.make_vec(..., vectorization_mode="sync"), or render a single env')
@@ -235,13 +139,10 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self.observation_mode = observation_mode
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
-        self.catalogue = catalogue(self.params.arm)
+        #: The task of the N sub-envs (:class:`~sph4_env.line_task.LineTask`): segments, observation, reward, info.
+        self.line = LineTask(self.params, self.num_envs, observation_mode)
+        self.catalogue = self.line.catalogue
         self.single_action_space = action_space()
-        if observation_mode == "vector":
-            self.single_observation_space = observation_space()
-        else:  # built as the single env builds it, so that the spaces compare equal
-            self.single_observation_space = spaces.Dict({"observation": observation_space(),
-                                                         "achieved_goal": goal_space(), "desired_goal": goal_space()})
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         if plant_variants is not None and (isinstance(plant_variants, Mapping) or not plant_variants
@@ -257,13 +158,6 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         n = self.num_envs
         # State as structure of arrays, (joint or coordinate, N): every operation runs on contiguous rows.
         self._q = np.zeros((N_JOINTS, n))
-        self._start = np.zeros((3, n))
-        self._line_start = np.zeros((n, 3))
-        self._end = np.zeros((3, n))
-        self._dir = np.zeros((3, n))
-        self._length = np.ones(n)
-        self._progress = np.zeros(n)
-        self._prev_action = np.zeros((N_JOINTS, n))
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._task_refs: list = [None] * n  # per sub-env: a Task, or (TaskBatch, index) built on demand
@@ -271,17 +165,11 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._task_buffer: TaskBatch | None = None
         self._buffer_pos = 0
         # task_seeding="per_env": each sub-env's RNG (None until seeded or first used: then unseeded, as a single
-        # env's), and its buffer, as a single env keeps them. Its rows are also stacked in (N, 64, ·) arrays so
-        # that a reset of many sub-envs gathers its tasks in one indexing; a position of SINGLE_TASK_BUFFER means
-        # "refill first" (no buffer yet, or it was dropped by a seed).
+        # env's), and its buffer of tasks, as a single env keeps them (the task's TaskBuffers).
         self._env_rngs: list[np.random.Generator | None] = [None] * n
         self._env_seeds: list[int | None] = [None] * n
-        self._env_buffers: list[TaskBatch | None] = [None] * n
-        self._env_pos = np.full(n, SINGLE_TASK_BUFFER, dtype=np.int64)
-        self._env_rows: dict[str, np.ndarray] = {}
-        if task_seeding == "per_env":
-            self._env_rows = {"q_initial": np.zeros((n, SINGLE_TASK_BUFFER, N_JOINTS)),
-                              "start": np.zeros((n, SINGLE_TASK_BUFFER, 3)), "end": np.zeros((n, SINGLE_TASK_BUFFER, 3))}
+        self._env_buffers = (TaskBuffers(n, spec=self.arm, distribution=self.task_distribution)
+                             if task_seeding == "per_env" else None)
         self._reset_done = False  # no task before the first reset: step() refuses until then
         #: The sub-envs' encoders (None where every one is exact): the observation and ``joints`` show their reading.
         self._encoders = None
@@ -381,12 +269,12 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                 if seeds[k] is not None:
                     self._env_rngs[k], self._env_seeds[k] = seeding.np_random(seeds[k])
                     if pinned is None:  # the single env drops its buffer when a seeded reset samples its task
-                        self._drop_buffer(k)
+                        self._env_buffers.drop(k)
         self._install(mask, tasks)
         self._autoreset[mask] = False
         self._reset_done = True
         sing = self.singular_distance()
-        dev, _, _ = self._measure()
+        dev, _, _ = self.line.measure(self._q)
         everyone = bool(mask.all())
         obs = self._observe(sing, None if everyone else np.flatnonzero(mask))
         info = self._info(dev, sing, {t: np.zeros(self.num_envs) for t in REWARD_TERMS},
@@ -423,16 +311,14 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self.simulation.step(a, None if everyone else np.flatnonzero(stepping))
         q = self.simulation.joints(out=self._q)
         sing = self.singular_distance()
-        dev, prog, goal_dist = self._measure()
-        success = goal_dist <= self.params.success_tolerance
-        p = self.params
-        terms = reward_terms_batch(p.reward_weights, p.arm, q, a, dev, sing, prog - self._progress, success)
-        reward = total_reward(terms)
+        line = self.line
+        dev, prog, goal_dist = line.measure(q)
+        terms, reward, success = line.score(q, a, dev, sing, prog, goal_dist)
         if everyone:
-            self._progress, self._prev_action = prog, a
+            line.progress, line.previous_action = prog, a
         else:
-            self._progress = np.where(stepping, prog, self._progress)
-            self._prev_action = np.where(stepping, a, self._prev_action)
+            line.progress = np.where(stepping, prog, line.progress)
+            line.previous_action = np.where(stepping, a, line.previous_action)
         self._steps += stepping
         terminated = success & stepping
         # Gymnasium's TimeLimit: truncated at the last allowed step whether or not the episode also terminated there
@@ -446,10 +332,10 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             if not everyone:
                 self._install(~stepping, None)
                 sing = self.singular_distance()
-                dev, _, _ = self._measure()
+                dev, _, _ = self.line.measure(self._q)
             obs = self._observe(sing)
             if self.observation_mode == "goal":
-                reward = np.where(stepping, self._goal_reward(obs), 0.0)
+                reward = np.where(stepping, goal_reward_of_goals(self.params, obs["achieved_goal"], obs["desired_goal"]), 0.0)
             info = self._info(dev, sing, terms, success & stepping)
             if not everyone:
                 self._add_plants(info, ~stepping)
@@ -457,7 +343,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         else:  # SAME_STEP: finished sub-envs report their end in final_obs / final_info and restart now
             obs = self._observe(sing)
             if self.observation_mode == "goal":
-                reward = self._goal_reward(obs)
+                reward = goal_reward_of_goals(self.params, obs["achieved_goal"], obs["desired_goal"])
             info = self._info(dev, sing, terms, success)
             done = terminated | truncated
             if done.any():
@@ -468,7 +354,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                 final_info = self._masked(info, done)
                 self._install(done, None)
                 sing = self.singular_distance()
-                dev, _, _ = self._measure()
+                dev, _, _ = self.line.measure(self._q)
                 restarted = self._observe(sing, rows)
                 obs = self._merge_rows(obs, restarted, done)
                 info = self._info(dev, sing, {t: np.where(done, 0.0, terms[t]) for t in REWARD_TERMS},
@@ -480,7 +366,10 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
 
     # ================================================================== state
     #: Arrays that make the env's state between steps (the line caches are recomputed by every step).
-    _STATE_ARRAYS = ("_q", "_start", "_end", "_dir", "_length", "_progress", "_prev_action", "_steps", "_autoreset")
+    _STATE_ARRAYS = ("_q", "_steps", "_autoreset")
+    #: The task's arrays, under the names a saved state keeps them by.
+    _LINE_ARRAYS: ClassVar[dict[str, str]] = {"_start": "start", "_end": "end", "_dir": "direction", "_length": "length",
+                                              "_progress": "progress", "_prev_action": "previous_action"}
 
     def get_state(self) -> dict:
         """Everything the next steps depend on, as copies (picklable): arrays, tasks, RNG, simulation state.
@@ -489,13 +378,14 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         training run needs).
         """
         state = {name: getattr(self, name).copy() for name in self._STATE_ARRAYS}
+        state.update({key: getattr(self.line, name).copy() for key, name in self._LINE_ARRAYS.items()})
         state["task_refs"] = list(self._task_refs)
         state["task_seeding"] = self.task_seeding
         if self.task_seeding == "shared":
             state["task_buffer"] = (self._task_buffer, self._buffer_pos)
             state["rng"] = self.np_random.bit_generator.state
         else:
-            state["env_buffers"] = (list(self._env_buffers), self._env_pos.copy())
+            state["env_buffers"] = self._env_buffers.get_state()
             state["env_rngs"] = [None if r is None else r.bit_generator.state for r in self._env_rngs]
             state["env_seeds"] = list(self._env_seeds)
         state["backend"] = self.backend
@@ -515,19 +405,15 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                              f"task_seeding={self.task_seeding!r} one")
         for name in self._STATE_ARRAYS:
             setattr(self, name, state[name].copy())
-        self._line_start = np.ascontiguousarray(self._start.T)
+        for key, name in self._LINE_ARRAYS.items():
+            setattr(self.line, name, state[key].copy())
+        self.line.line_start = np.ascontiguousarray(self.line.start.T)
         self._task_refs = list(state["task_refs"])
         if self.task_seeding == "shared":
             self._task_buffer, self._buffer_pos = state["task_buffer"]
             self.np_random.bit_generator.state = state["rng"]
         else:
-            buffers, pos = state["env_buffers"]
-            for k, batch in enumerate(buffers):
-                if batch is None:
-                    self._drop_buffer(k)
-                else:
-                    self._fill_rows(k, batch)
-            self._env_pos = pos.copy()
+            self._env_buffers.set_state(state["env_buffers"])
             self._env_rngs = [None if r is None else np.random.Generator(np.random.PCG64()) for r in state["env_rngs"]]
             for rng, saved in zip(self._env_rngs, state["env_rngs"]):
                 if rng is not None:
@@ -585,12 +471,11 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
     @property
     def progress(self) -> np.ndarray:
         """Progress t of every sub-env along its segment, (N,) (a copy)."""
-        return self._progress.copy()
+        return self.line.progress.copy()
 
     def task(self, i: int) -> Task:
         """Sub-env ``i``'s current task (built on demand)."""
-        ref = self._task_refs[i]
-        return ref if isinstance(ref, Task) else ref[0].task(ref[1])
+        return TaskBuffers.task_of(self._task_refs[i])
 
     def singular_distance(self) -> np.ndarray:
         """Normalized distance of every sub-env to the nearest catalogued set, (N,) (``Catalogue.distance``'s)."""
@@ -639,7 +524,9 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             for k, t in zip(idx, chosen):
                 self._task_refs[k] = t
         elif self.task_seeding == "per_env":
-            q0, start, end = self._next_env_tasks(idx)
+            q0, start, end, refs = self._env_buffers.next(idx, self._env_rng)
+            for k, ref in zip(idx.tolist(), refs):
+                self._task_refs[k] = ref
         else:
             batch, first = self._next_tasks(len(idx))
             take = slice(first, first + len(idx))
@@ -654,15 +541,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             noise, delay = self.simulation.encoders()
             self._encoders.configure(idx, noise[:, idx], delay[idx])
             self._encoders.start(idx, self._q[:, idx])
-        self._start[:, idx] = start.T
-        self._line_start[idx] = start  # the start again as rows (N, 3): info's line_start, copied contiguously
-        self._end[:, idx] = end.T
-        axis = self._end[:, idx] - self._start[:, idx]
-        self._length[idx] = np.sqrt(np.sum(axis * axis, axis=0))
-        self._dir[:, idx] = axis / self._length[idx]
-        self._prev_action[:, idx] = 0.0
+        self.line.set_lines(idx, start, end)
         self._steps[idx] = 0
-        self._progress[idx] = 0.0  # every task starts at its segment's start: FK(q_initial) = start
 
     def _next_tasks(self, count: int) -> tuple[TaskBatch, int]:
         """``"shared"``: ``count`` sampled tasks for the coming resets: ``(batch, first index)``, from a buffer of at
@@ -678,91 +558,21 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._buffer_pos += count
         return buffer, first
 
-    def _next_env_tasks(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``"per_env"``: the next task of each sub-env of ``idx`` from its own buffer, refilled as the single env's
-        ``_next_sampled_task`` refills it (:data:`sph4_env.env.TASK_BUFFER` tasks from that sub-env's RNG when it is
-        used up or was dropped by a seed). Returns q_initial (k, 4), start and end (k, 3) mm."""
-        stale = idx[self._env_pos[idx] >= SINGLE_TASK_BUFFER].tolist()
-        if stale:
-            batches = sample_env_buffers([self._env_rng(k) for k in stale], SINGLE_TASK_BUFFER, spec=self.arm,
-                                         distribution=self.task_distribution)
-            for k, batch in zip(stale, batches):
-                self._fill_rows(k, batch)
-                self._env_pos[k] = 0
-        pos = self._env_pos[idx]
-        self._env_pos[idx] += 1
-        for k, j in zip(idx.tolist(), pos.tolist()):
-            self._task_refs[k] = (self._env_buffers[k], j)
-        rows = self._env_rows
-        return rows["q_initial"][idx, pos], rows["start"][idx, pos], rows["end"][idx, pos]
-
-    def _fill_rows(self, k: int, batch: TaskBatch) -> None:
-        """Sub-env ``k``'s buffer is ``batch``: kept for :meth:`task`, its rows copied into the stacked arrays."""
-        if len(batch) != SINGLE_TASK_BUFFER:  # sample_task_batch returns exactly the count asked for
-            raise RuntimeError(f"a task buffer of {len(batch)} tasks, expected {SINGLE_TASK_BUFFER}")
-        self._env_buffers[k] = batch
-        self._env_rows["q_initial"][k] = batch.q_initial
-        self._env_rows["start"][k] = batch.start
-        self._env_rows["end"][k] = batch.end
-
-    def _drop_buffer(self, k: int) -> None:
-        """Sub-env ``k`` samples a fresh buffer at its next sampled task (its RNG was reseeded)."""
-        self._env_buffers[k] = None
-        self._env_pos[k] = SINGLE_TASK_BUFFER
-
-    def _measure(self):
-        """Tip, deviation and goal vectors of the current joints (cached for :meth:`_observe`);
-        returns (deviation, progress, goal distance), each (N,)."""
-        tip = self._tip = forward_rows(self._q, self.arm)
-        dev, self._dv, prog, self._g, self._goal_dist = segment_state_batch(tip, self._start, self._dir, self._end,
-                                                                           self._length)
-        return dev, prog, self._goal_dist
-
     def _observe(self, sing: np.ndarray, rows: np.ndarray | None = None):
-        """Observations (N, 24) float32 (goal mode: the dict of them and the goals (N, 6)) from the state and the
-        line quantities of the last :meth:`_measure` call; with encoders, of their reading (read again for ``rows``
-        only, when given: the sub-envs just restarted)."""
+        """The task's observations of the last measure (:meth:`LineTask.observe`); with encoders, of their reading
+        (read again for ``rows`` only, when given: the sub-envs just restarted)."""
         if self._encoders is None:
-            obs = observe_batch(self.params, self._q, self._tip, self._dv, self._g, self._dir, self._progress,
-                                self._goal_dist, sing, self._prev_action)
-        else:
-            reading = self._encoders.read(self._q, self._noise_rng(rows), rows)
-            tip = forward_rows(reading, self.arm)
-            _, dv, progress, g, goal_dist = segment_state_batch(tip, self._start, self._dir, self._end, self._length)
-            obs = observe_batch(self.params, reading, tip, dv, g, self._dir, progress, goal_dist,
-                                self.catalogue.distance_rows(reading), self._prev_action)
-        if self.observation_mode == "vector":
-            return obs
-        return {"observation": obs, **self._goals()}
+            return self.line.observe(self._q, sing)
+        return self.line.observe(self._q, sing, self._encoders, self._noise_rng(rows), rows)
 
     def _noise_rng(self, rows: np.ndarray | None):
         """The RNG the encoders draw their noise from: the one RNG (``"shared"``), or each noisy sub-env's own
-        (``"per_env"``, :class:`_SubEnvNormals`)."""
+        (``"per_env"``, :meth:`LineTask.row_normals`)."""
         if self.task_seeding == "shared":
             return self.np_random
         read = np.arange(self.num_envs) if rows is None else np.asarray(rows)
         noisy = (self._encoders.noise[:, read] > 0).any(axis=0)
-        return _SubEnvNormals([self._env_rng(k) if on else None for k, on in zip(read.tolist(), noisy.tolist())])
-
-    def _goals(self) -> dict[str, np.ndarray]:
-        """Goal mode's ``achieved_goal`` [tip, segment start] / R and ``desired_goal`` [goal, segment start] / R,
-        (N, 6) float32 each: the single env's :meth:`~sph4_env.env.Sph4StraightPathEnv.goals` (the true tip)."""
-        r = self.params.reach
-        achieved = np.empty((self.num_envs, GOAL.size), dtype=np.float32)
-        desired = np.empty((self.num_envs, GOAL.size), dtype=np.float32)
-        achieved[:, GOAL.point] = np.stack(self._tip, axis=1) / r
-        desired[:, GOAL.point] = self._end.T / r
-        achieved[:, GOAL.segment_start] = desired[:, GOAL.segment_start] = self._start.T / r
-        return {"achieved_goal": achieved, "desired_goal": desired}
-
-    def _goal_reward(self, obs: dict) -> np.ndarray:
-        """Goal mode's reward (N,): the goal env's ``compute_reward`` of the float32 goals, as the single env
-        computes it from its observation."""
-        reach = self.params.reach
-        achieved = np.asarray(obs["achieved_goal"], dtype=np.float64)
-        desired = np.asarray(obs["desired_goal"], dtype=np.float64)
-        return goal_reward(self.weights, self.success_tolerance, achieved[:, GOAL.point] * reach,
-                           desired[:, GOAL.point] * reach, desired[:, GOAL.segment_start] * reach)
+        return self.line.row_normals([self._env_rng(k) if on else None for k, on in zip(read.tolist(), noisy.tolist())])
 
     def _obs_row(self, obs, k: int):
         """Sub-env ``k``'s observation, as its single env returns it (a copy): (24,), or goal mode's dict."""
@@ -783,9 +593,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         on = np.ones(self.num_envs, dtype=bool)
         terms = dict(terms)
         terms.update(dict.fromkeys(_TERM_MASKS, on))
-        info = step_info(terms, dev, sing, np.asarray(success, dtype=bool), np.stack(self._tip, axis=1),
-                         self._progress.copy())
-        info["line_start"] = self._line_start.copy()
+        info = self.line.info(terms, dev, sing, success)
         info.update(dict.fromkeys([f"_{key}" for key in info], on))
         return info
 

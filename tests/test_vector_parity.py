@@ -214,25 +214,55 @@ def test_the_training_adapters_keep_the_shared_stream():
     assert SB3VecEnv(2, seed=0).native.task_seeding == "shared"
 
 
+def _draw_rule(rng, count, dist):
+    """The draw rule of sampled tasks, written out for one RNG as the docs state it (the test's own oracle):
+    rounds of ``need + need // 8 + 8`` (at least 16) uniform pairs, kept when long enough, plannable and (if asked)
+    trackable, in draw order."""
+    from sph4_env.arm import PAPER_ARM
+    from sph4_env.kinematics import forward
+    from sph4_env.planner import plan_batch
+    from sph4_env.reachability import trackable
+
+    lo, hi = dist.box(PAPER_ARM)
+    rows = []
+    while sum(len(r) for r, _ in rows) < count:
+        need = count - sum(len(r) for r, _ in rows)
+        draws = max(need + need // 8 + 8, 16)
+        q_i, q_g = rng.uniform(lo, hi, (draws, 4)), rng.uniform(lo, hi, (draws, 4))
+        long_enough = np.linalg.norm(forward(q_g) - forward(q_i), axis=-1) >= max(dist.min_length_mm, 1e-6)
+        if not long_enough.any():
+            continue
+        b = plan_batch(q_i[long_enough], q_g[long_enough], dist.n_div)
+        ok = b.feasible.copy()
+        if dist.trackable_only:
+            ok[ok] = trackable(b.q_initial[ok], b.points[ok, 0], b.points[ok, -1])
+        keep = np.flatnonzero(ok)[:need]
+        rows.append((b.q_initial[keep], b.points[keep]))
+    return np.concatenate([q for q, _ in rows]), np.concatenate([p for _, p in rows])
+
+
 @pytest.mark.parametrize("distribution, max_rows", [({}, 16384), ({"trackable_only": True}, 300),
                                                     ({"min_length_mm": 600.0}, 16384)])
 def test_batched_buffers_are_the_single_envs_bit_for_bit(distribution, max_rows):
-    """The sub-envs' buffers are planned together (in groups of at most max_rows draws), yet each is exactly
-    sample_task_batch's from that RNG, which is left in the same state (several rounds of draws for long segments)."""
+    """The sub-envs' buffers are planned together (in groups of at most max_rows draws), yet each is exactly what
+    its RNG gives alone (sample_task_batch, a single env's buffer) and what the draw rule written out gives, and the
+    RNG is left in the same state (several rounds of draws for long segments)."""
     from dataclasses import fields
 
     from sph4_env.arm import PAPER_ARM
-    from sph4_env.tasks import TaskDistribution
-    from sph4_env.vector_env import sample_env_buffers
+    from sph4_env.tasks import TaskDistribution, sample_task_batches
 
     dist = TaskDistribution(**distribution)
     ours, theirs = [np.random.default_rng(s) for s in range(24)], [np.random.default_rng(s) for s in range(24)]
-    got = sample_env_buffers(ours, 64, spec=PAPER_ARM, distribution=dist, max_rows=max_rows)
-    for a, rng_a, rng_b in zip(got, ours, theirs):
+    got = sample_task_batches(ours, 64, spec=PAPER_ARM, distribution=dist, max_rows=max_rows)
+    for k, (a, rng_a, rng_b) in enumerate(zip(got, ours, theirs)):
         want = sample_task_batch(rng_b, 64, distribution=dist)
         for f in fields(want.plans):
             assert getattr(a.plans, f.name).tobytes() == getattr(want.plans, f.name).tobytes(), f.name
         assert rng_a.bit_generator.state == rng_b.bit_generator.state
+        if k < 3:  # the written-out rule on three of the RNGs
+            q_initial, points = _draw_rule(np.random.default_rng(k), 64, dist)
+            assert q_initial.tobytes() == a.q_initial.tobytes() and points.tobytes() == a.plans.points.tobytes()
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
