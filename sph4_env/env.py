@@ -24,6 +24,7 @@ from .params import (
     EnvParams,
     EnvParamsView,
     action_space,
+    refuse_unknown_keywords,
 )
 from .reward import RewardWeights
 from .sensor import Encoders
@@ -87,14 +88,16 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     ``info["ee_position_mm"]`` (the tip, after ``reset`` too), ``info["progress"]`` and ``info["line_start"]``
     (the segment's start, mm). The task itself is ``env.unwrapped.task`` (:class:`~sph4_env.tasks.Task`).
 
-    What the terms are worth per episode with the default weights (means over the 386 trackable held-out tasks,
-    ``evaluate.py --n-tasks 400 --seed 99 --trackable-only``; every report tabulates them):
+    What the terms are worth per episode with the training recipe's weights (``configs/ppo.yaml``: deviation 1.0,
+    success 100, the rest the defaults; the env's own defaults are deviation 0.1 and success 20), means over the 386
+    trackable held-out tasks (``sph4-evaluate --model ppo_analytic --agents paper_ik --n-tasks 400 --seed 99
+    --trackable-only``, which runs both on the model's env; every report tabulates them):
 
     =========================  =========  ========  ======  ======  ========  =======  ======
     tracker                    deviation  singular  limit   action  progress  success  return
     =========================  =========  ========  ======  ======  ========  =======  ======
     ``paper_ik``               −1.88      −2.75     −5.45   −0.14   199.80    99.74    289.32
-    ``models/ppo_analytic``    −31.51     −2.75     −3.74   −0.11   199.58    99.74    261.21
+    ``models/ppo_analytic``    −36.77     −3.05     −4.46   −0.11   199.60    99.22    254.43
     =========================  =========  ========  ======  ======  ========  =======  ======
 
     Progress and success are what a tracker that finishes earns (≈ 300); what separates trackers is the
@@ -443,9 +446,7 @@ def make_env(**kwargs) -> Sph4StraightPathEnv:
     Returns :class:`Sph4StraightPathGoalEnv` for ``observation_mode="goal"``, else the plain env.
     """
     valid = [p for p in inspect.signature(Sph4StraightPathEnv.__init__).parameters if p != "self"]
-    unknown = sorted(set(kwargs) - set(valid))
-    if unknown:
-        raise TypeError(f"Sph4StraightPath-v0 got unknown keyword(s) {unknown}; valid keywords: {valid}")
+    refuse_unknown_keywords("Sph4StraightPath-v0", kwargs, valid)
     if kwargs.get("observation_mode") == "goal":
         return Sph4StraightPathGoalEnv(**kwargs)
     return Sph4StraightPathEnv(**kwargs)

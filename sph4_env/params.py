@@ -111,6 +111,14 @@ def goal_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, (GOAL.size,), np.float32)
 
 
+def refuse_unknown_keywords(who: str, kwargs: dict, valid: list[str]) -> None:
+    """The entry points' keyword check (``gymnasium.make`` and ``make_vec``): a ``TypeError`` naming every keyword of
+    ``kwargs`` not in ``valid`` and listing the valid ones, or nothing."""
+    unknown = sorted(set(kwargs) - set(valid))
+    if unknown:
+        raise TypeError(f"{who} got unknown keyword(s) {unknown}; valid keywords: {valid}")
+
+
 def _positive_finite(name: str, value, unit: str) -> float:
     try:
         value = float(value)
@@ -262,7 +270,8 @@ class EnvParamsView:
         return self.params.backend
 
     @property
-    def weights(self) -> RewardWeights:
+    def reward_weights(self) -> RewardWeights:
+        """The reward's weights (:class:`~sph4_env.reward.RewardWeights`), as the ``reward_weights`` keyword gave them."""
         return self.params.reward_weights
 
     @property

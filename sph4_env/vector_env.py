@@ -32,7 +32,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from .arm import N_JOINTS
 from .backends import make_batch
 from .line_task import LineTask, TaskBuffers, goal_reward_of_goals, single_observation_space
-from .params import EnvParams, EnvParamsView, action_space
+from .params import EnvParams, EnvParamsView, action_space, refuse_unknown_keywords
 from .reward import REWARD_TERMS
 from .sensor import Encoders
 from .tasks import Task, TaskBatch, pinned_options, pinned_task, sample_task_batch
@@ -634,9 +634,7 @@ def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **k
     own = [p for p, v in inspect.signature(Sph4StraightPathVectorEnv.__init__).parameters.items()
            if p != "self" and v.kind is not inspect.Parameter.VAR_KEYWORD]
     valid = own + [f.name for f in fields(EnvParams)]
-    unknown = sorted(set(kwargs) - set(valid))
-    if unknown:
-        raise TypeError(f"Sph4StraightPath-v0 (vector) got unknown keyword(s) {unknown}; valid keywords: {valid}")
+    refuse_unknown_keywords("Sph4StraightPath-v0 (vector)", kwargs, valid)
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = max_episode_steps
     return Sph4StraightPathVectorEnv(num_envs, **kwargs)

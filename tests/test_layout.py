@@ -96,6 +96,11 @@ def test_the_env_layer_imports_neither_the_analysis_nor_the_plots_nor_the_agents
     for m in env_layer:
         bad = {i for i in graph[m] if i.startswith(("sph4_env.analysis", "sph4_env.plots", "agents"))}
         assert not bad, (m, bad)
+    # Inside functions: only the catalogue's derivation, for an arm other than the paper's (the README says so).
+    deep = _graph(top_level_only=False)
+    reaching = {(m, i) for m in env_layer for i in deep.get(m, ())
+                if i.startswith(("sph4_env.analysis", "sph4_env.plots", "agents"))}
+    assert reaching == {("sph4_env.singular", "sph4_env.analysis.catalogue")}, reaching
 
 
 def test_making_and_stepping_the_env_loads_neither_sympy_nor_matplotlib():
