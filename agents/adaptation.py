@@ -42,6 +42,7 @@ from agents.trackers.paper_ik import PaperIKTracker
 from agents.trackers.sag import SagModels, sag_latent
 from sph4_env.files import atomic_write_bytes, atomic_write_text, output_folder, remove_held
 from sph4_env.params import EnvParams
+from sph4_env.streams import SharedStream
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 __all__ = ["DEFAULT_ADAPTATION_CONFIG", "AdaptationConfig", "AdaptationConfigError", "calibrate_check", "collect", "fit",
@@ -235,7 +236,7 @@ def collect(cfg: AdaptationConfig, round_index: int, estimator: SagEstimator | N
 def _collect_on(cfg: AdaptationConfig, env: dict, n: int, round_index: int, index: int,
                 estimator: SagEstimator | None, shown: Progress) -> dict[str, np.ndarray]:
     """:func:`collect` on one env (``n`` sub-envs; ``index`` of :func:`training_envs`)."""
-    venv = Sph4StraightPathVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared",
+    venv = Sph4StraightPathVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, task_stream=SharedStream,
                                      **env)  # the stream the shipped estimator was fitted on
     params = venv.params
     venv.reset(seed=cfg.seed + 1000 * round_index + 100_000 * index)
@@ -315,7 +316,7 @@ def _episode_peaks(cfg: AdaptationConfig, env: dict, n: int, index: int, estimat
     from agents.trackers.learned import CHECK_A_EDGES, CHECK_AFTER, CHECK_WINDOW, check_bin
 
     bins = len(CHECK_A_EDGES) - 1
-    venv = Sph4StraightPathVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, task_seeding="shared", **env)
+    venv = Sph4StraightPathVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP, task_stream=SharedStream, **env)
     venv.reset(seed=cfg.seed + 1000 * cfg.rounds + 100_000 * index)
     driver = LearnedAdaptiveTracker(venv.params, n, estimator=estimator, check="off")
     driver.reset_from(venv, range(n))

@@ -20,6 +20,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStac
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from agents.features import PolicyFeatures
+from sph4_env.streams import SharedStream
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 __all__ = ["HistoryVecEnv", "PolicyFeaturesVecEnv", "SB3VecEnv", "find_native"]
@@ -32,7 +33,8 @@ class SB3VecEnv(VecEnv):
         num_envs: N sub-envs.
         seed: Seed of the first :meth:`reset` (later resets continue the env's RNG stream); ``None``: unseeded.
         **env_kwargs: Keywords of the native vector env (``max_episode_steps``, ``backend``, ...);
-            ``task_seeding`` defaults to ``"shared"``, the one-RNG stream the shipped models were trained on.
+            ``task_stream`` defaults to :class:`~sph4_env.streams.SharedStream`, the one-RNG stream the
+            shipped models were trained on.
 
     Attributes:
         native: The native vector env (its attributes are shared by all sub-envs).
@@ -44,7 +46,7 @@ class SB3VecEnv(VecEnv):
 
     def __init__(self, num_envs: int, seed: int | None = None, **env_kwargs):
         # The historical task stream: training runs (and the shipped models) are reproduced bit for bit from it.
-        env_kwargs.setdefault("task_seeding", "shared")
+        env_kwargs.setdefault("task_stream", SharedStream)
         self.native = Sph4StraightPathVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
         super().__init__(num_envs, self.native.single_observation_space, self.native.single_action_space)
         self._seed = seed
@@ -81,7 +83,7 @@ class SB3VecEnv(VecEnv):
         self.native.close()
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Seed the next :meth:`reset` (``task_seeding="shared"``: one RNG for all sub-envs, so one seed)."""
+        """Seed the next :meth:`reset` (its :class:`~sph4_env.streams.SharedStream`: one RNG for all sub-envs, so one seed)."""
         self._seed = seed
         return [seed] * self.num_envs
 

@@ -9,7 +9,7 @@ from gymnasium.envs.registration import register, registry
 from .arm import PAPER_ARM, ArmSpec
 
 __all__ = ["PAPER_ARM", "ArmSpec"]
-__version__ = "0.2.0"  # the package version: pyproject.toml reads it from here
+__version__ = "0.3.0.dev0"  # the package version: pyproject.toml reads it from here
 
 ENV_ID = "Sph4StraightPath-v0"
 MAX_EPISODE_STEPS = 200

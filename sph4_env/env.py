@@ -165,7 +165,10 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     ## Version History
     * v0: initial version (package 0.1.0). Package 0.2.0 moved the modules behind it (the CHANGELOG) and changed
       nothing the env computes: the same dynamics, observation, reward and ``info`` keys for the same seed; it
-      added the plant fields and ``plant_distribution`` (off by default: the design plant, as before).
+      added the plant fields and ``plant_distribution`` (off by default: the design plant, as before). Package 0.3.0
+      wrote the task once for both envs (:mod:`sph4_env.line_task`) and again changed nothing the env computes; it
+      renamed ``env.weights`` to ``env.reward_weights`` and removed the vector env's ``q`` / ``settled_q`` aliases
+      and its ``task_seeding`` (one stream of its own, ``SyncVectorEnv``'s; ``task_stream=`` for another).
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}

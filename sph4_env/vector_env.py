@@ -9,7 +9,7 @@ observation and reward are the single env's (:class:`~sph4_env.env.Sph4StraightP
 
 It returns what ``gymnasium.make_vec(..., vectorization_mode="sync")`` returns for the same seed and actions
 (``tests/test_vector_parity.py``): sub-env ``k`` of ``reset(seed=s)`` draws the tasks of a single env reset with
-seed ``s + k`` (``task_seeding="per_env"``, the default); infos are Gymnasium's vector infos (a dict of arrays,
+seed ``s + k`` (:class:`~sph4_env.streams.PerEnvStream`, the default); infos are Gymnasium's vector infos (a dict of arrays,
 each key with its ``_key`` mask); it truncates itself at ``max_episode_steps`` and resets finished sub-envs on the
 next step (``AutoresetMode.NEXT_STEP``, the Gymnasium default) or in the same step (``SAME_STEP``: the last
 observation and info in ``info["final_obs"]`` / ``info["final_info"]``, as ``SyncVectorEnv`` gives them).
@@ -26,7 +26,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from .arm import N_JOINTS
@@ -35,15 +34,11 @@ from .line_task import LineTask, TaskBuffers, goal_reward_of_goals, single_obser
 from .params import EnvParams, EnvParamsView, action_space, refuse_unknown_keywords
 from .reward import REWARD_TERMS
 from .sensor import Encoders
-from .tasks import Task, TaskBatch, pinned_options, pinned_task, sample_task_batch
+from .streams import PerEnvStream, TaskStream
+from .tasks import Task, pinned_options, pinned_task
 
-__all__ = ["TASK_SEEDINGS", "Sph4StraightPathVectorEnv", "make_vector_env"]
+__all__ = ["Sph4StraightPathVectorEnv", "make_vector_env"]
 
-#: ``task_seeding="shared"``: tasks sampled (and planned) at once for the coming resets (more when one reset
-#: needs more). ``"per_env"`` sub-envs keep the single env's buffer of ``sph4_env.line_task.TASK_BUFFER`` each instead.
-TASK_BUFFER = 1024
-#: The values of ``task_seeding``.
-TASK_SEEDINGS = ("per_env", "shared")
 _TERM_MASKS = tuple(f"_{t}" for t in REWARD_TERMS)  # info["reward_terms"]'s masks
 
 
@@ -62,25 +57,14 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         plant_variants: MuJoCo only, domain randomisation: a list of ``mujoco_options`` dicts (each merged over
             ``mujoco_options``); sub-env ``k`` simulates plant ``k mod len(plant_variants)``, e.g.
             ``[{}, {"servo_lag": 0.05}, {"plant_mass_scale": 1.5}]`` (``backends.mujoco.MujocoMixture``).
-        task_seeding: where the sub-envs' random draws (tasks, encoder noise, plants) come from:
-
-            * ``"per_env"`` (default): one RNG and one task buffer per sub-env, as ``SyncVectorEnv`` has them:
-              ``reset(seed=s)`` seeds sub-env ``k`` with ``s + k`` (``reset(seed=[s0, s1, ...])``: one each, ``None``
-              keeping that sub-env's RNG), and sub-env ``k`` then draws, episode after episode, the tasks (and
-              encoder noise) of ``gymnasium.make("Sph4StraightPath-v0", ...)`` reset with that seed. Each sub-env
-              samples the single env's buffer of ``sph4_env.line_task.TASK_BUFFER`` (64) tasks at its first reset and
-              every 64 episodes (the draws of a batch are part of the stream, so its size is too) and holds it
-              (~110 kB a sub-env, 470 MB at N = 4096); buffers due in the same call are planned together
-              (:func:`~sph4_env.tasks.sample_task_batches`): a first reset of 64 / 256 / 4096 sub-envs takes ~0.1 / 0.25 / 5 s
-              (``"shared"``: ~20 ms), and a sub-env's refill ~2.6 ms when it falls alone.
-            * ``"shared"``: the historical stream: one RNG for all sub-envs and one buffer of :data:`TASK_BUFFER`
-              tasks, handed out in sub-env order; ``reset`` takes one int seed. It exists because the training
-              library (``agents.sb3.SB3VecEnv``, ``agents.training.envs.make_imitation_env``,
-              ``agents.adaptation``) seeds this env and the shipped models under ``models/`` are reproduced bit for
-              bit from those streams; they pass it.
-            * ``None``: ``"per_env"``, or ``"shared"`` with ``plant_distribution``: its plants come from a pool
-              drawn once, where a single env draws a fresh plant at every reset, so no sub-env can follow a single
-              env's stream (``"per_env"`` with ``plant_distribution`` is a ``ValueError``).
+        task_stream: where the sub-envs' random draws (tasks, a pool's plants, encoder noise) come from: a callable
+            ``(num_envs, spec=, distribution=)`` building a :class:`~sph4_env.streams.TaskStream`. The default,
+            :class:`~sph4_env.streams.PerEnvStream`, gives each sub-env its own RNG and task buffer, as
+            ``SyncVectorEnv`` has them: ``reset(seed=s)`` seeds sub-env ``k`` with ``s + k`` (``seed=[s0, s1, ...]``:
+            one each, ``None`` keeping that sub-env's RNG), and sub-env ``k`` then draws the tasks and encoder noise
+            of a single env reset with that seed (its first reset plans its buffer of 64 tasks: ~0.1 / 0.25 / 5 s
+            for 64 / 256 / 4096 sub-envs). The training library passes its own one-RNG stream
+            (``agents.training.task_stream.SharedStream``), the one its shipped models were trained on.
         **env_params: the single env's keywords (``backend``, ``arm``, ``reward_weights``, ``control_period``,
             ``joint_speeds``, ``success_tolerance``, ``task_distribution``, ``mujoco_options``,
             ``plant_distribution``): the fields of :class:`~sph4_env.params.EnvParams`, which validates them (an
@@ -108,7 +92,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int = 200,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, observation_mode: str = "vector",
                  render_mode: str | None = None, plant_variants: Sequence[Mapping] | None = None,
-                 task_seeding: str | None = None, **env_params):
+                 task_stream=None, **env_params):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs = {num_envs!r} must be an integer >= 1")
         self.single_observation_space = single_observation_space(observation_mode)  # checks the mode
@@ -125,16 +109,6 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         #: The validated parameters, the same object type the single env reads.
         self.params = EnvParams.from_kwargs(**env_params)
         pooled = self.params.plant_distribution is not None
-        if task_seeding is None:
-            task_seeding = "shared" if pooled else "per_env"
-        if task_seeding not in TASK_SEEDINGS:
-            raise ValueError(f"task_seeding = {task_seeding!r} is not one of {list(TASK_SEEDINGS)} or None")
-        if task_seeding == "per_env" and pooled:
-            raise ValueError("task_seeding='per_env' reproduces single envs, which draw a fresh plant at every reset; "
-                             "with plant_distribution the native vector env takes its plants from a pool drawn once, "
-                             "so pass task_seeding='shared' (or None)")
-        #: ``"per_env"`` or ``"shared"`` (see the class docstring).
-        self.task_seeding = task_seeding
         #: ``"vector"`` or ``"goal"``.
         self.observation_mode = observation_mode
         self.num_envs = int(num_envs)
@@ -161,15 +135,12 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._task_refs: list = [None] * n  # per sub-env: a Task, or (TaskBatch, index) built on demand
-        # task_seeding="shared": tasks sampled ahead for the coming resets, from the one RNG (VectorEnv's).
-        self._task_buffer: TaskBatch | None = None
-        self._buffer_pos = 0
-        # task_seeding="per_env": each sub-env's RNG (None until seeded or first used: then unseeded, as a single
-        # env's), and its buffer of tasks, as a single env keeps them (the task's TaskBuffers).
-        self._env_rngs: list[np.random.Generator | None] = [None] * n
-        self._env_seeds: list[int | None] = [None] * n
-        self._env_buffers = (TaskBuffers(n, spec=self.arm, distribution=self.task_distribution)
-                             if task_seeding == "per_env" else None)
+        #: Where the sub-envs' draws come from (:class:`~sph4_env.streams.TaskStream`; the default
+        #: :class:`~sph4_env.streams.PerEnvStream` is ``SyncVectorEnv``'s).
+        self.stream = (task_stream or PerEnvStream)(n, spec=self.arm, distribution=self.task_distribution)
+        if not isinstance(self.stream, TaskStream):
+            raise TypeError(f"task_stream = {task_stream!r} built {self.stream!r}, which is not a TaskStream "
+                            "(sph4_env.streams)")
         self._reset_done = False  # no task before the first reset: step() refuses until then
         #: The sub-envs' encoders (None where every one is exact): the observation and ``joints`` show their reading.
         self._encoders = None
@@ -181,70 +152,28 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
 
     # ================================================================== RNG
     @property
-    def np_random(self) -> np.random.Generator | tuple[np.random.Generator, ...]:
-        """``"shared"``: the one ``Generator`` (``VectorEnv``'s); ``"per_env"``: the N sub-envs' (a tuple, as
-        ``SyncVectorEnv.np_random``), each created unseeded on first use if no seed came before."""
-        if self.task_seeding == "shared":
-            return VectorEnv.np_random.fget(self)
-        return tuple(self._env_rng(k) for k in range(self.num_envs))
+    def np_random(self) -> tuple[np.random.Generator, ...] | np.random.Generator:
+        """The stream's RNGs: the N sub-envs' (a tuple, as ``SyncVectorEnv.np_random``), each created unseeded on
+        first use if no seed came before (another stream: its own)."""
+        return self.stream.np_random
 
     @np_random.setter
     def np_random(self, value) -> None:
-        if self.task_seeding == "shared":
-            VectorEnv.np_random.fset(self, value)
-            return
-        rngs = list(value) if isinstance(value, Sequence) else []
-        if len(rngs) != self.num_envs or not all(isinstance(r, np.random.Generator) for r in rngs):
-            raise ValueError(f"task_seeding='per_env': np_random takes {self.num_envs} Generators, one per sub-env")
-        self._env_rngs, self._env_seeds = rngs, [-1] * self.num_envs  # -1: seed unknown, as Gymnasium says
+        self.stream.np_random = value
 
     @property
-    def np_random_seed(self) -> int | tuple[int, ...]:
-        """The seed of :attr:`np_random` (``"per_env"``: a tuple, one per sub-env; -1 where unknown)."""
-        if self.task_seeding == "shared":
-            return VectorEnv.np_random_seed.fget(self)
-        for k in range(self.num_envs):
-            self._env_rng(k)
-        return tuple(self._env_seeds)
-
-    def _env_rng(self, k: int) -> np.random.Generator:
-        """Sub-env ``k``'s RNG (``"per_env"``), created unseeded on first use, as a single env's ``np_random``."""
-        if self._env_rngs[k] is None:
-            self._env_rngs[k], self._env_seeds[k] = seeding.np_random()
-        return self._env_rngs[k]
-
-    def _seeds(self, seed) -> list[int | None] | int | None:
-        """``reset``'s ``seed`` as N seeds (``"per_env"``: ``s + k`` for an int, a list as given) or one
-        (``"shared"``); ``TypeError`` for another type, ``ValueError`` for a list of the wrong length or under
-        ``"shared"``, each naming it."""
-        n = self.num_envs
-        if seed is None:
-            return None if self.task_seeding == "shared" else [None] * n
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            return int(seed) if self.task_seeding == "shared" else [int(seed) + k for k in range(n)]
-        if isinstance(seed, (str, bytes, Mapping)) or not isinstance(seed, (Sequence, np.ndarray)):
-            raise TypeError(f"seed = {seed!r} must be an int (sub-env k gets seed + k), a list of {n} ints or None "
-                             "entries, or None")
-        seeds = list(seed)
-        if self.task_seeding == "shared":
-            raise ValueError(f"task_seeding='shared' has one RNG for all sub-envs: seed must be one int or None, "
-                             f"got a list of {len(seeds)}")
-        if len(seeds) != n:
-            raise ValueError(f"seed is a list of length {len(seeds)} for num_envs = {n}: give one seed (or None) per "
-                             "sub-env")
-        for k, s in enumerate(seeds):
-            if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
-                raise TypeError(f"seed[{k}] = {s!r} must be an int or None")
-        return [None if s is None else int(s) for s in seeds]
+    def np_random_seed(self) -> tuple[int, ...] | int:
+        """The seeds of :attr:`np_random` (one per sub-env; -1 where unknown)."""
+        return self.stream.np_random_seed
 
     # ================================================================== API
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         """Start new episodes in every sub-env (or those of ``options["reset_mask"]``).
 
         Args:
-            seed: ``None`` (continue the RNG streams; unseeded before any seed), an int ``s`` (``"per_env"``: sub-env
-                ``k`` gets ``s + k``, as ``SyncVectorEnv``; ``"shared"``: the one RNG gets ``s``) or, ``"per_env"``
-                only, a list of N ints or ``None`` entries.
+            seed: ``None`` (continue the RNG streams; unseeded before any seed), an int ``s`` (sub-env ``k`` gets
+                ``s + k``, as ``SyncVectorEnv``) or a list of N ints or ``None`` entries (another ``task_stream``
+                says what it takes).
             options: ``q_initial`` and ``q_goal`` (paper units, (4,) or (N, 4)) pin the tasks; ``reset_mask`` (bool
                 (N,)) resets only those sub-envs (the others keep their episode, their row of the observation and
                 their seed; their info rows are zeros with a ``False`` mask).
@@ -253,23 +182,13 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         """
         options = dict(options or {})
         mask = self._reset_mask(options.pop("reset_mask", None))
-        seeds = self._seeds(seed)
         pinned = pinned_options(options)
         tasks = None
         if pinned is not None:  # planned before any RNG is touched: a task that cannot be planned changes nothing
             q_i, q_g = (self._pinned_rows(name, value) for name, value in zip(("q_initial", "q_goal"), pinned))
             tasks = {k: pinned_task(q_i[k], q_g[k], spec=self.arm, n_div=self.task_distribution.n_div)
                      for k in np.flatnonzero(mask)}
-        if self.task_seeding == "shared":
-            if seeds is not None:
-                self._np_random, self._np_random_seed = seeding.np_random(seeds)
-                self._task_buffer = None  # a seed fixes the tasks from here on
-        else:
-            for k in np.flatnonzero(mask):
-                if seeds[k] is not None:
-                    self._env_rngs[k], self._env_seeds[k] = seeding.np_random(seeds[k])
-                    if pinned is None:  # the single env drops its buffer when a seeded reset samples its task
-                        self._env_buffers.drop(k)
+        self.stream.seed(seed, mask, pinned is not None)
         self._install(mask, tasks)
         self._autoreset[mask] = False
         self._reset_done = True
@@ -380,14 +299,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         state = {name: getattr(self, name).copy() for name in self._STATE_ARRAYS}
         state.update({key: getattr(self.line, name).copy() for key, name in self._LINE_ARRAYS.items()})
         state["task_refs"] = list(self._task_refs)
-        state["task_seeding"] = self.task_seeding
-        if self.task_seeding == "shared":
-            state["task_buffer"] = (self._task_buffer, self._buffer_pos)
-            state["rng"] = self.np_random.bit_generator.state
-        else:
-            state["env_buffers"] = self._env_buffers.get_state()
-            state["env_rngs"] = [None if r is None else r.bit_generator.state for r in self._env_rngs]
-            state["env_seeds"] = list(self._env_seeds)
+        state["stream"] = (self.stream.kind, self.stream.get_state())
         state["backend"] = self.backend
         state["simulation"] = self.simulation.get_state()
         state["encoders"] = None if self._encoders is None else self._encoders.get_state()
@@ -395,30 +307,24 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
 
     def set_state(self, state: dict) -> None:
         """Restore :meth:`get_state` (``ValueError`` if it is another backend's, another size's or another
-        ``task_seeding``'s; a state saved before ``task_seeding`` existed is ``"shared"``'s)."""
+        stream's)."""
         if state.get("backend") != self.backend or state["_q"].shape != self._q.shape:
             raise ValueError(f"state of a {state.get('backend')} vector env with {state['_q'].shape[1]} sub-envs "
                              f"cannot be set on this {self.backend} one with {self.num_envs}")
-        seeding_of_state = state.get("task_seeding", "shared")
-        if seeding_of_state != self.task_seeding:
-            raise ValueError(f"state of a task_seeding={seeding_of_state!r} vector env cannot be set on this "
-                             f"task_seeding={self.task_seeding!r} one")
+        if "stream" not in state:
+            raise ValueError("this state was saved by a vector env of sph4-env before 0.3 (task_seeding): it cannot be "
+                             "set on this one; start the run again")
+        kind, stream_state = state["stream"]
+        if kind != self.stream.kind:
+            raise ValueError(f"state of a vector env with a {kind!r} task stream cannot be set on this one, whose "
+                             f"stream is {self.stream.kind!r}")
         for name in self._STATE_ARRAYS:
             setattr(self, name, state[name].copy())
         for key, name in self._LINE_ARRAYS.items():
             setattr(self.line, name, state[key].copy())
         self.line.line_start = np.ascontiguousarray(self.line.start.T)
         self._task_refs = list(state["task_refs"])
-        if self.task_seeding == "shared":
-            self._task_buffer, self._buffer_pos = state["task_buffer"]
-            self.np_random.bit_generator.state = state["rng"]
-        else:
-            self._env_buffers.set_state(state["env_buffers"])
-            self._env_rngs = [None if r is None else np.random.Generator(np.random.PCG64()) for r in state["env_rngs"]]
-            for rng, saved in zip(self._env_rngs, state["env_rngs"]):
-                if rng is not None:
-                    rng.bit_generator.state = saved
-            self._env_seeds = list(state["env_seeds"])
+        self.stream.set_state(stream_state)
         self.simulation.set_state(state["simulation"])
         if self._encoders is not None:
             self._encoders.set_state(state["encoders"])
@@ -463,10 +369,6 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
     def _read(self) -> np.ndarray:
         """The joints (4, N) as the encoders read them at the last observation (the joints where they are exact)."""
         return self._q if self._encoders is None else self._encoders.reading
-
-    #: Former names of :attr:`joints` and :attr:`settled_joints` (deprecated, removed in 0.3).
-    q = joints
-    settled_q = settled_joints
 
     @property
     def progress(self) -> np.ndarray:
@@ -523,18 +425,12 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             end = np.array([t.end for t in chosen])
             for k, t in zip(idx, chosen):
                 self._task_refs[k] = t
-        elif self.task_seeding == "per_env":
-            q0, start, end, refs = self._env_buffers.next(idx, self._env_rng)
+        else:
+            q0, start, end, refs = self.stream.next(idx)
             for k, ref in zip(idx.tolist(), refs):
                 self._task_refs[k] = ref
-        else:
-            batch, first = self._next_tasks(len(idx))
-            take = slice(first, first + len(idx))
-            q0, start, end = batch.q_initial[take], batch.start[take], batch.end[take]
-            for j, k in enumerate(idx):
-                self._task_refs[k] = (batch, first + j)
-        if self.params.plant_distribution is not None:  # each new episode on a plant of the pool, from the env's RNG
-            self.simulation.assign(idx, self.np_random.integers(len(self.simulation.backends), size=len(idx)))
+        if self.params.plant_distribution is not None:  # each new episode on a plant of the pool, from the stream
+            self.simulation.assign(idx, self.stream.plant_choices(idx, len(self.simulation.backends)))
         self.simulation.reset(idx, q0.T)
         self._q[:, idx] = self.simulation.joints()[:, idx]  # MuJoCo: after its own reset (round-off clipped)
         if self._encoders is not None:
@@ -544,20 +440,6 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self.line.set_lines(idx, start, end)
         self._steps[idx] = 0
 
-    def _next_tasks(self, count: int) -> tuple[TaskBatch, int]:
-        """``"shared"``: ``count`` sampled tasks for the coming resets: ``(batch, first index)``, from a buffer of at
-        least :data:`TASK_BUFFER` tasks drawn from the env's RNG at once (one planning call costs ~1 ms whatever its
-        size, and finished episodes would otherwise pay it at nearly every step)."""
-        buffer = self._task_buffer
-        if buffer is None or self._buffer_pos + count > len(buffer):
-            size = max(count, TASK_BUFFER)
-            buffer = self._task_buffer = sample_task_batch(self.np_random, size, spec=self.arm,
-                                                           distribution=self.task_distribution)
-            self._buffer_pos = 0
-        first = self._buffer_pos
-        self._buffer_pos += count
-        return buffer, first
-
     def _observe(self, sing: np.ndarray, rows: np.ndarray | None = None):
         """The task's observations of the last measure (:meth:`LineTask.observe`); with encoders, of their reading
         (read again for ``rows`` only, when given: the sub-envs just restarted)."""
@@ -566,13 +448,9 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         return self.line.observe(self._q, sing, self._encoders, self._noise_rng(rows), rows)
 
     def _noise_rng(self, rows: np.ndarray | None):
-        """The RNG the encoders draw their noise from: the one RNG (``"shared"``), or each noisy sub-env's own
-        (``"per_env"``, :meth:`LineTask.row_normals`)."""
-        if self.task_seeding == "shared":
-            return self.np_random
+        """The RNG the encoders draw the noise of ``rows`` (every sub-env when ``None``) from: the stream's."""
         read = np.arange(self.num_envs) if rows is None else np.asarray(rows)
-        noisy = (self._encoders.noise[:, read] > 0).any(axis=0)
-        return self.line.row_normals([self._env_rng(k) if on else None for k, on in zip(read.tolist(), noisy.tolist())])
+        return self.stream.noise_rng(read, (self._encoders.noise[:, read] > 0).any(axis=0))
 
     def _obs_row(self, obs, k: int):
         """Sub-env ``k``'s observation, as its single env returns it (a copy): (24,), or goal mode's dict."""

@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 
 import sph4_env  # noqa: F401 - registers the env
 from sph4_env.params import OBS
+from sph4_env.streams import PerEnvStream, SharedStream
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 PAPER_CASE = {"q_initial": [100, 120, 110, 30], "q_goal": [10, 40, -15, 120]}
@@ -149,19 +150,19 @@ def test_sb3_adapter_infos():
     assert vec.env_method("singular_distance")[0].shape == (3,)
 
 
-@pytest.mark.parametrize("task_seeding", ["per_env", "shared"])
+@pytest.mark.parametrize("stream", [PerEnvStream, SharedStream])
 @pytest.mark.parametrize("backend", ["analytic", "mujoco"])
-def test_get_state_set_state_continues_bit_for_bit(backend, task_seeding):
+def test_get_state_set_state_continues_bit_for_bit(backend, stream):
     rng = np.random.default_rng(3)
     actions = rng.uniform(-1, 1, (40, 4, 4))
     venv = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend,
-                                     task_seeding=task_seeding)  # autoresets inside the run
+                                     task_stream=stream)  # autoresets inside the run
     venv.reset(seed=8)
     for a in actions[:20]:
         venv.step(a)
     state = venv.get_state()
     ref = [venv.step(a) for a in actions[20:]]
-    other = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend, task_seeding=task_seeding)
+    other = Sph4StraightPathVectorEnv(4, max_episode_steps=15, backend=backend, task_stream=stream)
     other.reset(seed=99)  # a different stream: set_state must replace all of it
     other.set_state(state)
     got = [other.step(a) for a in actions[20:]]
@@ -171,6 +172,9 @@ def test_get_state_set_state_continues_bit_for_bit(backend, task_seeding):
     wrong = Sph4StraightPathVectorEnv(4, backend="analytic" if backend == "mujoco" else "mujoco")
     with pytest.raises(ValueError, match="cannot be set"):
         wrong.set_state(state)
-    other_seeding = "shared" if task_seeding == "per_env" else "per_env"
-    with pytest.raises(ValueError, match=f"task_seeding='{task_seeding}' vector env cannot be set"):
-        Sph4StraightPathVectorEnv(4, backend=backend, task_seeding=other_seeding).set_state(state)
+    other_stream = SharedStream if stream is PerEnvStream else PerEnvStream
+    with pytest.raises(ValueError, match=f"a '{stream.kind}' task stream cannot be set on this one"):
+        Sph4StraightPathVectorEnv(4, backend=backend, task_stream=other_stream).set_state(state)
+    old = {k: v for k, v in state.items() if k != "stream"} | {"task_seeding": "shared"}  # saved before 0.3
+    with pytest.raises(ValueError, match="before 0.3"):
+        Sph4StraightPathVectorEnv(4, backend=backend, task_stream=stream).set_state(old)

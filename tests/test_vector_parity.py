@@ -1,7 +1,7 @@
 """The native vector env is a drop-in for ``gymnasium.make_vec(..., vectorization_mode="sync")``: the same
 observations, rewards, terminations, truncations and infos (keys, masks and values) for the same seed and
 actions, across autoresets in both autoreset modes; per-sub-env seeding (an int, a list, ``None`` entries, a
-``reset_mask``); goal mode; and the historical ``task_seeding="shared"`` stream kept for training."""
+``reset_mask``); goal mode; and the training library's one-RNG stream (``sph4_env.streams.SharedStream``)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ from gymnasium.vector import AutoresetMode
 
 import sph4_env  # noqa: F401 - registers the env
 from sph4_env import ENV_ID
+from sph4_env.streams import SHARED_BUFFER, SharedStream
 from sph4_env.tasks import sample_task_batch
-from sph4_env.vector_env import TASK_BUFFER, Sph4StraightPathVectorEnv
+from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 OBS_ATOL = 1e-6  # float32 observations from two kernels (observe_batch / observe_single)
 RTOL, ATOL = 1e-9, 1e-7  # float64 rewards and infos
@@ -169,11 +170,11 @@ def test_seed_arguments_are_checked():
         venv.reset(seed=[1, "a", 3])
     with pytest.raises(TypeError, match="must be an int"):
         venv.reset(seed="7")
-    shared = Sph4StraightPathVectorEnv(3, task_seeding="shared")
-    with pytest.raises(ValueError, match="task_seeding='shared' has one RNG"):
+    shared = Sph4StraightPathVectorEnv(3, task_stream=SharedStream)
+    with pytest.raises(ValueError, match="one RNG for all sub-envs .* seed must be one int or None, got a list of 3"):
         shared.reset(seed=[1, 2, 3])
-    with pytest.raises(ValueError, match="task_seeding = 'both' is not one of"):
-        Sph4StraightPathVectorEnv(3, task_seeding="both")
+    with pytest.raises(TypeError, match="built 'shared', which is not a TaskStream"):
+        Sph4StraightPathVectorEnv(3, task_stream=lambda n, **_: "shared")
 
 
 def test_unseeded_reset_draws_fresh_streams():
@@ -184,22 +185,34 @@ def test_unseeded_reset_draws_fresh_streams():
     assert all(isinstance(s, int) for s in a.np_random_seed) and len(a.np_random) == 2
 
 
-def test_render_and_plant_pool_refusals_name_the_way_out():
+def test_render_refusal_names_the_way_out():
     with pytest.raises(ValueError, match='vectorization_mode="sync"'):
         Sph4StraightPathVectorEnv(2, render_mode="rgb_array")
-    dist = {"ranges": {"plant_mass_scale": [0.5, 2.0]}, "pool": 2}
-    with pytest.raises(ValueError, match="task_seeding='shared'"):
-        Sph4StraightPathVectorEnv(2, backend="mujoco", plant_distribution=dist, task_seeding="per_env")
-    assert Sph4StraightPathVectorEnv(2, backend="mujoco", plant_distribution=dist).task_seeding == "shared"
+
+
+def test_a_plant_pool_is_drawn_per_sub_env_after_its_task():
+    """With a plant pool each sub-env draws its plant from its own RNG after its task: sub-env k's tasks are still a
+    single env's of seed s + k (the plant draw comes after its task buffer), and its plant is the pool entry that
+    RNG picks next."""
+    dist = {"ranges": {"plant_mass_scale": [0.5, 2.0]}, "pool": 3, "seed": 1}
+    venv = Sph4StraightPathVectorEnv(4, backend="mujoco", plant_distribution=dist)
+    venv.reset(seed=5)
+    for k in range(4):
+        single = gym.make(ENV_ID)
+        single.reset(seed=5 + k)
+        assert venv.task(k).q_initial.tobytes() == single.unwrapped.task.q_initial.tobytes()
+        rng = np.random.default_rng(np.random.SeedSequence(5 + k))  # Gymnasium's seeding of s + k
+        sample_task_batch(rng, 64)  # the sub-env's first buffer of tasks, then its plant
+        assert venv.plants[k] == venv.simulation.pool[rng.integers(3)]
 
 
 def test_shared_seeding_keeps_the_historical_stream():
-    """``task_seeding="shared"`` (what training uses): one RNG seeded with the int, its first buffer of
-    TASK_BUFFER tasks handed out in sub-env order; the default differs (sub-env 0 is a single env of the seed)."""
+    """``SharedStream`` (what training uses): one RNG seeded with the int, its first buffer of SHARED_BUFFER tasks
+    handed out in sub-env order; the default differs (sub-env 0 is a single env of the seed)."""
     n = 5
-    shared = Sph4StraightPathVectorEnv(n, task_seeding="shared")
+    shared = Sph4StraightPathVectorEnv(n, task_stream=SharedStream)
     shared.reset(seed=0)
-    expected = sample_task_batch(np.random.default_rng(0), TASK_BUFFER)
+    expected = sample_task_batch(np.random.default_rng(0), SHARED_BUFFER)
     np.testing.assert_array_equal(np.array([shared.task(k).q_initial for k in range(n)]), expected.q_initial[:n])
     per_env = Sph4StraightPathVectorEnv(n)
     obs, _ = per_env.reset(seed=0)
@@ -211,7 +224,7 @@ def test_shared_seeding_keeps_the_historical_stream():
 def test_the_training_adapters_keep_the_shared_stream():
     from agents.sb3 import SB3VecEnv
 
-    assert SB3VecEnv(2, seed=0).native.task_seeding == "shared"
+    assert isinstance(SB3VecEnv(2, seed=0).native.stream, SharedStream)
 
 
 def _draw_rule(rng, count, dist):

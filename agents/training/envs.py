@@ -33,6 +33,7 @@ from agents.policy_input import PolicyInput
 from agents.sb3 import SB3VecEnv
 from agents.training.config import Config, env_kwargs
 from sph4_env import ENV_ID
+from sph4_env.streams import SharedStream
 from sph4_env.tasks import TaskDistribution, sample_tasks
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
@@ -81,7 +82,7 @@ def make_imitation_env(cfg: Config) -> Sph4StraightPathVectorEnv:
     """The native vector env of the warm start: ``bc.n_envs`` sub-envs with the training tolerance, autoreset in
     the same step (the expert takes up a new task as soon as it is installed)."""
     return Sph4StraightPathVectorEnv(cfg.bc.n_envs, autoreset_mode=AutoresetMode.SAME_STEP,
-                                     plant_variants=cfg.train.plant_variants, task_seeding="shared",  # models' stream
+                                     plant_variants=cfg.train.plant_variants, task_stream=SharedStream,  # models' stream
                                      **env_kwargs(cfg, training=True))
 
 
