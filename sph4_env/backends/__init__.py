@@ -6,7 +6,7 @@
 
 :class:`Backend` is the single env's interface (:func:`make_backend`), :class:`BatchBackend` the vector env's
 (:func:`make_batch`: N arms as rows; with ``plant_variants`` on MuJoCo the rows run on several models,
-:class:`~.mujoco.MujocoMixture`). Both backends implement both with the same signatures
+:class:`~.mujoco.plants.MujocoMixture`). Both backends implement both with the same signatures
 (``tests/test_backends.py`` checks it); a backend may add its own methods (MuJoCo's ``raw_joints``, ``tip``).
 
 MuJoCo is imported only when a MuJoCo backend is made: ``import sph4_env`` must not pay for (or require) it.
@@ -112,9 +112,9 @@ def make_batch(params: EnvParams, num_envs: int, plant_variants: Sequence[Mappin
     """The batch backend of ``params.backend`` for ``num_envs`` sub-envs (MuJoCo: one ``mujoco.batch.Batch``).
 
     ``plant_variants`` (MuJoCo only): a list of ``mujoco_options`` dicts, each merged over ``params.mujoco_options``;
-    sub-env ``k`` simulates variant ``k mod len(plant_variants)`` (:class:`~.mujoco.MujocoMixture`). With
-    ``params.plant_distribution`` the sub-envs run on its pool of plants (:class:`~.mujoco.MujocoPool`; the vector
-    env assigns them at every episode start).
+    sub-env ``k`` simulates variant ``k mod len(plant_variants)`` (:class:`~.mujoco.plants.MujocoMixture`). With
+    ``params.plant_distribution`` the sub-envs run on its pool of plants (:class:`~.mujoco.plants.MujocoPool`; the
+    vector env assigns them at every episode start).
     """
     if params.backend == "analytic":
         if plant_variants:
