@@ -39,7 +39,7 @@ class SagModels:
 
     Attributes:
         design: The design's ``GravitySag`` (callable on joints (4, ...)).
-        design_coef, per_kg_coef: (4, 5) coefficients of the two shapes on ``GravitySag``'s basis.
+        design_coef, per_kg_coef: (4, 5) coefficients of the two shapes on ``GravitySag.basis``.
         servo_lag: The lag the servos were tuned for, s.
     """
 
@@ -62,7 +62,7 @@ class SagModels:
 
     def per_kg_sag(self, q: np.ndarray) -> np.ndarray:
         """The sag (N, 4) one kilogram at the tip adds at joints ``q`` (N, 4), on the design's servos."""
-        basis = self.design._basis(np.asarray(q, dtype=np.float64).T)  # (5, N)
+        basis = self.design.basis(np.asarray(q, dtype=np.float64).T)  # (5, N)
         return (self.per_kg_coef @ basis).T
 
     def plant_sag(self, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -51,8 +51,8 @@ class GravitySag:
         fit_q = rng.uniform(lo, hi, size=(64, N_JOINTS))
         probe_q = rng.uniform(lo, hi, size=(32, N_JOINTS))
         fit_loads = loads(fit_q)
-        coef, *_ = np.linalg.lstsq(self._basis(fit_q.T).T, fit_loads, rcond=None)
-        error = np.abs(self._basis(probe_q.T).T @ coef - loads(probe_q)).max()
+        coef, *_ = np.linalg.lstsq(self.basis(fit_q.T).T, fit_loads, rcond=None)
+        error = np.abs(self.basis(probe_q.T).T @ coef - loads(probe_q)).max()
         scale = max(np.abs(fit_loads).max(), 1e-12)
         if error > 1e-9 * scale:
             raise RuntimeError(f"the model's gravity loads leave the basis [1, cos q3, sin q3, q4 cos q3, q4 sin q3] "
@@ -62,12 +62,15 @@ class GravitySag:
         self.coef = (coef / kp).T * FROM_SI[:, None]
 
     @staticmethod
-    def _basis(q: np.ndarray) -> np.ndarray:
-        """(5, ...) basis functions of joints ``q`` (4, ...) [rad, mm, rad, mm]."""
+    def basis(q: np.ndarray) -> np.ndarray:
+        """The basis ``[1, cos q3, sin q3, q4 cos q3, q4 sin q3]`` (5, ...) of the loads at joints ``q`` (4, ...)
+        [rad, mm, rad, mm] (the last two in mm). The sag is :attr:`coef` (4, 5) on it (:meth:`__call__`); any sag
+        model of this arm is such a matrix (``agents.trackers.sag``). A new array."""
+        q = np.asarray(q, dtype=np.float64)
         c, s, r = np.cos(q[2]), np.sin(q[2]), q[3]
         return np.stack([np.ones_like(c), c, s, r * c, r * s])
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """Sag (4, ...) [rad, mm, rad, mm] at joints ``q`` (4, ...): where the joint settles is target − sag."""
-        return np.tensordot(self.coef, self._basis(np.asarray(q, dtype=np.float64)), axes=1)
+        return np.tensordot(self.coef, self.basis(q), axes=1)
 
