@@ -246,14 +246,14 @@ def _collect_on(cfg: AdaptationConfig, env: dict, n: int, round_index: int, inde
     driver.reset_from(venv, range(n))
     inputs = SagHistory(n, cfg.history, SagModels(params),
                         design_vector(params.design()) if cfg.design_distribution and cfg.design_input else None)
-    latents = np.array([sag_latent(p) for p in venv.simulation.pool])  # (pool, 2): each plant's (a, b)
+    latents = np.array([sag_latent(p) for p in venv.simulation.pool_plants])  # (pool, 2): each plant's (a, b)
     inputs.reset(np.arange(n), venv.commanded_joints)
     xs, ys, deltas, ages, deviation, successes, episodes = [], [], [], [], [], 0, 0
     age = np.zeros(n, dtype=np.int32)
     for _ in range(cfg.steps_per_round):
         readings = venv.servo_readings
         xs.append(inputs.push(readings[:, :4], readings[:, 4:]).astype(np.float32))
-        ys.append(latents[venv.simulation.plant_of])
+        ys.append(latents[venv.simulation.plant_index])
         deltas.append(venv.plant_settled_joints - venv.settled_joints)
         ages.append(age.copy())
         _, _, terminated, truncated, info = venv.step(driver.act_on(venv))

@@ -7,7 +7,9 @@
 :class:`Backend` is the single env's interface (:func:`make_backend`), :class:`BatchBackend` the vector env's
 (:func:`make_batch`: N arms as rows; with ``plant_variants`` on MuJoCo the rows run on several models,
 :class:`~.mujoco.plants.MujocoMixture`). Both backends implement both with the same signatures
-(``tests/test_backends.py`` checks it); a backend may add its own methods (MuJoCo's ``raw_joints``, ``tip``).
+(``tests/test_backends.py`` checks it), encoders and plants included (exact and one plant on the analytic
+backend), so the envs need not probe a backend for a member; a backend may add its own methods (MuJoCo's
+``raw_joints``, ``tip``).
 
 MuJoCo is imported only when a MuJoCo backend is made: ``import sph4_env`` must not pay for (or require) it.
 """
@@ -56,6 +58,15 @@ class Backend(Protocol):
     def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """:meth:`settled_joints` with the plant's own model (an oracle's knowledge); a new array."""
 
+    @property
+    def encoder_noise(self) -> np.ndarray:
+        """The encoders' Gaussian noise std per joint (4,) [rad, mm, rad, mm], which the env adds to the joints it
+        shows (not to what moves); zeros: exact encoders (always on the analytic backend). A new array."""
+
+    @property
+    def observation_delay(self) -> int:
+        """Env steps by which the encoders' reading lags the joints: 0 or 1 (0 on the analytic backend)."""
+
     def make_renderer(self) -> Any:
         """A renderer for :meth:`draw` (the backend's own kind)."""
 
@@ -90,6 +101,34 @@ class BatchBackend(Protocol):
 
     def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """:meth:`settled_joints` with each sub-env's plant's own model (an oracle's knowledge), (4, N)."""
+
+    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each sub-env's encoders on its plant now: the noise std (4, N) [rad, mm, rad, mm] and the observation
+        delay (N,) int, env steps; zeros: exact (always on the analytic backend). New arrays."""
+
+    def pool_encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`encoders` of each plant of :attr:`pool_plants`: noise std (4, P) [rad, mm, rad, mm], delay (P,)
+        int. Whether any is inexact tells whether the sub-envs may ever need encoders. New arrays."""
+
+    @property
+    def pool_plants(self) -> list[dict]:
+        """The P plants the sub-envs run on: dicts of plant fields (``mujoco_options`` keys, copies). ``{}`` is the
+        plant of the env's ``mujoco_options``: the analytic backend and a MuJoCo batch of one model have that one
+        plant, a :class:`~.mujoco.plants.MujocoMixture` one ``{}`` per variant, a :class:`~.mujoco.plants.MujocoPool`
+        the pool drawn from ``plant_distribution``."""
+
+    @property
+    def plant_index(self) -> np.ndarray:
+        """The plant of each sub-env: sub-env ``k`` runs ``pool_plants[plant_index[k]]``, (N,) int; a new array."""
+
+    @property
+    def plants(self) -> list[dict]:
+        """Each sub-env's plant now, ``pool_plants[plant_index[k]]`` for the N sub-envs (copies)."""
+
+    def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
+        """Sub-envs ``idx`` (k,) run on the plants ``plants`` (k,) of :attr:`pool_plants` from now on (call it before
+        their :meth:`reset`). Only a :class:`~.mujoco.plants.MujocoPool` moves sub-envs between plants; the other
+        batches keep each sub-env on its own and raise ValueError for any other plant."""
 
     def get_state(self) -> dict:
         """Copies of everything the next steps depend on (picklable)."""

@@ -74,6 +74,16 @@ class AnalyticBackend:
         """:meth:`settled_joints` (the analytic plant is its design)."""
         return np.array(self._q)
 
+    @property
+    def encoder_noise(self) -> np.ndarray:
+        """The encoders' noise std (4,) [rad, mm, rad, mm]: zeros (exact encoders); a new array."""
+        return np.zeros(N_JOINTS)
+
+    @property
+    def observation_delay(self) -> int:
+        """Env steps by which the encoders lag the joints: 0."""
+        return 0
+
     def make_renderer(self):
         """The analytic backend's renderer (:class:`~sph4_env.render.ArmRenderer`, no GL needed)."""
         from ..render import ArmRenderer  # drawing code only when rendering
@@ -141,6 +151,35 @@ class AnalyticBatch:
     def plant_settled_joints(self, q: np.ndarray | None = None) -> np.ndarray:
         """:meth:`settled_joints` (the analytic plant is its design)."""
         return self._q.copy()
+
+    def encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """Exact encoders: noise std (4, N) zeros, delay (N,) zeros."""
+        return np.zeros((N_JOINTS, self.num_envs)), np.zeros(self.num_envs, dtype=np.intp)
+
+    def pool_encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """The one plant's exact encoders: noise std (4, 1) zeros, delay (1,) zero."""
+        return np.zeros((N_JOINTS, 1)), np.zeros(1, dtype=np.intp)
+
+    @property
+    def pool_plants(self) -> list[dict]:
+        """One plant, the env's own: ``[{}]``."""
+        return [{}]
+
+    @property
+    def plant_index(self) -> np.ndarray:
+        """Every sub-env on plant 0, (N,) zeros."""
+        return np.zeros(self.num_envs, dtype=np.intp)
+
+    @property
+    def plants(self) -> list[dict]:
+        """N ``{}`` (every sub-env on the one plant)."""
+        return [{} for _ in range(self.num_envs)]
+
+    def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
+        """Accept the one plant (0) for sub-envs ``idx`` (k,); ValueError for any other index in ``plants`` (k,)."""
+        plants = np.asarray(plants, dtype=np.intp)
+        if plants.any():
+            raise ValueError(f"the analytic batch has one plant (index 0), got plant indices {plants.tolist()}")
 
     def get_state(self) -> dict[str, np.ndarray]:
         """A copy of the state (``{"q": (4, N)}``)."""

@@ -1,7 +1,7 @@
 """The native vector env's MuJoCo backend (:class:`MujocoBatch`): N copies of one model in a ``mujoco.batch.Batch``.
 
 State goes in and out as (joint, N) rows in internal units [rad, mm, rad, mm]; the physics is bit-identical to N
-:class:`.MujocoBackend` driven alike. Several plants side by side are :mod:`~sph4_env.backends.mujoco.plants`'.
+:class:`.MujocoBackend` driven alike. Several plants side by side: :mod:`~sph4_env.backends.mujoco.plants`.
 """
 
 from __future__ import annotations
@@ -51,8 +51,10 @@ class MujocoBatch:
         self._hi = np.asarray(backend.arm.upper)[:, None]
         self._limited = np.asarray(backend.arm.limited_mask)
         self.gravity_sag = backend.gravity_sag
-        self.backends = [backend]  # the plants; sub-env k runs plants[plant_of[k]]
-        self.plant_of = np.zeros(self.num_envs, dtype=np.intp)
+        #: The plants' backends (P,): sub-env ``k`` runs ``backends[plant_index[k]]`` (one here, a pool's several).
+        self.backends = [backend]
+        self._pool: list[dict] = [{}]  # the plants' fields, as pool_plants gives them
+        self._plant_of = np.zeros(self.num_envs, dtype=np.intp)  # sub-env -> plant
 
     def reset(self, idx: np.ndarray, q: np.ndarray) -> None:
         """Put simulations ``idx`` (k,) at rest at ``q`` (4, k) [rad, mm, rad, mm], servo targets at ``q``.
@@ -108,16 +110,48 @@ class MujocoBatch:
             q = self.joints()
         out = self.arm.wrap_rows(self._act.T * FROM_SI[:, None])
         for p, backend in enumerate(self.backends):
-            mine = self.plant_of == p
+            mine = self._plant_of == p
             if mine.any():
                 out[:, mine] -= backend.plant_sag(q[:, mine])
         return out
 
     def encoders(self) -> tuple[np.ndarray, np.ndarray]:
-        """Each sub-env's encoder noise std (4, N) [rad, mm, rad, mm] and observation delay (N,) int."""
-        noise = np.stack([b.encoder_noise for b in self.backends])[self.plant_of].T
-        delay = np.array([b.observation_delay for b in self.backends], dtype=np.intp)[self.plant_of]
-        return noise, delay
+        """Each sub-env's encoder noise std (4, N) [rad, mm, rad, mm] and observation delay (N,) int, env steps."""
+        noise, delay = self.pool_encoders()
+        return noise[:, self._plant_of], delay[self._plant_of]
+
+    def pool_encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each plant's encoder noise std (4, P) [rad, mm, rad, mm] and observation delay (P,) int, env steps."""
+        noise = np.stack([b.encoder_noise for b in self.backends], axis=1)
+        return noise, np.array([b.observation_delay for b in self.backends], dtype=np.intp)
+
+    @property
+    def pool_plants(self) -> list[dict]:
+        """The plants' fields (P dicts of ``mujoco_options`` keys, copies): ``[{}]``, the one plant of the env's
+        ``mujoco_options``; a :class:`.MujocoPool`'s pool."""
+        return [dict(p) for p in self._pool]
+
+    @property
+    def plant_index(self) -> np.ndarray:
+        """Sub-env ``k`` runs ``pool_plants[plant_index[k]]``: (N,) int, a new array (zeros: one plant)."""
+        return self._plant_of.copy()
+
+    @property
+    def plants(self) -> list[dict]:
+        """Each sub-env's plant now (N dicts of plant fields; copies)."""
+        return [dict(self._pool[p]) for p in self._plant_of]
+
+    def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
+        """Sub-envs ``idx`` (k,) run on plants ``plants`` (k,) of :attr:`pool_plants` from now on (before their
+        reset); one model has one plant (0).
+
+        Raises:
+            ValueError: for a plant index outside ``[0, P)``.
+        """
+        plants = np.asarray(plants, dtype=np.intp)
+        if plants.size and (plants.min() < 0 or plants.max() >= len(self.backends)):
+            raise ValueError(f"plant indices must be in [0, {len(self.backends)}), got {plants.tolist()}")
+        self._plant_of[np.asarray(idx, dtype=np.intp)] = plants
 
     def data(self, k: int) -> mujoco.MjData:
         """Simulation ``k``'s whole MjData (a copy: for rendering or inspection)."""
@@ -126,7 +160,7 @@ class MujocoBatch:
     def plant_state(self, k: int) -> tuple[MujocoBackend, mujoco.MjData]:
         """Sub-env ``k``'s plant (its :class:`.MujocoBackend`: model, frame skip, control scale) and a copy of its
         MjData, as :meth:`.MujocoBackend.plant_state`."""
-        return self.backends[int(self.plant_of[k])], self.data(k)
+        return self.backends[int(self._plant_of[k])], self.data(k)
 
     #: The MjData state fields a step depends on (the rest is derived from them).
     STATE_FIELDS = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl")

@@ -22,7 +22,7 @@ class MujocoMixture:
     """Sub-envs spread over several plants (domain randomisation): sub-env ``k`` simulates plant ``k mod P``.
 
     Each plant is a :class:`.MujocoBatch` of its own model (``mujoco.batch.Batch`` steps one model); this class
-    routes the batch interface — ``reset``, ``step``, ``joints``, ``settled_joints``, ``get_state`` /
+    routes the batch interface — ``reset``, ``step``, ``joints``, ``settled_joints``, ``encoders``, ``get_state`` /
     ``set_state``, ``data`` — to them by sub-env index, so the vector env above sees one batch. Interleaving
     (rather than blocks) keeps the plants mixed in any prefix of the sub-envs.
 
@@ -111,6 +111,39 @@ class MujocoMixture:
             noise[:, members], delay[members] = part.encoders()
         return noise, delay
 
+    def pool_encoders(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each plant's encoder noise std (4, P) [rad, mm, rad, mm] and observation delay (P,) int."""
+        parts = [part.pool_encoders() for part in self.parts]
+        return np.concatenate([noise for noise, _ in parts], axis=1), np.concatenate([delay for _, delay in parts])
+
+    @property
+    def pool_plants(self) -> list[dict]:
+        """P ``{}``: the plants are the env's ``plant_variants`` (``mujoco_options``, not fields drawn from a
+        distribution), each the plant of its options."""
+        return [{} for _ in self.parts]
+
+    @property
+    def plant_index(self) -> np.ndarray:
+        """Sub-env ``k``'s plant, ``k mod P``: (N,) int, a new array."""
+        return self._plant.copy()
+
+    @property
+    def plants(self) -> list[dict]:
+        """N ``{}`` (:attr:`pool_plants`)."""
+        return [{} for _ in range(self.num_envs)]
+
+    def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
+        """Keep sub-envs ``idx`` (k,) on their plants: a mixture's sub-env ``k`` always runs plant ``k mod P``.
+
+        Raises:
+            ValueError: if ``plants`` (k,) is not :attr:`plant_index` at ``idx``.
+        """
+        idx, plants = np.asarray(idx, dtype=np.intp), np.asarray(plants, dtype=np.intp)
+        own = self._plant[idx]
+        if not np.array_equal(plants, own):
+            raise ValueError(f"a mixture's sub-env k runs plant k mod {len(self.parts)}: sub-envs {idx.tolist()} are "
+                             f"on plants {own.tolist()}, not {plants.tolist()}")
+
     def data(self, k: int) -> mujoco.MjData:
         """Sub-env ``k``'s MjData (a copy)."""
         return self.parts[int(self._plant[k])].data(int(self._local[k]))
@@ -142,7 +175,7 @@ class MujocoPool(MujocoBatch):
         num_envs: N.
         nthread: As :class:`.MujocoBatch`.
         plants: The plant fields each backend was built with (``mujoco_options`` keys), one dict per backend, for
-            :attr:`plants`; default: each backend's plant fields off the design.
+            :attr:`pool_plants`; default: each backend's plant fields off the design.
     """
 
     def __init__(self, backends: Sequence[MujocoBackend], num_envs: int, nthread: int = 0, *,
@@ -156,28 +189,25 @@ class MujocoPool(MujocoBatch):
                       for b in self.backends]
         if len(plants) != len(self.backends):
             raise ValueError(f"{len(plants)} plant dicts for {len(self.backends)} plants")
-        #: The pool's plants: the plant fields of each (dicts, mujoco_options keys).
-        self.pool = [dict(p) for p in plants]
+        self._pool = [dict(p) for p in plants]
         self._models = [b.model for b in self.backends]
         self._batch.set_models([self._models[0]] * self.num_envs)
 
     def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
-        """Sub-envs ``idx`` (k,) run on pool plants ``plants`` (k,) from now on (before their reset)."""
-        plants = np.asarray(plants, dtype=np.intp)
-        if plants.size and (plants.min() < 0 or plants.max() >= len(self.backends)):
-            raise ValueError(f"plant indices must be in [0, {len(self.backends)}), got {plants.tolist()}")
-        self.plant_of[np.asarray(idx, dtype=np.intp)] = plants
-        self._batch.set_models([self._models[p] for p in self.plant_of])
+        """Sub-envs ``idx`` (k,) run on pool plants ``plants`` (k,) from now on (before their reset).
 
-    @property
-    def plants(self) -> list[dict]:
-        """Each sub-env's plant now (N dicts of plant fields; copies)."""
-        return [dict(self.pool[p]) for p in self.plant_of]
+        Raises:
+            ValueError: for a plant index outside ``[0, P)``.
+        """
+        super().assign(idx, plants)
+        self._batch.set_models([self._models[p] for p in self._plant_of])
 
     def get_state(self) -> dict:
-        return {**super().get_state(), "plant_of": self.plant_of.copy()}
+        """:meth:`.MujocoBatch.get_state` and each sub-env's plant (``"plant_of"``, (N,) int)."""
+        return {**super().get_state(), "plant_of": self._plant_of.copy()}
 
     def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`: the plants first, then the simulations."""
         self.assign(np.arange(self.num_envs), state["plant_of"])
         super().set_state({k: v for k, v in state.items() if k != "plant_of"})
 
