@@ -135,7 +135,7 @@ class EnvParams:
         task_distribution: :class:`~sph4_env.tasks.TaskDistribution` (or a dict of its fields), checked
             against the arm's limits.
         mujoco_options: ``backend="mujoco"`` only: ``timestep`` and fields of
-            :class:`~sph4_env.backends.mujoco.MujocoParams` (checked when the backend is built).
+            :class:`~sph4_env.backends.mujoco.params.MujocoParams` (checked when the backend is built).
         plant_distribution: ``backend="mujoco"`` only: plants drawn per episode, a
             :class:`~sph4_env.plants.PlantDistribution` or its mapping (their fields over ``mujoco_options``).
 

@@ -1,7 +1,7 @@
 """Plants other than the design: ranges to draw them from (domain randomisation) and named sets to evaluate on.
 
 A *plant* is a MuJoCo arm whose physics departs from the design its controller was made for, in the plant fields
-of :class:`~sph4_env.backends.mujoco.MujocoParams` (``plant_mass_scale``, ``payload_mass``,
+of :class:`~sph4_env.backends.mujoco.params.MujocoParams` (``plant_mass_scale``, ``payload_mass``,
 ``plant_damping_scale``, ``plant_frictionloss``, ``plant_lag_scale``, ``encoder_noise_deg``, ``encoder_noise_mm``,
 ``observation_delay``): the servos stay tuned to the design and the design's gravity-sag model is what a
 controller knows.
@@ -45,7 +45,7 @@ _ALLOWED = {"plant_mass_scale": (0.0, False, None), "payload_mass": (0.0, True, 
 
 def check_plant_field(name: str, value, where: str = "MujocoParams") -> None:
     """``ValueError`` naming ``where``, the field and its range unless ``value`` is allowed for the plant field
-    ``name`` (the one definition: :class:`~sph4_env.backends.mujoco.MujocoParams` reads it too)."""
+    ``name`` (the one definition: :class:`~sph4_env.backends.mujoco.params.MujocoParams` reads it too)."""
     if name not in PLANT_FIELDS:
         raise ValueError(f"{where}: {name!r} is not a plant field; plant fields are {list(PLANT_FIELDS)}")
     low, inclusive, high = _ALLOWED[name]

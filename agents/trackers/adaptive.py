@@ -1,7 +1,7 @@
 """``paper_ik_adaptive``: the servo-steered closed loop with its gravity sag estimated online, and the oracle.
 
 ``paper_ik_servo`` steers by where the joints will settle, the servo targets less the *design's* static sag
-(:class:`~sph4_env.backends.mujoco.GravitySag`). On a plant that departs from the design (heavier parts, a
+(:class:`~sph4_env.backends.mujoco.sag.GravitySag`). On a plant that departs from the design (heavier parts, a
 payload, a slower servo) that sag is wrong and the tip leaves the line by the difference. This tracker measures
 it instead: at every step each joint's servo error ``e_j = target_j − q_j`` (the commanded joints less the joints
 read) is regressed, by recursive least squares, on

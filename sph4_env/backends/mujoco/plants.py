@@ -175,7 +175,7 @@ class MujocoPool(MujocoBatch):
         num_envs: N.
         nthread: As :class:`.MujocoBatch`.
         plants: The plant fields each backend was built with (``mujoco_options`` keys), one dict per backend, for
-            :attr:`pool_plants`; default: each backend's plant fields off the design.
+            :attr:`.MujocoBatch.pool_plants`; default: each backend's plant fields off the design.
     """
 
     def __init__(self, backends: Sequence[MujocoBackend], num_envs: int, nthread: int = 0, *,
