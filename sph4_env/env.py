@@ -129,7 +129,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
       200 mm/s, 2.25° at 90°/s); the slides **sag** under gravity (q2 about 1.5 mm); joint limits are
       **soft** constraints (a joint driven into a stop passes it by up to about 1.5 mm / 0.07°; the
       normalized joints in the observation are clamped to [−1, 1]). ``mujoco_options`` (a dict:
-      ``timestep`` and the fields of :class:`~sph4_env.backends.mujoco.MujocoParams`) changes the model,
+      ``timestep`` and the fields of :class:`~sph4_env.backends.mujoco.params.MujocoParams`) changes the model,
       e.g. ``{"timestep": 0.002, "servo_lag": 0.01}``: 2.5× lower lag, 0.2 mm sag, ~2.5× slower steps.
       ``{"servo_lag": 0.05, "plant_mass_scale": 1.5}`` is a perturbed plant (a 2x slower servo; parts 1.5x
       heavier than the design its servos and sag compensation were tuned for).
@@ -140,7 +140,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
 
     ## Plants
     On MuJoCo the simulated arm may depart from the design its servos were tuned and its sag model fitted for,
-    through the plant fields of :class:`~sph4_env.backends.mujoco.MujocoParams` in ``mujoco_options``:
+    through the plant fields of :class:`~sph4_env.backends.mujoco.params.MujocoParams` in ``mujoco_options``:
     ``plant_mass_scale`` (every part's mass ×), ``payload_mass`` (kg at the tip), ``plant_damping_scale``,
     ``plant_frictionloss`` (dry friction, a fraction of each servo's force limit), ``plant_lag_scale`` (the
     servos ``s`` times slower than tuned; their sag ``s²`` larger), and on the measuring side
@@ -334,7 +334,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     @property
     def settled_joints(self) -> np.ndarray:
         """Where the joints come to rest if the commands stop now (4,): on MuJoCo the servo targets less the static
-        gravity sag of the design (``backends.mujoco.GravitySag``, at the joints the encoders read), what a
+        gravity sag of the design (``backends.mujoco.sag.GravitySag``, at the joints the encoders read), what a
         tracker that knows its own commands and the design's load steers by; the joints themselves on the
         analytic backend."""
         return self.simulation.settled_joints(None if self._encoders is None else self._reading)
@@ -373,11 +373,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
 
     def _make_encoders(self) -> Encoders | None:
         """The simulation's encoders (:class:`~sph4_env.sensor.Encoders`), or None where they are exact."""
-        noise = getattr(self.simulation, "encoder_noise", None)
-        if noise is None:
-            return None
-        encoders = Encoders(self.arm, noise[:, None], np.array([self.simulation.observation_delay]))
-        return encoders if encoders.active else None
+        sim = self.simulation
+        return Encoders.of(self.arm, sim.encoder_noise[:, None], np.array([sim.observation_delay]))
 
     def _use_simulation(self, simulation) -> None:
         """Run on another backend (an episode's plant): its renderer and encoders with it."""

@@ -32,6 +32,14 @@ class Encoders:
         self._previous = np.zeros_like(self.noise)
         self.reading = np.zeros_like(self.noise)
 
+    @classmethod
+    def of(cls, arm: ArmSpec, noise: np.ndarray, delay: np.ndarray, *, may_change: bool = False) -> Encoders | None:
+        """The encoders of N arms with noise (4, N) and delay (N,) as a backend reports them
+        (``Backend.encoder_noise`` / ``BatchBackend.encoders()``), or ``None`` where every reading is exact and
+        stays so (``may_change``: a sub-env may move to an inexact plant of a pool later)."""
+        encoders = cls(arm, noise, delay)
+        return encoders if encoders.active or may_change else None
+
     @property
     def active(self) -> bool:
         """Whether the reading can differ from the joints (noise or delay anywhere)."""

@@ -3,7 +3,7 @@
 ``gymnasium.make_vec("Sph4StraightPath-v0", num_envs=N)`` builds :class:`Sph4StraightPathVectorEnv`:
 N arms stepped together with numpy (one FK, one line projection, one catalogue distance per step for the
 whole batch), in the style of Gymnasium's ``CartPoleVectorEnv``. With ``backend="mujoco"`` the joints come
-from N MuJoCo simulations stepped in one ``mujoco.batch.Batch`` call (``backends.mujoco.MujocoBatch``, on
+from N MuJoCo simulations stepped in one ``mujoco.batch.Batch`` call (``backends.mujoco.batch.MujocoBatch``, on
 all CPUs) instead of the exact integration; everything after the joints is shared. Its dynamics,
 observation and reward are the single env's (:class:`~sph4_env.env.Sph4StraightPathEnv`) term for term.
 
@@ -56,7 +56,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             renders, or render a single env).
         plant_variants: MuJoCo only, domain randomisation: a list of ``mujoco_options`` dicts (each merged over
             ``mujoco_options``); sub-env ``k`` simulates plant ``k mod len(plant_variants)``, e.g.
-            ``[{}, {"servo_lag": 0.05}, {"plant_mass_scale": 1.5}]`` (``backends.mujoco.MujocoMixture``).
+            ``[{}, {"servo_lag": 0.05}, {"plant_mass_scale": 1.5}]`` (``backends.mujoco.plants.MujocoMixture``).
         task_stream: where the sub-envs' random draws (tasks, a pool's plants, encoder noise) come from: a callable
             ``(num_envs, spec=, distribution=)`` building a :class:`~sph4_env.streams.TaskStream`. The default,
             :class:`~sph4_env.streams.PerEnvStream`, gives each sub-env its own RNG and task buffer, as
@@ -108,7 +108,6 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         #: The validated parameters, the same object type the single env reads.
         self.params = EnvParams.from_kwargs(**env_params)
-        pooled = self.params.plant_distribution is not None
         #: ``"vector"`` or ``"goal"``.
         self.observation_mode = observation_mode
         self.num_envs = int(num_envs)
@@ -143,12 +142,9 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                             "(sph4_env.streams)")
         self._reset_done = False  # no task before the first reset: step() refuses until then
         #: The sub-envs' encoders (None where every one is exact): the observation and ``joints`` show their reading.
-        self._encoders = None
-        if hasattr(self.simulation, "encoders"):
-            encoders = Encoders(self.arm, *self.simulation.encoders())
-            if encoders.active or (pooled and any(b.encoder_noise.any() or b.observation_delay
-                                                  for b in self.simulation.backends)):
-                self._encoders = encoders
+        pool_noise, pool_delay = self.simulation.pool_encoders()
+        self._encoders = Encoders.of(self.arm, *self.simulation.encoders(),
+                                     may_change=bool(pool_noise.any() or pool_delay.any()))
 
     # ================================================================== RNG
     @property
@@ -347,8 +343,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
     def plants(self) -> list[dict]:
         """Each sub-env's plant in its current episode: N dicts of plant fields (``mujoco_options`` keys), drawn
         from ``plant_distribution``'s pool; ``{}`` for the plant of ``mujoco_options`` (no distribution)."""
-        pool = getattr(self.simulation, "plants", None)
-        return pool if pool is not None else [{} for _ in range(self.num_envs)]
+        return self.simulation.plants
 
     @property
     def plant_settled_joints(self) -> np.ndarray:
@@ -430,7 +425,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             for k, ref in zip(idx.tolist(), refs):
                 self._task_refs[k] = ref
         if self.params.plant_distribution is not None:  # each new episode on a plant of the pool, from the stream
-            self.simulation.assign(idx, self.stream.plant_choices(idx, len(self.simulation.backends)))
+            self.simulation.assign(idx, self.stream.plant_choices(idx, len(self.simulation.pool_plants)))
         self.simulation.reset(idx, q0.T)
         self._q[:, idx] = self.simulation.joints()[:, idx]  # MuJoCo: after its own reset (round-off clipped)
         if self._encoders is not None:

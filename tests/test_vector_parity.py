@@ -203,7 +203,7 @@ def test_a_plant_pool_is_drawn_per_sub_env_after_its_task():
         assert venv.task(k).q_initial.tobytes() == single.unwrapped.task.q_initial.tobytes()
         rng = np.random.default_rng(np.random.SeedSequence(5 + k))  # Gymnasium's seeding of s + k
         sample_task_batch(rng, 64)  # the sub-env's first buffer of tasks, then its plant
-        assert venv.plants[k] == venv.simulation.pool[rng.integers(3)]
+        assert venv.plants[k] == venv.simulation.pool_plants[rng.integers(3)]
 
 
 def test_shared_seeding_keeps_the_historical_stream():
