@@ -2,8 +2,8 @@
 
 * :mod:`agents.trackers`: every classical tracker behind one batched interface (``geometric``, ``clik``,
   ``paper_ik``, ``paper_ik_servo``; :func:`~agents.trackers.make_tracker` by name).
-* The policy's input: :mod:`agents.features` (extra inputs), :mod:`agents.residual` (a residual policy on a
-  tracker), :mod:`agents.policy_input` (the two chained, as training and evaluation both build them).
+* The policy's input: :mod:`agents.policy.features` (extra inputs), :mod:`agents.policy.residual` (a residual policy on a
+  tracker), :mod:`agents.policy.input` (the two chained, as training and evaluation both build them).
 * Learning: :mod:`agents.sb3` (stable-baselines3 glue), :mod:`agents.algorithms` (PPO, SAC, TD3, TQC),
   :mod:`agents.imitation` (BC, DAgger), :mod:`agents.training` (``train(config, out)``).
 * Measuring: :mod:`agents.evaluation` (``evaluate(models, baselines, ...)``) and :mod:`agents.sweeps`

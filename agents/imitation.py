@@ -56,7 +56,7 @@ import numpy as np
 import torch as th
 from gymnasium.vector import AutoresetMode
 
-from agents.features import PolicyFeatures
+from agents.policy.features import PolicyFeatures
 from agents.progress import Progress
 from agents.trackers import Tracker, make_tracker
 from agents.trackers.factory import IMITATION_EXPERTS

@@ -4,7 +4,7 @@ SB3 (2.x) refuses a Gymnasium ``VectorEnv``, so :class:`SB3VecEnv` presents
 :class:`~sph4_env.vector_env.Sph4StraightPathVectorEnv` (with ``AutoresetMode.SAME_STEP``) through SB3's
 ``VecEnv`` API: per-env info dicts with ``terminal_observation``, ``TimeLimit.truncated`` and ``is_success``,
 as SB3's own ``DummyVecEnv`` gives them. :class:`PolicyFeaturesVecEnv` appends
-:class:`~agents.features.PolicyFeatures` to every observation, the terminal ones included.
+:class:`~agents.policy.features.PolicyFeatures` to every observation, the terminal ones included.
 :class:`HistoryVecEnv` is SB3's ``VecFrameStack`` with its stack saved in a checkpoint.
 """
 
@@ -19,7 +19,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecFrameStack
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from agents.features import PolicyFeatures
+from agents.policy.features import PolicyFeatures
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 __all__ = ["HistoryVecEnv", "PolicyFeaturesVecEnv", "SB3VecEnv", "find_native"]

@@ -2,10 +2,10 @@
 extra inputs as a wrapper that takes YAML keywords.
 
 rl-zoo3 builds an ``env_wrapper`` from its dotted name and keyword arguments written in the hyperparameter file
-(plain YAML values), so :class:`agents.features.PolicyFeaturesWrapper`, which takes a
-:class:`~agents.features.PolicyFeatures` object, cannot be named there. :class:`ZooPolicyFeatures` takes the
+(plain YAML values), so :class:`agents.policy.features.PolicyFeaturesWrapper`, which takes a
+:class:`~agents.policy.features.PolicyFeatures` object, cannot be named there. :class:`ZooPolicyFeatures` takes the
 run config's ``policy`` keys instead and reads the scales from the wrapped env's own parameters, the way
-:meth:`~agents.features.PolicyFeatures.from_run_config` reads them from a run config's ``env`` section::
+:meth:`~agents.policy.features.PolicyFeatures.from_run_config` reads them from a run config's ``env`` section::
 
     env_wrapper:
       - agents.zoo.ZooPolicyFeatures:
@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from agents.features import PolicyFeatures, PolicyFeaturesWrapper
+from agents.policy.features import PolicyFeatures, PolicyFeaturesWrapper
 
 __all__ = ["ZooPolicyFeatures"]
 
 
 class ZooPolicyFeatures(PolicyFeaturesWrapper):
-    """:class:`~agents.features.PolicyFeaturesWrapper` with the features given as a run config's ``policy`` keys.
+    """:class:`~agents.policy.features.PolicyFeaturesWrapper` with the features given as a run config's ``policy`` keys.
 
     Args:
         env: A ``Sph4StraightPath-v0`` env in vector mode (any wrappers: its ``unwrapped.params`` are read).

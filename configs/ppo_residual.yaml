@@ -1,4 +1,4 @@
-# Residual learning on the paper's IK closed loop (agents/residual.py): the env takes
+# Residual learning on the paper's IK closed loop (agents.policy.residual): the env takes
 # clip(paper_ik + 0.1 * policy); the policy sees paper_ik's action and starts as it (output layer at 0),
 # so no imitation; the deviation is paid 4x. Otherwise configs/ppo.yaml's recipe, 2 M PPO steps (~3 min).
 # On the analytic backend paper_ik is within 0.01 mm of the line: the residual cannot improve it, and this
@@ -73,10 +73,10 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_init: -1.5              # of the residual, which moves at most 0.25 of the full action
   log_std_final: -3.5             # ceiling on log_std, falling linearly from log_std_init to this (std 0.03); null = none
   ortho_init: true
-  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
-  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
-  null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
-  residual: paper_ik               # residual learning on this expert (agents/residual.py); null = off
+  fine_features_mm: 20.0          # fine goal features (agents.policy.features): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents.policy.features): goal and line errors via the Jacobian
+  null_features: true             # null-space feature (agents.policy.features): the self-motion that centres q2-q4
+  residual: paper_ik               # residual learning on this expert (agents.policy.residual); null = off
   residual_scale: 0.1              # the residual's share of the full action range per joint (0.25 costs more accuracy)
   history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 

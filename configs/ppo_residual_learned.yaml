@@ -1,7 +1,8 @@
-# Residual learning with memory on paper_ik_learned, the hybrid (agents/residual.py; issue 36's item 4): the env takes
-# clip(paper_ik_learned + 0.25 * policy) while the learned module steers, the expert's action alone where it has
-# handed the arm over to the adaptive loop (agents.residual.residual_gate). The policy sees the last 4 steps of the
-# observation, the expert's action and its servo error (policy.history), and starts as its expert (output layer at 0).
+# Residual learning with memory on paper_ik_learned, the hybrid (agents.policy.residual; issue 36's item 4): the env
+# takes clip(paper_ik_learned + 0.25 * policy) while the learned module steers, the expert's action alone where it
+# has handed the arm over to the adaptive loop (agents.policy.residual.residual_gate). The policy sees the last 4
+# steps of the observation, the expert's action and its servo error (policy.history), and starts as its expert
+# (output layer at 0).
 # Trained on the plants the adaptation module was trained on (configs/adaptation/mujoco.yaml's plant_distribution,
 # none of configs/plants/*.yaml's points), otherwise configs/ppo_residual_mujoco.yaml's recipe, 3 M PPO steps.
 # (python scripts/train.py --config configs/ppo_residual_learned.yaml; seed 0: 3 M steps, 1,598 s with other jobs
@@ -86,10 +87,10 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_init: -2.5              # of the residual: a correction of tenths of a mm needs little noise
   log_std_final: -4.5             # ceiling on log_std, falling linearly from log_std_init to this; null = none
   ortho_init: true
-  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
-  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
-  null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
-  residual: paper_ik_learned      # residual learning on this expert (agents/residual.py; RESIDUAL_EXPERTS); null = off
+  fine_features_mm: 20.0          # fine goal features (agents.policy.features): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents.policy.features): goal and line errors via the Jacobian
+  null_features: true             # null-space feature (agents.policy.features): the self-motion that centres q2-q4
+  residual: paper_ik_learned      # residual learning on this expert (agents.policy.residual: RESIDUAL_EXPERTS); null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
   history: 4                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 

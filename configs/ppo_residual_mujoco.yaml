@@ -1,6 +1,6 @@
-# Residual learning on the paper's IK closed loop steered by the servo targets (agents/residual.py): the env takes
-# clip(paper_ik_servo + 0.25 * policy); the policy sees the expert's action and starts as it (output layer at 0),
-# so no imitation; the deviation is paid 10x and the exploration noise is 10x smaller than configs/ppo.yaml's
+# Residual learning on the paper's IK closed loop steered by the servo targets (agents.policy.residual): the env
+# takes clip(paper_ik_servo + 0.25 * policy); the policy sees the expert's action and starts as it (output layer
+# at 0), so no imitation; the deviation is paid 10x and the exploration noise is 10x smaller than configs/ppo.yaml's
 # (log_std -2.5 -> -4.5). Otherwise configs/ppo.yaml's recipe on backend mujoco, 3 M PPO steps.
 # Ships models/ppo_mujoco/ (python scripts/train.py --config configs/ppo_residual_mujoco.yaml, seed 0).
 # Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
@@ -73,10 +73,10 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_init: -2.5              # of the residual: a correction of tenths of a mm needs little noise
   log_std_final: -4.5             # ceiling on log_std, falling linearly from log_std_init to this; null = none
   ortho_init: true
-  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
-  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
-  null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
-  residual: paper_ik_servo         # residual learning on this expert (agents/residual.py): paper_ik | paper_ik_servo; null = off
+  fine_features_mm: 20.0          # fine goal features (agents.policy.features): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents.policy.features): goal and line errors via the Jacobian
+  null_features: true             # null-space feature (agents.policy.features): the self-motion that centres q2-q4
+  residual: paper_ik_servo         # residual learning on this expert (agents.policy.residual): paper_ik | paper_ik_servo; null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
   history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 

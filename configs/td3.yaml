@@ -71,10 +71,10 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_init: -0.5
   log_std_final: null             # PPO's log_std ceiling: not for off-policy algorithms
   ortho_init: true
-  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
-  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
-  null_features: true             # null-space feature (agents/features.py): the self-motion that centres q2-q4
-  residual: null                  # residual learning on an expert (agents/residual.py: paper_ik); null = off
+  fine_features_mm: 20.0          # fine goal features (agents.policy.features): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents.policy.features): goal and line errors via the Jacobian
+  null_features: true             # null-space feature (agents.policy.features): the self-motion that centres q2-q4
+  residual: null                  # residual learning on an expert (agents.policy.residual: paper_ik); null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
   history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 

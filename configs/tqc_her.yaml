@@ -75,7 +75,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   fine_features_mm: 0.0           # goal mode: the env's own observation only
   joint_features: false
   null_features: false
-  residual: null                  # residual learning on an expert (agents/residual.py: paper_ik); null = off
+  residual: null                  # residual learning on an expert (agents.policy.residual: paper_ik); null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
   history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 

@@ -714,7 +714,7 @@ def bench_vector(ctx: Context) -> list[Figure]:
 
 
 def _policy_features_figures(ctx: Context, native: dict[int, float]) -> list[Figure]:
-    """What the training pipeline adds per vector step: ``agents.features.PolicyFeatures`` (fine goal,
+    """What the training pipeline adds per vector step: ``agents.policy.features.PolicyFeatures`` (fine goal,
     joint-space and null-space features, the default config's) on the N observations of one call, against that call.
 
     Observations: a reset of the native env, so some joints stand on their stops and the limit-aware
@@ -722,7 +722,7 @@ def _policy_features_figures(ctx: Context, native: dict[int, float]) -> list[Fig
     """
     import gymnasium as gym
 
-    from agents.features import PolicyFeatures
+    from agents.policy.features import PolicyFeatures
 
     n = 64 if 64 in native else max(native)
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")

@@ -4,7 +4,7 @@
 ``Sph4StraightPath-v0`` (arm, backend, control period, joint speeds, success ball, reward weights, task
 distribution), validated once, with the derived constants (step sizes, scales) every consumer reads: the
 single env (:mod:`sph4_env.env`), the native vector env (:mod:`sph4_env.vector_env`), the goal env's
-``compute_reward`` and the policy features (:mod:`agents.features`). :data:`OBS` names the slices of the
+``compute_reward`` and the policy features (:mod:`agents.policy.features`). :data:`OBS` names the slices of the
 observation vector; nothing else in the code base writes an observation index as a number.
 
 The observation is computed by two kernels side by side, :func:`observe_single` (plain floats, the single

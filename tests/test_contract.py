@@ -136,7 +136,7 @@ def test_single_and_vector_env_agree_on_every_entry_term_and_info(backend):
 
 def test_one_parameter_object_feeds_every_consumer():
     """The env, the vector env, the goal env's compute_reward and the policy features read the same EnvParams."""
-    from agents.features import PolicyFeatures
+    from agents.policy.features import PolicyFeatures
 
     arm = PAPER_ARM
     kwargs = {"control_period": 0.04, "joint_speeds": (1.0, 150.0, 1.2, 120.0), "success_tolerance": 3.0}

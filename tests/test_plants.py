@@ -24,7 +24,7 @@ from agents.evaluation import evaluate
 from agents.evaluation.plants import Plant, PlantFileError, load_plants
 from agents.evaluation.robustness import optimality_gap
 from agents.evaluation.tasks import PAPER_CASES, default_tasks
-from agents.policy_input import PolicyInput
+from agents.policy.input import PolicyInput
 from agents.sb3 import HistoryVecEnv
 from agents.trackers.adapter import EnvTracker
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM

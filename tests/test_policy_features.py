@@ -1,11 +1,11 @@
-"""agents/features.py: the policy's extra inputs, checked against the env's own steps (independent FK)."""
+"""agents/policy/features.py: the policy's extra inputs, checked against the env's own steps (independent FK)."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import sph4_env  # noqa: F401 - registers the env
-from agents.features import JOINT_DAMPING_MM, PolicyFeatures, PolicyFeaturesWrapper
+from agents.policy.features import JOINT_DAMPING_MM, PolicyFeatures, PolicyFeaturesWrapper
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM, ArmSpec
 from sph4_env.kinematics import jacobian
 from sph4_env.params import DEFAULT_CONTROL_PERIOD, OBS_SIZE, EnvParams

@@ -1,4 +1,4 @@
-"""Residual learning on the paper's IK closed loop (agents.residual): the wrappers' observations and actions, a
+"""Residual learning on the paper's IK closed loop (agents.policy.residual): the wrappers' observations and actions, a
 zero-initialised residual policy evaluated as exactly its expert, the config's checks, and a short run."""
 
 import numpy as np
@@ -10,7 +10,7 @@ from agents import training as train
 from agents.evaluation import evaluate
 from agents.evaluation.tasks import PAPER_CASES, default_tasks
 from agents.imitation import expert_tracker
-from agents.residual import ResidualVecEnv, combine
+from agents.policy.residual import ResidualVecEnv, combine
 from agents.sb3 import SB3VecEnv
 from agents.training.checkpoints import save_pair
 from agents.training.envs import TaskCycle, make_train_env, make_validation_env
@@ -57,7 +57,7 @@ def test_under_a_dummy_vec_env_a_zero_policy_drives_the_experts_episode(expert):
     import gymnasium as gym
 
     from agents.evaluation.episodes import make_eval_env, run_episode
-    from agents.residual import EXPERT_OPTIONS
+    from agents.policy.residual import EXPERT_OPTIONS
     from agents.trackers import EnvTracker
 
     case = dict(PAPER_CASES[0])
@@ -114,7 +114,7 @@ def test_the_single_env_wrapper_with_a_zero_policy_runs_the_paper_ik_episode():
     import gymnasium as gym
 
     from agents.evaluation.episodes import make_eval_env, run_episode
-    from agents.residual import ResidualWrapper
+    from agents.policy.residual import ResidualWrapper
     from agents.trackers import EnvTracker
 
     case = dict(PAPER_CASES[1])
@@ -153,7 +153,7 @@ def test_on_paper_ik_learned_the_residual_acts_only_while_the_module_steers():
 
     import gymnasium as gym
 
-    from agents.residual import ResidualWrapper, residual_gate
+    from agents.policy.residual import ResidualWrapper, residual_gate
     from agents.trackers import EnvTracker
 
     case, push = dict(PAPER_CASES[1]), np.full(4, 0.5, np.float32)

@@ -92,7 +92,7 @@ def test_a_zero_residual_on_paper_ik_servo_is_its_expert_and_sees_the_servo_erro
     import gymnasium as gym
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.residual import ResidualVecEnv, ResidualWrapper, servo_error
+    from agents.policy.residual import ResidualVecEnv, ResidualWrapper, servo_error
     from agents.sb3 import SB3VecEnv
     from agents.training.envs import TaskCycle
 
@@ -129,7 +129,7 @@ def test_a_zero_residual_on_paper_ik_servo_is_its_expert_and_sees_the_servo_erro
 
 
 def test_servo_error_wraps_q1():
-    from agents.residual import servo_error
+    from agents.policy.residual import servo_error
 
     e = servo_error(np.array([0.01, 0.0, 0.0, 0.0]), np.array([2 * np.pi - 0.01, 0.0, 0.0, 0.0]), [0.1, 10, 0.1, 10])
     assert e[0] == pytest.approx(0.2, rel=1e-6)

@@ -6,8 +6,8 @@ a baseline
 a model
     An SB3 PPO zip with the ``vecnormalize.pkl`` beside it (normalising its observations with VecNormalize's
     own ``normalize_obs``) and the ``config.yaml`` beside it (the policy's extra inputs,
-    :meth:`agents.features.PolicyFeatures.from_run_config`, and a residual policy's expert,
-    :mod:`agents.residual`); deterministic actions (the policy's mean; a residual policy's added to its expert).
+    :meth:`agents.policy.features.PolicyFeatures.from_run_config`, and a residual policy's expert,
+    :mod:`agents.policy.residual`); deterministic actions (the policy's mean; a residual policy's added to its expert).
 
 SECURITY: a model zip and its ``vecnormalize.pkl`` are unpickled: only load files you trust.
 """
@@ -25,8 +25,8 @@ import numpy as np
 
 from agents.errors import RunDataError, RunFolderError
 from agents.evaluation.defaults import BASELINES, DEFAULT_BASELINES
-from agents.features import PolicyFeatures
-from agents.policy_input import PolicyInput
+from agents.policy.features import PolicyFeatures
+from agents.policy.input import PolicyInput
 from agents.shipped import resolve_model
 from agents.trackers import EnvTracker
 from sph4_env.params import OBS_SIZE
@@ -116,7 +116,7 @@ class ModelAgent:
         self.goal_mode = hasattr(space, "spaces")
         n_obs = (space["observation"] if self.goal_mode else space).shape[0]
         configured = PolicyInput.from_run_config(run_cfg)
-        #: The policy's input beyond the observation (agents.policy_input): its features and residual expert, from
+        #: The policy's input beyond the observation (agents.policy.input): its features and residual expert, from
         #: its config; the features only where the policy's input size says it was trained with them.
         self.input = configured
         if n_obs == configured.history * (OBS_SIZE + configured.extra):
@@ -134,7 +134,7 @@ class ModelAgent:
         self.features, self.residual, self.residual_scale = (self.input.features, self.input.residual,
                                                              self.input.residual_scale)
         if self.residual is not None:
-            from agents.residual import expert_tracker  # torch, as the model's own loading: not at import
+            from agents.policy.residual import expert_tracker  # torch, as the model's own loading: not at import
 
             self._expert = expert_tracker(self.residual)
         else:
@@ -164,7 +164,7 @@ class ModelAgent:
 
     def normalize(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
         """The policy's input for a raw observation (24,): :meth:`PolicyInput.observe
-        <agents.policy_input.PolicyInput.observe>` (features, then a residual policy's expert inputs), the last
+        <agents.policy.input.PolicyInput.observe>` (features, then a residual policy's expert inputs), the last
         steps' of them with a history (this one the newest: call once per step, after :meth:`reset`), then
         VecNormalize's."""
         obs = self.input.observe(obs, expert_inputs)
@@ -182,7 +182,7 @@ class ModelAgent:
         if self.residual is None:
             action, _ = self.model.predict(self.normalize(obs), deterministic=True)
             return action
-        from agents.residual import combine, single_env_inputs
+        from agents.policy.residual import combine, single_env_inputs
 
         expert_action, inputs, gate = single_env_inputs(self._expert, env)
         residual, _ = self.model.predict(self.normalize(obs, inputs), deterministic=True)
@@ -190,7 +190,7 @@ class ModelAgent:
 
     def handed_over_now(self) -> bool | None:
         """Whether a residual policy's expert steers by its fallback now (and so the policy adds nothing:
-        :func:`agents.residual.residual_gate`); None for a policy without such an expert."""
+        :func:`agents.policy.residual.residual_gate`); None for a policy without such an expert."""
         return None if self._expert is None else self._expert.handed_over_now()
 
 

@@ -49,7 +49,7 @@ REPLAY_BUFFER = "replay_buffer.pkl"  # off-policy runs' checkpoints also have it
 # ============================================================================= state outside the model
 def _stateful_wrappers(vecnorm: VecNormalize) -> list:
     """The VecEnv wrappers between VecNormalize and the native env that keep state of their own (they have
-    ``get_wrapper_state`` / ``set_wrapper_state``: the residual policy's expert, :class:`agents.residual.ResidualVecEnv`)."""
+    ``get_wrapper_state`` / ``set_wrapper_state``: the residual policy's expert, :class:`agents.policy.residual.ResidualVecEnv`)."""
     found, venv = [], vecnorm.venv
     while venv is not None:
         if hasattr(venv, "get_wrapper_state"):

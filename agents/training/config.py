@@ -34,7 +34,7 @@ from agents.algorithms import ALGORITHMS, OFF_POLICY
 from agents.errors import ConfigError
 from agents.evaluation.agents import BASELINES
 from agents.imitation import EXPERTS
-from agents.residual import RESIDUAL_EXPERTS
+from agents.policy.residual import RESIDUAL_EXPERTS
 from agents.shipped import recipe_path, resolve_recipe
 from agents.trackers.clik import ClikConfig
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
@@ -191,13 +191,13 @@ class PolicyConfig:
     #: run (applied at every rollout start): the exploration noise PPO trains under goes down with it.
     log_std_final: float | None = _f(-3.5)
     ortho_init: bool = True
-    #: Fine goal features (agents/features.py): clip(v / scale, -1, 1) of the deviation and goal vectors; 0: off.
+    #: Fine goal features (agents/policy/features.py): clip(v / scale, -1, 1) of the deviation and goal vectors; 0: off.
     fine_features_mm: float = _f(20.0, **NON_NEGATIVE)
-    #: Joint-space features (agents/features.py): goal and line errors through the damped, limit-aware Jacobian.
+    #: Joint-space features (agents/policy/features.py): goal and line errors through the damped, limit-aware Jacobian.
     joint_features: bool = True
-    #: Null-space feature (agents/features.py, needs joint_features): the self-motion that centres q2-q4.
+    #: Null-space feature (agents/policy/features.py, needs joint_features): the self-motion that centres q2-q4.
     null_features: bool = True
-    #: Residual learning (agents/residual.py): the env takes clip(expert + residual_scale * policy), the policy
+    #: Residual learning (agents/policy/residual.py): the env takes clip(expert + residual_scale * policy), the policy
     #: sees the expert's action, its output starts at 0; null: off. Needs no imitation (bc.enabled false).
     residual: str | None = _f(None, choices=(None, *RESIDUAL_EXPERTS))
     residual_scale: float = _f(0.25, low=0.0, high=2.0, low_open=True)  # of the full action range per joint

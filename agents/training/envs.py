@@ -3,7 +3,7 @@
 * Training (:func:`make_train_env`): the native batched env through :class:`agents.sb3.SB3VecEnv` on both
   backends (MuJoCo: one ``mujoco.batch.Batch`` for all sub-envs; with ``train.subproc`` SB3's
   ``SubprocVecEnv`` of ``gymnasium.make`` envs instead), then the policy's input
-  (:meth:`agents.policy_input.PolicyInput.wrap`: the extra features, the residual policy's expert with
+  (:meth:`agents.policy.input.PolicyInput.wrap`: the extra features, the residual policy's expert with
   ``policy.residual``), ``VecMonitor`` and ``VecNormalize``. Its episodes end at
   ``train.success_tolerance``, a margin inside the benchmark's ``env.success_tolerance``.
 * Imitation (:func:`make_imitation_env`): the native vector env with ``bc.n_envs`` sub-envs and the training
@@ -28,8 +28,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 
 import sph4_env  # noqa: F401 - registers the env
 from agents.algorithms import OFF_POLICY
-from agents.features import PolicyFeatures, PolicyFeaturesWrapper
-from agents.policy_input import PolicyInput
+from agents.policy.features import PolicyFeatures, PolicyFeaturesWrapper
+from agents.policy.input import PolicyInput
 from agents.sb3 import SB3VecEnv
 from agents.training.config import Config, env_kwargs
 from sph4_env import ENV_ID
@@ -60,7 +60,7 @@ def discount(cfg: Config) -> float:
 
 
 def policy_features(cfg: Config) -> PolicyFeatures:
-    """The inputs appended to the observation for this config's policy (:mod:`agents.features`)."""
+    """The inputs appended to the observation for this config's policy (:mod:`agents.policy.features`)."""
     return PolicyInput.from_config(cfg).features
 
 

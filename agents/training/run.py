@@ -46,7 +46,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from agents.algorithms import OFF_POLICY, algorithm_class
 from agents.errors import ConfigError, RunFolderError
-from agents.residual import zero_actor_output
+from agents.policy.residual import zero_actor_output
 from agents.training.callbacks import CheckpointCallback, LogStdCeiling, ProgressCallback, SaveBest, ValidationCallback
 from agents.training.checkpoints import (
     latest_checkpoint,

@@ -30,8 +30,8 @@ Sph4StraightPath-v0:
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=10.0)"
   # policy section: net_arch [128, 128] for actor and critic (vf_net_arch null), activation tanh, log_std_init, ortho_init
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.Tanh, log_std_init=-0.5, ortho_init=True)"
-  # policy.fine_features_mm, joint_features, null_features: the policy's extra inputs (agents/features.py), appended
-  # to every env's observation before VecNormalize, as agents.training.envs does
+  # policy.fine_features_mm, joint_features, null_features: the policy's extra inputs (agents/policy/features.py),
+  # appended to every env's observation before VecNormalize, as agents.training.envs does
   env_wrapper:
     - agents.zoo.ZooPolicyFeatures:
         fine_features_mm: 20.0

@@ -3,8 +3,8 @@ normalised by the run's ``VecNormalize`` — built in this one place for trainin
 
 :class:`PolicyInput` is read from a run's config (:meth:`PolicyInput.from_config` for a training
 :class:`~agents.training.config.Config`, :meth:`PolicyInput.from_run_config` for the ``config.yaml`` beside a
-model): :attr:`~PolicyInput.features` (:mod:`agents.features`), the residual expert
-(:mod:`agents.residual`) and the :attr:`~PolicyInput.history` (memory: the last steps' inputs side by side).
+model): :attr:`~PolicyInput.features` (:mod:`agents.policy.features`), the residual expert
+(:mod:`agents.policy.residual`) and the :attr:`~PolicyInput.history` (memory: the last steps' inputs side by side).
 :meth:`PolicyInput.wrap` stacks the SB3 wrappers on a training or validation VecEnv (features first, then the
 residual: the expert's inputs come after the features; then the history, SB3's ``VecFrameStack``);
 :meth:`PolicyInput.observe` builds one step's input from one raw observation for the evaluation, and
@@ -23,8 +23,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.stacked_observations import StackedObservations
 
-from agents.features import PolicyFeatures
-from agents.residual import RESIDUAL_EXPERTS, ResidualVecEnv, extra_inputs
+from agents.policy.features import PolicyFeatures
+from agents.policy.residual import RESIDUAL_EXPERTS, ResidualVecEnv, extra_inputs
 from agents.sb3 import HistoryVecEnv, PolicyFeaturesVecEnv
 
 __all__ = ["PolicyInput"]
@@ -36,7 +36,7 @@ class PolicyInput:
 
     Attributes:
         features: The extra features appended to the observation (none enabled: the observation as it is).
-        residual: The residual policy's expert (one of :data:`~agents.residual.RESIDUAL_EXPERTS`), or ``None``.
+        residual: The residual policy's expert (one of :data:`~agents.policy.residual.RESIDUAL_EXPERTS`), or ``None``.
         residual_scale: The residual's share of the action range (> 0 with ``residual``).
         history: Steps of input the policy sees at once (>= 1; 1: the present step only).
     """
@@ -98,7 +98,7 @@ class PolicyInput:
 
     def observe(self, obs: np.ndarray, expert_inputs: np.ndarray | None = None) -> np.ndarray:
         """One step's input (..., :meth:`step_size`) float32 for raw observations ``obs`` (..., 24): the features
-        appended, then the residual expert's inputs (:func:`agents.residual.single_env_inputs`), unnormalised."""
+        appended, then the residual expert's inputs (:func:`agents.policy.residual.single_env_inputs`), unnormalised."""
         if self.features.enabled:
             obs = self.features(obs)
         if expert_inputs is not None:
