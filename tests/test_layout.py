@@ -106,3 +106,14 @@ def test_making_and_stepping_the_env_loads_neither_sympy_nor_matplotlib():
             "print(sorted(m for m in ('sympy', 'matplotlib', 'mujoco', 'torch') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_training_config_loads_without_torch_or_stable_baselines3():
+    """The config and its checks take the tracker and expert names from ``agents.trackers.factory``, not from the
+    modules that need the training stack; only the probe of a named ``train.device`` imports torch."""
+    code = ("import sys\nfrom agents.training import config_from_dict, overrides_from_cli\n"
+            "sets = ['eval.final_baselines=[paper_ik_servo]', 'train.device=auto', 'bc.expert=plan']\n"
+            "config_from_dict(overrides_from_cli(sets))\n"
+            "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]"

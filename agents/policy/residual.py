@@ -40,15 +40,16 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-from agents.trackers import EnvTracker, make_tracker
+from agents.trackers import EnvTracker, factory, make_tracker
 from sph4_env.arm import short_way
 
 __all__ = ["EXPERT_OPTIONS", "KINEMATIC_EXPERTS", "RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine",
            "expert_inputs", "expert_tracker", "extra_inputs", "residual_gate", "residual_space", "servo_error",
            "single_env_inputs", "zero_actor_output"]
 
-#: The experts a residual policy can sit on (the names ``policy.residual`` takes).
-RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_safe", "paper_ik_learned")
+#: The experts a residual policy can sit on (the names ``policy.residual`` takes; named in
+#: :data:`agents.trackers.factory.RESIDUAL_EXPERTS`, so that the training config reads them without torch).
+RESIDUAL_EXPERTS: tuple[str, ...] = factory.RESIDUAL_EXPERTS
 #: The experts steered by the measured joints (no servo error among the policy's inputs).
 KINEMATIC_EXPERTS = ("paper_ik", "paper_ik_safe")
 #: An expert's options where its defaults are too slow to sit under a policy in training: ``paper_ik_safe`` plans

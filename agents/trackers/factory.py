@@ -1,5 +1,5 @@
 """The trackers by name: :data:`TRACKERS` and :func:`make_tracker` (what each one is: :mod:`agents.trackers`), and the
-names of imitation's experts (:data:`IMITATION_EXPERTS`)."""
+names of imitation's experts (:data:`IMITATION_EXPERTS`) and of a residual policy's (:data:`RESIDUAL_EXPERTS`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 from .safe import SafeTracker
 
-__all__ = ["IMITATION_EXPERTS", "TRACKERS", "make_tracker"]
+__all__ = ["IMITATION_EXPERTS", "RESIDUAL_EXPERTS", "TRACKERS", "make_tracker"]
 
 #: The trackers by name (see :mod:`agents.trackers`).
 TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_learned",
@@ -22,6 +22,11 @@ TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", 
 #: law) and ``plan`` (the paper's open-loop plan). Named here, beside the trackers they stand for, so that
 #: ``sph4-train``'s parser offers them without importing torch.
 IMITATION_EXPERTS: tuple[str, ...] = ("geometric", "clik", "plan")
+#: The trackers a residual policy can sit on (:data:`agents.policy.residual.RESIDUAL_EXPERTS`, where each is
+#: described; ``policy.residual`` of the training config). Named here for the same reason: the config checks them
+#: without importing torch and stable-baselines3.
+RESIDUAL_EXPERTS: tuple[str, ...] = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_safe",
+                                     "paper_ik_learned")
 
 
 def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:

@@ -12,23 +12,43 @@ Modules, in data-flow order: :mod:`~agents.training.config` (the config sections
 (BC / DAgger before PPO), :mod:`~agents.training.callbacks` and :mod:`~agents.training.checkpoints`
 (checkpoints, Ctrl-C, resume), :mod:`~agents.training.run` (:func:`train` and the run folder).
 ``scripts/train.py`` is the command line over it.
+
+The names below are loaded on first use (``from agents.training import train`` imports the run module then), so
+that the config and its checks (:mod:`~agents.training.config`: no torch, no stable-baselines3) load without the
+training stack.
 """
 
-from agents.errors import ConfigError
-from agents.training.config import (
-    DEFAULT_CONFIG,
-    RESUME_MUTABLE,
-    Config,
-    config_from_dict,
-    env_kwargs,
-    load_config,
-    overrides_from_cli,
-    parse_set,
-    save_config,
-    scale_to_budget,
-)
-from agents.training.run import TrainResult, build_model, default_run_folder, resume_config, train
+from __future__ import annotations
 
+import importlib
+import importlib.util
+
+#: Where each name of :data:`__all__` is defined: loaded on first use (PEP 562), so that importing a light
+#: submodule (the config, a command's parser) does not load torch or stable-baselines3.
+_SOURCES = {
+    "ConfigError": "agents.errors",
+    **dict.fromkeys(("DEFAULT_CONFIG", "RESUME_MUTABLE", "Config", "config_from_dict", "env_kwargs", "load_config",
+                     "overrides_from_cli", "parse_set", "save_config", "scale_to_budget"), "agents.training.config"),
+    **dict.fromkeys(("TrainResult", "build_model", "default_run_folder", "resume_config", "train"),
+                    "agents.training.run"),
+}
 __all__ = ["DEFAULT_CONFIG", "RESUME_MUTABLE", "Config", "ConfigError", "TrainResult", "build_model",
            "config_from_dict", "default_run_folder", "env_kwargs", "load_config", "overrides_from_cli", "parse_set",
            "resume_config", "save_config", "scale_to_budget", "train"]
+
+
+def __getattr__(name: str):
+    if name in _SOURCES:
+        value = getattr(importlib.import_module(_SOURCES[name]), name)
+    elif not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        # A submodule as an attribute (``agents.training.envs`` after ``import agents.training``), as when this
+        # package imported its modules.
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # once loaded, a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

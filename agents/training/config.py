@@ -32,18 +32,16 @@ import yaml
 
 from agents.algorithms import ALGORITHMS, OFF_POLICY
 from agents.errors import ConfigError
-from agents.evaluation.agents import BASELINES
-from agents.imitation import EXPERTS
-from agents.policy.residual import RESIDUAL_EXPERTS
 from agents.shipped import recipe_path, resolve_recipe
 from agents.trackers.clik import ClikConfig
+from agents.trackers.factory import IMITATION_EXPERTS, RESIDUAL_EXPERTS, TRACKERS
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
 from sph4_env.files import atomic_write_text
 from sph4_env.params import BACKENDS, EnvParams
 from sph4_env.reward import RewardWeights
 from sph4_env.tasks import TaskDistribution
 
-__all__ = ["BASELINES", "BUDGET_SCALED", "DEFAULT_CONFIG", "MIN_FINAL_TASKS", "MIN_IMITATION_EPISODES",
+__all__ = ["BUDGET_SCALED", "DEFAULT_CONFIG", "MIN_FINAL_TASKS", "MIN_IMITATION_EPISODES",
            "RESUME_MUTABLE", "BCSection", "Config", "ConfigError", "DaggerSection", "EnvConfig", "EvalSection",
            "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection", "config_from_dict", "env_kwargs",
            "load_config", "overrides_from_cli", "parse_set", "save_config", "scale_to_budget"]
@@ -247,7 +245,8 @@ class EvalSection:
     final: bool = True  # the evaluation report at the end of training
     final_n_tasks: int = _f(50, **NON_NEGATIVE)  # the final report's sampled tasks (plus the paper's two cases)
     final_seed: int = _f(2024, **SEED)
-    final_baselines: list[str] = _f(factory=lambda: ["geometric", "clik", "paper_ik"], choices=BASELINES)  # noqa: RUF009
+    #: The final report's baselines beside the model: trackers (the evaluation's baselines are the trackers).
+    final_baselines: list[str] = _f(factory=lambda: ["geometric", "clik", "paper_ik"], choices=TRACKERS)  # noqa: RUF009
     final_plots: bool = True
 
 
@@ -256,7 +255,7 @@ class BCSection:
     """Behaviour cloning of the actor from expert demonstrations (agents/imitation.py)."""
 
     enabled: bool = True
-    expert: str = _f("clik", choices=EXPERTS)  # clik (projection DLS) | geometric (the paper's IK closed loop) | plan
+    expert: str = _f("clik", choices=IMITATION_EXPERTS)  # clik (projection DLS) | geometric (the paper's IK closed loop) | plan
     n_envs: int = _f(256, **AT_LEAST_ONE)  # sub-envs of the native vector env the demonstrations and DAgger run on
     n_episodes: int = _f(800, **AT_LEAST_ONE)  # expert episodes on sampled tasks
     seed: int = _f(100, **SEED)  # task seed of the demonstrations
