@@ -4,8 +4,8 @@
   ``paper_ik``, ``paper_ik_servo``; :func:`~agents.trackers.make_tracker` by name).
 * The policy's input: :mod:`agents.policy.features` (extra inputs), :mod:`agents.policy.residual` (a residual policy on a
   tracker), :mod:`agents.policy.input` (the two chained, as training and evaluation both build them).
-* Learning: :mod:`agents.sb3` (stable-baselines3 glue), :mod:`agents.algorithms` (PPO, SAC, TD3, TQC),
-  :mod:`agents.imitation` (BC, DAgger), :mod:`agents.training` (``train(config, out)``).
+* Learning: :mod:`agents.training.sb3` (stable-baselines3 glue), :mod:`agents.training.algorithms` (PPO, SAC, TD3, TQC),
+  :mod:`agents.training.imitation` (BC, DAgger), :mod:`agents.training` (``train(config, out)``).
 * Measuring: :mod:`agents.evaluation` (``evaluate(models, baselines, ...)``) and :mod:`agents.sweeps`
   (configurations × seeds on Ray Tune, with the statistics).
 * :mod:`agents.errors`, :mod:`agents.cli` and :mod:`agents.progress`: what a user's mistake raises, how the

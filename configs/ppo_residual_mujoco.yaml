@@ -87,7 +87,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  algo: ppo                       # ppo | sac | td3 | tqc (agents/algorithms.py)
+  algo: ppo                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
   total_timesteps: 3000000         # PPO's env steps (no imitation)
   n_envs: 256
   seed: 0

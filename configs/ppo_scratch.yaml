@@ -86,7 +86,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  algo: ppo                       # ppo | sac | td3 | tqc (agents/algorithms.py)
+  algo: ppo                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
   total_timesteps: 14000000        # PPO's env steps
   n_envs: 64
   seed: 0

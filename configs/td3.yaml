@@ -85,7 +85,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  algo: td3                       # ppo | sac | td3 | tqc (agents/algorithms.py)
+  algo: td3                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
   total_timesteps: 1000000
   n_envs: 16
   seed: 0

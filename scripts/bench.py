@@ -877,7 +877,7 @@ def bench_trackers(ctx: Context) -> list[Figure]:
     expert), against one native vector-env step of the same N."""
     import gymnasium as gym
 
-    from agents.imitation import expert_tracker
+    from agents.training.imitation import expert_tracker
 
     n = TRACKER_N
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")

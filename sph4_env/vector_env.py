@@ -14,7 +14,7 @@ each key with its ``_key`` mask); it truncates itself at ``max_episode_steps`` a
 next step (``AutoresetMode.NEXT_STEP``, the Gymnasium default) or in the same step (``SAME_STEP``: the last
 observation and info in ``info["final_obs"]`` / ``info["final_info"]``, as ``SyncVectorEnv`` gives them).
 
-stable-baselines3 refuses a Gymnasium ``VectorEnv``: :class:`agents.sb3.SB3VecEnv` adapts this one to its
+stable-baselines3 refuses a Gymnasium ``VectorEnv``: :class:`agents.training.sb3.SB3VecEnv` adapts this one to its
 ``VecEnv`` (``terminal_observation``, ``TimeLimit.truncated`` and ``is_success`` in the per-env infos).
 """
 
@@ -170,8 +170,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
               (``"shared"``: ~20 ms), and a sub-env's refill ~2.6 ms when it falls alone.
             * ``"shared"``: the historical stream: one RNG for all sub-envs and one buffer of :data:`TASK_BUFFER`
               tasks, handed out in sub-env order; ``reset`` takes one int seed. It exists because the training
-              library (``agents.sb3.SB3VecEnv``, ``agents.training.envs.make_imitation_env``,
-              ``agents.adaptation``) seeds this env and the shipped models under ``models/`` are reproduced bit for
+              library (``agents.training.sb3.SB3VecEnv``, ``agents.training.envs.make_imitation_env``,
+              ``agents.training.adaptation``) seeds this env and the shipped models under ``models/`` are reproduced bit for
               bit from those streams; they pass it.
             * ``None``: ``"per_env"``, or ``"shared"`` with ``plant_distribution``: its plants come from a pool
               drawn once, where a single env draws a fresh plant at every reset, so no sub-env can follow a single

@@ -13,13 +13,6 @@ import numpy as np
 import pytest
 from lockstep import assert_same_actions
 
-from agents.adaptation import (
-    DEFAULT_ADAPTATION_CONFIG,
-    AdaptationConfig,
-    AdaptationConfigError,
-    load_adaptation_config,
-    train_adaptation,
-)
 from agents.evaluation.episodes import run_episode, summarize
 from agents.evaluation.tasks import PAPER_CASES
 from agents.trackers.adapter import EnvTracker
@@ -33,6 +26,13 @@ from agents.trackers.learned import (
     check_bin,
 )
 from agents.trackers.sag import SagModels, sag_latent
+from agents.training.adaptation import (
+    DEFAULT_ADAPTATION_CONFIG,
+    AdaptationConfig,
+    AdaptationConfigError,
+    load_adaptation_config,
+    train_adaptation,
+)
 from sph4_env.backends import make_backend
 from sph4_env.files import OutputError
 from sph4_env.params import EnvParams

@@ -9,11 +9,11 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import sph4_env  # noqa: F401 - registers the env
-from agents import imitation as im
 from agents.evaluation.episodes import make_eval_env, run_episode
 from agents.evaluation.tasks import default_tasks
 from agents.trackers import EnvTracker
 from agents.trackers.paper_ik import ClosedLoopTracker, closed_loop_tracker
+from agents.training import imitation as im
 from sph4_env.arm import PAPER_ARM
 from sph4_env.kinematics import forward, inverse_position
 from sph4_env.params import EnvParams

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.adaptation import AdaptationConfig, AdaptationConfigError, training_envs
 from agents.trackers.design_domain import DesignDistribution, design_timestep, design_vector
 from agents.trackers.learned import FEATURES, LATENT, EstimatorError, LearnedAdaptiveTracker, SagEstimator
+from agents.training.adaptation import AdaptationConfig, AdaptationConfigError, training_envs
 from sph4_env.params import EnvParams
 
 BOX = {"ranges": {"servo_lag": [0.0125, 0.0625], "arm_mass": [0.25, 0.9], "force_margin": [1.8, 3.5]},

@@ -68,8 +68,8 @@ def test_bad_variants_are_refused():
 def test_the_training_env_spreads_its_sub_envs_over_the_plants():
     from tiny_config import tiny_config
 
-    from agents.sb3 import find_native
     from agents.training.envs import make_train_env
+    from agents.training.sb3 import find_native
 
     cfg = tiny_config(env={"backend": "mujoco"}, train={"plant_variants": VARIANTS, "n_envs": 6},
                       ppo={"n_steps": 32, "batch_size": 64})

@@ -25,8 +25,8 @@ from agents.evaluation.plants import Plant, PlantFileError, load_plants
 from agents.evaluation.robustness import optimality_gap
 from agents.evaluation.tasks import PAPER_CASES, default_tasks
 from agents.policy.input import PolicyInput
-from agents.sb3 import HistoryVecEnv
 from agents.trackers.adapter import EnvTracker
+from agents.training.sb3 import HistoryVecEnv
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
 from sph4_env.backends.mujoco import MujocoBackend, MujocoParams
 from sph4_env.kinematics import forward
@@ -283,8 +283,8 @@ def test_the_design_set_varies_what_a_controller_knows_and_every_entry_builds():
     """configs/plants/designs.yaml: servos re-tuned for 0.6-2x the lag, lighter and heavier parts, each entry off the
     design in a design field (what the adaptation module never trained on: its config leaves them at the design)
     and some with off-design plants on top; every entry's MuJoCo model builds."""
-    from agents.adaptation import load_adaptation_config
     from agents.evaluation.robustness import check_plant_envs
+    from agents.training.adaptation import load_adaptation_config
     from sph4_env.backends.mujoco import DEFAULT_TIMESTEP, MujocoParams
 
     designs = load_plants(os.path.join(ROOT, "configs", "plants", "designs.yaml"))

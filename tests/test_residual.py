@@ -9,11 +9,11 @@ from tiny_config import tiny_config
 from agents import training as train
 from agents.evaluation import evaluate
 from agents.evaluation.tasks import PAPER_CASES, default_tasks
-from agents.imitation import expert_tracker
 from agents.policy.residual import ResidualVecEnv, combine
-from agents.sb3 import SB3VecEnv
 from agents.training.checkpoints import save_pair
 from agents.training.envs import TaskCycle, make_train_env, make_validation_env
+from agents.training.imitation import expert_tracker
+from agents.training.sb3 import SB3VecEnv
 
 RESIDUAL = {"policy": {"residual": "paper_ik", "residual_scale": 0.25, "log_std_init": -2.0},
             "ppo": {"n_steps": 32, "batch_size": 128, "n_epochs": 1},

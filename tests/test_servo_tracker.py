@@ -93,8 +93,8 @@ def test_a_zero_residual_on_paper_ik_servo_is_its_expert_and_sees_the_servo_erro
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.policy.residual import ResidualVecEnv, ResidualWrapper, servo_error
-    from agents.sb3 import SB3VecEnv
     from agents.training.envs import TaskCycle
+    from agents.training.sb3 import SB3VecEnv
 
     case = dict(PAPER_CASES[1])
     reference = run_episode(make_eval_env(backend="mujoco"), EnvTracker("paper_ik_servo"), case)

@@ -1,4 +1,4 @@
-"""agents.training and agents/imitation.py: a short run end to end, resume after Ctrl-C equal to an
+"""agents.training and agents/training/imitation.py: a short run end to end, resume after Ctrl-C equal to an
 uninterrupted run (through scripts/train.py), checkpoints and their fallback, config validation, and behaviour
 cloning / DAgger / value warm-up on the SB3 policy.
 
@@ -19,10 +19,10 @@ import torch as th
 import yaml
 from tiny_config import TINY, tiny_config
 
-from agents import imitation as im
 from agents import training as train
 from agents.errors import RunFolderError
 from agents.trackers.plan import GeometricExpert, PlanFollower, expert_action
+from agents.training import imitation as im
 from agents.training.checkpoints import latest_checkpoint, load_latest
 from agents.training.envs import (
     make_imitation_env,

@@ -13,9 +13,9 @@ import torch as th
 from tiny_config import tiny_config
 
 from agents import training as train
-from agents.algorithms import algorithm_class
 from agents.errors import ConfigError
 from agents.evaluation import ModelAgent
+from agents.training.algorithms import algorithm_class
 from agents.training.checkpoints import latest_checkpoint
 
 OFF = {"learning_starts": 200, "buffer_size": 5000, "batch_size": 64}

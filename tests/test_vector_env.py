@@ -125,7 +125,7 @@ def test_bad_actions():
 
 
 def test_sb3_adapter_infos():
-    from agents.sb3 import SB3VecEnv
+    from agents.training.sb3 import SB3VecEnv
 
     vec = SB3VecEnv(3, seed=0, max_episode_steps=4)
     obs = vec.reset()

@@ -209,7 +209,7 @@ def test_shared_seeding_keeps_the_historical_stream():
 
 
 def test_the_training_adapters_keep_the_shared_stream():
-    from agents.sb3 import SB3VecEnv
+    from agents.training.sb3 import SB3VecEnv
 
     assert SB3VecEnv(2, seed=0).native.task_seeding == "shared"
 

@@ -29,11 +29,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from agents.algorithms import ALGORITHMS
 from agents.cli import ArgumentParser, main_guard
 from agents.errors import ConfigError
 from agents.shipped import recipe_path
 from agents.trackers.factory import IMITATION_EXPERTS
+from agents.training.algorithms import ALGORITHMS
 
 if TYPE_CHECKING:  # agents.training needs the train extra: imported in run(), under its guard
     from agents.training import TrainResult

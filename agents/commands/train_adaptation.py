@@ -5,9 +5,9 @@
 
 From a checkout, ``python scripts/train_adaptation.py`` and ``python -m agents.commands.train_adaptation`` are the
 same command.
-The command line of :func:`agents.adaptation.train_adaptation` (the method: :mod:`agents.adaptation`; the tracker
-that uses the result: :mod:`agents.trackers.learned`). Writes into ``--out``: ``estimator.npz`` (the module: plain
-arrays, no pickle), ``config.yaml``, ``summary.json``, ``progress.csv`` (one row per DAgger round: the driver's
+The command line of :func:`agents.training.adaptation.train_adaptation` (the method: :mod:`agents.training.adaptation`;
+the tracker that uses the result: :mod:`agents.trackers.learned`). Writes into ``--out``: ``estimator.npz`` (the module:
+plain arrays, no pickle), ``config.yaml``, ``summary.json``, ``progress.csv`` (one row per DAgger round: the driver's
 deviation, the fit's validation error) and ``rounds/`` (each round's data and estimator, saved before the next
 round starts). A folder that holds a run is refused unless ``--force`` (replace it) or ``--resume`` (finish it
 with the run's own config: the rounds saved are read back, a round whose files are cut short and the others run; the
@@ -54,9 +54,9 @@ def run(argv: Sequence[str] | None = None) -> dict:
     """What :func:`main` does; returns the run's summary (``summary.json``'s content)."""
     args = build_parser().parse_args(argv)
     with main_guard(PROG):
-        # agents.adaptation needs the train extra's yaml: imported here, under the guard, so that --help works without
-        # it and a run without it is one line naming it (the default --config is that module's too).
-        from agents.adaptation import (
+        # agents.training.adaptation needs the train extra's yaml: imported here, under the guard, so that --help works
+        # without it and a run without it is one line naming it (the default --config is that module's too).
+        from agents.training.adaptation import (
             DEFAULT_ADAPTATION_CONFIG,
             load_adaptation_config,
             resume_adaptation_config,

@@ -76,7 +76,7 @@ class ModelAgent:
     """
 
     def __init__(self, path: str | os.PathLike, name: str | None = None, device: str = "cpu"):
-        from agents.algorithms import algorithm_class, algorithm_of_run
+        from agents.training.algorithms import algorithm_class, algorithm_of_run
 
         try:
             path = resolve_model(path)

@@ -1,7 +1,7 @@
 """Extra policy inputs computed from the env's observation, and the Gymnasium wrapper that appends them.
 
 All groups are pure functions of the 24-value observation (no env state), so the same
-:class:`PolicyFeatures` is applied in training (:class:`agents.sb3.PolicyFeaturesVecEnv`, under
+:class:`PolicyFeatures` is applied in training (:class:`agents.training.sb3.PolicyFeaturesVecEnv`, under
 VecNormalize), in the single envs of validation, imitation and evaluation (:class:`PolicyFeaturesWrapper`),
 and by the evaluation on raw observations. Which groups a run uses is in its config (``policy.*``);
 :meth:`PolicyFeatures.from_run_config` reads them. The scales come from the env's

@@ -25,7 +25,7 @@ from stable_baselines3.common.vec_env.stacked_observations import StackedObserva
 
 from agents.policy.features import PolicyFeatures
 from agents.policy.residual import RESIDUAL_EXPERTS, ResidualVecEnv, extra_inputs
-from agents.sb3 import HistoryVecEnv, PolicyFeaturesVecEnv
+from agents.training.sb3 import HistoryVecEnv, PolicyFeaturesVecEnv
 
 __all__ = ["PolicyInput"]
 

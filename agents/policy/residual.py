@@ -144,7 +144,7 @@ class ResidualVecEnv(VecEnvWrapper):
     """The residual policy's view of an SB3 VecEnv: observations with the expert's action appended, the policy's
     actions added to it.
 
-    Under the native batched env (an :class:`agents.sb3.SB3VecEnv`, found through any wrappers) one batched
+    Under the native batched env (an :class:`agents.training.sb3.SB3VecEnv`, found through any wrappers) one batched
     expert serves every sub-env; under a ``DummyVecEnv`` of ``gymnasium`` envs (validation) each env has its own.
 
     Args:
@@ -156,7 +156,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def __init__(self, venv: VecEnv, scale: float, expert: str = "paper_ik"):
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        from agents.sb3 import find_native
+        from agents.training.sb3 import find_native
 
         if not scale > 0.0:
             raise ValueError(f"residual scale = {scale} must be > 0")
@@ -174,7 +174,8 @@ class ResidualVecEnv(VecEnvWrapper):
             self.native, self.envs = None, inner.envs
             self.singles = [expert_tracker(expert) for _ in self.envs]
         else:
-            raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
+            raise ValueError("ResidualVecEnv needs the native batched env (agents.training.sb3.SB3VecEnv) or a "
+                             "DummyVecEnv")
         self._expert_action = np.zeros((self.num_envs, 4))
         self._gate = np.ones(self.num_envs)
 

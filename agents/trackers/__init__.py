@@ -20,7 +20,7 @@
     over the exact sag basis: :mod:`agents.trackers.adaptive`): an adaptive classical tracker.
 ``paper_ik_learned``
     ``paper_ik_servo`` with the sag inferred by a learned adaptation module from the last steps' servo errors and
-    commands (:mod:`agents.trackers.learned`, trained by :mod:`agents.adaptation` on plants drawn from a
+    commands (:mod:`agents.trackers.learned`, trained by :mod:`agents.training.adaptation` on plants drawn from a
     distribution): a learned tracker with memory.
 ``paper_ik_oracle``
     ``paper_ik_servo`` on the true plant's settled joints (``plant_settled_joints``): what a tracker that knew the

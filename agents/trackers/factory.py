@@ -17,8 +17,8 @@ __all__ = ["IMITATION_EXPERTS", "RESIDUAL_EXPERTS", "TRACKERS", "make_tracker"]
 #: The trackers by name (see :mod:`agents.trackers`).
 TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_learned",
                               "paper_ik_oracle", "paper_ik_mpc", "paper_ik_safe")
-#: The experts imitation learns from (:data:`agents.imitation.EXPERTS`, where each is described; ``bc.expert`` of
-#: the training config): ``geometric`` (the paper's IK closed loop, ``paper_ik``), ``clik`` (CLIK's projection
+#: The experts imitation learns from (:data:`agents.training.imitation.EXPERTS`, where each is described; ``bc.expert``
+#: of the training config): ``geometric`` (the paper's IK closed loop, ``paper_ik``), ``clik`` (CLIK's projection
 #: law) and ``plan`` (the paper's open-loop plan). Named here, beside the trackers they stand for, so that
 #: ``sph4-train``'s parser offers them without importing torch.
 IMITATION_EXPERTS: tuple[str, ...] = ("geometric", "clik", "plan")

@@ -15,9 +15,9 @@ the way RMA's adaptation module infers the environment's extrinsics from a histo
 (:class:`SagHistory`; ``present`` is 0 for the slots before the episode's first step) and returns ``(â, b̂)``
 (before the first step, when nothing of the arm has been seen yet, the design's ``(1, 0)``); the closed loop (:class:`~agents.trackers.paper_ik.ClosedLoopTracker`) steers by ``targets − â · design sag(q) −
 b̂ · sag of 1 kg(q)``. The estimator is trained by regression on the plant's true ``(a, b)``, which a simulator
-knows, over plants drawn from a distribution and the states the tracker visits (DAgger: :mod:`agents.adaptation`).
-Inference is numpy (the weights are a ``.npz``; no torch at run time). On the analytic backend there is no sag:
-it is ``paper_ik``.
+knows, over plants drawn from a distribution and the states the tracker visits (DAgger:
+:mod:`agents.training.adaptation`). Inference is numpy (the weights are a ``.npz``; no torch at run time). On the
+analytic backend there is no sag: it is ``paper_ik``.
 
 The estimator knows the designs it was trained for (its training config, in the file): one design, or a box of
 them (:mod:`agents.trackers.design_domain`: servos tuned for another lag, other part masses, another force margin,
@@ -33,8 +33,8 @@ from every episode's start, and the tracker watches the tip the encoders show (t
 read, what a controller has): once its distance from the line, averaged over :data:`CHECK_WINDOW` steps from step
 :data:`CHECK_AFTER` on, exceeds a threshold, the rest of the episode is steered by the adaptive loop's estimate
 (warm: made from the same steps). The threshold is calibrated where the module was trained
-(:func:`agents.adaptation.calibrate_check`: a high quantile of the training episodes' largest such distance, kept in
-the estimator file), and it depends on what the module believes: one threshold per bin of its estimate ``â``
+(:func:`agents.training.adaptation.calibrate_check`: a high quantile of the training episodes' largest such distance,
+kept in the estimator file), and it depends on what the module believes: one threshold per bin of its estimate ``â``
 (:data:`CHECK_A_EDGES`), since a plant that sags much deviates more than one that sags little, whoever steers. A
 module that believes its plant is light and stiff while the tip leaves the line by more than such plants ever did
 in training is then caught, where a single threshold, set by the training domain's heaviest and slowest corners,

@@ -1,5 +1,5 @@
 """Training as a library: PPO on ``Sph4StraightPath-v0``, warm-started by imitating an expert (or not), or SAC,
-TD3, TQC (``train.algo``; :mod:`agents.algorithms`).
+TD3, TQC (``train.algo``; :mod:`agents.training.algorithms`); and the adaptation module of ``paper_ik_learned``.
 
     from agents.training import Config, load_config, train
 
@@ -8,10 +8,15 @@ TD3, TQC (``train.algo``; :mod:`agents.algorithms`).
     result.summary["final_eval"]["model"]["success_rate"]
 
 Modules, in data-flow order: :mod:`~agents.training.config` (the config sections and their checks),
-:mod:`~agents.training.envs` (training, imitation and validation envs), :mod:`~agents.training.warm_start`
-(BC / DAgger before PPO), :mod:`~agents.training.callbacks` and :mod:`~agents.training.checkpoints`
-(checkpoints, Ctrl-C, resume), :mod:`~agents.training.run` (:func:`train` and the run folder).
-``scripts/train.py`` is the command line over it.
+:mod:`~agents.training.algorithms` (the algorithms by name), :mod:`~agents.training.sb3` (the stable-baselines3
+``VecEnv`` adapter of the native vector env, and the ``VecEnv`` forms of the policy's features and history),
+:mod:`~agents.training.envs` (training, imitation and validation envs), :mod:`~agents.training.imitation` (BC,
+DAgger and the value warm-up, as loops on the SB3 policy) and :mod:`~agents.training.warm_start` (those before
+PPO), :mod:`~agents.training.callbacks` and :mod:`~agents.training.checkpoints` (checkpoints, Ctrl-C, resume),
+:mod:`~agents.training.run` (:func:`train` and the run folder). ``scripts/train.py`` is the command line over it.
+
+:mod:`~agents.training.adaptation` trains the other learned part, ``paper_ik_learned``'s sag estimator (DAgger on
+privileged labels; ``scripts/train_adaptation.py``): no SB3, but the same kind of job, run folder and resume.
 
 The names below are loaded on first use (``from agents.training import train`` imports the run module then), so
 that the config and its checks (:mod:`~agents.training.config`: no torch, no stable-baselines3) load without the

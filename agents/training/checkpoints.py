@@ -31,9 +31,9 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.algorithms import OFF_POLICY, algorithm_class
 from agents.errors import RunFolderError
-from agents.sb3 import find_native
+from agents.training.algorithms import OFF_POLICY, algorithm_class
+from agents.training.sb3 import find_native
 from sph4_env.files import atomic_path, atomic_write_bytes, atomic_write_text
 
 __all__ = ["Checkpoint", "Snapshot", "env_state", "latest_checkpoint", "load_latest", "rng_state",

@@ -30,11 +30,11 @@ from typing import Any
 
 import yaml
 
-from agents.algorithms import ALGORITHMS, OFF_POLICY
 from agents.errors import ConfigError
 from agents.shipped import recipe_path, resolve_recipe
 from agents.trackers.clik import ClikConfig
 from agents.trackers.factory import IMITATION_EXPERTS, RESIDUAL_EXPERTS, TRACKERS
+from agents.training.algorithms import ALGORITHMS, OFF_POLICY
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
 from sph4_env.files import atomic_write_text
 from sph4_env.params import BACKENDS, EnvParams
@@ -216,7 +216,7 @@ class NormalizeConfig:
 
 @dataclass
 class TrainSection:
-    algo: str = "ppo"  # ppo | sac | td3 | tqc (agents.algorithms); the off-policy ones read the offpolicy section
+    algo: str = "ppo"  # ppo | sac | td3 | tqc (agents.training.algorithms); off-policy ones read the offpolicy section
     total_timesteps: int = _f(6_000_000, **AT_LEAST_ONE)  # PPO's env steps (imitation's come on top)
     n_envs: int = _f(256, **AT_LEAST_ONE)
     seed: int = _f(0, **SEED)
@@ -252,7 +252,7 @@ class EvalSection:
 
 @dataclass
 class BCSection:
-    """Behaviour cloning of the actor from expert demonstrations (agents/imitation.py)."""
+    """Behaviour cloning of the actor from expert demonstrations (agents/training/imitation.py)."""
 
     enabled: bool = True
     expert: str = _f("clik", choices=IMITATION_EXPERTS)  # clik (projection DLS) | geometric (the paper's IK closed loop) | plan

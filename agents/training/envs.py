@@ -1,6 +1,6 @@
 """The envs of a training run, built from its config.
 
-* Training (:func:`make_train_env`): the native batched env through :class:`agents.sb3.SB3VecEnv` on both
+* Training (:func:`make_train_env`): the native batched env through :class:`agents.training.sb3.SB3VecEnv` on both
   backends (MuJoCo: one ``mujoco.batch.Batch`` for all sub-envs; with ``train.subproc`` SB3's
   ``SubprocVecEnv`` of ``gymnasium.make`` envs instead), then the policy's input
   (:meth:`agents.policy.input.PolicyInput.wrap`: the extra features, the residual policy's expert with
@@ -8,7 +8,7 @@
   ``train.success_tolerance``, a margin inside the benchmark's ``env.success_tolerance``.
 * Imitation (:func:`make_imitation_env`): the native vector env with ``bc.n_envs`` sub-envs and the training
   tolerance; the policy's extra inputs are applied to its observations by the rollout
-  (:func:`agents.imitation.collect_demonstrations`). :func:`make_single_env` is one ``gymnasium.make`` env as
+  (:func:`agents.training.imitation.collect_demonstrations`). :func:`make_single_env` is one ``gymnasium.make`` env as
   the policy sees it.
 * Validation (:func:`make_validation_env`): ``eval.n_tasks`` tasks sampled once with ``eval.seed``, one pinned
   env each in a ``DummyVecEnv`` (the episodes run side by side, the policy acting on them in one batch),
@@ -27,11 +27,11 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
 import sph4_env  # noqa: F401 - registers the env
-from agents.algorithms import OFF_POLICY
 from agents.policy.features import PolicyFeatures, PolicyFeaturesWrapper
 from agents.policy.input import PolicyInput
-from agents.sb3 import SB3VecEnv
+from agents.training.algorithms import OFF_POLICY
 from agents.training.config import Config, env_kwargs
+from agents.training.sb3 import SB3VecEnv
 from sph4_env import ENV_ID
 from sph4_env.tasks import TaskDistribution, sample_tasks
 from sph4_env.vector_env import Sph4StraightPathVectorEnv

@@ -1,6 +1,6 @@
 """The imitation warm start of a run: BC (and DAgger) of the actor, critic warm-up, log_std set and floored.
 
-The loops are :mod:`agents.imitation`'s, run on the PPO policy before PPO starts (``bc``, ``dagger`` sections):
+The loops are :mod:`agents.training.imitation`'s, run on the PPO policy before PPO starts (``bc``, ``dagger`` sections):
 demonstrations of the expert, behaviour cloning, DAgger rounds in which the learner drives and the expert
 labels, a critic fitted to the demonstrations' returns, and the log-std set to the clone's own error
 (``bc.loss: mse``), floored at ``bc.log_std_floor`` so PPO still explores. The demonstrations update the very
@@ -16,7 +16,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents import imitation as im
+from agents.training import imitation as im
 from agents.training.config import Config
 from agents.training.envs import make_imitation_env, policy_features
 

@@ -1,11 +1,11 @@
 # The adaptation module of paper_ik_learned, as shipped in models/adaptation_mujoco/
 # (python scripts/train_adaptation.py --config configs/adaptation/mujoco.yaml --out models/adaptation_mujoco): an MLP
 # that infers the plant's sag, the two numbers (a, b) of agents/trackers/sag.py, from the last `history` control
-# steps' servo errors and commands, fitted by DAgger on those privileged labels (agents/adaptation.py). The plants
-# are drawn per episode from ranges a little wider than configs/plants/evaluation.yaml's (parts 0.4-2.4x the
+# steps' servo errors and commands, fitted by DAgger on those privileged labels (agents/training/adaptation.py). The
+# plants are drawn per episode from ranges a little wider than configs/plants/evaluation.yaml's (parts 0.4-2.4x the
 # design's mass, 0-0.36 kg at the tip, servos 0.8-2.4x the tuned lag, damping 0.7-3.6x, dry friction up to 1.2 % of
 # the force limit; each field at the design's value with probability 0.3), a continuum none of the evaluation
-# set's points is drawn from. Every key of agents.adaptation.AdaptationConfig is listed. Units: s, mm, rad, kg.
+# set's points is drawn from. Every key of agents.training.adaptation.AdaptationConfig is listed. Units: s, mm, rad, kg.
 
 env:                              # keywords of the native vector env (Sph4StraightPathVectorEnv)
   backend: mujoco

@@ -3,7 +3,7 @@
 # --out models/adaptation_mujoco_designs; adaptation/mujoco is the default design's specialist): an MLP
 # that infers the plant's sag, the two numbers (a, b) of agents/trackers/sag.py, from the last `history` control
 # steps' servo errors and commands and from the design it runs on, fitted by DAgger on those privileged labels
-# (agents/adaptation.py). The training domain is everything a user can set:
+# (agents/training/adaptation.py). The training domain is everything a user can set:
 # - designs (what a controller knows; design_distribution): 32 drawn once from servos tuned for 0.5-2.5x the
 #   default lag (the timestep 10 ms, or 5 ms where the lag needs it), each part 0.5-1.8x its default mass, a force
 #   margin of 1.8-3.5; each field at the default with probability 0.2, a design whose slowest, most damped plant would
@@ -12,7 +12,7 @@
 #   0.8-2.4x the tuned lag, damping 0.7-3.6x, dry friction up to 1.2 % of the force limit, encoders up to 0.05 deg /
 #   0.1 mm noisy and 0 or 1 step late; each field at the design's value with probability 0.3.
 # A continuum none of configs/plants/evaluation.yaml's or designs.yaml's points is drawn from. Every key of
-# agents.adaptation.AdaptationConfig is listed. Units: s, mm, rad, kg.
+# agents.training.adaptation.AdaptationConfig is listed. Units: s, mm, rad, kg.
 
 env:                              # keywords of the native vector env (Sph4StraightPathVectorEnv)
   backend: mujoco
