@@ -1,7 +1,7 @@
 """The ecosystem's own tools on the package (docs/ecosystem.md): rl-zoo3 trains PPO and TQC + HER from the shipped
 hyperparameter files, which are the recipes they translate; RLlib's EnvRunners get the env through
-:func:`agents.rllib.register_rllib_env` (or the ``"sph4_env:ID"`` form); Minari datasets of the classical trackers
-(:mod:`agents.datasets`) load back with Minari and replay exactly."""
+:func:`agents.ecosystem.rllib.register_rllib_env` (or the ``"sph4_env:ID"`` form); Minari datasets of the classical
+trackers (:mod:`agents.ecosystem.datasets`) load back with Minari and replay exactly."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def test_the_zoo_files_are_the_recipes_they_translate():
     assert ppo["policy_kwargs"] == (f"dict(net_arch={list(cfg.policy.net_arch)}, activation_fn=nn.Tanh, "
                                     f"log_std_init={cfg.policy.log_std_init}, ortho_init={cfg.policy.ortho_init})")
     assert cfg.policy.activation == "tanh" and cfg.policy.vf_net_arch is None
-    assert ppo["env_wrapper"] == [{"agents.zoo.ZooPolicyFeatures": {
+    assert ppo["env_wrapper"] == [{"agents.ecosystem.zoo.ZooPolicyFeatures": {
         "fine_features_mm": cfg.policy.fine_features_mm, "joint_features": cfg.policy.joint_features,
         "null_features": cfg.policy.null_features}}]
     assert ppo["callback"] == [{"agents.training.callbacks.LogStdCeiling": {
@@ -123,7 +123,7 @@ def test_rl_zoo_trains_ppo_from_the_shipped_hyperparameters(tmp_path):
     run = tmp_path / "ppo" / f"{ENV_ID}_1"
     model = PPO.load(run / f"{ENV_ID}.zip", device="cpu")
     assert model.num_timesteps == 2048
-    assert model.observation_space.shape == (24 + 6 + 8 + 4,)  # the policy's extra inputs (agents.zoo)
+    assert model.observation_space.shape == (24 + 6 + 8 + 4,)  # the policy's extra inputs (agents.ecosystem.zoo)
     assert model.n_steps == 128 and model.batch_size == 1024 and model.n_epochs == 5 and model.target_kl == 0.03
     # the ceiling clamped log_std to -3.5 at the second rollout's start; one update of 5 Adam steps moved it little
     assert model.policy.log_std.detach().max() < -3.4
@@ -168,7 +168,7 @@ try:
     print("plain id: made")
 except gym.error.NameNotFound:
     print("plain id: NameNotFound")
-creator = pickle.loads(sys.stdin.buffer.read())  # as an EnvRunner gets it: by reference to agents.rllib
+creator = pickle.loads(sys.stdin.buffer.read())  # as an EnvRunner gets it: by reference to agents.ecosystem.rllib
 env = creator({"observation_mode": "goal", "max_episode_steps": 7})
 print(type(env.unwrapped).__name__, sorted(env.observation_space.spaces), env.spec.max_episode_steps)
 print(gym.make("sph4_env:Sph4StraightPath-v0").spec.id)
@@ -182,7 +182,7 @@ def test_register_rllib_env_gives_a_creator_that_works_where_sph4_env_was_never_
     import cloudpickle
     from ray.tune.registry import ENV_CREATOR, _global_registry
 
-    from agents.rllib import make_env, register_rllib_env
+    from agents.ecosystem.rllib import make_env, register_rllib_env
 
     assert register_rllib_env("sph4-test") == "sph4-test"
     creator = _global_registry.get(ENV_CREATOR, "sph4-test")  # where RLlib looks a config's env string up
@@ -207,7 +207,7 @@ def test_rllib_ppo_runs_one_iteration_on_the_registered_env():
     import ray
     from ray.rllib.algorithms.ppo import PPOConfig
 
-    from agents.rllib import register_rllib_env
+    from agents.ecosystem.rllib import register_rllib_env
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
     try:
@@ -229,7 +229,7 @@ def test_rllib_ppo_runs_one_iteration_on_the_registered_env():
 
 # ============================================================================= Minari
 def test_the_dataset_metadata_names_the_projects_source():
-    from agents.datasets import AUTHOR, CODE_PERMALINK
+    from agents.ecosystem.datasets import AUTHOR, CODE_PERMALINK
 
     assert CODE_PERMALINK == PYPROJECT["project"]["urls"]["Source"]
     assert AUTHOR == PYPROJECT["project"]["authors"][0]["name"]
@@ -260,7 +260,7 @@ def _flat(obs) -> np.ndarray:
                                                                  ("sph4/clik-goal-v0", "clik", "goal", 2)])
 def test_a_minari_dataset_of_a_tracker_loads_back_and_replays(tmp_path, monkeypatch, dataset_id, expert, mode, n):
     minari = pytest.importorskip("minari", reason="minari (the minari extra) is not installed")
-    from agents.datasets import write_expert_dataset
+    from agents.ecosystem.datasets import write_expert_dataset
 
     write_expert_dataset(dataset_id, expert=expert, n_episodes=n, observation_mode=mode, seed=5, data_path=tmp_path)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))

@@ -454,7 +454,7 @@ def test_resume_with_a_broken_or_other_config_is_one_line_with_the_command_that_
 # ============================================================================================== the datasets
 def test_a_killed_collection_leaves_nothing_once_the_next_one_has_run(workdir):
     pytest.importorskip("minari")
-    from agents.datasets import STAGING, write_expert_dataset
+    from agents.ecosystem.datasets import STAGING, write_expert_dataset
 
     proc = subprocess.Popen([PYTHON, "-m", "agents.commands.dataset", "sph4/k-v0", "--episodes", "5000",
                              "--data-path", "ds"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

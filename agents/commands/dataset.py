@@ -9,8 +9,8 @@ From a checkout, ``python -m agents.commands.dataset`` is the same command. The 
 datasets folder (``$MINARI_DATASETS_PATH``, else ``~/.minari/datasets``) or ``--data-path``, and is read back with
 ``minari.load_dataset(ID)`` (with ``MINARI_DATASETS_PATH`` set to that folder). Episode ``i`` is reset with
 ``--seed`` + i; the reference scores are the tracker's mean return (``ref_max_score``) and a random policy's on
-the same tasks (``ref_min_score``). What is stored: :mod:`agents.datasets`. ``--env KEY=VALUE`` passes a keyword
-of ``gymnasium.make`` (VALUE parsed as YAML: ``--env backend=mujoco``, ``--env success_tolerance=1.0``,
+the same tasks (``ref_min_score``). What is stored: :mod:`agents.ecosystem.datasets`. ``--env KEY=VALUE`` passes a
+keyword of ``gymnasium.make`` (VALUE parsed as YAML: ``--env backend=mujoco``, ``--env success_tolerance=1.0``,
 ``--env "reward_weights={deviation: 1.0}"``), ``--expert-option KEY=VALUE`` one of the tracker's options. A dataset
 of that ID in the folder is refused unless ``--force`` (which deletes it first); every mistake is one line, exit
 status 2. Needs the minari extra: ``pip install "sph4-env[minari]"``.
@@ -24,7 +24,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.cli import ArgumentParser, main_guard
-from agents.datasets import OBSERVATION_MODES, write_expert_dataset  # light: Minari is imported when it writes
+from agents.ecosystem.datasets import (  # light: Minari is imported when it writes
+    OBSERVATION_MODES,
+    write_expert_dataset,
+)
 from agents.trackers import TRACKERS
 
 PROG = "sph4-dataset"

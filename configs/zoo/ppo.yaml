@@ -33,7 +33,7 @@ Sph4StraightPath-v0:
   # policy.fine_features_mm, joint_features, null_features: the policy's extra inputs (agents/policy/features.py),
   # appended to every env's observation before VecNormalize, as agents.training.envs does
   env_wrapper:
-    - agents.zoo.ZooPolicyFeatures:
+    - agents.ecosystem.zoo.ZooPolicyFeatures:
         fine_features_mm: 20.0
         joint_features: true
         null_features: true

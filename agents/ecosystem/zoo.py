@@ -8,7 +8,7 @@ run config's ``policy`` keys instead and reads the scales from the wrapped env's
 :meth:`~agents.policy.features.PolicyFeatures.from_run_config` reads them from a run config's ``env`` section::
 
     env_wrapper:
-      - agents.zoo.ZooPolicyFeatures:
+      - agents.ecosystem.zoo.ZooPolicyFeatures:
           fine_features_mm: 20.0
           joint_features: true
           null_features: true

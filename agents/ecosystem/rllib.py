@@ -13,7 +13,7 @@ work, with no change to RLlib's config otherwise:
   Gymnasium ID itself, so the plain ID works too); the creator imports :mod:`sph4_env` in the process that calls
   it and passes RLlib's ``env_config`` to ``gymnasium.make`` as keywords::
 
-      from agents.rllib import register_rllib_env
+      from agents.ecosystem.rllib import register_rllib_env
 
       config = PPOConfig().environment(register_rllib_env(), env_config={"backend": "mujoco"})
 

@@ -5,7 +5,7 @@
 ``gymnasium.make("Sph4StraightPath-v0", observation_mode=...)`` wrapped in Minari's own ``DataCollector``, and
 writes the episodes with ``DataCollector.create_dataset`` (Minari 0.5's API)::
 
-    from agents.datasets import write_expert_dataset
+    from agents.ecosystem.datasets import write_expert_dataset
 
     dataset = write_expert_dataset("sph4/paper_ik-v0", expert="paper_ik", n_episodes=100)
     dataset = write_expert_dataset("sph4/clik-goal-v0", expert="clik", observation_mode="goal")
@@ -292,7 +292,7 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
                     f"({observation_mode} observations), reset with seeds {seeds[0]}..{seeds[-1]} (episode i: seed "
                     f"{seeds[0]} + i). ref_max_score: the tracker's mean return over these episodes; ref_min_score: "
                     f"uniformly random actions' mean return on the same tasks. Written by "
-                    f"agents.datasets.write_expert_dataset, sph4-env {__version__}.")
+                    f"agents.ecosystem.datasets.write_expert_dataset, sph4-env {__version__}.")
                 try:
                     return env.create_dataset(
                         dataset_id=dataset_id, eval_env=made.spec, algorithm_name=algorithm, author=AUTHOR,
