@@ -8,7 +8,7 @@
   :mod:`agents.training.imitation` (BC, DAgger), :mod:`agents.training` (``train(config, out)``).
 * Measuring: :mod:`agents.evaluation` (``evaluate(models, baselines, ...)``) and :mod:`agents.sweeps`
   (configurations × seeds on Ray Tune, with the statistics).
-* :mod:`agents.errors`, :mod:`agents.cli` and :mod:`agents.progress`: what a user's mistake raises, how the
+* :mod:`agents.support.errors`, :mod:`agents.support.cli` and :mod:`agents.support.progress`: what a user's mistake raises, how the
   scripts report it, and how long jobs show progress.
 
 The import name ``agents`` is also that of other projects (the OpenAI Agents SDK, any local ``agents/``

@@ -3,7 +3,7 @@
 argparse prints its usage block before an error; here a mistake is one line
 (``sph4-plot-envelope: error: --dpi 0: dpi = 0 must be an integer >= 1 (see --help)``), with ``--help`` for the
 rest. The env package's own command lines (``python -m sph4_env.planner``, ``python -m sph4_env.singular``) and the
-commands over it (``agents.commands``) use it; :mod:`agents.cli` adds the guard the training and evaluation
+commands over it (``agents.commands``) use it; :mod:`agents.support.cli` adds the guard the training and evaluation
 commands run under.
 """
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 import agents.commands
-from agents.cli import EXTRA_OF, missing_extra
+from agents.support.cli import EXTRA_OF, missing_extra
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
@@ -93,7 +93,7 @@ def test_python_dash_m_runs_a_command():
 # ------------------------------------------------------------------------------------- without the extras' packages
 #: Every module of agents.commands (a new command is covered without being listed here).
 COMMANDS = sorted(m.name for m in pkgutil.iter_modules(agents.commands.__path__))
-#: The packages a core install lacks, by top-level module: the extras' (agents.cli.EXTRA_OF) and these, named
+#: The packages a core install lacks, by top-level module: the extras' (agents.support.cli.EXTRA_OF) and these, named
 #: whether or not the table has them.
 BLOCKED = sorted({*EXTRA_OF, "torch", "stable_baselines3", "yaml", "matplotlib", "scipy", "ray", "optuna", "sympy",
                   "mpmath", "minari", "sb3_contrib", "imageio", "tensorboard", "tqdm", "rich"})

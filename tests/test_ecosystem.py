@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 import sph4_env  # noqa: F401 - registers the env
-from agents.shipped import recipe_path
+from agents.support.shipped import recipe_path
 from agents.training import load_config
 from agents.training.config import env_kwargs
 

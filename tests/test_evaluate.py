@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from agents import evaluation as evaluate
-from agents.errors import ReportExistsError, TaskFileError
+from agents.support.errors import ReportExistsError, TaskFileError
 from agents.training import config_from_dict, save_config
 from agents.training.checkpoints import save_pair
 from agents.training.envs import make_train_env

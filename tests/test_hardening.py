@@ -106,8 +106,8 @@ def test_a_plant_report_in_the_way_is_refused_and_force_replaces_the_plants_repo
 def test_an_interrupted_plants_run_resumes_keeping_the_plants_it_finished(tmp_path, monkeypatch):
     """Ctrl-C on the third plant: without --resume the same command is refused (nothing lost), with it only the
     third plant runs, and the report equals an uninterrupted run's; another command's plants are not mixed in."""
-    from agents.errors import Interrupted, ReportExistsError, UserError
     from agents.evaluation import robustness
+    from agents.support.errors import Interrupted, ReportExistsError, UserError
 
     plants = [Plant("design", {}), Plant("light", {"plant_mass_scale": 0.5}), Plant("heavy", {"plant_mass_scale": 2.0})]
     kwargs = {"tasks": [CASE], "plants": plants, "plots": False}

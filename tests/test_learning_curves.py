@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.errors import RunDataError, RunFolderError
 from agents.evaluation import curves
+from agents.support.errors import RunDataError, RunFolderError
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "plot_learning_curves.py"
 FIELDS = ["time/total_timesteps", "train/std", "eval/success_rate", "eval/mean_deviation_mm", "eval/mean_ep_length"]

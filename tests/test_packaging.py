@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from agents.errors import ConfigError, RunFolderError
-from agents.shipped import (
+from agents.support.errors import ConfigError, RunFolderError
+from agents.support.shipped import (
     models_dir,
     recipe_path,
     recipes,

@@ -1,11 +1,11 @@
-"""agents/progress.py: the lines a long phase writes where no terminal shows a bar (a log file, CI)."""
+"""agents/support/progress.py: the lines a long phase writes where no terminal shows a bar (a log file, CI)."""
 
 from __future__ import annotations
 
 import io
 import time
 
-from agents.progress import Progress
+from agents.support.progress import Progress
 
 
 def test_lines_with_count_rate_and_eta_when_not_a_terminal():

@@ -320,7 +320,7 @@ def test_the_levels_are_summarised_over_the_seeds_that_reached_them():
 
 
 def test_the_comparison_refuses_a_sweep_twice_and_says_what_an_unfinished_sweep_lacks(finished, tmp_path):
-    from agents.errors import UserError
+    from agents.support.errors import UserError
     from agents.sweeps.compare import compare_sweeps
 
     original, _ = finished

@@ -20,7 +20,7 @@ import yaml
 from tiny_config import TINY, tiny_config
 
 from agents import training as train
-from agents.errors import RunFolderError
+from agents.support.errors import RunFolderError
 from agents.trackers.plan import GeometricExpert, PlanFollower, expert_action
 from agents.training import imitation as im
 from agents.training.checkpoints import latest_checkpoint, load_latest

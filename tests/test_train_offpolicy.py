@@ -13,8 +13,8 @@ import torch as th
 from tiny_config import tiny_config
 
 from agents import training as train
-from agents.errors import ConfigError
 from agents.evaluation import ModelAgent
+from agents.support.errors import ConfigError
 from agents.training.algorithms import algorithm_class
 from agents.training.checkpoints import latest_checkpoint
 

@@ -104,7 +104,7 @@ echo "== train extra"
 pip_install "$work/train" "$wheel[train]"
 export MUJOCO_GL=egl
 (cd "$outside" && "$work/train/bin/python" - <<'EOF'
-from agents.shipped import recipes, shipped_models
+from agents.support.shipped import recipes, shipped_models
 from agents.training import config_from_dict, load_config
 assert load_config() == config_from_dict({}), "the default recipe is not the defaults"
 assert load_config("ppo_mujoco").env.backend == "mujoco"

@@ -23,11 +23,11 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.cli import ArgumentParser, main_guard
 from agents.ecosystem.datasets import (  # light: Minari is imported when it writes
     OBSERVATION_MODES,
     write_expert_dataset,
 )
+from agents.support.cli import ArgumentParser, main_guard
 from agents.trackers import TRACKERS
 
 PROG = "sph4-dataset"

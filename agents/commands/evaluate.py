@@ -40,8 +40,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.cli import ArgumentParser, main_guard
 from agents.evaluation.defaults import BASELINES, DEFAULT_BASELINES, DEFAULT_N_TASKS, DEFAULT_SEED
+from agents.support.cli import ArgumentParser, main_guard
 
 PROG = "sph4-evaluate"
 

@@ -20,7 +20,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.cli import ArgumentParser, main_guard
+from agents.support.cli import ArgumentParser, main_guard
 from sph4_env.files import OutputError, output_folder
 
 PROG = "sph4-plot-envelope"

@@ -19,7 +19,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.cli import ArgumentParser, main_guard
+from agents.support.cli import ArgumentParser, main_guard
 from sph4_env.files import output_file
 
 PROG = "sph4-plot-learning-curves"

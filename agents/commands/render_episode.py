@@ -25,8 +25,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.cli import ArgumentParser, main_guard
 from agents.evaluation.defaults import BASELINES, PAPER_CASES
+from agents.support.cli import ArgumentParser, main_guard
 from sph4_env.files import output_file, output_folder, remove_held
 
 #: The files --out writes (and --force replaces).

@@ -16,7 +16,7 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 
-from agents.cli import ArgumentParser, main_guard
+from agents.support.cli import ArgumentParser, main_guard
 
 PROG = "sph4-singular-report"
 

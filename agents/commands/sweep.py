@@ -21,7 +21,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.cli import ArgumentParser, main_guard
+from agents.support.cli import ArgumentParser, main_guard
 
 PROG = "sph4-sweep"
 

@@ -29,9 +29,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from agents.cli import ArgumentParser, main_guard
-from agents.errors import ConfigError
-from agents.shipped import recipe_path
+from agents.support.cli import ArgumentParser, main_guard
+from agents.support.errors import ConfigError
+from agents.support.shipped import recipe_path
 from agents.trackers.factory import IMITATION_EXPERTS
 from agents.training.algorithms import ALGORITHMS
 
@@ -46,7 +46,7 @@ def build_parser() -> ArgumentParser:
                        "agents.training). SECURITY: --resume unpickles the run's files: only resume runs you trust.")
     p.add_argument("--algo", choices=ALGORITHMS, default=None,
                    help="train.algo; without --config, configs/<algo>.yaml (default ppo)")
-    p.add_argument("--config", type=Path, default=None, help="YAML config file, or a shipped recipe's name (ppo_mujoco, sac_her, ...: agents.shipped.recipes; "
+    p.add_argument("--config", type=Path, default=None, help="YAML config file, or a shipped recipe's name (ppo_mujoco, sac_her, ...: agents.support.shipped.recipes; "
                         "default ppo)")
     p.add_argument("--total-timesteps", type=float, default=None,
                    help="PPO's env steps (train.total_timesteps). Below the recipe's, the imitation's episodes and "

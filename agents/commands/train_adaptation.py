@@ -24,7 +24,7 @@ import dataclasses
 import sys
 from collections.abc import Sequence
 
-from agents.cli import ArgumentParser, main_guard
+from agents.support.cli import ArgumentParser, main_guard
 
 PROG = "sph4-train-adaptation"
 

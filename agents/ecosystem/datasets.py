@@ -50,8 +50,8 @@ from typing import IO, TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from agents.errors import ConfigError, Interrupted, InterruptWatch, OutputError
-from agents.progress import Progress
+from agents.support.errors import ConfigError, Interrupted, InterruptWatch, OutputError
+from agents.support.progress import Progress
 from sph4_env.files import DISK_ERRNOS, output_folder
 
 if TYPE_CHECKING:  # the minari extra

@@ -23,11 +23,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from agents.errors import RunDataError, RunFolderError
 from agents.evaluation.defaults import BASELINES, DEFAULT_BASELINES
 from agents.policy.features import PolicyFeatures
 from agents.policy.input import PolicyInput
-from agents.shipped import resolve_model
+from agents.support.errors import RunDataError, RunFolderError
+from agents.support.shipped import resolve_model
 from agents.trackers import EnvTracker
 from sph4_env.params import OBS_SIZE
 
@@ -63,7 +63,8 @@ class ModelAgent:
     and config saved beside it (deterministic actions).
 
     Args:
-        path: The model zip, or a shipped model's name (``"ppo_analytic"``: :func:`agents.shipped.shipped_models`).
+        path: The model zip, or a shipped model's name (``"ppo_analytic"``:
+            :func:`agents.support.shipped.shipped_models`).
         name: The agent's name in the report (default: the file's stem).
         device: Torch device.
 

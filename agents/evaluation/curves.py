@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.errors import RunDataError, RunFolderError
 from agents.evaluation.report import save_png
+from agents.support.errors import RunDataError, RunFolderError
 
 __all__ = ["COLUMNS", "SUITE_METRICS", "Curve", "first_reach", "plot", "plot_time_to_quality", "reach_table",
            "read_curve", "run_points", "suite_over_time"]

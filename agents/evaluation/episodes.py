@@ -35,7 +35,7 @@ from typing import IO
 import gymnasium as gym
 import numpy as np
 
-from agents.progress import Progress
+from agents.support.progress import Progress
 from sph4_env import ENV_ID
 from sph4_env.arm import ArmSpec
 from sph4_env.reward import REWARD_TERMS
@@ -175,7 +175,7 @@ def run_agents(agents: Sequence, tasks: Sequence[Mapping], *, env_kwargs: Mappin
                backend: str | None = None, seed: int = 2024, progress: bool | IO[str] = False) -> dict[str, dict]:
     """Run every agent on every task (task ``i`` reset with seed ``seed + i``).
 
-    ``progress``: show the episodes run (:class:`~agents.progress.Progress`) on stdout (``True``) or a stream.
+    ``progress``: show the episodes run (:class:`~agents.support.progress.Progress`) on stdout (``True``) or a stream.
     Returns ``{name: {"metrics": {...}, "episodes": [EpisodeRecord]}}``.
     """
     env = make_eval_env(env_kwargs, backend)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 
-from agents.errors import UserError
+from agents.support.errors import UserError
 
 __all__ = ["PLANT_NAME", "Plant", "PlantFileError", "check_plant_name", "load_plants", "plant_options"]
 

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.errors import ReportExistsError
 from agents.evaluation.episodes import METRICS, EpisodeRecord
+from agents.support.errors import ReportExistsError
 from sph4_env.files import atomic_path, atomic_write_text, fresh_folder, output_folder
 from sph4_env.reward import REWARD_TERMS
 

@@ -17,10 +17,10 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from agents.errors import ReportExistsError, UserError
 from agents.evaluation.episodes import make_eval_env, run_agents
 from agents.evaluation.plants import Plant
 from agents.evaluation.report import has_report, save_png, write_report
+from agents.support.errors import ReportExistsError, UserError
 from sph4_env.files import atomic_write_text, remove_held
 
 __all__ = ["FULL_ORACLE", "ORACLE", "PLANT_METRICS", "PLANT_RESULT", "check_plant_envs", "evaluate_plants", "optimality_gap",
@@ -46,8 +46,8 @@ def plant_env_kwargs(env_kwargs: Mapping, plant: Plant) -> dict:
 
 def check_plant_envs(plants: Sequence[Plant], env_kwargs: Mapping) -> None:
     """Build every plant's env once: an option no model can be built with (a timestep the control period is not a
-    multiple of, servos faster than the timestep allows) is a :class:`~agents.errors.UserError` naming the plant,
-    before any episode runs."""
+    multiple of, servos faster than the timestep allows) is a :class:`~agents.support.errors.UserError` naming the
+    plant, before any episode runs."""
     for plant in plants:
         kwargs = plant_env_kwargs(env_kwargs, plant)
         try:
@@ -57,9 +57,9 @@ def check_plant_envs(plants: Sequence[Plant], env_kwargs: Mapping) -> None:
 
 
 def plant_reports_in_the_way(plants: Sequence[Plant], out: Path, *, force: bool, resume: bool = False) -> None:
-    """Refuse (:class:`~agents.errors.ReportExistsError`) a plant report already in ``out/plants/<name>/`` unless
-    ``force`` or ``resume``; with ``force`` the old plant reports are removed first (none of them stays mixed with the
-    new); with ``resume`` they stay, for :func:`evaluate_plants` to keep the finished ones."""
+    """Refuse (:class:`~agents.support.errors.ReportExistsError`) a plant report already in ``out/plants/<name>/``
+    unless ``force`` or ``resume``; with ``force`` the old plant reports are removed first (none of them stays mixed
+    with the new); with ``resume`` they stay, for :func:`evaluate_plants` to keep the finished ones."""
     if force:
         remove_held(out, ("plants",))
         return
@@ -91,7 +91,8 @@ def plant_fingerprint(agents: Sequence, tasks: Sequence[Mapping], env_kwargs: Ma
 
 def _finished_plant(folder: Path, fingerprint: str) -> dict | None:
     """The metrics a finished run left in ``folder`` (:data:`PLANT_RESULT`), or None if it did not finish there.
-    A plant finished with another fingerprint is a :class:`~agents.errors.UserError` (resuming would mix runs)."""
+    A plant finished with another fingerprint is a :class:`~agents.support.errors.UserError` (resuming would mix
+    runs)."""
     try:
         stored = json.loads((folder / PLANT_RESULT).read_text())
         kept, metrics = stored["fingerprint"], stored["metrics"]
@@ -111,7 +112,7 @@ def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence
     fingerprint (:func:`plant_fingerprint`) last in :data:`PLANT_RESULT`.
 
     ``resume``: a plant whose :data:`PLANT_RESULT` is there with this run's fingerprint is kept (its metrics read
-    back, ``say`` told so), the others run; one made by another run is a :class:`~agents.errors.UserError`.
+    back, ``say`` told so), the others run; one made by another run is a :class:`~agents.support.errors.UserError`.
     """
     results = {}
     for plant in plants:

@@ -11,7 +11,6 @@ from typing import IO
 
 import numpy as np
 
-from agents.errors import Interrupted, ReportExistsError, UserError
 from agents.evaluation.agents import DEFAULT_BASELINES, ModelAgent, build_agents, read_run_config
 from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
 from agents.evaluation.frontier import (
@@ -51,7 +50,8 @@ from agents.evaluation.tasks import (
     near_singular_tasks,
     trackable_tasks,
 )
-from agents.shipped import models_dir, resolve_model
+from agents.support.errors import Interrupted, ReportExistsError, UserError
+from agents.support.shipped import models_dir, resolve_model
 from agents.trackers import EnvTracker
 from sph4_env.files import atomic_write_text
 
@@ -126,9 +126,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         {model: {"return_gap", "mean_deviation_gap_mm", "steps_ratio"}}`` against ``paper_ik``.
 
     Raises:
-        UserError: nothing to evaluate; :class:`~agents.errors.ReportExistsError`;
-            :class:`~agents.errors.TaskFileError` for a task that cannot be run;
-            :class:`~agents.errors.RunFolderError` for a missing model.
+        UserError: nothing to evaluate; :class:`~agents.support.errors.ReportExistsError`;
+            :class:`~agents.support.errors.TaskFileError` for a task that cannot be run;
+            :class:`~agents.support.errors.RunFolderError` for a missing model.
     """
     for name, value, low in (("seed", seed, 0), ("n_tasks", n_tasks, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:

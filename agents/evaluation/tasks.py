@@ -15,9 +15,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from agents.errors import TaskFileError
 from agents.evaluation.defaults import DEFAULT_N_TASKS, DEFAULT_SEED, PAPER_CASES
 from agents.evaluation.episodes import run_agents
+from agents.support.errors import TaskFileError
 from agents.trackers.adapter import EnvTracker
 from sph4_env.arm import PAPER_ARM
 from sph4_env.reachability import trackable

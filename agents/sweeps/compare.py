@@ -43,8 +43,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.errors import UserError
 from agents.evaluation.curves import SUITE_METRICS, run_points
+from agents.support.errors import UserError
 from agents.sweeps.report import LOWER_IS_BETTER
 from agents.sweeps.spec import VARIANT, configuration_label, load_sweep
 from agents.sweeps.stats import CONFIDENCE, iqm, iqm_ci, probability_of_improvement

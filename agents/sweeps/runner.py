@@ -43,7 +43,7 @@ from pathlib import Path
 
 import yaml
 
-from agents.errors import UserError
+from agents.support.errors import UserError
 from agents.sweeps.report import summarize, write_report
 from agents.sweeps.spec import SweepError, SweepSpec, configuration_label, load_sweep
 from agents.sweeps.trials import (

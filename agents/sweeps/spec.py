@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agents.errors import ConfigError, UserError
-from agents.shipped import resolve_recipe
+from agents.support.errors import ConfigError, UserError
+from agents.support.shipped import resolve_recipe
 from agents.training.config import Config, load_config, read_yaml
 
 __all__ = ["DISTRIBUTIONS", "METRICS", "VARIANT", "SweepError", "SweepSpec", "configuration_label", "load_sweep", "nested_overrides",
@@ -129,7 +129,7 @@ def nested_overrides(flat: Mapping[str, Any]) -> dict:
 
 def load_sweep(path: str | os.PathLike) -> SweepSpec:
     """Read and check a sweep file (see the module docstring): a file, or a shipped one by its recipe name
-    (``"sweeps/singular_weight"``: :func:`agents.shipped.recipes`).
+    (``"sweeps/singular_weight"``: :func:`agents.support.shipped.recipes`).
 
     Raises:
         SweepError: a missing file, one that is not YAML or not a mapping, and every error of :func:`parse_sweep`.

@@ -61,8 +61,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from agents.errors import UserError
-from agents.shipped import models_dir
+from agents.support.errors import UserError
+from agents.support.shipped import models_dir
 from sph4_env.arm import short_way
 from sph4_env.files import atomic_path
 from sph4_env.kinematics import forward

@@ -31,7 +31,7 @@ import importlib.util
 #: Where each name of :data:`__all__` is defined: loaded on first use (PEP 562), so that importing a light
 #: submodule (the config, a command's parser) does not load torch or stable-baselines3.
 _SOURCES = {
-    "ConfigError": "agents.errors",
+    "ConfigError": "agents.support.errors",
     **dict.fromkeys(("DEFAULT_CONFIG", "RESUME_MUTABLE", "Config", "config_from_dict", "env_kwargs", "load_config",
                      "overrides_from_cli", "parse_set", "save_config", "scale_to_budget"), "agents.training.config"),
     **dict.fromkeys(("TrainResult", "build_model", "default_run_folder", "resume_config", "train"),

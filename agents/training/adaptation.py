@@ -33,9 +33,9 @@ import numpy as np
 import yaml
 from gymnasium.vector import AutoresetMode
 
-from agents.errors import Interrupted, UserError
-from agents.progress import Progress
-from agents.shipped import recipe_path, resolve_recipe
+from agents.support.errors import Interrupted, UserError
+from agents.support.progress import Progress
+from agents.support.shipped import recipe_path, resolve_recipe
 from agents.trackers.design_domain import DesignDistribution, design_vector, slowest_lag_fraction
 from agents.trackers.learned import FEATURES, LATENT, LearnedAdaptiveTracker, SagEstimator, SagHistory
 from agents.trackers.paper_ik import PaperIKTracker

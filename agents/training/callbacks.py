@@ -9,7 +9,7 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.progress import Progress
+from agents.support.progress import Progress
 from agents.training.checkpoints import Snapshot, save_checkpoint, save_pair
 
 __all__ = ["CheckpointCallback", "LogStdCeiling", "ProgressCallback", "SaveBest", "ValidationCallback"]
@@ -112,8 +112,8 @@ class LogStdCeiling(BaseCallback):
 
 
 class ProgressCallback(BaseCallback):
-    """The algorithm's env steps towards ``total`` with rate and ETA (:class:`~agents.progress.Progress`), updated at
-    every rollout's end; a resumed run counts from where it resumed."""
+    """The algorithm's env steps towards ``total`` with rate and ETA (:class:`~agents.support.progress.Progress`),
+    updated at every rollout's end; a resumed run counts from where it resumed."""
 
     def __init__(self, total: int, desc: str = "PPO"):
         super().__init__()

@@ -31,7 +31,7 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.errors import RunFolderError
+from agents.support.errors import RunFolderError
 from agents.training.algorithms import OFF_POLICY, algorithm_class
 from agents.training.sb3 import find_native
 from sph4_env.files import atomic_path, atomic_write_bytes, atomic_write_text

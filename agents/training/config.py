@@ -7,7 +7,7 @@ instead of ``ppo``); keys left out take the defaults; a partial ``env.reward_wei
 ``env.task_distribution`` is merged into the defaults. Overrides (``--set SECTION.KEY=VALUE``, VALUE parsed as
 YAML; ``SECTION.KEY.FIELD=VALUE`` for one field of a mapping key) have the same shape.
 
-Checks, all before anything runs (:class:`~agents.errors.ConfigError`, naming the key, the value and what is
+Checks, all before anything runs (:class:`~agents.support.errors.ConfigError`, naming the key, the value and what is
 allowed): unknown sections and keys; types (YAML's ``1e6`` is read as a number, ``8.0`` as an int where an
 int is meant); ranges (a field's ``bounds`` metadata, e.g. ``ppo.gamma`` in [0, 1]); choices; and the
 values other libraries define — the env section through :class:`~sph4_env.params.EnvParams`, the CLIK
@@ -30,8 +30,8 @@ from typing import Any
 
 import yaml
 
-from agents.errors import ConfigError
-from agents.shipped import recipe_path, resolve_recipe
+from agents.support.errors import ConfigError
+from agents.support.shipped import recipe_path, resolve_recipe
 from agents.trackers.clik import ClikConfig
 from agents.trackers.factory import IMITATION_EXPERTS, RESIDUAL_EXPERTS, TRACKERS
 from agents.training.algorithms import ALGORITHMS, OFF_POLICY
@@ -540,8 +540,9 @@ def read_yaml(path: str | os.PathLike, kind: str, error: type[Exception] = Confi
 def load_config(path: str | os.PathLike | None = None, overrides: Mapping | None = None) -> Config:
     """Defaults <- the YAML file at ``path`` <- ``overrides`` (same shape).
 
-    ``path`` is a file, or a shipped recipe's name (``"ppo_mujoco"``, ``"sac_her"``: :func:`agents.shipped.recipes`
-    lists them; they work from an installed wheel as from a checkout); default the recipe ``ppo``.
+    ``path`` is a file, or a shipped recipe's name (``"ppo_mujoco"``, ``"sac_her"``:
+    :func:`agents.support.shipped.recipes` lists them; they work from an installed wheel as from a checkout); default
+    the recipe ``ppo``.
 
     Raises:
         ConfigError: a file that is missing (and no recipe of that name) or not YAML, and every error of

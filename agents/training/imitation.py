@@ -57,7 +57,7 @@ import torch as th
 from gymnasium.vector import AutoresetMode
 
 from agents.policy.features import PolicyFeatures
-from agents.progress import Progress
+from agents.support.progress import Progress
 from agents.trackers import Tracker, make_tracker
 from agents.trackers.factory import IMITATION_EXPERTS
 
@@ -130,7 +130,7 @@ def _rollout(venv, expert: Tracker, n_episodes: int, seed: int, features: Policy
     Episodes are taken in the order they start (step, then sub-env), not the order they end, so short
     episodes are not favoured: the sample is the task distribution's, as one env stepping ``n_episodes``
     episodes would draw it. Each episode is stored contiguously, episode after episode. ``progress``: a
-    description to show progress under (:class:`~agents.progress.Progress`), or None.
+    description to show progress under (:class:`~agents.support.progress.Progress`), or None.
     """
     if venv.autoreset_mode != AutoresetMode.SAME_STEP:
         raise ValueError("imitation needs a vector env with autoreset_mode SAME_STEP (the next obs is the new task's)")
@@ -273,7 +273,7 @@ def _minibatch_fit(policy, parameters, batch_loss, n: int, *, epochs: int, batch
                    rng: np.random.Generator, progress: str | None = None) -> list[float]:
     """Adam over shuffled minibatches of ``n`` samples; ``batch_loss(idx)`` -> scalar tensor. Mean loss per epoch.
 
-    ``progress``: a description to show the samples fitted under (:class:`~agents.progress.Progress`), or None.
+    ``progress``: a description to show the samples fitted under (:class:`~agents.support.progress.Progress`), or None.
     """
     policy.set_training_mode(True)
     optimizer = th.optim.Adam(parameters, lr=learning_rate, fused=policy.device.type == "cpu")  # one kernel per step

@@ -44,8 +44,8 @@ from stable_baselines3.common.logger import CSVOutputFormat, Logger, configure
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.errors import ConfigError, RunFolderError
 from agents.policy.residual import zero_actor_output
+from agents.support.errors import ConfigError, RunFolderError
 from agents.training.algorithms import OFF_POLICY, algorithm_class
 from agents.training.callbacks import CheckpointCallback, LogStdCeiling, ProgressCallback, SaveBest, ValidationCallback
 from agents.training.checkpoints import (

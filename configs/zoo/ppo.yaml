@@ -5,7 +5,7 @@
 # so its PPO is ppo_scratch.yaml, the imitation comparison's reference. What the zoo cannot express, and the
 # commands: docs/ecosystem.md. Run (installed, the file ships as the recipe "zoo/ppo"):
 #   python -m rl_zoo3.train --algo ppo --env Sph4StraightPath-v0 --gym-packages sph4_env \
-#     -conf "$(python -c "from agents.shipped import recipe_path; print(recipe_path('zoo/ppo'))")" \
+#     -conf "$(python -c "from agents.support.shipped import recipe_path; print(recipe_path('zoo/ppo'))")" \
 #     --seed 0 --device cpu --num-threads 1 --eval-freq 500000 --eval-episodes 10
 # Units: s, mm, rad (the env keywords are the env's own).
 

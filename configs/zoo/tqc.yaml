@@ -4,7 +4,7 @@
 # env_kwargs below (rl-zoo3 2.9 reads env_kwargs from the hyperparameters; --env-kwargs on the command line
 # replaces that whole mapping). Run (installed, the file ships as the recipe "zoo/tqc"):
 #   python -m rl_zoo3.train --algo tqc --env Sph4StraightPath-v0 --gym-packages sph4_env \
-#     -conf "$(python -c "from agents.shipped import recipe_path; print(recipe_path('zoo/tqc'))")" \
+#     -conf "$(python -c "from agents.support.shipped import recipe_path; print(recipe_path('zoo/tqc'))")" \
 #     --seed 0 --device cpu --num-threads 2 --eval-freq 100000 --eval-episodes 10
 # First settings, not tuned (as tqc_her.yaml). Units: s, mm, rad.
 

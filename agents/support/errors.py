@@ -1,7 +1,7 @@
 """The exceptions that mean "the user asked for something that cannot be done", not "the code is wrong".
 
 Library functions raise them with a message that names the value and what is allowed; the scripts print
-that message as one line on stderr and exit with status 2 (:func:`agents.cli.main_guard`), the way
+that message as one line on stderr and exit with status 2 (:func:`agents.support.cli.main_guard`), the way
 argparse treats a bad flag. :class:`~sph4_env.files.OutputError` (an output path in the way) is one of them,
 raised by the env package, which does not import this one. Anything else is a bug and keeps its traceback.
 """
@@ -53,7 +53,7 @@ class ReportExistsError(UserError, OutputError, FileExistsError):
 
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C, with what was kept and how to go on (the message); the scripts print it as one line and exit with 130
-    (:func:`agents.cli.main_guard`)."""
+    (:func:`agents.support.cli.main_guard`)."""
 
 
 class InterruptWatch:

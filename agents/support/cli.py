@@ -1,5 +1,5 @@
 """What the command lines (``agents.commands``) share: an argument parser whose errors are one line, and the guard
-that turns a user's mistake (:class:`~agents.errors.UserError`) into that line and exit status 2.
+that turns a user's mistake (:class:`~agents.support.errors.UserError`) into that line and exit status 2.
 
 argparse prints its usage block before an error; here a mistake is one line naming the value and what is
 allowed (``sph4-train: error: config key ppo.gamma = 1.5 is outside the allowed range [0, 1]``), with
@@ -17,7 +17,7 @@ import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-from agents.errors import Interrupted, OutputError, UserError
+from agents.support.errors import Interrupted, OutputError, UserError
 from sph4_env.cli import EXIT_USAGE, ArgumentParser
 from sph4_env.files import DISK_ERRNOS
 
@@ -58,8 +58,8 @@ def main_guard(prog: str, *, interrupt_status: int | None = EXIT_INTERRUPTED,
     ``"<prog>: error: <message>"`` on stderr and exit 2, as does a write the file system refuses (``OSError`` of
     :data:`~sph4_env.files.DISK_ERRNOS`, the file named) and a missing optional package (:func:`missing_extra`);
     Ctrl-C exits with ``interrupt_status`` (130, as a shell reports SIGINT) without a traceback, after
-    ``"<prog>: interrupted: <what was kept and how to go on>"``: an :class:`~agents.errors.Interrupted`'s message (the
-    library raises it where it knows), else ``interrupted`` (a string, or a callable asked then);
+    ``"<prog>: interrupted: <what was kept and how to go on>"``: an :class:`~agents.support.errors.Interrupted`'s
+    message (the library raises it where it knows), else ``interrupted`` (a string, or a callable asked then);
     warnings are printed as one line each."""
     previous: Callable = warnings.showwarning
     warnings.showwarning = _one_line_warning
