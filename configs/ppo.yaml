@@ -1,6 +1,6 @@
 # The default run (python scripts/train.py): PPO on Sph4StraightPath-v0, analytic backend, warm-started by
 # behaviour cloning and DAgger of the CLIK expert (bc, dagger below). ppo_scratch.yaml is the same without
-# the warm start. Every key of agents/training/config.py's dataclasses is listed; an unknown key is an error.
+# the warm start. Every key of agents/training/config/schema.py's dataclasses is listed; an unknown key is an error.
 # Units: s, mm, rad (env keywords are the env's own).
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)

@@ -1,7 +1,7 @@
 # The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): the recipe of ppo.yaml —
 # DAgger of the CLIK expert, then PPO at 1e-4, joint features, trackable tasks — on backend mujoco, 12 M
 # PPO steps. The native vector env steps the 64
-# simulations in one mujoco.batch.Batch call. Every key of agents/training/config.py's dataclasses is listed;
+# simulations in one mujoco.batch.Batch call. Every key of agents/training/config/schema.py's dataclasses is listed;
 # an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)

@@ -3,7 +3,7 @@
 # so no imitation; the deviation is paid 4x. Otherwise configs/ppo.yaml's recipe, 2 M PPO steps (~3 min).
 # On the analytic backend paper_ik is within 0.01 mm of the line: the residual cannot improve it, and this
 # recipe is here to measure what it costs (docs/experiments.md).
-# Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
+# Every key of agents/training/config/schema.py's dataclasses is listed. Units: s, mm, rad.
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: analytic
   max_episode_steps: 200          # 10 s at the control period

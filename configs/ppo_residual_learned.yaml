@@ -8,7 +8,7 @@
 # (python scripts/train.py --config configs/ppo_residual_learned.yaml; seed 0: 3 M steps, 1,598 s with other jobs
 # beside it). No model of it ships: 1.11-1.22x the hybrid's mean deviation on the default design's tuned-lag plants,
 # level on the slower ones (docs/trackers.md, "Over three seeds, with the check and without it; and RL in the loop").
-# Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
+# Every key of agents/training/config/schema.py's dataclasses is listed. Units: s, mm, rad.
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: mujoco
   max_episode_steps: 200          # 10 s at the control period

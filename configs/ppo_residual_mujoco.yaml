@@ -3,7 +3,7 @@
 # at 0), so no imitation; the deviation is paid 10x and the exploration noise is 10x smaller than configs/ppo.yaml's
 # (log_std -2.5 -> -4.5). Otherwise configs/ppo.yaml's recipe on backend mujoco, 3 M PPO steps.
 # Ships models/ppo_mujoco/ (python scripts/train.py --config configs/ppo_residual_mujoco.yaml, seed 0).
-# Every key of agents/training/config.py's dataclasses is listed. Units: s, mm, rad.
+# Every key of agents/training/config/schema.py's dataclasses is listed. Units: s, mm, rad.
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: mujoco
   max_episode_steps: 200          # 10 s at the control period

@@ -1,7 +1,7 @@
 # PPO from scratch on Sph4StraightPath-v0, analytic backend: the reference run of the imitation comparison
 # (python scripts/train.py --config configs/ppo_scratch.yaml). The same task, reward and PPO settings as
 # ppo.yaml, without the DAgger warm start and with learning_rate 3e-4 over 14 M steps. Every key of
-# agents/training/config.py's dataclasses is listed; an unknown key is an error. Units: s, mm, rad.
+# agents/training/config/schema.py's dataclasses is listed; an unknown key is an error. Units: s, mm, rad.
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: analytic

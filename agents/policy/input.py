@@ -2,7 +2,7 @@
 normalised by the run's ``VecNormalize`` — built in this one place for training, validation and evaluation.
 
 :class:`PolicyInput` is read from a run's config (:meth:`PolicyInput.from_config` for a training
-:class:`~agents.training.config.Config`, :meth:`PolicyInput.from_run_config` for the ``config.yaml`` beside a
+:class:`~agents.training.config.schema.Config`, :meth:`PolicyInput.from_run_config` for the ``config.yaml`` beside a
 model): :attr:`~PolicyInput.features` (:mod:`agents.policy.features`), the residual expert
 (:mod:`agents.policy.residual`) and the :attr:`~PolicyInput.history` (memory: the last steps' inputs side by side).
 :meth:`PolicyInput.wrap` stacks the SB3 wrappers on a training or validation VecEnv (features first, then the
@@ -63,7 +63,7 @@ class PolicyInput:
 
     @classmethod
     def from_config(cls, cfg) -> PolicyInput:
-        """From a training :class:`~agents.training.config.Config`."""
+        """From a training :class:`~agents.training.config.schema.Config`."""
         return cls.from_run_config({"policy": vars(cfg.policy), "env": vars(cfg.env)})
 
     @property

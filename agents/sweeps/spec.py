@@ -39,7 +39,8 @@ from typing import Any
 
 from agents.support.errors import ConfigError, UserError
 from agents.support.shipped import resolve_recipe
-from agents.training.config import Config, load_config, read_yaml
+from agents.training.config import Config, load_config
+from agents.training.config.loading import read_yaml
 
 __all__ = ["DISTRIBUTIONS", "METRICS", "VARIANT", "SweepError", "SweepSpec", "configuration_label", "load_sweep", "nested_overrides",
            "parse_sweep"]

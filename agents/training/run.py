@@ -165,7 +165,7 @@ def steps_done(run: str | os.PathLike) -> int | None:
 def resume_config(run: str | os.PathLike, overrides: Mapping | None = None) -> Config:
     """The config of the run in ``run`` for ``train(..., resume=True)``, with the overrides allowed on resume.
 
-    Only :data:`~agents.training.config.RESUME_MUTABLE` keys may change (they do not change the trajectory);
+    Only :data:`~agents.training.config.schema.RESUME_MUTABLE` keys may change (they do not change the trajectory);
     the changed config is written back to ``run/config.yaml``.
 
     Raises:
@@ -223,7 +223,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, force: b
     ``summary.json``) is returned as it is.
 
     Args:
-        cfg: The config (:func:`~agents.training.config.load_config`; with ``resume``,
+        cfg: The config (:func:`~agents.training.config.loading.load_config`; with ``resume``,
             :func:`resume_config`).
         out: The run folder (created if needed).
         resume: Continue from the run's newest readable checkpoint.

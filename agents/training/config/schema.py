@@ -1,54 +1,26 @@
-"""A training run's config: sections of dataclasses, loaded from YAML and checked key by key and value by value.
+"""The config's schema: its sections as dataclasses, every hyperparameter a field.
 
-Every hyperparameter is a field below; its default is the default, and ``configs/ppo.yaml`` (the recipe ``ppo``)
-lists all of them: ``config_from_dict({})`` equals it. A YAML file is a mapping of sections (``env``, ``ppo``, ``offpolicy``, ``policy``, ``normalize``,
-``train``, ``eval``, ``bc``, ``dagger``; ``train.algo`` picks PPO or SAC / TD3 / TQC, which read ``offpolicy``
-instead of ``ppo``); keys left out take the defaults; a partial ``env.reward_weights`` or
-``env.task_distribution`` is merged into the defaults. Overrides (``--set SECTION.KEY=VALUE``, VALUE parsed as
-YAML; ``SECTION.KEY.FIELD=VALUE`` for one field of a mapping key) have the same shape.
-
-Checks, all before anything runs (:class:`~agents.support.errors.ConfigError`, naming the key, the value and what is
-allowed): unknown sections and keys; types (YAML's ``1e6`` is read as a number, ``8.0`` as an int where an
-int is meant); ranges (a field's ``bounds`` metadata, e.g. ``ppo.gamma`` in [0, 1]); choices; and the
-values other libraries define — the env section through :class:`~sph4_env.params.EnvParams`, the CLIK
-expert's options through :class:`~agents.trackers.clik.ClikConfig` — so a bad value fails here, not minutes later.
-Units: s, mm, rad.
+A field's default is the default (``configs/ppo.yaml``, the recipe ``ppo``, lists them all:
+:func:`~agents.training.config.loading.config_from_dict` of ``{}`` equals it), and its metadata says what values it
+allows (:class:`Bounds`, choices), which :mod:`~agents.training.config.checks` checks. The choices that name
+trackers and experts come from :mod:`agents.trackers.factory`, so the schema loads without torch. Units: s, mm, rad.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
-import os
-import types
-import typing
-import warnings
-from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
-import yaml
-
-from agents.support.errors import ConfigError
-from agents.support.shipped import recipe_path, resolve_recipe
-from agents.trackers.clik import ClikConfig
 from agents.trackers.factory import IMITATION_EXPERTS, RESIDUAL_EXPERTS, TRACKERS
-from agents.training.algorithms import ALGORITHMS, OFF_POLICY
-from sph4_env.arm import DEFAULT_JOINT_SPEEDS, PAPER_ARM
-from sph4_env.files import atomic_write_text
-from sph4_env.params import BACKENDS, EnvParams
-from sph4_env.reward import RewardWeights
-from sph4_env.tasks import TaskDistribution
+from sph4_env.arm import DEFAULT_JOINT_SPEEDS
+from sph4_env.params import BACKENDS
 
-__all__ = ["BUDGET_SCALED", "DEFAULT_CONFIG", "MIN_FINAL_TASKS", "MIN_IMITATION_EPISODES",
-           "RESUME_MUTABLE", "BCSection", "Config", "ConfigError", "DaggerSection", "EnvConfig", "EvalSection",
-           "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection", "config_from_dict", "env_kwargs",
-           "load_config", "overrides_from_cli", "parse_set", "save_config", "scale_to_budget"]
+__all__ = ["RESUME_MUTABLE", "BCSection", "Bounds", "Config", "DaggerSection", "EnvConfig", "EvalSection",
+           "NormalizeConfig", "OffPolicyConfig", "PPOConfig", "PolicyConfig", "TrainSection", "env_kwargs"]
 
-#: The default config file (``sph4-train`` with no ``--config``): the recipe ``ppo`` (``configs/ppo.yaml``; its
-#: values are this module's defaults, so ``config_from_dict({})`` equals it).
-DEFAULT_CONFIG = recipe_path("ppo")
 _SEED_MAX = 2**32 - 1  # numpy's and torch's seeds
 
 
@@ -77,7 +49,7 @@ class Bounds:
 
 def _f(default: Any = dataclasses.MISSING, *, low: float = -math.inf, high: float = math.inf, low_open: bool = False,
        choices: Sequence[str] | None = None, factory: Any = dataclasses.MISSING):
-    """A config field with its allowed values (checked by :func:`config_from_dict`)."""
+    """A config field with its allowed values (checked by :func:`~agents.training.config.checks.check`)."""
     meta = {"bounds": Bounds(low, high, low_open), "choices": tuple(choices) if choices else None}
     if factory is not dataclasses.MISSING:
         return field(default_factory=factory, metadata=meta)
@@ -286,7 +258,7 @@ class DaggerSection:
 
 @dataclass
 class Config:
-    """A whole training run (see the module docstring)."""
+    """A whole training run (see :mod:`agents.training.config`)."""
 
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
@@ -304,266 +276,6 @@ RESUME_MUTABLE = frozenset({"train.total_timesteps", "train.device", "train.prog
                             "train.log_interval", "train.checkpoint_freq", "train.keep_checkpoints", "eval.final",
                             "eval.final_n_tasks", "eval.final_seed", "eval.final_baselines", "eval.final_plots"})
 
-_NESTED = {"env.reward_weights": RewardWeights, "env.task_distribution": TaskDistribution}
-
-
-# ============================================================================= reading and checking
-def _coerce(value: Any, hint: Any, key: str) -> Any:
-    """``value`` as type ``hint`` (YAML reads 1e6 as a string, ints where floats are meant, ...)."""
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        return _coerce(value, inner[0], key)
-    if hint is bool:
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(f"config key {key!r} = {value!r} must be true or false")
-    if hint in (int, float):
-        if isinstance(value, bool):
-            raise ConfigError(f"config key {key!r} = {value!r} must be a number")
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            raise ConfigError(f"config key {key!r} = {value!r} must be a number") from None
-        if hint is int:
-            if not number.is_integer():
-                raise ConfigError(f"config key {key!r} = {value!r} must be an integer")
-            return int(number)
-        return number
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"config key {key!r} = {value!r} must be a string")
-        return value
-    if origin is list:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"config key {key!r} = {value!r} must be a list")
-        return [_coerce(v, args[0], f"{key}[{i}]") for i, v in enumerate(value)] if args else list(value)
-    if hint is dict or origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"config key {key!r} = {value!r} must be a mapping")
-        allowed = [f.name for f in dataclasses.fields(_NESTED[key])] if key in _NESTED else None
-        if allowed is not None:
-            unknown = sorted(set(value) - set(allowed))
-            if unknown:
-                raise ConfigError(f"unknown config key {key}.{unknown[0]!s} (valid keys of {key}: {allowed})")
-        return dict(value)
-    return value
-
-
-def config_from_dict(data: Mapping | None, base: Config | None = None) -> Config:
-    """Merge a (partial) mapping of sections into ``base`` (default: the defaults), checking every key and value."""
-    cfg = copy.deepcopy(base) if base is not None else Config()
-    data = data or {}
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"a config must be a mapping of sections, got {type(data).__name__}")
-    sections = {f.name: f for f in dataclasses.fields(Config)}
-    for name, values in data.items():
-        if name not in sections:
-            raise ConfigError(f"unknown config section {name!r} (valid sections: {list(sections)})")
-        if values is None:
-            continue
-        if not isinstance(values, Mapping):
-            raise ConfigError(f"config section {name!r} must be a mapping, got {values!r}")
-        section = getattr(cfg, name)
-        hints = typing.get_type_hints(type(section))
-        valid = [f.name for f in dataclasses.fields(section)]
-        for key, value in values.items():
-            if key not in valid:
-                raise ConfigError(f"unknown config key {name}.{key} (valid keys of {name}: {valid})")
-            value = _coerce(value, hints[key], f"{name}.{key}")
-            if isinstance(value, dict) and isinstance(getattr(section, key), dict):  # a mapping key is merged:
-                value = {**getattr(section, key), **value}  # the fields left out keep their values
-            setattr(section, key, value)
-    _check(cfg)
-    return cfg
-
-
-def _check_fields(cfg: Config) -> None:
-    """Each field against its ``bounds`` and ``choices`` metadata (list fields element by element)."""
-    for section_field in dataclasses.fields(cfg):
-        section = getattr(cfg, section_field.name)
-        for f in dataclasses.fields(section):
-            key, value = f"{section_field.name}.{f.name}", getattr(section, f.name)
-            bounds, choices = f.metadata.get("bounds"), f.metadata.get("choices")
-            items = value if isinstance(value, list) else [value]
-            for item in items:
-                if choices is not None and item not in choices:
-                    if items is value:  # a list of choices
-                        raise ConfigError(f"config key {key} has {item!r}; valid: {list(choices)}")
-                    raise ConfigError(f"config key {key} = {value!r} must be one of {list(choices)}")
-                if bounds is not None and isinstance(item, (int, float)) and not isinstance(item, bool) \
-                        and not bounds.contains(item):
-                    raise ConfigError(f"config key {key} = {value!r} is outside the allowed range {bounds}")
-
-
-def _check_plant_variants(cfg: Config) -> None:
-    """``train.plant_variants``: MuJoCo's native env, at most one plant per sub-env, each a buildable model."""
-    variants = cfg.train.plant_variants
-    if cfg.env.backend != "mujoco" or cfg.train.subproc:
-        raise ConfigError("config key train.plant_variants needs env.backend = mujoco and train.subproc = false "
-                          "(the native env simulates the plants side by side)")
-    if not variants or len(variants) > cfg.train.n_envs:
-        raise ConfigError(f"config key train.plant_variants has {len(variants)} plants; needs 1 to train.n_envs = "
-                          f"{cfg.train.n_envs}")
-    base = cfg.env.mujoco_options or {}
-    for i, variant in enumerate(variants):
-        _check_mujoco_options(cfg, {**base, **variant}, f"train.plant_variants[{i}] = {variant!r}")
-
-
-def _check_mujoco_options(cfg: Config, options: Mapping, key: str) -> None:
-    """Build the model of ``options`` now, so a bad option is a ConfigError naming ``key`` before any env exists."""
-    from sph4_env.backends.mujoco import MujocoBackend
-
-    try:
-        MujocoBackend.from_options(PAPER_ARM, cfg.env.control_period, cfg.env.joint_speeds, options)
-    except (TypeError, ValueError) as err:
-        raise ConfigError(f"config key {key}: {err}") from None
-
-
-def _check(cfg: Config) -> None:
-    """Every value, and the combinations the libraries would only report late (or not at all)."""
-    _check_fields(cfg)
-    env = {k: v for k, v in asdict(cfg.env).items() if k != "max_episode_steps"}
-    for key, cls in (("reward_weights", RewardWeights), ("task_distribution", TaskDistribution)):
-        try:
-            cls(**env[key])
-        except (TypeError, ValueError) as err:
-            raise ConfigError(f"config key env.{key}: {err}") from None
-    try:
-        EnvParams(**env)
-    except ValueError as err:
-        raise ConfigError(f"config key env.{err}") from None
-    if cfg.train.algo not in ALGORITHMS:
-        raise ConfigError(f"config key train.algo = {cfg.train.algo!r} is not one of {', '.join(ALGORITHMS)}")
-    if cfg.train.algo in OFF_POLICY:
-        ppo_only = {"bc.enabled": cfg.bc.enabled, "dagger.enabled": cfg.dagger.enabled,
-                    "policy.residual": cfg.policy.residual, "policy.log_std_final": cfg.policy.log_std_final}
-        bad = [f"{k} = {v!r}" for k, v in ppo_only.items() if v not in (False, None)]
-        if bad:
-            raise ConfigError(f"config key train.algo = {cfg.train.algo!r} needs {', '.join(bad)} off (false / "
-                              "null): the imitation warm start, the residual policy and the log_std ceiling are PPO's")
-    if cfg.offpolicy.her:
-        if cfg.train.algo not in OFF_POLICY:
-            raise ConfigError(f"config key offpolicy.her = true needs an off-policy train.algo (sac, td3, tqc), "
-                              f"got {cfg.train.algo!r}")
-        strategies = ("future", "final", "episode")
-        if cfg.offpolicy.her_goal_selection_strategy not in strategies:
-            raise ConfigError(f"config key offpolicy.her_goal_selection_strategy = "
-                              f"{cfg.offpolicy.her_goal_selection_strategy!r} is not one of {', '.join(strategies)}")
-        extras = {"policy.fine_features_mm": cfg.policy.fine_features_mm, "policy.joint_features":
-                  cfg.policy.joint_features, "policy.null_features": cfg.policy.null_features,
-                  "train.subproc": cfg.train.subproc, "train.plant_variants": cfg.train.plant_variants}
-        bad = [f"{k} = {v!r}" for k, v in extras.items() if v not in (False, None, 0, 0.0)]
-        if bad:
-            raise ConfigError(f"config key offpolicy.her = true needs {', '.join(bad)} off (0 / false / null): goal "
-                              "mode trains single goal envs on their own observations")
-        if cfg.policy.history != 1:
-            raise ConfigError(f"config key offpolicy.her = true needs policy.history = 1, got {cfg.policy.history} "
-                              "(HER relabels single goal observations)")
-    if cfg.dagger.enabled and not cfg.bc.enabled:  # DAgger starts from the BC clone
-        raise ConfigError("config key dagger.enabled = true needs bc.enabled = true (DAgger starts from the BC "
-                          "clone); to train from scratch set both false (--no-imitation)")
-    if cfg.policy.residual is not None and cfg.bc.enabled:
-        raise ConfigError(f"config key policy.residual = {cfg.policy.residual!r} needs bc.enabled = false (the "
-                          "residual policy starts as its expert; there is nothing to clone)")
-    if cfg.policy.history > 1 and cfg.bc.enabled:
-        raise ConfigError(f"config key policy.history = {cfg.policy.history} needs bc.enabled = false (the imitation "
-                          "warm start clones single-step inputs)")
-    if cfg.policy.residual is not None and cfg.train.subproc:
-        raise ConfigError("config key policy.residual needs train.subproc = false (the expert reads the native "
-                          "batched env)")
-    if cfg.env.mujoco_options and cfg.env.backend == "mujoco":  # a bad option now, not when the envs are built
-        _check_mujoco_options(cfg, cfg.env.mujoco_options, f"env.mujoco_options = {cfg.env.mujoco_options!r}")
-    if cfg.train.plant_variants is not None:
-        _check_plant_variants(cfg)
-        if cfg.env.plant_distribution is not None:
-            raise ConfigError("config keys train.plant_variants and env.plant_distribution are two ways of "
-                              "randomising the plant: give one, not both")
-    if cfg.env.plant_distribution is not None and cfg.train.subproc:
-        raise ConfigError("config key env.plant_distribution needs train.subproc = false (the native env draws "
-                          "the sub-envs' plants from one pool)")
-    if cfg.policy.null_features and not cfg.policy.joint_features:
-        raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
-    try:  # the expert's own validation, reported under the config keys
-        ClikConfig(null_gain=cfg.bc.clik_null_gain, limit_weight=cfg.bc.clik_limit_weight)
-    except ValueError as err:
-        raise ConfigError(f"config key bc.clik_{err}") from None
-    ppo = cfg.train.algo == "ppo"  # the ppo section's checks matter only when PPO runs
-    if ppo and cfg.ppo.normalize_advantage and cfg.ppo.batch_size < 2:  # SB3 asserts it: advantages need a spread
-        raise ConfigError(f"config key ppo.batch_size = {cfg.ppo.batch_size} must be >= 2 with "
-                          "ppo.normalize_advantage = true")
-    if ppo and cfg.ppo.n_steps * cfg.train.n_envs < 2:
-        raise ConfigError(f"config keys ppo.n_steps = {cfg.ppo.n_steps} and train.n_envs = {cfg.train.n_envs} "
-                          "make a rollout of one step; PPO needs at least 2")
-    device = cfg.train.device
-    if device != "auto":
-        _check_device(device)
-    if ppo and (cfg.ppo.n_steps * cfg.train.n_envs) % cfg.ppo.batch_size:
-        warnings.warn(f"ppo.batch_size {cfg.ppo.batch_size} does not divide the rollout "
-                      f"(n_steps {cfg.ppo.n_steps} * n_envs {cfg.train.n_envs}): the last minibatch is truncated",
-                      stacklevel=4)
-
-
-def _check_device(device: str) -> None:
-    """``train.device`` must be a torch device this machine has: torch would otherwise fail mid-run, or SB3 fall
-    back to the CPU while the run's config still names the device."""
-    import torch as th
-
-    try:
-        dev = th.device(device)
-    except (RuntimeError, TypeError):
-        raise ConfigError(f"config key train.device = {device!r} is not a torch device "
-                          "(e.g. 'cpu', 'cuda', 'cuda:1', or 'auto')") from None
-    if dev.type == "cuda":
-        count = th.cuda.device_count()
-        if count == 0 or (dev.index is not None and dev.index >= count):
-            have = f"cuda:0 … cuda:{count - 1}" if count else "no CUDA device"
-            raise ConfigError(f"config key train.device = {device!r} is not on this machine ({have}); use 'cpu' "
-                              "or 'auto'")
-    elif dev.type != "cpu" and not (dev.type == "mps" and th.backends.mps.is_available()):
-        raise ConfigError(f"config key train.device = {device!r} is not on this machine; use 'cpu' or 'auto'")
-
-
-def read_yaml(path: str | os.PathLike, kind: str, error: type[Exception] = ConfigError) -> Any:
-    """The YAML document at ``path``; a missing file or bad YAML raises ``error`` naming the ``kind`` of file."""
-    try:
-        with open(path) as f:
-            return yaml.safe_load(f)
-    except FileNotFoundError:
-        raise error(f"{kind} {path} does not exist") from None
-    except yaml.YAMLError as err:
-        raise error(f"{kind} {path} is not valid YAML: {str(err).splitlines()[0]}") from None
-
-
-def load_config(path: str | os.PathLike | None = None, overrides: Mapping | None = None) -> Config:
-    """Defaults <- the YAML file at ``path`` <- ``overrides`` (same shape).
-
-    ``path`` is a file, or a shipped recipe's name (``"ppo_mujoco"``, ``"sac_her"``:
-    :func:`agents.support.shipped.recipes` lists them; they work from an installed wheel as from a checkout); default
-    the recipe ``ppo``.
-
-    Raises:
-        ConfigError: a file that is missing (and no recipe of that name) or not YAML, and every error of
-            :func:`config_from_dict`.
-    """
-    try:
-        path = resolve_recipe(path) if path is not None else DEFAULT_CONFIG
-    except FileNotFoundError as err:
-        raise ConfigError(f"config file {err}") from None
-    data = read_yaml(path, "config file", ConfigError)
-    try:
-        cfg = config_from_dict(data)
-    except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from None
-    return config_from_dict(overrides, base=cfg) if overrides else cfg
-
-
-def save_config(cfg: Config, path: str | os.PathLike) -> None:
-    """Write the resolved config as YAML (atomically): :func:`load_config` reads it back equal."""
-    atomic_write_text(path, yaml.safe_dump(asdict(cfg), sort_keys=False))
-
 
 def env_kwargs(cfg: Config, *, training: bool = False) -> dict:
     """The env section as keyword arguments of the single / vector env (``max_episode_steps`` included);
@@ -573,108 +285,3 @@ def env_kwargs(cfg: Config, *, training: bool = False) -> dict:
     if training and cfg.train.success_tolerance is not None:
         kw["success_tolerance"] = cfg.train.success_tolerance
     return kw
-
-
-# ============================================================================= overrides
-def parse_set(items: Sequence[str]) -> dict:
-    """``SECTION.KEY=VALUE`` strings (VALUE parsed as YAML; ``SECTION.KEY.FIELD=VALUE`` for one field of a
-    mapping key) as an override mapping of sections."""
-    out: dict[str, dict] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        section, dot, key = name.partition(".")
-        if not sep or not dot or not key:
-            raise ConfigError(f"--set {item!r} must look like SECTION.KEY=VALUE (or SECTION.KEY.FIELD=VALUE)")
-        try:
-            parsed = yaml.safe_load(value)
-        except yaml.YAMLError:
-            raise ConfigError(f"--set {item!r}: the value {value!r} is not valid YAML") from None
-        key, _, sub = key.partition(".")
-        if sub:  # one field of a mapping key (env.reward_weights.deviation=0.5): merged by config_from_dict
-            out.setdefault(section, {}).setdefault(key, {})[sub] = parsed
-        else:
-            out.setdefault(section, {})[key] = parsed
-    return out
-
-
-def overrides_from_cli(set_items: Sequence[str] = (), *, total_timesteps: float | None = None,
-                       seed: int | None = None, n_envs: int | None = None, device: str | None = None,
-                       backend: str | None = None, bc: bool = False, dagger: bool = False, expert: str | None = None,
-                       no_imitation: bool = False) -> dict:
-    """The override mapping of ``scripts/train.py``'s flags (each flag is a shorthand for a config key)."""
-    o = parse_set(set_items)
-
-    def put(section: str, key: str, value: Any) -> None:
-        o.setdefault(section, {})[key] = value
-
-    for section, key, value in (("train", "total_timesteps", total_timesteps), ("train", "seed", seed),
-                                ("train", "n_envs", n_envs), ("train", "device", device),
-                                ("env", "backend", backend), ("bc", "expert", expert)):
-        if value is not None:
-            put(section, key, value)
-    if bc or dagger:
-        put("bc", "enabled", True)
-        put("dagger", "enabled", bool(dagger))  # --bc alone: behaviour cloning only
-    if no_imitation:
-        if bc or dagger:
-            raise ConfigError("--no-imitation contradicts --bc / --dagger")
-        put("bc", "enabled", False)
-        put("dagger", "enabled", False)
-    return o
-
-
-#: The fewest expert episodes a scaled imitation keeps: below it the warm start is dropped (a clone of a handful of
-#: episodes is no warm start, and its cost is then most of a small run's).
-MIN_IMITATION_EPISODES = 32
-#: The fewest sampled tasks of a scaled run's final report (the paper's two cases come on top).
-MIN_FINAL_TASKS = 5
-#: The keys :func:`scale_to_budget` scales with the PPO steps (the rest of a recipe is the recipe).
-BUDGET_SCALED = ("bc.n_episodes", "dagger.episodes_per_iteration", "eval.final_n_tasks")
-
-
-def scale_to_budget(cfg: Config, recipe_timesteps: int, fixed: Mapping | None = None) -> tuple[Config, str | None]:
-    """``cfg`` asked for fewer PPO steps than its recipe's: what goes with the steps scaled in proportion.
-
-    A run asked for ``cfg.train.total_timesteps`` = ``s × recipe_timesteps`` (``s < 1``, ``--total-timesteps``)
-    collects ``s ×`` the recipe's expert episodes (``bc.n_episodes``, ``dagger.episodes_per_iteration``; none, and no
-    imitation, below :data:`MIN_IMITATION_EPISODES`) and writes its final report on ``s ×`` the tasks (at least
-    :data:`MIN_FINAL_TASKS`), so that a smoke run of 4,096 steps takes seconds, not the recipe's minutes of
-    imitation and report. A key named in ``fixed`` (the overrides, ``--set bc.n_episodes=...``) is left as given;
-    ``s >= 1`` changes nothing.
-
-    Returns:
-        The config, and a line saying what was scaled (``None`` if nothing was).
-    """
-    fixed = fixed or {}
-    share = cfg.train.total_timesteps / recipe_timesteps
-    if share >= 1:
-        return cfg, None
-
-    def given(dotted: str) -> bool:
-        section, key = dotted.split(".")
-        return key in (fixed.get(section) or {})
-
-    said = []
-    bc, dagger, ev = cfg.bc, cfg.dagger, cfg.eval
-    if bc.enabled and not given("bc.n_episodes"):
-        episodes = round(bc.n_episodes * share)
-        if episodes < MIN_IMITATION_EPISODES and not given("bc.enabled"):
-            bc, dagger = replace(bc, enabled=False), replace(dagger, enabled=False)
-            said.append(f"no imitation (it would be {episodes} of the recipe's {cfg.bc.n_episodes} expert "
-                        f"episodes, under {MIN_IMITATION_EPISODES})")
-        else:
-            bc = replace(bc, n_episodes=max(episodes, 1))
-            said.append(f"bc.n_episodes {cfg.bc.n_episodes} -> {bc.n_episodes}")
-    if bc.enabled and dagger.enabled and not given("dagger.episodes_per_iteration"):
-        dagger = replace(dagger, episodes_per_iteration=max(round(dagger.episodes_per_iteration * share), 1))
-        said.append(f"dagger.episodes_per_iteration {cfg.dagger.episodes_per_iteration} -> "
-                    f"{dagger.episodes_per_iteration}")
-    if ev.final and not given("eval.final_n_tasks") and ev.final_n_tasks > MIN_FINAL_TASKS:
-        ev = replace(ev, final_n_tasks=max(round(ev.final_n_tasks * share), MIN_FINAL_TASKS))
-        if ev.final_n_tasks != cfg.eval.final_n_tasks:
-            said.append(f"eval.final_n_tasks {cfg.eval.final_n_tasks} -> {ev.final_n_tasks}")
-    if not said:
-        return cfg, None
-    line = (f"train.total_timesteps {cfg.train.total_timesteps} is {100 * share:.3g} % of the recipe's "
-            f"{recipe_timesteps}, so is what goes with it: {'; '.join(said)} (--set a key to choose it)")
-    return replace(cfg, bc=bc, dagger=dagger, eval=ev), line
