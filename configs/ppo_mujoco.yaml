@@ -1,7 +1,7 @@
 # The MuJoCo backend (python scripts/train.py --config configs/ppo_mujoco.yaml): the recipe of ppo.yaml —
 # DAgger of the CLIK expert, then PPO at 1e-4, joint features, trackable tasks — on backend mujoco, 12 M
 # PPO steps. The native vector env steps the 64
-# simulations in one mujoco.batch.Batch call. Every key of agents/training/config.py's dataclasses is listed;
+# simulations in one mujoco.batch.Batch call. Every key of agents/training/config/schema.py's dataclasses is listed;
 # an unknown key is an error. Units: s, mm, rad (env keywords are the env's own).
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
@@ -73,10 +73,10 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   log_std_init: -0.5
   log_std_final: null             # a falling ceiling on log_std (e.g. -4.0); null = none
   ortho_init: true
-  fine_features_mm: 20.0          # fine goal features (agents/features.py): clip(v / 20 mm); 0 = off
-  joint_features: true            # joint-space features (agents/features.py): goal and line errors through the Jacobian
-  null_features: false            # null-space feature (agents/features.py): the self-motion that centres q2-q4
-  residual: null                  # residual learning on an expert (agents/residual.py: paper_ik); null = off
+  fine_features_mm: 20.0          # fine goal features (agents.policy.features): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents.policy.features): goal and line errors via the Jacobian
+  null_features: false            # null-space feature (agents.policy.features): the self-motion that centres q2-q4
+  residual: null                  # residual learning on an expert (agents.policy.residual: paper_ik); null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
   history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 
@@ -87,7 +87,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  algo: ppo                       # ppo | sac | td3 | tqc (agents/algorithms.py)
+  algo: ppo                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
   total_timesteps: 12000000        # PPO's env steps, after 0.22 M of imitation
   n_envs: 64
   seed: 0

@@ -75,7 +75,7 @@ policy:                           # MlpPolicy: separate actor and critic MLPs
   fine_features_mm: 0.0           # goal mode: the env's own observation only
   joint_features: false
   null_features: false
-  residual: null                  # residual learning on an expert (agents/residual.py: paper_ik); null = off
+  residual: null                  # residual learning on an expert (agents.policy.residual: paper_ik); null = off
   residual_scale: 0.25             # the residual's share of the full action range per joint
   history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
 
@@ -86,7 +86,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
   clip_reward: 10.0
 
 train:
-  algo: sac                       # ppo | sac | td3 | tqc (agents/algorithms.py)
+  algo: sac                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
   total_timesteps: 1000000
   n_envs: 16
   seed: 0

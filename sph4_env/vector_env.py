@@ -14,7 +14,7 @@ each key with its ``_key`` mask); it truncates itself at ``max_episode_steps`` a
 next step (``AutoresetMode.NEXT_STEP``, the Gymnasium default) or in the same step (``SAME_STEP``: the last
 observation and info in ``info["final_obs"]`` / ``info["final_info"]``, as ``SyncVectorEnv`` gives them).
 
-stable-baselines3 refuses a Gymnasium ``VectorEnv``: :class:`agents.sb3.SB3VecEnv` adapts this one to its
+stable-baselines3 refuses a Gymnasium ``VectorEnv``: :class:`agents.training.sb3.SB3VecEnv` adapts this one to its
 ``VecEnv`` (``terminal_observation``, ``TimeLimit.truncated`` and ``is_success`` in the per-env infos).
 """
 
@@ -64,7 +64,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             one each, ``None`` keeping that sub-env's RNG), and sub-env ``k`` then draws the tasks and encoder noise
             of a single env reset with that seed (its first reset plans its buffer of 64 tasks: ~0.1 / 0.25 / 5 s
             for 64 / 256 / 4096 sub-envs). The training library passes its own one-RNG stream
-            (``agents.training.task_stream.SharedStream``), the one its shipped models were trained on.
+            (``sph4_env.streams.SharedStream``), the one its shipped models were trained on.
         **env_params: the single env's keywords (``backend``, ``arm``, ``reward_weights``, ``control_period``,
             ``joint_speeds``, ``success_tolerance``, ``task_distribution``, ``mujoco_options``,
             ``plant_distribution``): the fields of :class:`~sph4_env.params.EnvParams`, which validates them (an

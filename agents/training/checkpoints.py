@@ -31,9 +31,9 @@ import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.algorithms import OFF_POLICY, algorithm_class
-from agents.errors import RunFolderError
-from agents.sb3 import find_native
+from agents.support.errors import RunFolderError
+from agents.training.algorithms import OFF_POLICY, algorithm_class
+from agents.training.sb3 import find_native
 from sph4_env.files import atomic_path, atomic_write_bytes, atomic_write_text
 
 __all__ = ["Checkpoint", "Snapshot", "env_state", "latest_checkpoint", "load_latest", "rng_state",
@@ -49,7 +49,7 @@ REPLAY_BUFFER = "replay_buffer.pkl"  # off-policy runs' checkpoints also have it
 # ============================================================================= state outside the model
 def _stateful_wrappers(vecnorm: VecNormalize) -> list:
     """The VecEnv wrappers between VecNormalize and the native env that keep state of their own (they have
-    ``get_wrapper_state`` / ``set_wrapper_state``: the residual policy's expert, :class:`agents.residual.ResidualVecEnv`)."""
+    ``get_wrapper_state`` / ``set_wrapper_state``: the residual policy's expert, :class:`agents.policy.residual.ResidualVecEnv`)."""
     found, venv = [], vecnorm.venv
     while venv is not None:
         if hasattr(venv, "get_wrapper_state"):

@@ -44,9 +44,9 @@ from stable_baselines3.common.logger import CSVOutputFormat, Logger, configure
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
-from agents.algorithms import OFF_POLICY, algorithm_class
-from agents.errors import ConfigError, RunFolderError
-from agents.residual import zero_actor_output
+from agents.policy.residual import zero_actor_output
+from agents.support.errors import ConfigError, RunFolderError
+from agents.training.algorithms import OFF_POLICY, algorithm_class
 from agents.training.callbacks import CheckpointCallback, LogStdCeiling, ProgressCallback, SaveBest, ValidationCallback
 from agents.training.checkpoints import (
     latest_checkpoint,
@@ -165,7 +165,7 @@ def steps_done(run: str | os.PathLike) -> int | None:
 def resume_config(run: str | os.PathLike, overrides: Mapping | None = None) -> Config:
     """The config of the run in ``run`` for ``train(..., resume=True)``, with the overrides allowed on resume.
 
-    Only :data:`~agents.training.config.RESUME_MUTABLE` keys may change (they do not change the trajectory);
+    Only :data:`~agents.training.config.schema.RESUME_MUTABLE` keys may change (they do not change the trajectory);
     the changed config is written back to ``run/config.yaml``.
 
     Raises:
@@ -223,7 +223,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, force: b
     ``summary.json``) is returned as it is.
 
     Args:
-        cfg: The config (:func:`~agents.training.config.load_config`; with ``resume``,
+        cfg: The config (:func:`~agents.training.config.loading.load_config`; with ``resume``,
             :func:`resume_config`).
         out: The run folder (created if needed).
         resume: Continue from the run's newest readable checkpoint.

@@ -5,7 +5,7 @@
 # so its PPO is ppo_scratch.yaml, the imitation comparison's reference. What the zoo cannot express, and the
 # commands: docs/ecosystem.md. Run (installed, the file ships as the recipe "zoo/ppo"):
 #   python -m rl_zoo3.train --algo ppo --env Sph4StraightPath-v0 --gym-packages sph4_env \
-#     -conf "$(python -c "from agents.shipped import recipe_path; print(recipe_path('zoo/ppo'))")" \
+#     -conf "$(python -c "from agents.support.shipped import recipe_path; print(recipe_path('zoo/ppo'))")" \
 #     --seed 0 --device cpu --num-threads 1 --eval-freq 500000 --eval-episodes 10
 # Units: s, mm, rad (the env keywords are the env's own).
 
@@ -30,10 +30,10 @@ Sph4StraightPath-v0:
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0, clip_reward=10.0)"
   # policy section: net_arch [128, 128] for actor and critic (vf_net_arch null), activation tanh, log_std_init, ortho_init
   policy_kwargs: "dict(net_arch=[128, 128], activation_fn=nn.Tanh, log_std_init=-0.5, ortho_init=True)"
-  # policy.fine_features_mm, joint_features, null_features: the policy's extra inputs (agents/features.py), appended
-  # to every env's observation before VecNormalize, as agents.training.envs does
+  # policy.fine_features_mm, joint_features, null_features: the policy's extra inputs (agents/policy/features.py),
+  # appended to every env's observation before VecNormalize, as agents.training.envs does
   env_wrapper:
-    - agents.zoo.ZooPolicyFeatures:
+    - agents.ecosystem.zoo.ZooPolicyFeatures:
         fine_features_mm: 20.0
         joint_features: true
         null_features: true

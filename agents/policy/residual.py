@@ -40,15 +40,16 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepReturn
 
-from agents.trackers import EnvTracker, make_tracker
+from agents.trackers import EnvTracker, factory, make_tracker
 from sph4_env.arm import short_way
 
 __all__ = ["EXPERT_OPTIONS", "KINEMATIC_EXPERTS", "RESIDUAL_EXPERTS", "ResidualVecEnv", "ResidualWrapper", "combine",
            "expert_inputs", "expert_tracker", "extra_inputs", "residual_gate", "residual_space", "servo_error",
            "single_env_inputs", "zero_actor_output"]
 
-#: The experts a residual policy can sit on (the names ``policy.residual`` takes).
-RESIDUAL_EXPERTS = ("paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_safe", "paper_ik_learned")
+#: The experts a residual policy can sit on (the names ``policy.residual`` takes; named in
+#: :data:`agents.trackers.factory.RESIDUAL_EXPERTS`, so that the training config reads them without torch).
+RESIDUAL_EXPERTS: tuple[str, ...] = factory.RESIDUAL_EXPERTS
 #: The experts steered by the measured joints (no servo error among the policy's inputs).
 KINEMATIC_EXPERTS = ("paper_ik", "paper_ik_safe")
 #: An expert's options where its defaults are too slow to sit under a policy in training: ``paper_ik_safe`` plans
@@ -143,7 +144,7 @@ class ResidualVecEnv(VecEnvWrapper):
     """The residual policy's view of an SB3 VecEnv: observations with the expert's action appended, the policy's
     actions added to it.
 
-    Under the native batched env (an :class:`agents.sb3.SB3VecEnv`, found through any wrappers) one batched
+    Under the native batched env (an :class:`agents.training.sb3.SB3VecEnv`, found through any wrappers) one batched
     expert serves every sub-env; under a ``DummyVecEnv`` of ``gymnasium`` envs (validation) each env has its own.
 
     Args:
@@ -155,7 +156,7 @@ class ResidualVecEnv(VecEnvWrapper):
     def __init__(self, venv: VecEnv, scale: float, expert: str = "paper_ik"):
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        from agents.sb3 import find_native
+        from agents.training.sb3 import find_native
 
         if not scale > 0.0:
             raise ValueError(f"residual scale = {scale} must be > 0")
@@ -173,7 +174,8 @@ class ResidualVecEnv(VecEnvWrapper):
             self.native, self.envs = None, inner.envs
             self.singles = [expert_tracker(expert) for _ in self.envs]
         else:
-            raise ValueError("ResidualVecEnv needs the native batched env (agents.sb3.SB3VecEnv) or a DummyVecEnv")
+            raise ValueError("ResidualVecEnv needs the native batched env (agents.training.sb3.SB3VecEnv) or a "
+                             "DummyVecEnv")
         self._expert_action = np.zeros((self.num_envs, 4))
         self._gate = np.ones(self.num_envs)
 
