@@ -83,7 +83,8 @@ class SB3VecEnv(VecEnv):
         self.native.close()
 
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        """Seed the next :meth:`reset` (its :class:`~sph4_env.streams.SharedStream`: one RNG for all sub-envs, so one seed)."""
+        """Seed the next :meth:`reset` (its :class:`~sph4_env.streams.SharedStream`: one RNG for all sub-envs, so
+        one seed)."""
         self._seed = seed
         return [seed] * self.num_envs
 
