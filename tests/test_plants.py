@@ -98,7 +98,7 @@ def test_a_plant_distribution_needs_mujoco_and_its_config_keys_are_checked():
         gym.make("Sph4StraightPath-v0", plant_distribution=RANGES)
     with pytest.raises(train.ConfigError, match=r"env.plant_distribution"):
         tiny_config(env={"backend": "mujoco", "plant_distribution": {"payload_mass": [0.5, 0.1]}})
-    with pytest.raises(train.ConfigError, match="give one, not both"):
+    with pytest.raises(train.ConfigError, match="cannot be combined: the native env runs either a mixture of models or a pool"):
         tiny_config(env={"backend": "mujoco", "plant_distribution": RANGES}, train={"plant_variants": [{}]})
     with pytest.raises(train.ConfigError, match=r"policy.history = 3 needs bc.enabled = false"):
         tiny_config(policy={"history": 3}, bc={"enabled": True})

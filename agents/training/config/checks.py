@@ -127,8 +127,10 @@ def check(cfg: Config) -> None:
     if cfg.train.plant_variants is not None:
         _check_plant_variants(cfg)
         if cfg.env.plant_distribution is not None:
-            raise ConfigError("config keys train.plant_variants and env.plant_distribution are two ways of "
-                              "randomising the plant: give one, not both")
+            raise ConfigError("config keys train.plant_variants (fixed models, design fields included: sub-env k "
+                              "on variant k mod len) and env.plant_distribution (a plant of one design drawn per "
+                              "episode) cannot be combined: the native env runs either a mixture of models or a pool "
+                              "of one design's plants; give one")
     if cfg.env.plant_distribution is not None and cfg.train.subproc:
         raise ConfigError("config key env.plant_distribution needs train.subproc = false (the native env draws "
                           "the sub-envs' plants from one pool)")
