@@ -491,7 +491,9 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             return
         plants = self.plants
         for k in np.flatnonzero(mask):
-            self._add_info(info, {"plant": plants[k]}, int(k))  # Gymnasium's own, so the format is exactly its
+            # VectorEnv._add_info is the helper Gymnasium gives its vector envs (SyncVectorEnv builds every info
+            # with it) and has no public name: called so that this key's format is exactly Sync's.
+            self._add_info(info, {"plant": plants[k]}, int(k))
 
 
 def make_vector_env(num_envs: int = 1, max_episode_steps: int | None = None, **kwargs):
