@@ -20,36 +20,23 @@ yaml) and ``--help`` works there.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+from agents.support.lazy import lazy_names
 
 #: Where each name of :data:`__all__` is defined: loaded on first use (PEP 562), so that importing one light
 #: submodule (:mod:`~agents.evaluation.defaults`, a command's parser) does not load stable-baselines3 or yaml.
 _SOURCES = {
-    **dict.fromkeys(("BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES"), "defaults"),
-    **dict.fromkeys(("ModelAgent", "build_agents"), "agents"),
-    **dict.fromkeys(("METRICS", "EpisodeRecord", "make_eval_env", "run_agents", "run_episode", "summarize"), "episodes"),
-    **dict.fromkeys(("plot_case", "record_video", "report_folder", "write_report"), "report"),
-    "evaluate": "runner",
-    **dict.fromkeys(("check_tasks", "default_tasks", "load_tasks"), "tasks"),
+    **dict.fromkeys(("BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES"),
+                    "agents.evaluation.defaults"),
+    **dict.fromkeys(("ModelAgent", "build_agents"), "agents.evaluation.agents"),
+    **dict.fromkeys(("METRICS", "EpisodeRecord", "make_eval_env", "run_agents", "run_episode", "summarize"),
+                    "agents.evaluation.episodes"),
+    **dict.fromkeys(("plot_case", "record_video", "report_folder", "write_report"), "agents.evaluation.report"),
+    "evaluate": "agents.evaluation.runner",
+    **dict.fromkeys(("check_tasks", "default_tasks", "load_tasks"), "agents.evaluation.tasks"),
 }
 __all__ = ["BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "METRICS", "PAPER_CASES", "EpisodeRecord",
            "ModelAgent", "build_agents", "check_tasks", "default_tasks", "evaluate", "load_tasks", "make_eval_env",
            "plot_case", "record_video", "report_folder", "run_agents", "run_episode", "summarize", "write_report"]
 
 
-def __getattr__(name: str):
-    if name in _SOURCES:
-        value = getattr(importlib.import_module(f"{__name__}.{_SOURCES[name]}"), name)
-    elif not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
-        # A submodule as an attribute (``agents.evaluation.curves`` after ``import agents.evaluation``), as when
-        # this package imported them all.
-        value = importlib.import_module(f"{__name__}.{name}")
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value  # once loaded, a plain attribute
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
+__getattr__, __dir__ = lazy_names(globals(), _SOURCES, __all__)

@@ -7,6 +7,7 @@
 * :mod:`~agents.support.progress`: count, rate and ETA of the long phases (imitation, PPO, evaluations, datasets).
 * :mod:`~agents.support.shipped`: the recipes (``configs/``) and the trained models (``models/``) by name, from a
   checkout or an installed wheel.
+* :mod:`~agents.support.lazy`: a package's names loaded on first use (``agents.training``, ``agents.evaluation``).
 
 A package of their own, not the top of :mod:`agents`, so that ``agents/`` holds only wings; they are not one wing's
 either: the trackers, the training, the evaluation, the sweeps and the ecosystem's adapters all raise the errors

@@ -25,8 +25,7 @@ training stack.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+from agents.support.lazy import lazy_names
 
 #: Where each name of :data:`__all__` is defined: loaded on first use (PEP 562), so that importing a light
 #: submodule (the config, a command's parser) does not load torch or stable-baselines3.
@@ -42,18 +41,4 @@ __all__ = ["DEFAULT_CONFIG", "RESUME_MUTABLE", "Config", "ConfigError", "TrainRe
            "resume_config", "save_config", "scale_to_budget", "train"]
 
 
-def __getattr__(name: str):
-    if name in _SOURCES:
-        value = getattr(importlib.import_module(_SOURCES[name]), name)
-    elif not name.startswith("__") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
-        # A submodule as an attribute (``agents.training.envs`` after ``import agents.training``), as when this
-        # package imported its modules.
-        value = importlib.import_module(f"{__name__}.{name}")
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value  # once loaded, a plain attribute
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
+__getattr__, __dir__ = lazy_names(globals(), _SOURCES, __all__)
