@@ -8,10 +8,9 @@ mode's goals and reward, and builds the info. :class:`TaskBuffers` is where samp
 :data:`TASK_BUFFER` tasks per row, refilled from that row's RNG.
 
 The vector env (:class:`~sph4_env.vector_env.Sph4StraightPathVectorEnv`) is this task with N rows; the single env
-(:class:`~sph4_env.env.Sph4StraightPathEnv`) is the task with N = 1, whose step takes the scalar fast path
-(:meth:`LineTask.measure_single`, :meth:`LineTask.observe_single`, :meth:`LineTask.score_single`): the same rules
-through the scalar kernels of :mod:`sph4_env.reward` and :mod:`sph4_env.params`, because numpy on a 3-vector costs
-more than the arithmetic (``tests/test_contract.py`` checks the kernels against the batched ones, and
+(:class:`~sph4_env.env.Sph4StraightPathEnv`) is the task with N = 1, whose reset and step take the scalar fast path
+(:meth:`LineTask.begin_single`, :meth:`LineTask.step_single`): the same rules through the scalar kernels of
+:mod:`sph4_env.reward` and :mod:`sph4_env.params`, because numpy on a 3-vector costs more than the arithmetic (``tests/test_contract.py`` checks the kernels against the batched ones, and
 ``tests/test_vector_parity.py`` the two envs against each other).
 
 Units: joints internal [rad, mm, rad, mm]; lengths mm; rows are structure of arrays, (3, N) or (4, N).
@@ -118,10 +117,13 @@ class LineTask:
         num_envs: N, the rows.
         observation_mode: ``"vector"`` or ``"goal"``.
 
-    Attributes (rows, updated by :meth:`set_lines` and the envs' steps):
+    Attributes (rows, set by :meth:`set_lines`, progress and previous action updated by the vector env's steps):
         start, end: (3, N) mm, each row's segment; direction: (3, N) unit vectors; length: (N,) mm;
         line_start: (N, 3) mm, the starts again as rows (``info["line_start"]``); progress: (N,) t ∈ [0, 1];
         previous_action: (4, N), the last clipped action (zeros after a reset).
+        line0, progress0, previous_action0: the scalar path's row 0 (the single env's): its segment
+        ``(start, direction, end, length)``, progress and previous action as plain floats, set by
+        :meth:`begin_single` and updated by :meth:`step_single` (the arrays' row 0 then keeps the episode's start).
     """
 
     def __init__(self, params: EnvParams, num_envs: int, observation_mode: str):
@@ -229,7 +231,6 @@ class LineTask:
     def begin_single(self, q: list[float], tip, singular_distance: float, encoders: Encoders | None = None, rng=None):
         """Row 0 begins the episode :meth:`set_lines` installed, at joints ``q`` (4,) with the tip ``tip`` (3,) mm:
         ``(observation, reading, info)`` as :meth:`step_single` returns them, every reward term 0."""
-        #: Row 0's segment as floats: ``(start, direction, end, length)``.
         self.line0 = (self.start[:, 0].tolist(), self.direction[:, 0].tolist(), self.end[:, 0].tolist(),
                       float(self.length[0]))
         self._line_start0 = tuple(self.line0[0])  # immutable: safe to hand out in every info

@@ -141,8 +141,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             raise TypeError(f"task_stream = {task_stream!r} built {self.stream!r}, which is not a TaskStream "
                             "(sph4_env.streams)")
         self._reset_done = False  # no task before the first reset: step() refuses until then
+        pool_noise, pool_delay = self.simulation.pool_encoders()  # may a sub-env move to an inexact plant later?
         #: The sub-envs' encoders (None where every one is exact): the observation and ``joints`` show their reading.
-        pool_noise, pool_delay = self.simulation.pool_encoders()
         self._encoders = Encoders.of(self.arm, *self.simulation.encoders(),
                                      may_change=bool(pool_noise.any() or pool_delay.any()))
 
@@ -250,7 +250,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                 dev, _, _ = self.line.measure(self._q)
             obs = self._observe(sing)
             if self.observation_mode == "goal":
-                reward = np.where(stepping, goal_reward_of_goals(self.params, obs["achieved_goal"], obs["desired_goal"]), 0.0)
+                reward = np.where(stepping, self._goal_reward(obs), 0.0)
             info = self._info(dev, sing, terms, success & stepping)
             if not everyone:
                 self._add_plants(info, ~stepping)
@@ -258,7 +258,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         else:  # SAME_STEP: finished sub-envs report their end in final_obs / final_info and restart now
             obs = self._observe(sing)
             if self.observation_mode == "goal":
-                reward = goal_reward_of_goals(self.params, obs["achieved_goal"], obs["desired_goal"])
+                reward = self._goal_reward(obs)
             info = self._info(dev, sing, terms, success)
             done = terminated | truncated
             if done.any():
@@ -282,9 +282,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
     # ================================================================== state
     #: Arrays that make the env's state between steps (the line caches are recomputed by every step).
     _STATE_ARRAYS = ("_q", "_steps", "_autoreset")
-    #: The task's arrays, under the names a saved state keeps them by.
-    _LINE_ARRAYS: ClassVar[dict[str, str]] = {"_start": "start", "_end": "end", "_dir": "direction", "_length": "length",
-                                              "_progress": "progress", "_prev_action": "previous_action"}
+    #: The task's arrays that make its state (``line_start`` is ``start`` again, as rows).
+    _LINE_ARRAYS = ("start", "end", "direction", "length", "progress", "previous_action")
 
     def get_state(self) -> dict:
         """Everything the next steps depend on, as copies (picklable): arrays, tasks, RNG, simulation state.
@@ -293,7 +292,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         training run needs).
         """
         state = {name: getattr(self, name).copy() for name in self._STATE_ARRAYS}
-        state.update({key: getattr(self.line, name).copy() for key, name in self._LINE_ARRAYS.items()})
+        state["line"] = {name: getattr(self.line, name).copy() for name in self._LINE_ARRAYS}
         state["task_refs"] = list(self._task_refs)
         state["stream"] = (self.stream.kind, self.stream.get_state())
         state["backend"] = self.backend
@@ -316,8 +315,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
                              f"stream is {self.stream.kind!r}")
         for name in self._STATE_ARRAYS:
             setattr(self, name, state[name].copy())
-        for key, name in self._LINE_ARRAYS.items():
-            setattr(self.line, name, state[key].copy())
+        for name in self._LINE_ARRAYS:
+            setattr(self.line, name, state["line"][name].copy())
         self.line.line_start = np.ascontiguousarray(self.line.start.T)
         self._task_refs = list(state["task_refs"])
         self.stream.set_state(stream_state)
@@ -446,6 +445,10 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         """The RNG the encoders draw the noise of ``rows`` (every sub-env when ``None``) from: the stream's."""
         read = np.arange(self.num_envs) if rows is None else np.asarray(rows)
         return self.stream.noise_rng(read, (self._encoders.noise[:, read] > 0).any(axis=0))
+
+    def _goal_reward(self, obs: dict) -> np.ndarray:
+        """Goal mode's reward (N,) from the observation's goals: the goal env's ``compute_reward``."""
+        return goal_reward_of_goals(self.params, obs["achieved_goal"], obs["desired_goal"])
 
     def _obs_row(self, obs, k: int):
         """Sub-env ``k``'s observation, as its single env returns it (a copy): (24,), or goal mode's dict."""
