@@ -15,7 +15,8 @@
 * :mod:`agents.commands`: the console scripts' mains.
 * :mod:`agents.support`: what every wing shares: what a user's mistake raises (:mod:`~agents.support.errors`), how
   the commands report it (:mod:`~agents.support.cli`), how long jobs show progress (:mod:`~agents.support.progress`),
-  and the shipped recipes and models by name (:mod:`~agents.support.shipped`).
+  the shipped recipes and models by name (:mod:`~agents.support.shipped`), and a package's names loaded on first
+  use (:mod:`~agents.support.lazy`).
 
 Nothing is imported here; each wing's package says what it holds and why it is one.
 

@@ -137,7 +137,7 @@ bc:                               # behaviour cloning of an expert before PPO (-
   learning_rate: 1.0e-3
   loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
   log_std_floor: -2.3             # log(0.1)
-  clik_null_gain: 2.0             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/clik.py;
+  clik_null_gain: 2.0             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/trackers/clik/;
   clik_limit_weight: 5.0          # its defaults 0.5 and 1): keeps q2 and q4 off their stops
   value_epochs: 10
   value_learning_rate: 1.0e-3

@@ -122,7 +122,7 @@ bc:                               # --bc: behaviour cloning of an expert before 
   learning_rate: 1.0e-3
   loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
   log_std_floor: -2.3             # log(0.1)
-  clik_null_gain: 0.5             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/clik.py)
+  clik_null_gain: 0.5             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/trackers/clik/)
   clik_limit_weight: 1.0
   value_epochs: 20
   value_learning_rate: 1.0e-3

@@ -79,11 +79,16 @@ def test_a_pool_reports_its_plants_and_their_encoders():
 
 def test_a_mixture_keeps_sub_env_k_on_plant_k_mod_p():
     mixture = make_batch(EnvParams(backend="mujoco"), 5, [{}, {"servo_lag": 0.05, "encoder_noise_mm": 0.1}])
-    assert mixture.pool_plants == [{}, {}] and mixture.plants == [{}] * 5
+    # Each variant's plant fields (servo_lag is a design field: the variant's plant is its design's but for the noise)
+    variant = {"encoder_noise_mm": 0.1}
+    assert mixture.pool_plants == [{}, variant] and mixture.plants == [{}, variant, {}, variant, {}]
     assert mixture.plant_index.tolist() == [0, 1, 0, 1, 0]
     mixture.assign(np.array([1, 2]), np.array([1, 0]))
     with pytest.raises(ValueError, match="mod 2"):
         mixture.assign(np.array([1]), np.array([0]))
+    for batch in (mixture, make_batch(EnvParams(backend="mujoco"), 2), make_batch(EnvParams(), 2)):
+        with pytest.raises(ValueError, match="one plant per sub-env: 2 sub-envs, 1 plants"):
+            batch.assign(np.array([0, 1]), np.array([0]))
     noise, delay = mixture.encoders()
     np.testing.assert_array_equal(noise, mixture.pool_encoders()[0][:, mixture.plant_index])
     assert noise[1].tolist() == [0.0, 0.1, 0.0, 0.1, 0.0] and not delay.any()

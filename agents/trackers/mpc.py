@@ -49,6 +49,7 @@ import mujoco
 import numpy as np
 
 from sph4_env.arm import N_JOINTS, REVOLUTE
+from sph4_env.backends.mujoco.params import FROM_SI  # joints from MuJoCo's SI units (m -> mm)
 from sph4_env.kinematics import forward
 from sph4_env.tasks import Task
 
@@ -59,8 +60,6 @@ __all__ = ["MPCTracker", "bounded_least_squares"]
 
 #: mm per rad of a revolute joint's error in the objective (about the arm's mean reach).
 LEVER_MM = 300.0
-#: MuJoCo's units -> the package's, per joint (rad -> rad, m -> mm).
-_FROM_SI = np.where(REVOLUTE, 1.0, 1e3)
 #: The exact motion ends where its tip is this near the goal point, mm.
 ARRIVED_MM = 1e-6
 #: What a rollout restores: everything a step depends on.
@@ -173,7 +172,7 @@ class MPCTracker(Tracker):
         weight = np.where(REVOLUTE, LEVER_MM, 1.0)
         self._weight = np.tile(weight, self.horizon)  # (4H,)
         self._scratch: dict[int, tuple[mujoco.MjModel, mujoco.MjData]] = {}  # a rollout MjData per plant model
-        to_si = 1.0 / _FROM_SI
+        to_si = 1.0 / FROM_SI
         self._stops = (np.where(self.arm.limited_mask, self.arm.lower_array, -np.inf) * to_si,
                        np.where(self.arm.limited_mask, self.arm.upper_array, np.inf) * to_si)
 
@@ -244,7 +243,7 @@ class MPCTracker(Tracker):
         # of the reference point nearest to it, instead of being pulled towards the clock's point. "Nearest" is in
         # joint space (weighted as the objective), searched from the last index on: the tip's progress along the
         # line alone cannot tell the points of a self-motion apart.
-        q_now = np.asarray(data.qpos[:N_JOINTS]) * _FROM_SI
+        q_now = np.asarray(data.qpos[:N_JOINTS]) * FROM_SI
         ahead = ref[int(self._index[k]):int(self._index[k]) + 2 * h_n + 1]
         nearest = int(self._index[k]) + int(np.argmin(np.sum((self._weight[:N_JOINTS] * (ahead - q_now)) ** 2, axis=1)))
         clock = int(self._index[k]) + (self._started[k])
@@ -320,7 +319,7 @@ class MPCTracker(Tracker):
             for h in range(h_n):
                 scratch.ctrl[:N_JOINTS] = commands[h] * scale
                 mujoco.mj_step(model, scratch, skip)
-                out[r, h * N_JOINTS:(h + 1) * N_JOINTS] = scratch.qpos[:N_JOINTS] * _FROM_SI
+                out[r, h * N_JOINTS:(h + 1) * N_JOINTS] = scratch.qpos[:N_JOINTS] * FROM_SI
         tips = forward(out.reshape(-1, N_JOINTS), spec=self.arm).reshape(len(runs), h_n * 3)
         per_unit = (eps * signs)[None, :]
         return (out[0], (out[1:] - out[0]).T / per_unit, tips[0], (tips[1:] - tips[0]).T / per_unit,

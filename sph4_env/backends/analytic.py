@@ -16,6 +16,7 @@ import numpy as np
 
 from ..arm import N_JOINTS, ArmSpec
 from ..kinematics import forward_single
+from .assignment import checked_assignment
 
 __all__ = ["AnalyticBackend", "AnalyticBatch"]
 
@@ -177,9 +178,7 @@ class AnalyticBatch:
 
     def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
         """Accept the one plant (0) for sub-envs ``idx`` (k,); ValueError for any other index in ``plants`` (k,)."""
-        plants = np.asarray(plants, dtype=np.intp)
-        if plants.any():
-            raise ValueError(f"the analytic batch has one plant (index 0), got plant indices {plants.tolist()}")
+        checked_assignment(idx, plants, 1)  # the one plant, index 0
 
     def get_state(self) -> dict[str, np.ndarray]:
         """A copy of the state (``{"q": (4, N)}``)."""

@@ -41,11 +41,13 @@ from agents.training.config.loading import (
 from agents.training.config.schema import (
     RESUME_MUTABLE,
     BCSection,
+    Bounds,
     Config,
     DaggerSection,
     EnvConfig,
     EvalSection,
     NormalizeConfig,
+    OffPolicyConfig,
     PolicyConfig,
     PPOConfig,
     TrainSection,
@@ -53,6 +55,6 @@ from agents.training.config.schema import (
 )
 
 __all__ = ["BUDGET_SCALED", "DEFAULT_CONFIG", "MIN_FINAL_TASKS", "MIN_IMITATION_EPISODES",
-           "RESUME_MUTABLE", "BCSection", "Config", "ConfigError", "DaggerSection", "EnvConfig", "EvalSection",
-           "NormalizeConfig", "PPOConfig", "PolicyConfig", "TrainSection", "config_from_dict", "env_kwargs",
+           "RESUME_MUTABLE", "BCSection", "Bounds", "Config", "ConfigError", "DaggerSection", "EnvConfig", "EvalSection",
+           "NormalizeConfig", "OffPolicyConfig", "PPOConfig", "PolicyConfig", "TrainSection", "config_from_dict", "env_kwargs",
            "load_config", "overrides_from_cli", "parse_set", "save_config", "scale_to_budget"]

@@ -227,7 +227,8 @@ class BCSection:
     """Behaviour cloning of the actor from expert demonstrations (agents/training/imitation.py)."""
 
     enabled: bool = True
-    expert: str = _f("clik", choices=IMITATION_EXPERTS)  # clik (projection DLS) | geometric (the paper's IK closed loop) | plan
+    # clik (projection DLS) | geometric (the paper's IK closed loop) | plan
+    expert: str = _f("clik", choices=IMITATION_EXPERTS)
     n_envs: int = _f(256, **AT_LEAST_ONE)  # sub-envs of the native vector env the demonstrations and DAgger run on
     n_episodes: int = _f(800, **AT_LEAST_ONE)  # expert episodes on sampled tasks
     seed: int = _f(100, **SEED)  # task seed of the demonstrations

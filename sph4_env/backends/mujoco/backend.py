@@ -255,4 +255,3 @@ class MujocoBackend:
     def draw(self, renderer: MujocoRenderer, line_start, line_end, trace) -> np.ndarray:
         """A frame of the current simulation state with the segment and the tip's trace (mm)."""
         return renderer.draw(self.data, line_start, line_end, trace)
-

@@ -9,6 +9,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from ..assignment import checked_assignment
 from .backend import MujocoBackend
 from .params import FROM_SI, TO_SI
 
@@ -148,10 +149,8 @@ class MujocoBatch:
         Raises:
             ValueError: for a plant index outside ``[0, P)``.
         """
-        plants = np.asarray(plants, dtype=np.intp)
-        if plants.size and (plants.min() < 0 or plants.max() >= len(self.backends)):
-            raise ValueError(f"plant indices must be in [0, {len(self.backends)}), got {plants.tolist()}")
-        self._plant_of[np.asarray(idx, dtype=np.intp)] = plants
+        idx, plants = checked_assignment(idx, plants, len(self.backends))
+        self._plant_of[idx] = plants
 
     def data(self, k: int) -> mujoco.MjData:
         """Simulation ``k``'s whole MjData (a copy: for rendering or inspection)."""
@@ -174,4 +173,3 @@ class MujocoBatch:
         for name in self.STATE_FIELDS:
             self._batch.bind(name)[:] = state[name]
         self._batch.forward()
-

@@ -3,7 +3,8 @@
 What the kinematic :class:`~sph4_env.arm.ArmSpec` leaves open (masses, armature, damping, servo lag, force margin)
 and what a plant departs from its design in (the plant fields of :mod:`sph4_env.plants`), the default timestep and
 control period, the SI conversion of the joints, the name of the tip site and the colours of the model and its
-overlays. Nothing here needs MuJoCo; :mod:`~sph4_env.backends.mujoco.model` turns the parameters into a model.
+overlays. Nothing here calls MuJoCo (importing it through the package loads ``mujoco``, as any of the package's
+modules does); :mod:`~sph4_env.backends.mujoco.model` turns the parameters into a model.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ RGBA = {
     "goal": (0.05, 0.45, 0.10, 1.0),
     "trace": (0.85, 0.15, 0.15, 1.0),
 }
+
 
 @dataclass(frozen=True)
 class MujocoParams:

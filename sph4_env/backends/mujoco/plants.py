@@ -12,10 +12,16 @@ import numpy as np
 
 from ...arm import N_JOINTS
 from ...plants import PLANT_FIELDS
+from ..assignment import checked_assignment
 from .backend import MujocoBackend
 from .batch import MujocoBatch
 
-__all__ = ["MujocoMixture", "MujocoPool"]
+__all__ = ["MujocoMixture", "MujocoPool", "plant_fields"]
+
+
+def plant_fields(backend: MujocoBackend) -> dict:
+    """The plant fields (:data:`sph4_env.plants.PLANT_FIELDS`) in which ``backend``'s plant departs from its design."""
+    return {f: getattr(backend.params, f) for f, v in PLANT_FIELDS.items() if getattr(backend.params, f) != v}
 
 
 class MujocoMixture:
@@ -42,6 +48,7 @@ class MujocoMixture:
         #: Sub-env indices of each plant, (n_p,) each.
         self.members = [np.arange(p, self.num_envs, plants) for p in range(plants)]
         self.parts = [MujocoBatch(b, len(m), nthread=nthread) for b, m in zip(backends, self.members)]
+        self._pool = [plant_fields(b) for b in backends]
         self._plant = np.arange(self.num_envs) % plants  # sub-env -> plant
         self._local = np.arange(self.num_envs) // plants  # sub-env -> its row in the plant's batch
 
@@ -118,9 +125,9 @@ class MujocoMixture:
 
     @property
     def pool_plants(self) -> list[dict]:
-        """P ``{}``: the plants are the env's ``plant_variants`` (``mujoco_options``, not fields drawn from a
-        distribution), each the plant of its options."""
-        return [{} for _ in self.parts]
+        """The P variants' plant fields (``mujoco_options`` keys off the design, copies; a variant that changes only
+        the design, e.g. ``servo_lag``, is ``{}``: the plant of its options)."""
+        return [dict(p) for p in self._pool]
 
     @property
     def plant_index(self) -> np.ndarray:
@@ -129,8 +136,8 @@ class MujocoMixture:
 
     @property
     def plants(self) -> list[dict]:
-        """N ``{}`` (:attr:`pool_plants`)."""
-        return [{} for _ in range(self.num_envs)]
+        """Each sub-env's variant's plant fields, ``pool_plants[k mod P]`` (N dicts, copies)."""
+        return [dict(self._pool[p]) for p in self._plant]
 
     def assign(self, idx: np.ndarray, plants: np.ndarray) -> None:
         """Keep sub-envs ``idx`` (k,) on their plants: a mixture's sub-env ``k`` always runs plant ``k mod P``.
@@ -138,7 +145,7 @@ class MujocoMixture:
         Raises:
             ValueError: if ``plants`` (k,) is not :attr:`plant_index` at ``idx``.
         """
-        idx, plants = np.asarray(idx, dtype=np.intp), np.asarray(plants, dtype=np.intp)
+        idx, plants = checked_assignment(idx, plants, len(self.parts))
         own = self._plant[idx]
         if not np.array_equal(plants, own):
             raise ValueError(f"a mixture's sub-env k runs plant k mod {len(self.parts)}: sub-envs {idx.tolist()} are "
@@ -185,8 +192,7 @@ class MujocoPool(MujocoBatch):
         super().__init__(backends[0], num_envs, nthread)
         self.backends = list(backends)
         if plants is None:
-            plants = [{f: getattr(b.params, f) for f, v in PLANT_FIELDS.items() if getattr(b.params, f) != v}
-                      for b in self.backends]
+            plants = [plant_fields(b) for b in self.backends]
         if len(plants) != len(self.backends):
             raise ValueError(f"{len(plants)} plant dicts for {len(self.backends)} plants")
         self._pool = [dict(p) for p in plants]
@@ -210,4 +216,3 @@ class MujocoPool(MujocoBatch):
         """Restore :meth:`get_state`: the plants first, then the simulations."""
         self.assign(np.arange(self.num_envs), state["plant_of"])
         super().set_state({k: v for k, v in state.items() if k != "plant_of"})
-

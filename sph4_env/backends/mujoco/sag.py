@@ -64,7 +64,7 @@ class GravitySag:
     @staticmethod
     def basis(q: np.ndarray) -> np.ndarray:
         """The basis ``[1, cos q3, sin q3, q4 cos q3, q4 sin q3]`` (5, ...) of the loads at joints ``q`` (4, ...)
-        [rad, mm, rad, mm] (the last two in mm). The sag is :attr:`coef` (4, 5) on it (:meth:`__call__`); any sag
+        [rad, mm, rad, mm] (the last two in mm). The sag is :attr:`coef` (4, 5) on it (what calling the instance gives); any sag
         model of this arm is such a matrix (``agents.trackers.sag``). A new array."""
         q = np.asarray(q, dtype=np.float64)
         c, s, r = np.cos(q[2]), np.sin(q[2]), q[3]
@@ -73,4 +73,3 @@ class GravitySag:
     def __call__(self, q: np.ndarray) -> np.ndarray:
         """Sag (4, ...) [rad, mm, rad, mm] at joints ``q`` (4, ...): where the joint settles is target − sag."""
         return np.tensordot(self.coef, self.basis(q), axes=1)
-
