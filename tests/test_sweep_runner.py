@@ -123,7 +123,7 @@ def test_ctrl_c_checkpoints_the_running_trial_and_resume_finishes_it(local_ray, 
     proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "sweep.py"), str(sweep), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, env=env,
                             preexec_fn=default_sigint)  # noqa: PLW1509 (one signal call before exec)
-    deadline = time.time() + 120
+    deadline = time.time() + 300  # a loaded machine takes long to start Ray and the trial
     while not list(out.glob("trials/*/checkpoints/latest")) and time.time() < deadline and proc.poll() is None:
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
