@@ -65,6 +65,7 @@ from numpy.typing import ArrayLike
 
 from sph4_env.arm import N_JOINTS, PAPER_ARM, ArmSpec, short_way
 from sph4_env.kinematics import forward
+from sph4_env.task_space import closed_form
 from sph4_env.tasks import Task
 
 from .base import Tracker
@@ -296,10 +297,7 @@ class ClosedLoopTracker:
         branch = best // 4
         q1 = f["q1"][rows, 0, branch]
         rho = np.hypot(point[:, 0, 0], point[:, 0, 1])
-        elevation = np.arctan2(h_best, rho)
-        q_new = np.stack([q1, point[:, 0, 2] - self.spec.d1 - h_best,
-                          np.where(branch == 0, elevation, math.pi - elevation), np.hypot(rho, h_best) - self.spec.d4],
-                         axis=-1)
+        q_new = np.stack([q1, *closed_form(rho, point[:, 0, 2], h_best, branch == 1, self.spec)], axis=-1)
         q_new[:, 1:] = np.clip(q_new[:, 1:], self._lower[1:], self._upper[1:])
         q_new[:, 0] = self.spec.wrap(q_new)[:, 0]
         moved = np.isfinite(gap[rows, best]) & (gap[rows, best] < h_now_gap - SLACK)
@@ -372,12 +370,11 @@ class ClosedLoopTracker:
 
     def _solutions(self, p: np.ndarray, h: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """Joints (N, K, 2, 2, S, 4) of the points ``p`` (N, K, 3) at heights ``h`` (N, K, 2, 2, S), per
-        branch (axis 2) with its ``q1`` (N, K, 2): eq. 23–26."""
+        branch (axis 2) with its ``q1`` (N, K, 2): eq. 23–26 (:func:`sph4_env.task_space.closed_form`, the env's
+        task-space action mode's IK)."""
         rho = np.hypot(p[..., 0], p[..., 1])[..., None, None, None]
-        elevation = np.arctan2(h, rho)
-        q3 = np.where(np.arange(2)[:, None, None] == 0, elevation, math.pi - elevation)
-        q2 = p[..., 2][..., None, None, None] - self.spec.d1 - h
-        return np.stack(np.broadcast_arrays(q1[..., None, None], q2, q3, np.hypot(rho, h) - self.spec.d4), axis=-1)
+        q2, q3, q4 = closed_form(rho, p[..., 2][..., None, None, None], h, np.arange(2)[:, None, None] == 1, self.spec)
+        return np.stack(np.broadcast_arrays(q1[..., None, None], q2, q3, q4), axis=-1)
 
 
 def closed_loop_tracker(params, num_envs: int, clik_options: dict | None = None, *,
