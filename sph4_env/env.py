@@ -28,6 +28,7 @@ from .params import (
 )
 from .reward import RewardWeights
 from .sensor import Encoders
+from .task_space import TASK_ACTION_SIZE, TaskSpaceMap
 from .tasks import Task, TaskDistribution, pinned_options, pinned_task
 
 __all__ = ["BACKENDS", "DEFAULT_CONTROL_PERIOD", "DEFAULT_JOINT_SPEEDS", "DEFAULT_SUCCESS_TOLERANCE", "OBS",
@@ -51,6 +52,16 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     the elevation joint that would pass a limit stops at it (the mechanical stop); q1 turns freely.
     NaN or infinite actions raise ``ValueError``, complex or non-numeric ones ``TypeError``, each naming the value
     and leaving the state untouched.
+
+    With ``action_mode="task"``: ``Box(-1, 1, (2,), float32)``, the task's coordinates (:mod:`sph4_env.task_space`):
+    ``a[0]`` the speed along the segment as a fraction of the fastest the joint-speed box allows at the current
+    point (negative: back towards the start; the target point is clipped to the segment), ``a[1]`` the rate of q2
+    as a fraction of its speed. They are mapped to the joint action above by the paper's exact closed-form IK
+    (eq. 23–26) on the arm's branch, both scaled down together where a joint would leave the speed box or its
+    range, and that joint action is applied as any joint action is: the tip stays on the line on the analytic
+    backend. On MuJoCo the map steers by :attr:`settled_joints`, as the ``paper_ik_servo`` tracker does, so the
+    settled joints land on the IK solution. The observation is unchanged; its previous action (idx 20–23) and the
+    reward's action-effort term are those of the joint action actually applied.
 
     ## Observation Space
     ``Box(-1, 1, (24,), float32)`` (``observation_mode="vector"``), finite and bounded:
@@ -82,7 +93,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
 
     ## Rewards
     ``r = −w_dev·deviation_mm − w_sing·singular_penalty − w_lim·limit_penalty − w_act·mean(a²)
-    + w_prog·Δprogress + w_succ·[success]`` with the weights of :class:`~sph4_env.reward.RewardWeights`
+    + w_prog·Δprogress + w_succ·[success]`` (``a`` the joint action applied: in task mode the one its map
+    commanded) with the weights of :class:`~sph4_env.reward.RewardWeights`
     (:mod:`sph4_env.reward`). Every term is reported in ``info["reward_terms"]`` (signed, summing to the
     reward); also ``info["deviation_mm"]``, ``info["singular_distance"]``, ``info["is_success"]``,
     ``info["ee_position_mm"]`` (the tip, after ``reset`` too), ``info["progress"]`` and ``info["line_start"]``
@@ -159,7 +171,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     ``joint_speeds`` (4 values, rad/s and mm/s), ``success_tolerance`` (mm), ``task_distribution``
     (TaskDistribution or dict), ``observation_mode`` ("vector" | "goal"), ``render_mode``
     ("rgb_array" | "human"), ``mujoco_options`` (dict, backend="mujoco" only; see Backends and Plants),
-    ``plant_distribution`` (dict or PlantDistribution, backend="mujoco" only; see Plants). An unknown
+    ``plant_distribution`` (dict or PlantDistribution, backend="mujoco" only; see Plants), ``action_mode``
+    ("joints" | "task"; see Action Space). An unknown
     keyword is a ``TypeError`` listing the valid ones; every value is checked, naming it and its range.
 
     ## Version History
@@ -168,7 +181,9 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
       added the plant fields and ``plant_distribution`` (off by default: the design plant, as before). Package 0.3.0
       wrote the task once for both envs (:mod:`sph4_env.line_task`) and again changed nothing the env computes; it
       renamed ``env.weights`` to ``env.reward_weights`` and removed the vector env's ``q`` / ``settled_q`` aliases
-      and its ``task_seeding`` (one stream of its own, ``SyncVectorEnv``'s; ``task_stream=`` for another).
+      and its ``task_seeding`` (one stream of its own, ``SyncVectorEnv``'s; ``task_stream=`` for another); it added
+      ``action_mode`` (``"task"``: the speed along the line and q2's rate, mapped by the closed-form IK; the default
+      ``"joints"`` is the action space and dynamics as before).
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -193,6 +208,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         render_mode: str | None = None,
         mujoco_options: dict | None = None,
         plant_distribution: dict | None = None,
+        action_mode: str = "joints",
     ):
         observation_space = _single_observation_space(observation_mode)  # checks the mode
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -201,7 +217,12 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self.params = EnvParams(backend=backend, arm=arm, reward_weights=reward_weights,
                                 control_period=control_period, joint_speeds=joint_speeds,
                                 success_tolerance=success_tolerance, task_distribution=task_distribution,
-                                mujoco_options=mujoco_options, plant_distribution=plant_distribution)
+                                mujoco_options=mujoco_options, plant_distribution=plant_distribution,
+                                action_mode=action_mode)
+        #: ``"joints"`` (joint-velocity fractions) or ``"task"`` (line speed and q2 rate, :mod:`sph4_env.task_space`).
+        self.action_mode = self.params.action_mode
+        #: Task mode's map of its actions to joint actions (:class:`~sph4_env.task_space.TaskSpaceMap`), else None.
+        self.task_map = TaskSpaceMap(self.arm, self.params.step_size) if self.action_mode == "task" else None
         self.observation_mode = observation_mode
         self.render_mode = render_mode
         #: The task (:class:`~sph4_env.line_task.LineTask` with one row): segment, observation, reward, info.
@@ -216,7 +237,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self.plant: dict = {}
         self._encoders = self._make_encoders()
 
-        self.action_space = action_space()
+        self.action_space = action_space(self.action_mode)
         self.observation_space = observation_space
 
         self.task: Task | None = None
@@ -262,6 +283,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     def step(self, action):
         if self.task is None:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if self.task_map is not None:  # task mode: the joint action its map commands (checked, then as any action)
+            action = self._joint_action(action)
         if type(action) is np.ndarray and action.shape == (N_JOINTS,) and action.dtype.kind == "f":
             a = action.tolist()  # plain floats: scalar numpy arithmetic costs ~10x more per operation
         else:
@@ -384,6 +407,19 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self.simulation = simulation
         self._encoders = self._make_encoders()
 
+    def _joint_action(self, action) -> np.ndarray:
+        """Task mode: the joint-velocity fractions (4,) that the task-space ``action`` (2,) commands from the joints
+        the arm steers by (:attr:`settled_joints`: the joints on the analytic backend), by the closed-form IK
+        (:class:`~sph4_env.task_space.TaskSpaceMap`)."""
+        a = real_action(action, TASK_ACTION_SIZE, "task-space fractions (line speed, q2 rate)")
+        for j, v in enumerate(a):
+            if not math.isfinite(v):
+                raise ValueError(f"action[{j}] = {v!r} is not finite (allowed range [-1, 1]); state unchanged")
+        clipped = np.clip(np.array(a), -1.0, 1.0)[:, None]
+        line = self.line
+        return self.task_map.joint_action(self.settled_joints[:, None], clipped, line.start, line.direction,
+                                          line.length)[:, 0]
+
     def _with_goals(self, obs: np.ndarray) -> dict:
         """Goal mode's observation: the vector part and the goals of the current tip."""
         achieved, desired = self.goals()
@@ -422,21 +458,21 @@ class Sph4StraightPathGoalEnv(Sph4StraightPathEnv):
         return goal_reward_of_goals(self.params, achieved_goal, desired_goal)
 
 
-def real_action(action) -> list[float]:
-    """``action`` as 4 plain floats (unclipped), or a ``ValueError`` / ``TypeError`` that says which value is wrong:
-    a shape other than (4,), a complex or non-numeric value (actions are real joint-velocity fractions in [-1, 1])."""
+def real_action(action, size: int = N_JOINTS, what: str = "joint-velocity fractions") -> list[float]:
+    """``action`` as ``size`` plain floats (unclipped), or a ``ValueError`` / ``TypeError`` that says which value is
+    wrong: a shape other than (size,), a complex or non-numeric value (actions are real ``what`` in [-1, 1])."""
     try:
         arr = np.asarray(action)
     except (TypeError, ValueError) as err:  # ragged lists
-        raise ValueError(f"action = {action!r} is not an array of {N_JOINTS} numbers ({err})") from None
+        raise ValueError(f"action = {action!r} is not an array of {size} numbers ({err})") from None
     if arr.dtype.kind == "c":
-        raise TypeError(f"action = {arr.tolist()!r} is complex: an action is {N_JOINTS} real joint-velocity fractions "
+        raise TypeError(f"action = {arr.tolist()!r} is complex: an action is {size} real {what} "
                         "in [-1, 1]; state unchanged")
     if arr.dtype.kind not in "biuf":
-        raise TypeError(f"action = {action!r} has dtype {arr.dtype}: an action is {N_JOINTS} real numbers in [-1, 1]; "
+        raise TypeError(f"action = {action!r} has dtype {arr.dtype}: an action is {size} real numbers in [-1, 1]; "
                         "state unchanged")
-    if arr.size != N_JOINTS:
-        raise ValueError(f"action must have shape ({N_JOINTS},), got {np.shape(action)}")
+    if arr.size != size:
+        raise ValueError(f"action must have shape ({size},), got {np.shape(action)}")
     return arr.astype(np.float64).reshape(-1).tolist()
 
 

@@ -31,6 +31,7 @@ from gymnasium import spaces
 from .arm import DEFAULT_JOINT_SPEEDS, N_JOINTS, PAPER_ARM, ArmSpec
 from .plants import PlantDistribution
 from .reward import RewardWeights
+from .task_space import TASK_ACTION_SIZE, check_action_mode
 from .tasks import TaskDistribution
 
 __all__ = ["BACKENDS", "DEFAULT_CONTROL_PERIOD", "DEFAULT_SUCCESS_TOLERANCE", "GOAL", "OBS", "OBS_SIZE", "EnvParams",
@@ -96,9 +97,11 @@ class GoalLayout:
 GOAL = GoalLayout()
 
 
-def action_space() -> spaces.Box:
-    """The env's action space (a new object): joint-velocity commands as fractions of the joint speeds."""
-    return spaces.Box(-1.0, 1.0, (N_JOINTS,), np.float32)
+def action_space(action_mode: str = "joints") -> spaces.Box:
+    """The env's action space (a new object): joint-velocity commands as fractions of the joint speeds (4,), or
+    with ``action_mode="task"`` the speed along the line and q2's rate (2,) (:mod:`sph4_env.task_space`)."""
+    size = N_JOINTS if check_action_mode(action_mode) == "joints" else TASK_ACTION_SIZE
+    return spaces.Box(-1.0, 1.0, (size,), np.float32)
 
 
 def observation_space() -> spaces.Box:
@@ -146,6 +149,8 @@ class EnvParams:
             :class:`~sph4_env.backends.mujoco.params.MujocoParams` (checked when the backend is built).
         plant_distribution: ``backend="mujoco"`` only: plants drawn per episode, a
             :class:`~sph4_env.plants.PlantDistribution` or its mapping (their fields over ``mujoco_options``).
+        action_mode: ``"joints"`` (joint-velocity fractions (4,), the default) or ``"task"`` (the speed along the
+            line and q2's rate (2,), mapped by :mod:`sph4_env.task_space`).
 
     Raises:
         ValueError: naming the argument, its value and what is allowed.
@@ -160,8 +165,10 @@ class EnvParams:
     task_distribution: TaskDistribution | Mapping | None = field(default_factory=TaskDistribution)
     mujoco_options: Mapping | None = None
     plant_distribution: PlantDistribution | Mapping | None = None
+    action_mode: str = "joints"
 
     def __post_init__(self) -> None:
+        check_action_mode(self.action_mode)
         if self.backend not in BACKENDS:
             raise ValueError(f"backend = {self.backend!r} is not one of {list(BACKENDS)}")
         if self.mujoco_options and self.backend != "mujoco":

@@ -35,6 +35,7 @@ from .params import EnvParams, EnvParamsView, action_space, refuse_unknown_keywo
 from .reward import REWARD_TERMS
 from .sensor import Encoders
 from .streams import PerEnvStream, TaskStream
+from .task_space import TASK_ACTION_SIZE, TaskSpaceMap
 from .tasks import Task, pinned_options, pinned_task
 
 __all__ = ["Sph4StraightPathVectorEnv", "make_vector_env"]
@@ -67,7 +68,7 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
             (``sph4_env.streams.SharedStream``), the one its shipped models were trained on.
         **env_params: the single env's keywords (``backend``, ``arm``, ``reward_weights``, ``control_period``,
             ``joint_speeds``, ``success_tolerance``, ``task_distribution``, ``mujoco_options``,
-            ``plant_distribution``): the fields of :class:`~sph4_env.params.EnvParams`, which validates them (an
+            ``plant_distribution``, ``action_mode``): the fields of :class:`~sph4_env.params.EnvParams`, which validates them (an
             unknown one is a ``TypeError``).
 
     MuJoCo backend: the physics is bit-identical to N single MuJoCo envs given the same actions; the tip
@@ -115,7 +116,11 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         #: The task of the N sub-envs (:class:`~sph4_env.line_task.LineTask`): segments, observation, reward, info.
         self.line = LineTask(self.params, self.num_envs, observation_mode)
         self.catalogue = self.line.catalogue
-        self.single_action_space = action_space()
+        #: ``"joints"`` or ``"task"`` (the single env's :attr:`~sph4_env.env.Sph4StraightPathEnv.action_mode`).
+        self.action_mode = self.params.action_mode
+        #: Task mode's map of its actions to joint actions (:class:`~sph4_env.task_space.TaskSpaceMap`), else None.
+        self.task_map = TaskSpaceMap(self.arm, self.params.step_size) if self.action_mode == "task" else None
+        self.single_action_space = action_space(self.action_mode)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         if plant_variants is not None and (isinstance(plant_variants, Mapping) or not plant_variants
@@ -203,24 +208,30 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
         """Step every sub-env (NEXT_STEP: those that finished last step reset instead, reward 0).
 
         Args:
-            actions: (N, 4) in [-1, 1] (clipped), fractions of the joint speeds.
+            actions: (N, 4) in [-1, 1] (clipped), fractions of the joint speeds; task mode: (N, 2), the speed along
+                the line and q2's rate, mapped to joint actions from the settled joints (:mod:`sph4_env.task_space`).
         Returns:
             ``(obs, reward (N,) float64, terminated (N,) bool, truncated (N,) bool, info)``, as ``SyncVectorEnv``.
         """
         if not self._reset_done:
             raise gym.error.ResetNeeded("call reset() before step()")
         raw = np.asarray(actions)
+        size = N_JOINTS if self.task_map is None else TASK_ACTION_SIZE
         if raw.dtype.kind not in "biuf":  # a complex value would lose its imaginary part to the cast in silence
-            raise TypeError(f"actions have dtype {raw.dtype}: an action is {N_JOINTS} real joint-velocity fractions in "
+            raise TypeError(f"actions have dtype {raw.dtype}: an action is {size} real fractions in "
                             "[-1, 1] per sub-env; state unchanged")
         actions = raw.astype(np.float64, copy=False)
-        if actions.shape != (self.num_envs, N_JOINTS):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {N_JOINTS}), got {actions.shape}")
+        if actions.shape != (self.num_envs, size):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {size}), got {actions.shape}")
         if not np.isfinite(actions).all():
             bad = np.argwhere(~np.isfinite(actions))[0]
             raise ValueError(f"actions[{bad[0]}, {bad[1]}] = {float(actions[tuple(bad)])!r} is not finite "
                              "(allowed range [-1, 1]); state unchanged")
         a = np.clip(actions.T, -1.0, 1.0)  # (4, N); clipped as Gymnasium's Box actions
+        if self.task_map is not None:  # task mode: the joint actions its map commands from the settled joints
+            line = self.line
+            a = self.task_map.joint_action(self.simulation.settled_joints(self._read()), a, line.start,
+                                           line.direction, line.length)
         stepping = ~self._autoreset  # NEXT_STEP: sub-envs that finished last step reset instead
         everyone = bool(stepping.all())  # the common case: skip the masking
         self.simulation.step(a, None if everyone else np.flatnonzero(stepping))
