@@ -283,9 +283,9 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     def step(self, action):
         if self.task is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        if self.task_map is not None:  # task mode: the joint action its map commands (checked, then as any action)
-            action = self._joint_action(action)
-        if type(action) is np.ndarray and action.shape == (N_JOINTS,) and action.dtype.kind == "f":
+        if self.task_map is not None:  # task mode: the joint action its map commands (then checked as any action)
+            a = self._joint_action(action)
+        elif type(action) is np.ndarray and action.shape == (N_JOINTS,) and action.dtype.kind == "f":
             a = action.tolist()  # plain floats: scalar numpy arithmetic costs ~10x more per operation
         else:
             a = real_action(action)
@@ -407,18 +407,17 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         self.simulation = simulation
         self._encoders = self._make_encoders()
 
-    def _joint_action(self, action) -> np.ndarray:
-        """Task mode: the joint-velocity fractions (4,) that the task-space ``action`` (2,) commands from the joints
-        the arm steers by (:attr:`settled_joints`: the joints on the analytic backend), by the closed-form IK
-        (:class:`~sph4_env.task_space.TaskSpaceMap`)."""
+    def _joint_action(self, action) -> list[float]:
+        """Task mode: the joint-velocity fractions (4 plain floats) that the task-space ``action`` (2,) commands from
+        the joints the arm steers by (:attr:`settled_joints`: the joints on the analytic backend), by the closed-form
+        IK (:meth:`~sph4_env.task_space.TaskSpaceMap.joint_action_single`)."""
         a = real_action(action, TASK_ACTION_SIZE, "task-space fractions (line speed, q2 rate)")
         for j, v in enumerate(a):
             if not math.isfinite(v):
                 raise ValueError(f"action[{j}] = {v!r} is not finite (allowed range [-1, 1]); state unchanged")
-        clipped = np.clip(np.array(a), -1.0, 1.0)[:, None]
-        line = self.line
-        return self.task_map.joint_action(self.settled_joints[:, None], clipped, line.start, line.direction,
-                                          line.length)[:, 0]
+            a[j] = -1.0 if v < -1.0 else (min(v, 1.0))  # clipped like Gymnasium's Box actions
+        q = self._q if self.simulation.name == "analytic" else self.settled_joints.tolist()
+        return self.task_map.joint_action_single(q, a[0], a[1], self.line.line0)
 
     def _with_goals(self, obs: np.ndarray) -> dict:
         """Goal mode's observation: the vector part and the goals of the current tip."""

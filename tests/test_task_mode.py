@@ -222,3 +222,25 @@ def test_mujoco_task_mode_follows_the_line_and_its_settled_joints_land_on_the_ik
                 arrived += 1
                 break
     assert arrived == 4
+
+
+def test_the_scalar_map_is_the_batched_one():
+    """The single env's plain-float map and the vector env's rows agree to round-off, λ included."""
+    env = Sph4StraightPathEnv(action_mode="task")
+    rng = np.random.default_rng(2)
+    worst = 0.0
+    for seed in range(6):
+        env.reset(seed=seed)
+        line = env.line
+        for _ in range(15):
+            q, action = env.joints, rng.uniform(-1, 1, 2)
+            rows, lam = env.task_map.target(q[:, None], action[:, None], line.start, line.direction, line.length)
+            single, lam_single = env.task_map.target_single(q.tolist(), *action.tolist(), line.line0)
+            assert lam_single == pytest.approx(lam[0], abs=1e-9)
+            worst = max(worst, float(np.max(np.abs(env.arm.joint_difference(np.array(single), rows[:, 0])))))
+            np.testing.assert_allclose(env.task_map.joint_action_single(q.tolist(), *action.tolist(), line.line0),
+                                       env.task_map.joint_action(q[:, None], action[:, None], line.start,
+                                                                 line.direction, line.length)[:, 0], atol=1e-9)
+            if env.step(action)[2]:
+                break
+    assert worst <= 1e-9
