@@ -244,3 +244,14 @@ def test_the_scalar_map_is_the_batched_one():
             if env.step(action)[2]:
                 break
     assert worst <= 1e-9
+
+
+def test_mujoco_task_mode_with_noisy_delayed_encoders_matches_sync():
+    """The map steers by the settled joints at the encoders' reading: the native env reads the same noise."""
+    options = {"encoder_noise_mm": 0.5, "encoder_noise_deg": 0.2, "observation_delay": 1}
+    native, sync = make_pair(2, max_episode_steps=4, backend="mujoco", mujoco_options=options, action_mode="task")
+    assert_obs_equal(native.reset(seed=1)[0], sync.reset(seed=1)[0], "reset")
+    rng = np.random.default_rng(4)
+    for k in range(10):
+        actions = rng.uniform(-1, 1, (2, 2)).astype(np.float32)
+        assert_step_equal(native.step(actions), sync.step(actions), f"step {k}")
