@@ -255,3 +255,15 @@ def test_mujoco_task_mode_with_noisy_delayed_encoders_matches_sync():
     for k in range(10):
         actions = rng.uniform(-1, 1, (2, 2)).astype(np.float32)
         assert_step_equal(native.step(actions), sync.step(actions), f"step {k}")
+
+
+def test_the_reward_and_the_observation_read_the_joint_action_applied():
+    env = Sph4StraightPathEnv(action_mode="task")
+    env.reset(options={"q_initial": HELD_Q2_TASKS[2][0], "q_goal": HELD_Q2_TASKS[2][1]})
+    for action in ([1.0, 0.0], [0.3, -0.4], [-0.2, 0.6]):
+        q = env.joints
+        obs, _, _, _, info = env.step(np.array(action))
+        applied = env.arm.joint_difference(env.joints, q) / env.params.step_size
+        assert info["reward_terms"]["action"] == pytest.approx(-env.reward_weights.action * np.mean(applied ** 2),
+                                                               rel=1e-9, abs=1e-12)
+        np.testing.assert_allclose(obs[20:24], applied, atol=1e-6)  # the previous action, float32
