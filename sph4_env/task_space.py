@@ -143,11 +143,21 @@ class TaskSpaceMap:
         q_new, ok = self._solve(q, ones, dt, dq2, t_now, line)
         if ok.all():
             return q_new, ones
+        rest = np.flatnonzero(~ok)  # the rest is for the rows whose full step is not feasible only
+        sub = (q[:, rest], dt[rest], dq2[rest], t_now[rest], tuple(v[..., rest] for v in line))
+        lam = ones.copy()
+        lam[rest] = self._scale(*sub, q_new[:, rest])
+        q_new[:, rest] = self._solve(sub[0], lam[rest], *sub[1:], box=False)[0]
+        return q_new, lam
+
+    def _scale(self, q, dt, dq2, t_now, line, q_full) -> np.ndarray:
+        """The feasible scales λ (k,) of rows whose full step (joints ``q_full`` (4, k)) is not feasible: secant steps
+        on the speed box, then bisection where none is feasible (module docstring, step 4)."""
+        n = q.shape[1]
         # the speed box's secant on the largest joint motion (in steps): first through λ = 0, then the last two
-        prev, need_prev = ones, self._need(q_new, q)
-        guess = np.where(ok, 1.0, np.where(need_prev > 0.0, np.minimum(MARGIN / np.maximum(need_prev, 1e-300), 1.0),
-                                           0.0))
-        guess_ok = ok
+        prev, need_prev = np.ones(n), self._need(q_full, q)
+        guess = np.where(need_prev > 0.0, np.minimum(MARGIN / np.maximum(need_prev, 1e-300), 1.0), 0.0)
+        guess_ok = np.zeros(n, dtype=bool)
         for k in range(SECANTS):
             g_new, now_ok = self._solve(q, guess, dt, dq2, t_now, line)
             guess_ok = guess_ok | now_ok
@@ -159,16 +169,17 @@ class TaskSpaceMap:
             prev, need_prev = np.where(moves, guess, prev), np.where(moves, need, need_prev)
             guess = np.where(moves, np.clip(guess + step, 0.0, 1.0), guess)
         lam = np.where(guess_ok, guess, 0.0)
-        bisect = ~guess_ok
-        if bisect.any():
-            lo, hi = zeros, ones
+        rest = np.flatnonzero(~guess_ok)
+        if len(rest):
+            q, dt, dq2, t_now = q[:, rest], dt[rest], dq2[rest], t_now[rest]
+            line = tuple(v[..., rest] for v in line)
+            lo, hi = np.zeros(len(rest)), np.ones(len(rest))
             for _ in range(BISECTIONS):
                 mid = 0.5 * (lo + hi)
                 _, mid_ok = self._solve(q, mid, dt, dq2, t_now, line)
                 lo, hi = np.where(mid_ok, mid, lo), np.where(mid_ok, hi, mid)
-            lam = np.where(bisect, lo, lam)
-        q_new, _ = self._solve(q, lam, dt, dq2, t_now, line, box=False)
-        return q_new, lam
+            lam[rest] = lo
+        return lam
 
     def _need(self, q_to: np.ndarray, q_from: np.ndarray) -> np.ndarray:
         """The largest joint motion (N,) from ``q_from`` to ``q_to`` (4, N), in steps ``Δ_j`` (≤ 1: in the speed box)."""
