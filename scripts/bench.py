@@ -482,11 +482,12 @@ def bench_env(ctx: Context) -> list[Figure]:
     """
     import statistics
 
-    stems = ["env"] + [stem for stem, _ in REFERENCE_ENVS]
-    ids = dict([("env", ENV_ID), *REFERENCE_ENVS])
+    stems = ["env", "env_task"] + [stem for stem, _ in REFERENCE_ENVS]
+    ids = dict([("env", ENV_ID), ("env_task", ENV_ID), *REFERENCE_ENVS])
+    options = {"env_task": {"action_mode": "task"}}  # the task-space action mode (its map runs in every step)
     loops: dict[str, _SingleEnvLoop] = {}
     for stem in stems:
-        env, why = _make_env(ids[stem])
+        env, why = _make_env(ids[stem], **options.get(stem, {}))
         if env is None:
             if stem == "env":
                 raise RuntimeError(f"gymnasium.make({ENV_ID!r}) failed: {why}")
@@ -512,8 +513,9 @@ def bench_env(ctx: Context) -> list[Figure]:
             figures.append(Figure(f"{stem}_step_us", None, "us/call", f"not measured: {env_id} unavailable"))
             continue
         per_1000 = 1000 * loop.ended / loop.steps
+        mode = " (action_mode='task')" if stem in options else ""
         figures.append(Figure(f"{stem}_step_us", min(rounds[stem]), "us/call",
-                              f"{env_id} step, resets included ({per_1000:.1f} episode ends/1000 steps), "
+                              f"{env_id}{mode} step, resets included ({per_1000:.1f} episode ends/1000 steps), "
                               f"{counts[stem]} steps/round"))
     for stem in stems:
         loop = loops.get(stem)
@@ -528,6 +530,11 @@ def bench_env(ctx: Context) -> list[Figure]:
         else:
             value, text = None, f"not measured: {env_id} unavailable"
         figures.append(Figure(f"env_over_{stem}", value, "", text))
+    if "pendulum" in loops:
+        per_round = [a / b for a, b in zip(rounds["env_task"], rounds["pendulum"])]
+        figures.append(Figure("env_task_over_pendulum", statistics.median(per_round), "",
+                              f"action_mode='task' step / Pendulum-v1 step: median of {len(per_round)} interleaved "
+                              "rounds"))
     for loop in loops.values():
         loop.env.close()
     return figures
