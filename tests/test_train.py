@@ -192,7 +192,8 @@ def test_unknown_config_keys_are_errors_naming_them(tmp_path):
     ("policy.net_arch=[64, 0]", r"policy.net_arch = \[64, 0\] is outside the allowed range \[1, inf\)"),
     ("policy.activation=sigmoid", r"policy.activation = 'sigmoid' must be one of \['tanh', 'relu'\]"),
     ("eval.final_baselines=[clik, rrt]", (r"eval.final_baselines has 'rrt'; valid: \['geometric', 'clik', 'paper_ik', "
-     r"'paper_ik_servo', 'paper_ik_adaptive', 'paper_ik_learned', 'paper_ik_oracle', 'paper_ik_mpc', 'paper_ik_safe'\]")),
+     r"'paper_ik_servo', 'paper_ik_adaptive', 'paper_ik_learned', 'paper_ik_oracle', 'paper_ik_mpc', 'paper_ik_safe', "
+     r"'paper_ik_optimal'\]")),
     ("env.control_period=0", r"config key env.control_period = 0.0 s must be finite and > 0"),
     ("env.joint_speeds=[1, 2, 3]", r"config key env.joint_speeds = .* must be 4 finite values > 0"),
     ("env.reward_weights.deviation=-1", r"env.reward_weights: reward weight deviation = -1 must be finite"),

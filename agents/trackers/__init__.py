@@ -34,6 +34,10 @@
     ``paper_ik`` with its redundant joint (q2, and the branch where a crossing allows it) planned at reset to keep
     the singular sets as far as possible within the speed box (:mod:`agents.trackers.safe`: a bottleneck dynamic
     programme over the segment's points and q2), followed exactly where a step can be.
+``paper_ik_optimal``
+    The same closed loop with q2 planned at reset for the env's own return under its reward weights
+    (:mod:`agents.trackers.optimal`: a dynamic programme over the segment's points, q2 and the time used, within
+    ``paper_ik_safe``'s step budget).
 
 Every one implements :class:`~agents.trackers.base.Tracker` (N arms acting on joints: a native vector env's
 sub-envs, or one env); :func:`make_tracker` builds any of them by name for an env's parameters and N arms, and
@@ -49,9 +53,10 @@ from .clik import ClikTracker
 from .factory import TRACKERS, make_tracker
 from .learned import LearnedAdaptiveTracker
 from .mpc import MPCTracker
+from .optimal import OptimalTracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 from .safe import SafeTracker
 
 __all__ = ["STEERS_BY", "TRACKERS", "AdaptiveTracker", "ClikTracker", "EnvTracker", "LearnedAdaptiveTracker",
-           "MPCTracker", "PaperIKTracker", "PlanTracker", "SafeTracker", "Tracker", "make_tracker"]
+           "MPCTracker", "OptimalTracker", "PaperIKTracker", "PlanTracker", "SafeTracker", "Tracker", "make_tracker"]

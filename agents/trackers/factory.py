@@ -8,6 +8,7 @@ from .base import Tracker
 from .clik import ClikTracker
 from .learned import LearnedAdaptiveTracker
 from .mpc import MPCTracker
+from .optimal import OptimalTracker
 from .paper_ik import PaperIKTracker
 from .plan import PlanTracker
 from .safe import SafeTracker
@@ -16,7 +17,7 @@ __all__ = ["IMITATION_EXPERTS", "RESIDUAL_EXPERTS", "TRACKERS", "make_tracker"]
 
 #: The trackers by name (see :mod:`agents.trackers`).
 TRACKERS: tuple[str, ...] = ("geometric", "clik", "paper_ik", "paper_ik_servo", "paper_ik_adaptive", "paper_ik_learned",
-                              "paper_ik_oracle", "paper_ik_mpc", "paper_ik_safe")
+                              "paper_ik_oracle", "paper_ik_mpc", "paper_ik_safe", "paper_ik_optimal")
 #: The experts imitation learns from (:data:`agents.training.imitation.EXPERTS`, where each is described; ``bc.expert``
 #: of the training config): ``geometric`` (the paper's IK closed loop, ``paper_ik``), ``clik`` (CLIK's projection
 #: law) and ``plan`` (the paper's open-loop plan). Named here, beside the trackers they stand for, so that
@@ -51,4 +52,6 @@ def make_tracker(name: str, params, num_envs: int = 1, **options) -> Tracker:
         return MPCTracker(params, num_envs, **options)
     if name == SafeTracker.name:
         return SafeTracker(params, num_envs, **options)
+    if name == OptimalTracker.name:
+        return OptimalTracker(params, num_envs, **options)
     raise ValueError(f"unknown tracker {name!r}; trackers are {list(TRACKERS)}")
