@@ -125,3 +125,16 @@ def test_the_optimal_tracker_follows_the_line_exactly_and_earns_more():
         assert best.success and best.max_deviation_mm <= 1e-3 and best.max_joint_step_ratio <= 1.0 + 1e-9
         assert best.episode_return >= max(e["paper_ik"].episode_return, e["paper_ik_safe"].episode_return) - 1e-9
         assert math.isfinite(trackers["paper_ik_optimal"].tracker.planned_return[0])
+
+
+def test_the_last_step_lands_on_the_goal_exactly():
+    """Tasks of the held-out suite where the farthest point on the plan falls inside the success ball short of the
+    goal: the loop steps to a point before the ball and then nearer the goal, on the line, and earns more of the
+    progress than with goal_tolerance 0 (PlannedProfileLoop's targets, where the episode ends at that point)."""
+    env = gym.make("Sph4StraightPath-v0")
+    tasks = trackable_tasks(default_tasks(99, 400))
+    for k in (25, 188):
+        e = run_episode(env, EnvTracker("paper_ik_optimal"), tasks[k], k, seed=k)
+        assert e.success and e.max_deviation_mm <= 1e-3
+        short = run_episode(env, EnvTracker("paper_ik_optimal", goal_tolerance=0.0), tasks[k], k, seed=k)
+        assert short.return_terms["progress"] < e.return_terms["progress"] - 0.1

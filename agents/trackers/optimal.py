@@ -337,8 +337,9 @@ class GoalReachingLoop(PlannedProfileLoop):
     The episode ends when the tip comes within the success tolerance of the goal, so a last step that lands short
     of it, inside the ball, forgoes the progress it leaves (up to 200 × tolerance / length, more than a plan's
     whole action cost): progress and success are the same for every path only if the last step lands on the goal.
-    So the points of the segment inside the ball short of the goal are not targeted, and the goal itself is
-    targetable wherever a step reaches it exactly, whether or not the plan's height is admissible there.
+    So the goal itself is targetable wherever a step reaches it exactly, whether or not the plan's height is
+    admissible there, and the points inside the ball short of the goal are not targeted by an arm that has a point
+    outside the ball to advance to (one that has none steps into the ball exactly rather than leave the line).
 
     Args:
         *args, ``**kwargs``: :class:`~agents.trackers.safe.PlannedProfileLoop`'s.
@@ -350,9 +351,25 @@ class GoalReachingLoop(PlannedProfileLoop):
         if not goal_tolerance >= 0:
             raise ValueError(f"goal_tolerance = {goal_tolerance!r} must be >= 0 mm")
         self.goal_tolerance = float(goal_tolerance)
+        self._avoid = np.zeros(self.num_envs, dtype=bool)
 
-    def _targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
+    def _short(self, t: np.ndarray, f: dict) -> tuple[np.ndarray, np.ndarray]:
+        """(N, K) bool: the points ``t`` that are the goal with an admissible height, and those inside the ball short
+        of it."""
         length = self._length[:, None]
         at_goal = (t >= length - 1e-9) & f["valid"].any(axis=(-1, -2))
-        short = (t > length - self.goal_tolerance) & ~at_goal
-        return (super()._targetable(q, t_now, t, f) & ~short) | at_goal
+        return at_goal, (t > length - self.goal_tolerance) & ~at_goal
+
+    def _grid_targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
+        # the ball short of the goal is avoided only by arms that have a point to step to (one that advances)
+        # outside it: an arm with none steps into it exactly, as PlannedProfileLoop does, rather than fall back
+        self._avoid = np.zeros(self.num_envs, dtype=bool)
+        ok = super()._grid_targetable(q, t_now, t, f)
+        masked = ok & ~self._short(t, f)[1]
+        self._avoid = (masked & (t > t_now[:, None] + self.min_advance)).any(axis=1)
+        return np.where(self._avoid[:, None], masked, ok)
+
+    def _targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
+        at_goal, short = self._short(t, f)
+        ok = super()._targetable(q, t_now, t, f) | at_goal
+        return np.where(self._avoid[:, None], ok & ~short, ok)
