@@ -22,9 +22,10 @@ mean over ``samples`` evenly spaced fractions ``j / samples`` (j = 1 … samples
 node is not counted, the env scores the joints after a step) of the motion the closed loop makes along it: the
 tip linear on the line between the two points, q2 linear between the two nodes, q3 and q4 in closed form on their
 branch (:meth:`SafeProfilePlanner._solve`, clipped into the ranges; between branches, where a crossing allows it,
-the mean of the two nodes'). With ``resolution`` 1 and edges of whole steps that is the env's reward after each
-step exactly; the planner's defaults cut the segment finer than a step's travel, where an edge's τ is a fraction of
-a step and the sum is the time integral of the penalty (a Riemann sum of the env's per-step sum).
+the mean of the two nodes'). That is the env's sum over the joints after each step only where an edge takes as
+many whole steps as it has samples; otherwise it is a Riemann sum of the penalty's time integral (of which the env's
+per-step sum is another, with step 1) (the planner's defaults cut the segment finer than a step's travel, so an edge's τ
+is mostly a fraction of a step, and samples are the fixed fractions above, not the steps' own positions).
 
 The plan maximises the path's return subject to its time ≤ ``budget`` × the fewest units any path needs (1.10, as
 ``paper_ik_safe``'s): a resource-constrained longest path, solved exactly on the grid by dynamic programming over
