@@ -411,6 +411,10 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
         """Task mode: the joint-velocity fractions (4 plain floats) that the task-space ``action`` (2,) commands from
         the joints the arm steers by (:attr:`settled_joints`: the joints on the analytic backend), by the closed-form
         IK (:meth:`~sph4_env.task_space.TaskSpaceMap.joint_action_single`)."""
+        if np.shape(action) != (TASK_ACTION_SIZE,):  # real_action checks the size only; a (4,) joints action is wrong
+            raise ValueError(f"action = {np.asarray(action).tolist()!r} has shape {np.shape(action)}: "
+                             f"action_mode='task' takes (line speed, q2 rate), shape ({TASK_ACTION_SIZE},); "
+                             "state unchanged")
         a = real_action(action, TASK_ACTION_SIZE, "task-space fractions (line speed, q2 rate)")
         for j, v in enumerate(a):
             if not math.isfinite(v):

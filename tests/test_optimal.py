@@ -1,6 +1,6 @@
 """paper_ik_optimal: the planner's dynamic programme is the optimum of its grid (against brute force, discounted and
-not), inside the budget, its terms are the env's reward; the tracker follows the line exactly and earns more than
-paper_ik and paper_ik_safe."""
+not), inside the budget, its terms are the env's reward; the tracker follows the line exactly and, on the
+first held-out tasks, earns at least paper_ik's and paper_ik_safe's (not on every task: docs/trackers.md)."""
 
 import itertools
 import math
@@ -114,7 +114,7 @@ def test_the_tracker_is_built_by_name_from_the_envs_weights():
 
 
 def test_the_optimal_tracker_follows_the_line_exactly_and_earns_more():
-    """On the first tasks of the held-out suite: every episode succeeds on the line (deviation <= 0.001 mm) inside
+    """On the first 6 tasks of the held-out suite (on 28 of all 386 it earns less than paper_ik): every episode succeeds on the line (deviation <= 0.001 mm) inside
     the speed box, and earns at least paper_ik's and paper_ik_safe's return on the same task."""
     env = gym.make("Sph4StraightPath-v0")
     tasks = trackable_tasks(default_tasks(99, 6))[:6]
@@ -138,3 +138,18 @@ def test_the_last_step_lands_on_the_goal_exactly():
         assert e.success and e.max_deviation_mm <= 1e-3
         short = run_episode(env, EnvTracker("paper_ik_optimal", goal_tolerance=0.0), tasks[k], k, seed=k)
         assert short.return_terms["progress"] < e.return_terms["progress"] - 0.1
+
+
+def test_the_margin_bounds_are_the_segments_not_the_objectives():
+    """The bound report's margins (what an exact tracker can keep) are those of the bottleneck planner on the same
+    grid, whatever this planner optimises."""
+    from agents.trackers.optimal import OptimalProfilePlanner
+    from agents.trackers.safe import SafeProfilePlanner
+    from sph4_env.arm import ArmSpec
+    from sph4_env.params import EnvParams
+
+    params = EnvParams()
+    q_i, q_g = ArmSpec.from_paper_joints([100, 120, 110, 30]), ArmSpec.from_paper_joints([10, 40, -15, 120])
+    optimal = OptimalProfilePlanner(params.step_size, params.reward_weights, points=8, q2_grid=9)
+    safe = SafeProfilePlanner(params.step_size, points=8, q2_grid=9, interior_steps=4, start_steps=8)
+    assert optimal.margin_bounds(q_i, q_g) == safe.margin_bounds(q_i, q_g)

@@ -153,7 +153,7 @@ def test_an_unknown_action_mode_names_it_and_the_allowed_ones(build):
 
 @pytest.mark.parametrize(("action", "error", "match"), [
     (np.array([np.nan, 0.0]), ValueError, r"action\[0\] = nan is not finite"),
-    (np.zeros(4), ValueError, r"action must have shape \(2,\), got \(4,\)"),
+    (np.zeros(4), ValueError, r"has shape \(4,\): action_mode='task' takes \(line speed, q2 rate\), shape \(2,\)"),
     (np.array([1j, 0]), TypeError, "is complex"),
 ])
 def test_a_bad_task_action_says_why_and_changes_nothing(action, error, match):
@@ -166,6 +166,8 @@ def test_a_bad_task_action_says_why_and_changes_nothing(action, error, match):
 
 
 def test_explicit_joints_mode_is_the_default_bit_for_bit():
+    """``action_mode="joints"`` given is the default (that the default is the env before task mode existed is what the
+    parity tests and the shipped models' recorded episodes show)."""
     default, joints = Sph4StraightPathEnv(), Sph4StraightPathEnv(action_mode="joints")
     assert default.task_map is None and joints.action_space == default.action_space
     a_obs, _ = default.reset(seed=5)
@@ -267,3 +269,11 @@ def test_the_reward_and_the_observation_read_the_joint_action_applied():
         assert info["reward_terms"]["action"] == pytest.approx(-env.reward_weights.action * np.mean(applied ** 2),
                                                                rel=1e-9, abs=1e-12)
         np.testing.assert_allclose(obs[20:24], applied, atol=1e-6)  # the previous action, float32
+
+
+def test_a_task_mode_action_of_another_shape_is_refused_naming_it():
+    env = Sph4StraightPathEnv(action_mode="task")
+    env.reset(seed=0)
+    for bad in ([0.1, 0.2, 0.3, 0.4], [[0.5, 0.0]], np.zeros((2, 1))):
+        with pytest.raises(ValueError, match=r"action_mode='task' takes \(line speed, q2 rate\), shape \(2,\)"):
+            env.step(bad)

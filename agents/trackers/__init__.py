@@ -37,7 +37,7 @@
 ``paper_ik_optimal``
     The same closed loop with q2 planned at reset for the env's own return under its reward weights
     (:mod:`agents.trackers.optimal`: a dynamic programme over the segment's points, q2 and the time used, within
-    ``paper_ik_safe``'s step budget).
+    ``paper_ik_safe``'s budget factor on its own half-step time grid).
 
 Every one implements :class:`~agents.trackers.base.Tracker` (N arms acting on joints: a native vector env's
 sub-envs, or one env); :func:`make_tracker` builds any of them by name for an env's parameters and N arms, and

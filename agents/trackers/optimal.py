@@ -286,6 +286,13 @@ class OptimalProfilePlanner(SafeProfilePlanner):
         return OptimalPlan(g["t"], chosen[:, 1], g["branch"][rows, nodes], chosen, time, undiscounted, discounted,
                            time[-1], fewest / self.resolution)
 
+    def margin_bounds(self, q_initial: Sequence[float], q_goal: Sequence[float], *, path: bool = True) -> dict[str, float]:
+        """:meth:`SafeProfilePlanner.margin_bounds` (the singular margin an exact tracker can keep): a property of the
+        segment and the speed box, not of this planner's objective, so it is the bottleneck planner's."""
+        return SafeProfilePlanner(self.step, self.spec, points=self.points, q2_grid=self.q2_grid, budget=self.budget,
+                                  interior_steps=self.interior_steps, start_steps=self.start_steps,
+                                  cat=self.catalogue).margin_bounds(q_initial, q_goal, path=path)
+
 
 class OptimalTracker(SafeTracker):
     """``paper_ik_optimal``: :class:`~agents.trackers.safe.PlannedProfileLoop` with the return-optimal q2 profile.
