@@ -53,7 +53,6 @@ import numpy as np
 from sph4_env.arm import PAPER_ARM, ArmSpec, short_way
 from sph4_env.reward import RewardWeights
 from sph4_env.singular import Catalogue
-from sph4_env.tasks import Task
 
 from .paper_ik import closed_loop_tracker
 from .safe import PlannedProfileLoop, SafeProfilePlanner, SafeTracker
@@ -323,19 +322,11 @@ class OptimalTracker(SafeTracker):
         #: (N,) the same discounted by ``report_gamma``.
         self.planned_discounted_return = np.zeros(self.num_envs)
 
-    def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
-        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
-        q0 = np.array([t.q_initial for t in tasks]).reshape(-1, 4)
-        q1 = np.array([t.q_goal for t in tasks]).reshape(-1, 4)
-        self.law.reset(idx, q0, q1)
-        for k, a, b in zip(idx, q0, q1):
-            try:
-                plan = self.planner.plan(a, b)
-            except ValueError:  # no path on the grid: paper_ik's own profile
-                self.law.planned[k] = False
-                self.planned_return[k] = self.planned_discounted_return[k] = np.nan
-                continue
-            self.law.planned[k], self.law.plan_q2[k] = True, plan.q2
+    def _keep(self, k: int, plan) -> None:
+        """Arm ``k``'s planned returns (``nan`` without a plan); the reset itself is ``paper_ik_safe``'s."""
+        if plan is None:
+            self.planned_return[k] = self.planned_discounted_return[k] = np.nan
+        else:
             self.planned_return[k], self.planned_discounted_return[k] = plan.return_, plan.discounted_return
 
 

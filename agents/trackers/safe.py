@@ -350,9 +350,15 @@ class SafeTracker(Tracker):
             try:
                 plan = self.planner.plan(a, b)
             except ValueError:  # no path on the grid: paper_ik's own profile
-                self.law.planned[k], self.bottleneck[k] = False, np.nan
-                continue
-            self.law.planned[k], self.law.plan_q2[k], self.bottleneck[k] = True, plan.q2, plan.bottleneck
+                plan = None
+            self.law.planned[k] = plan is not None
+            if plan is not None:
+                self.law.plan_q2[k] = plan.q2
+            self._keep(k, plan)
+
+    def _keep(self, k: int, plan) -> None:
+        """What a subclass records of arm ``k``'s plan (``None``: no path on the grid): here its bottleneck."""
+        self.bottleneck[k] = np.nan if plan is None else plan.bottleneck
 
     def act(self, q: np.ndarray) -> np.ndarray:
         return self.law.act(q)
