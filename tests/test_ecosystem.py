@@ -252,6 +252,20 @@ def _tracker_actions(expert: str, mode: str, seed: int) -> list[np.ndarray]:
     return actions
 
 
+def _episode_return(env: gym.Env, tracker_name: str, seed: int) -> float:
+    """The undiscounted return of the tracker on ``env`` reset with ``seed`` (float32 actions, as collected)."""
+    from agents.trackers import EnvTracker
+
+    tracker = EnvTracker(tracker_name)
+    obs, _ = env.reset(seed=seed)
+    tracker.reset(env)
+    total, done = 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(np.asarray(tracker.act(obs, env), dtype=np.float32))
+        total, done = total + float(reward), terminated or truncated
+    return total
+
+
 def _flat(obs) -> np.ndarray:
     return np.concatenate([obs[k] for k in sorted(obs)], axis=-1) if isinstance(obs, dict) else np.asarray(obs)
 
@@ -302,18 +316,20 @@ def test_a_minari_dataset_of_a_tracker_loads_back_and_replays(tmp_path, monkeypa
     np.testing.assert_allclose(np.stack(replayed), stored, rtol=0, atol=1e-6)
     np.testing.assert_allclose(rewards, first.rewards, rtol=1e-6)
 
-    # the reference scores: the expert's mean return over the dataset, a random policy's on the same tasks
-    assert meta["ref_max_score"] == pytest.approx(np.mean(returns), rel=1e-9)
-    fresh.action_space.seed(5)
-    random_returns = []
-    for seed in seeds:
+    # the reference scores, the reports' scale written out: random actions (episode k: the action Box seeded with
+    # default_rng([0, k])) and paper_ik_optimal (the analytic backend's reference) on the same seeds
+    random_returns, optimal_returns = [], []
+    for k, seed in enumerate(seeds):
+        box = gym.spaces.Box(-1.0, 1.0, (4,), np.float32, seed=np.random.default_rng([0, k]))
         fresh.reset(seed=seed)
         total, done = 0.0, False
         while not done:
-            _, reward, terminated, truncated, _ = fresh.step(fresh.action_space.sample())
+            _, reward, terminated, truncated, _ = fresh.step(box.sample())
             total, done = total + float(reward), terminated or truncated
         random_returns.append(total)
+        optimal_returns.append(_episode_return(fresh, "paper_ik_optimal", seed))
     assert meta["ref_min_score"] == pytest.approx(np.mean(random_returns), rel=1e-9)
+    assert meta["ref_max_score"] == pytest.approx(np.mean(optimal_returns), rel=1e-9)
     assert meta["ref_min_score"] < meta["ref_max_score"] and meta["num_episodes_average_score"] == n
     np.testing.assert_allclose(minari.get_normalized_score(dataset, np.array([meta["ref_max_score"]])), [1.0])
     assert dataset.recover_environment().observation_space == env.observation_space

@@ -48,7 +48,7 @@ def test_json_schema_on_the_baselines(task_file, tmp_path):
     assert set(result["agents"]) == {"geometric", "clik"}
     assert result["n_tasks"] == 3
     for name, metrics in result["agents"].items():
-        assert set(metrics) == set(evaluate.METRICS), name
+        assert set(metrics) == {*evaluate.METRICS, "normalized_score"}, name
         assert all(isinstance(v, (int, float)) and math.isfinite(v) for v in metrics.values())
         assert 0.0 <= metrics["success_rate"] <= 1.0
         assert metrics["max_deviation_mm"] >= metrics["mean_deviation_mm"] >= 0.0
@@ -56,7 +56,10 @@ def test_json_schema_on_the_baselines(task_file, tmp_path):
         assert 1 <= metrics["episode_length"] <= 200
     # the expert follows its plan to the goal; the paper's cases are plannable
     assert result["agents"]["geometric"]["success_rate"] == 1.0
-    for name in ("eval.md", "eval.csv", "episodes.csv", "path_3d.png", "deviation.png", "singular_distance.png"):
+    assert set(result["scores"]) == {"random_return", "reference_return", "reference_agent", "candidates", "backend",
+                                     "n_tasks", "seed"}
+    for name in ("eval.md", "eval.csv", "episodes.csv", "scores.json", "path_3d.png", "deviation.png",
+                 "singular_distance.png"):
         assert (tmp_path / name).is_file(), name
     assert (tmp_path / "path_3d.png").read_bytes().startswith(PNG_SIGNATURE)
     table = (tmp_path / "eval.md").read_text()

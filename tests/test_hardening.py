@@ -279,8 +279,8 @@ def full_disk(workdir, monkeypatch):
 
 
 @pytest.mark.parametrize("command, argv", [
-    ("evaluate", ["--agents", "paper_ik", "--n-tasks", "30", "--out", "full/e"]),
-    ("evaluate", ["--agents", "paper_ik", "--n-tasks", "30", "--plants", "PLANTS", "--out", "full/p"]),
+    ("evaluate", ["--agents", "paper_ik", "--n-tasks", "30", "--no-scores", "--out", "full/e"]),
+    ("evaluate", ["--agents", "paper_ik", "--n-tasks", "30", "--no-scores", "--plants", "PLANTS", "--out", "full/p"]),
     ("train", ["--total-timesteps", "256", "--no-imitation", "--n-envs", "4", "--set", "ppo.n_steps=64",
                "--set", "ppo.batch_size=64", "--set", "eval.final=false", "--out", "full/t"]),
     ("train_adaptation", ["--config", "TINY", "--out", "full/a", "--quiet"]),

@@ -71,7 +71,8 @@ def test_a_two_seed_sweep_reports_each_trials_own_final_evaluation(finished):
         assert [c["train"]["seed"] for c in configs] == [0, 1]
         assert configs[0]["policy"]["residual_scale"] == (0.05 if variant == "scale-0.05" else 0.1)
         for name in ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "episode_length",
-                     "mean_return", "median_min_singular_distance", "episodes_inside_margin", "singular_penalty"):
+                     "mean_return", "median_min_singular_distance", "episodes_inside_margin", "singular_penalty",
+                     "normalized_score"):
             m = entry["metrics"][name]
             assert m["values"] == [model_metrics(f)[name] for f in folders]
             assert m["iqm"] == pytest.approx(np.mean(m["values"]))  # two values: nothing to trim

@@ -92,6 +92,10 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--margin-bounds", action="store_true",
                    help="also compute each task's path bound on the singular margin (a plan per task, ~0.3 s each; "
                         "margin_bounds.csv, eval.md)")
+    p.add_argument("--no-scores", action="store_true",
+                   help="skip the normalized score (0 = random actions, 100 = paper_ik_optimal on analytic, the best "
+                        "of paper_ik and paper_ik_servo on MuJoCo: both run on the same tasks, ~0.4 s a task for "
+                        "paper_ik_optimal's plan)")
     p.add_argument("--near-singular-only", action="store_true",
                    help="keep only the tasks whose line brings paper_ik inside the singular margin (the "
                         "near-singular split: --n-tasks 400 --seed 99 --trackable-only --near-singular-only)")
@@ -131,6 +135,7 @@ def run(argv: Sequence[str] | None = None) -> dict:
                           device=args.device, progress=sys.stderr, frontier=args.frontier,
                           animations=args.animations, trackable_only=args.trackable_only,
                           near_singular_only=args.near_singular_only, margin_bounds=args.margin_bounds,
+                          scores=not args.no_scores,
                           mujoco_options=args.mujoco_options,
                           plants=load_plants(args.plants) if args.plants else None, resume=args.resume)
     if args.json:

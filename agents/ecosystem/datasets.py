@@ -42,7 +42,7 @@ import os
 import re
 import shutil
 import socket
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -58,7 +58,7 @@ if TYPE_CHECKING:  # the minari extra
     import minari
 
 __all__ = ["AUTHOR", "CODE_PERMALINK", "OBSERVATION_MODES", "collect_episode", "minari_datasets_path",
-           "random_policy_score", "write_expert_dataset"]
+           "score_scale", "write_expert_dataset"]
 
 #: The project's source (pyproject's ``[project.urls] Source``; tests/test_ecosystem.py checks they agree).
 CODE_PERMALINK = "https://github.com/sph4-env/sph4-env"
@@ -174,19 +174,34 @@ def collect_episode(env: gym.Env, tracker, seed: int) -> tuple[float, int]:
     return total, steps
 
 
-def random_policy_score(env: gym.Env, seeds: list[int], action_seed: int) -> float:
-    """The mean return of uniformly random actions (``env.action_space`` seeded with ``action_seed``) over the
-    episodes reset with ``seeds``: the dataset's ``ref_min_score``."""
-    env.action_space.seed(action_seed)
-    returns = []
-    for seed in seeds:
-        env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-            total, done = total + float(reward), terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
+def score_scale(env: gym.Env, seeds: list[int], expert: str, expert_returns: list[float],
+                on_episode: Callable[[], object] | None = None) -> dict:
+    """The dataset's reference scores on the episodes reset with ``seeds``, the scale of the project's reports
+    (:mod:`agents.evaluation.scores`): ``ref_min_score``, the mean return of uniformly random actions
+    (:class:`~agents.evaluation.scores.RandomAgent`, episode ``k`` seeded with ``[0, k]``); ``ref_max_score``, the
+    reference tracker's (``paper_ik_optimal`` on the analytic backend, the best of
+    :data:`~agents.evaluation.scores.MUJOCO_REFERENCES` on MuJoCo). The expert's own ``expert_returns`` stand in for
+    its episodes where it is a reference. ``on_episode`` is called after each episode run (a progress bar's update).
+
+    Returns:
+        ``{"ref_min_score", "ref_max_score", "reference"}`` (the reference tracker's name).
+    """
+    from agents.evaluation.scores import RandomAgent, reference_agents
+    from agents.trackers import EnvTracker
+
+    def mean_return(agent) -> float:
+        returns = []
+        for s in seeds:
+            returns.append(collect_episode(env, agent, s)[0])
+            if on_episode is not None:
+                on_episode()
+        return float(np.mean(returns))
+
+    ref_min = mean_return(RandomAgent())
+    candidates = {name: float(np.mean(expert_returns)) if name == expert else mean_return(EnvTracker(name))
+                  for name in reference_agents(env.unwrapped.params.backend)}
+    best = max(candidates, key=candidates.get)
+    return {"ref_min_score": ref_min, "ref_max_score": candidates[best], "reference": best}
 
 
 def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: int = 100,
@@ -226,6 +241,7 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
         Interrupted: Ctrl-C (nothing written; a dataset replaced with ``overwrite`` is still there).
         ImportError: Minari is not installed (the message names the extra).
     """
+    from agents.evaluation.scores import reference_agents
     from agents.trackers import TRACKERS, EnvTracker
     from sph4_env import ENV_ID, __version__
 
@@ -280,8 +296,13 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
                         shown.update(1)
                         watch.check()
                 reference = gym.make(ENV_ID, observation_mode=observation_mode, **env_kwargs)
+                runs = 1 + sum(name != expert for name in reference_agents(reference.unwrapped.params.backend))
                 try:
-                    ref_min = random_policy_score(reference, seeds, int(seed))
+                    with Progress(f"dataset {dataset_id}: reference scores", runs * len(seeds), "episodes",
+                                  enabled=bool(progress),
+                                  stream=None if progress is True or not progress else progress) as shown:
+                        scale = score_scale(reference, seeds, expert, returns,
+                                            on_episode=lambda: shown.update(1))
                 finally:
                     reference.close()
                 replaced = (root / dataset_id).exists()
@@ -290,14 +311,15 @@ def write_expert_dataset(dataset_id: str, expert: str = "paper_ik", n_episodes: 
                 text = description or (
                     f"{n_episodes} episodes of the classical tracker {algorithm} (agents.trackers) on {ENV_ID} "
                     f"({observation_mode} observations), reset with seeds {seeds[0]}..{seeds[-1]} (episode i: seed "
-                    f"{seeds[0]} + i). ref_max_score: the tracker's mean return over these episodes; ref_min_score: "
-                    f"uniformly random actions' mean return on the same tasks. Written by "
+                    f"{seeds[0]} + i); its mean return {np.mean(returns):.2f}. ref_max_score: the reference tracker "
+                    f"{scale['reference']}'s mean return on the same tasks; ref_min_score: uniformly random actions' "
+                    f"(agents.evaluation.scores: the reports' normalized score is 100x Minari's). Written by "
                     f"agents.ecosystem.datasets.write_expert_dataset, sph4-env {__version__}.")
                 try:
                     return env.create_dataset(
                         dataset_id=dataset_id, eval_env=made.spec, algorithm_name=algorithm, author=AUTHOR,
-                        author_email=CONTACT, code_permalink=CODE_PERMALINK, ref_min_score=ref_min,
-                        ref_max_score=float(np.mean(returns)), num_episodes_average_score=len(seeds),
+                        author_email=CONTACT, code_permalink=CODE_PERMALINK, ref_min_score=scale["ref_min_score"],
+                        ref_max_score=scale["ref_max_score"], num_episodes_average_score=len(seeds),
                         description=text, requirements=[f"sph4-env>={__version__}"])
                 except (OSError, RuntimeError) as err:
                     if _refused_write(err) is None:

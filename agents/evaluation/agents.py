@@ -2,7 +2,8 @@
 
 a baseline
     A tracker by name (:data:`BASELINES`, the trackers of :mod:`agents.trackers`: ``geometric``, ``clik``,
-    ``paper_ik``, ``paper_ik_servo``) driving the env through :class:`agents.trackers.EnvTracker`.
+    ``paper_ik``, ``paper_ik_servo``, ...) driving the env through :class:`agents.trackers.EnvTracker`, or
+    ``random`` (:class:`agents.evaluation.scores.RandomAgent`: the normalized score's 0).
 a model
     An SB3 PPO zip with the ``vecnormalize.pkl`` beside it (normalising its observations with VecNormalize's
     own ``normalize_obs``) and the ``config.yaml`` beside it (the policy's extra inputs,
@@ -24,6 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.evaluation.defaults import BASELINES, DEFAULT_BASELINES
+from agents.evaluation.scores import RANDOM_AGENT, RandomAgent
 from agents.policy.features import PolicyFeatures
 from agents.policy.input import PolicyInput
 from agents.support.errors import RunDataError, RunFolderError
@@ -210,7 +212,7 @@ def build_agents(models: Sequence[str | os.PathLike], baselines: Sequence[str], 
     for b in baselines:
         if b not in BASELINES:
             raise ValueError(f"unknown agent {b!r}; baselines are {list(BASELINES)}")
-        agents.append(EnvTracker(b))
+        agents.append(RandomAgent() if b == RANDOM_AGENT else EnvTracker(b))
     names = [a.name for a in agents]
     if len(set(names)) != len(names):
         raise ValueError(f"agent names collide: {names}")

@@ -13,8 +13,9 @@ from agents.trackers.factory import TRACKERS
 
 __all__ = ["BASELINES", "DEFAULT_BASELINES", "DEFAULT_N_TASKS", "DEFAULT_SEED", "PAPER_CASES"]
 
-#: The baselines an evaluation can run beside the models: the trackers (:data:`agents.trackers.TRACKERS`).
-BASELINES = TRACKERS
+#: The baselines an evaluation can run beside the models: the trackers (:data:`agents.trackers.TRACKERS`) and
+#: ``random`` (uniformly random actions: the normalized score's 0, :mod:`agents.evaluation.scores`).
+BASELINES = (*TRACKERS, "random")
 #: The baselines an evaluation runs when none are named (``paper_ik_servo``, model-based, is asked for by name).
 DEFAULT_BASELINES = ("geometric", "clik", "paper_ik")
 #: The seed of the default suite's sampled tasks (:func:`agents.evaluation.tasks.default_tasks`).

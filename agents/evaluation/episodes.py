@@ -172,16 +172,18 @@ def _handover_rate(records: Sequence[EpisodeRecord]) -> dict[str, float]:
 
 
 def run_agents(agents: Sequence, tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = None,
-               backend: str | None = None, seed: int = 2024, progress: bool | IO[str] = False) -> dict[str, dict]:
+               backend: str | None = None, seed: int = 2024, progress: bool | IO[str] = False,
+               label: str = "evaluation") -> dict[str, dict]:
     """Run every agent on every task (task ``i`` reset with seed ``seed + i``).
 
-    ``progress``: show the episodes run (:class:`~agents.support.progress.Progress`) on stdout (``True``) or a stream.
+    ``progress``: show the episodes run (:class:`~agents.support.progress.Progress`, titled ``label``) on stdout
+    (``True``) or a stream.
     Returns ``{name: {"metrics": {...}, "episodes": [EpisodeRecord]}}``.
     """
     env = make_eval_env(env_kwargs, backend)
     results: dict[str, dict] = {}
     stream = None if isinstance(progress, bool) else progress
-    shown = Progress("evaluation", len(agents) * len(tasks), "episodes", enabled=bool(progress), stream=stream)
+    shown = Progress(label, len(agents) * len(tasks), "episodes", enabled=bool(progress), stream=stream)
     try:
         for agent in agents:
             episodes = []

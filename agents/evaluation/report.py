@@ -41,7 +41,8 @@ DOCS_URL = "https://github.com/sph4-env/sph4-env/blob/main/docs"
 #: The files that make a report folder (the plots are optional).
 REPORT_FILES = ("eval.md", "eval.csv", "episodes.csv")
 UNITS = ("Units: mm; singular distance normalized; max_joint_step in degrees (q1, q3) or mm (q2, q4); "
-         "limit_contacts and episode_length in steps per episode; singular_penalty in return units. Definitions: "
+         "limit_contacts and episode_length in steps per episode; singular_penalty in return units; normalized_score: 0 = "
+         "random actions, 100 = the reference tracker (the section below). Definitions: "
          f"{DOCS_URL}/tasks-and-evaluation.md#the-metrics")
 
 
@@ -165,12 +166,15 @@ def write_report(results: Mapping[str, dict], out: str | os.PathLike, *, title: 
     lines = [f"# {title}", ""]
     if note:
         lines += [note, ""]
-    lines += ["| agent | " + " | ".join(METRICS) + " |", "|---" * (len(METRICS) + 1) + "|"]
+    # normalized_score where every agent has one (agents.evaluation.scores adds it)
+    columns = [*METRICS, *(["normalized_score"] if all("normalized_score" in r["metrics"] for r in results.values())
+                           else [])]
+    lines += ["| agent | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for name, res in results.items():
-        lines.append(f"| {name} | " + " | ".join(_fmt(res["metrics"][m]) for m in METRICS) + " |")
+        lines.append(f"| {name} | " + " | ".join(_fmt(res["metrics"][m]) for m in columns) + " |")
     lines += ["", UNITS, "", *_return_terms_lines(results)]
     atomic_write_text(paths["markdown"], "\n".join(lines))
-    rows = [["agent", *METRICS]] + [[name, *(repr(res["metrics"][m]) for m in METRICS)]
+    rows = [["agent", *columns]] + [[name, *(repr(res["metrics"][m]) for m in columns)]
                                     for name, res in results.items()]
     atomic_write_text(paths["csv"], _csv_text(rows))
     keys = [k for k in EpisodeRecord.__dataclass_fields__ if k not in EpisodeRecord.TRACES]

@@ -20,6 +20,7 @@ from pathlib import Path
 from agents.evaluation.episodes import make_eval_env, run_agents
 from agents.evaluation.plants import Plant
 from agents.evaluation.report import has_report, save_png, write_report
+from agents.evaluation.scores import score_results, write_scores
 from agents.support.errors import ReportExistsError, UserError
 from sph4_env.files import atomic_write_text, remove_held
 
@@ -106,10 +107,12 @@ def _finished_plant(folder: Path, fingerprint: str) -> dict | None:
 
 def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence[Plant], *, env_kwargs: Mapping,
                     seed: int, out: Path, title: str, progress=False, resume: bool = False,
-                    say=None) -> dict[str, dict[str, dict]]:
+                    say=None, scores: bool = True) -> dict[str, dict[str, dict]]:
     """``{plant: {agent: metrics}}``: the agents on ``tasks`` on each plant (MuJoCo; :func:`plant_env_kwargs`), each
     plant's own report (:func:`~agents.evaluation.report.write_report`) in ``out/plants/<name>/``, its metrics and
-    fingerprint (:func:`plant_fingerprint`) last in :data:`PLANT_RESULT`.
+    fingerprint (:func:`plant_fingerprint`) last in :data:`PLANT_RESULT`. ``scores``: each agent's normalized score
+    on its plant too (:func:`~agents.evaluation.scores.score_results`: 0 = random, 100 = the best of
+    :data:`~agents.evaluation.scores.MUJOCO_REFERENCES` on that plant), and the plant's ``scores.json``.
 
     ``resume``: a plant whose :data:`PLANT_RESULT` is there with this run's fingerprint is kept (its metrics read
     back, ``say`` told so), the others run; one made by another run is a :class:`~agents.support.errors.UserError`.
@@ -126,8 +129,11 @@ def evaluate_plants(agents: Sequence, tasks: Sequence[Mapping], plants: Sequence
                 say(f"plant {plant.name}: finished before, kept ({folder / PLANT_RESULT})")
             continue
         ran = run_agents(agents, tasks, env_kwargs=kwargs, backend="mujoco", seed=seed, progress=progress)
+        references = score_results(ran, tasks, env_kwargs=kwargs, backend="mujoco", seed=seed) if scores else None
         write_report(ran, folder, title=f"{title}: plant {plant.name}",
                      note=f"{len(tasks)} tasks, MuJoCo, mujoco_options {dict(kwargs['mujoco_options'])}, seed {seed}.")
+        if references is not None:
+            write_scores(references, folder)
         # Round-tripped through JSON, as a resumed run reads it back: both give the same report.
         results[plant.name] = json.loads(json.dumps({name: res["metrics"] for name, res in ran.items()}))
         atomic_write_text(folder / PLANT_RESULT, json.dumps({"fingerprint": fingerprint,
@@ -146,10 +152,12 @@ def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequen
              (f"Deviation ratios: the agent's mean deviation over `{ORACLE}`'s on the same plant (the tracker that knows "
               f"the plant's sag) and over `{FULL_ORACLE}`'s (the reference that knows everything: sag, lag, delay; "
               "\"—\" where it did not run); handed over: the share of a tracker's episodes that ended on its fallback "
-              "(`paper_ik_learned`: the adaptive loop, for a design outside its training or when its check fired)."), "",
+              "(`paper_ik_learned`: the adaptive loop, for a design outside its training or when its check fired); "
+              "normalized score: 0 = random actions, 100 = the best classical reference on that plant (each plant's "
+              "`scores.json`)."), "",
              ("| plant | agent | success | mean deviation (mm) | mean largest (mm) | steps | mean dev. / oracle's "
-              "| mean dev. / full oracle's | handed over |"),
-             "|---|---|---|---|---|---|---|---|---|"]
+              "| mean dev. / full oracle's | handed over | normalized score |"),
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for plant, agents in results.items():
         oracle = agents.get(ORACLE, {}).get("mean_deviation_mm")
         full = agents.get(FULL_ORACLE, {}).get("mean_deviation_mm")
@@ -158,7 +166,8 @@ def plants_markdown(results: Mapping[str, Mapping[str, Mapping]], plants: Sequen
             full_ratio = f"{m['mean_deviation_mm'] / full:.2f}" if full else "—"
             lines.append(f"| {plant} | {name} | {m['success_rate']:.4f} | {m['mean_deviation_mm']:.3f} | "
                          f"{m['max_deviation_mm']:.3f} | {m['episode_length']:.1f} | {ratio} | {full_ratio} | "
-                         + (f"{m['handover_rate']:.3f} |" if "handover_rate" in m else "— |"))
+                         + (f"{m['handover_rate']:.3f} |" if "handover_rate" in m else "— |")
+                         + (f" {m['normalized_score']:.1f} |" if "normalized_score" in m else " — |"))
     lines += ["", "Plants (their mujoco_options" + (f", each over the env settings' {base}" if base else "") + "): "
               + "; ".join(f"`{name}` {opts or '(the design)'}" for name, opts in options.items()), ""]
     return "\n".join(lines)

@@ -40,6 +40,7 @@ from agents.evaluation.robustness import (
     plant_reports_in_the_way,
     write_plants_report,
 )
+from agents.evaluation.scores import score_results, write_scores
 from agents.evaluation.tasks import (
     DEFAULT_N_TASKS,
     DEFAULT_SEED,
@@ -71,7 +72,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
              frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False,
              trackable_only: bool = False, near_singular_only: bool = False, mujoco_options: Mapping | None = None,
-             plants: Sequence[Plant] | None = None, margin_bounds: bool = False, resume: bool = False) -> dict:
+             plants: Sequence[Plant] | None = None, margin_bounds: bool = False, resume: bool = False,
+             scores: bool = True) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -115,6 +117,10 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         resume: With ``plants``: finish an interrupted run into ``out``, keeping each plant it finished with the
             same agents, tasks, seed and options (:func:`~agents.evaluation.robustness.plant_fingerprint`) and running
             the others; a plant made by another command is an error. Not with ``force``.
+        scores: Each agent's normalized score (:mod:`agents.evaluation.scores`: 0 = random actions, 100 =
+            ``paper_ik_optimal`` on the analytic backend, the best of ``paper_ik`` and ``paper_ik_servo`` on a MuJoCo
+            plant, each run on the same tasks unless the evaluation ran it), a column of the table, and the scale in
+            ``scores.json`` and a section of ``eval.md``. Off: neither reference is run.
 
     Returns:
         ``{"agents": {name: {metric: value}}, "n_tasks", "backend", "seed", "report": path of eval.md}``, with
@@ -123,7 +129,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
         ``"dominated_by": {model: {"mean_deviation_mm": [labels], "max_deviation_mm": [labels]}}``; the result
         is deterministic for a given seed and task set. With ``plants``: ``{"plants": {plant: {agent: metrics}},
         "n_tasks", "backend", "seed", "report"}``. On the analytic backend with models, also ``"optimality_gap":
-        {model: {"return_gap", "mean_deviation_gap_mm", "steps_ratio"}}`` against ``paper_ik``.
+        {model: {"return_gap", "mean_deviation_gap_mm", "steps_ratio"}}`` against ``paper_ik``. With ``scores``
+        (not ``plants``), ``"scores"``: the scale (:func:`~agents.evaluation.scores.score_references`), and every
+        agent's metrics have ``"normalized_score"``.
 
     Raises:
         UserError: nothing to evaluate; :class:`~agents.support.errors.ReportExistsError`;
@@ -194,7 +202,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
                                   plots=plots, title=title, progress=progress, frontier=frontier,
                                   frontier_speeds=frontier_speeds, animations=animations, plants=plants,
                                   margin_bounds=margin_bounds, mujoco_options=mujoco_options, selection=selection,
-                                  resume=resume)
+                                  resume=resume, scores=scores)
     except KeyboardInterrupt:
         if plants is not None:
             raise Interrupted(f"the report in {out} is unfinished: the same command with --resume finishes it, "
@@ -207,13 +215,14 @@ def _evaluate_into(out: Path, agents: Sequence, models: Sequence[str], tasks: Se
                    env_kwargs: dict, backend: str | None, seed: int, plots: bool, title: str,
                    progress: bool | IO[str], frontier: bool, frontier_speeds: Sequence[float], animations: bool,
                    plants: Sequence[Plant] | None, margin_bounds: bool, mujoco_options: Mapping | None,
-                   selection: str, resume: bool = False) -> dict:
+                   selection: str, resume: bool = False, scores: bool = True) -> dict:
     """:func:`evaluate`'s work once its inputs are checked and ``out`` is chosen: every file of the report."""
     if plants is not None:
         stream = progress if hasattr(progress, "write") else sys.stderr if progress else None
         per_plant = evaluate_plants(agents, tasks, plants, env_kwargs=env_kwargs, seed=seed, out=out, title=title,
                                     progress=progress, resume=resume,
-                                    say=None if stream is None else lambda line: print(line, file=stream, flush=True))
+                                    say=None if stream is None else lambda line: print(line, file=stream, flush=True),
+                                    scores=scores)
         note = (f"{len(tasks)} tasks{selection}, MuJoCo, {len(plants)} plants, "
                 f"seed {seed}; agents: {', '.join(a.name for a in agents)}.")
         files = write_plants_report(per_plant, plants, out, title=title, note=note, plot=plots,
@@ -222,17 +231,23 @@ def _evaluate_into(out: Path, agents: Sequence, models: Sequence[str], tasks: Se
                 "report": str(files["markdown"])}
     results = run_agents(agents, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
     backend_name = backend or env_kwargs.get("backend") or "analytic"
+    references = (score_results(results, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress)
+                  if scores else None)
     note = (f"{len(tasks)} tasks{selection}, backend {backend_name}"
             f"{f', mujoco_options {dict(mujoco_options)}' if mujoco_options else ''}"
             f"{', a plant drawn per episode (plant_distribution)' if env_kwargs.get('plant_distribution') else ''}"
             f", seed {seed}; "
             f"agents: {', '.join(results)}.")
     files = write_report(results, out, title=title, note=note)
+    if references is not None:
+        write_scores(references, out)
     _margin_section(results, tasks, out, env_kwargs=env_kwargs, plots=plots, title=title, path_bounds=margin_bounds)
     if plots:
         _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
     summary = {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
                "backend": backend_name, "seed": seed, "report": str(files["markdown"])}
+    if references is not None:
+        summary["scores"] = references
     model_names = [a.name for a in agents if isinstance(a, ModelAgent)]
     if backend_name == "analytic" and model_names:  # the exact tracker is the optimum here: each model's gap to it
         metrics = dict(summary["agents"])

@@ -24,7 +24,7 @@ __all__ = ["LOWER_IS_BETTER", "REPORT_METRICS", "TrialResult", "summarize", "wri
 #: The metrics of the report: the final evaluation's (the model's row) and the trial's wall time.
 REPORT_METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "episode_length",
                   "mean_return", "min_singular_distance", "median_min_singular_distance", "episodes_inside_margin",
-                  "inside_margin_fraction", "singular_penalty", "wall_seconds")
+                  "inside_margin_fraction", "singular_penalty", "normalized_score", "wall_seconds")
 #: Metrics where less is better (the others: more).
 LOWER_IS_BETTER = frozenset({"mean_deviation_mm", "max_deviation_mm", "final_error_mm", "episode_length",
                              "episodes_inside_margin", "inside_margin_fraction", "singular_penalty", "wall_seconds"})

@@ -50,7 +50,7 @@ DISTRIBUTIONS = {"uniform": 2, "loguniform": 2, "randint": 2, "choice": None}
 #: The final evaluation's metrics a trial reports and a search can optimise (agents.evaluation's, the model's row).
 METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "episode_length", "mean_return",
            "min_singular_distance", "median_min_singular_distance", "episodes_inside_margin", "inside_margin_fraction",
-           "singular_penalty")
+           "singular_penalty", "normalized_score")
 _KEYS = ("base", "set", "variants", "grid", "seeds", "search", "num_samples", "metric", "mode")
 #: The pseudo-key of a configuration that names its variant (config keys have a dot; this has none).
 VARIANT = "variant"

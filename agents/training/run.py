@@ -315,6 +315,7 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, force: b
                           plots=cfg.eval.final_plots, device=cfg.train.device, progress=cfg.train.progress_bar,
                           title=f"Evaluation of {run.name} after {model.num_timesteps} steps")
         summary["final_eval"] = report["agents"]
+        summary["final_scores"] = report.get("scores")  # the normalized score's scale (agents.evaluation.scores)
         summary["eval_seconds"] = time.time() - t1
         if cfg.train.verbose:
             print(Path(report["report"]).read_text())
