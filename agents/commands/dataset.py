@@ -8,8 +8,9 @@
 From a checkout, ``python -m agents.commands.dataset`` is the same command. The dataset goes to Minari's
 datasets folder (``$MINARI_DATASETS_PATH``, else ``~/.minari/datasets``) or ``--data-path``, and is read back with
 ``minari.load_dataset(ID)`` (with ``MINARI_DATASETS_PATH`` set to that folder). Episode ``i`` is reset with
-``--seed`` + i; the reference scores are the tracker's mean return (``ref_max_score``) and a random policy's on
-the same tasks (``ref_min_score``). What is stored: :mod:`agents.ecosystem.datasets`. ``--env KEY=VALUE`` passes a
+``--seed`` + i; the reference scores are the reports' normalized-score scale on the same tasks: the reference
+tracker's mean return (``ref_max_score``: ``paper_ik_optimal`` on the analytic backend) and random actions'
+(``ref_min_score``). What is stored: :mod:`agents.ecosystem.datasets`. ``--env KEY=VALUE`` passes a
 keyword of ``gymnasium.make`` (VALUE parsed as YAML: ``--env backend=mujoco``, ``--env success_tolerance=1.0``,
 ``--env "reward_weights={deviation: 1.0}"``), ``--expert-option KEY=VALUE`` one of the tracker's options. A dataset
 of that ID in the folder is refused unless ``--force`` (which deletes it first); every mistake is one line, exit
@@ -90,7 +91,7 @@ def run(argv: Sequence[str] | None = None):
             data_format=args.format, progress=sys.stderr)
         meta = dataset.storage.metadata
         print(f"wrote {args.dataset_id} to {dataset.spec.data_path}: {dataset.total_episodes} episodes, "
-              f"{dataset.total_steps} steps; ref_max_score {meta['ref_max_score']:.2f} ({args.expert}), "
+              f"{dataset.total_steps} steps; ref_max_score {meta['ref_max_score']:.2f} (the reference tracker), "
               f"ref_min_score {meta['ref_min_score']:.2f} (random actions)")
         return dataset
 

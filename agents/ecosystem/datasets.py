@@ -22,9 +22,10 @@ What is stored:
   seed), so ``env.reset(seed=seed + i)`` on the dataset's env reproduces it;
 * the env spec, ID ``Sph4StraightPath-v0`` (versioned) with the keywords the env was made with, also as the
   evaluation env (``dataset.recover_environment()``);
-* ``ref_max_score``: the expert's mean return over the dataset's episodes; ``ref_min_score``: a uniformly random
-  policy's mean return over the same tasks (the same reset seeds; the action space seeded with ``seed``).
-  ``minari.get_normalized_score(dataset, returns)`` maps these to 1 and 0. Minari's own ``expert_policy`` route
+* ``ref_max_score``: the reference tracker's mean return on the dataset's episodes (``paper_ik_optimal`` on the
+  analytic backend, the better of ``paper_ik`` and ``paper_ik_servo`` on MuJoCo); ``ref_min_score``: uniformly random
+  actions' (:class:`agents.evaluation.scores.RandomAgent`) on the same reset seeds: the reports' normalized-score
+  scale (:func:`score_scale`). ``minari.get_normalized_score(dataset, returns)`` maps these to 1 and 0. Minari's own ``expert_policy`` route
   is not used: it calls a policy on observations alone, and a tracker needs the task the env was reset with;
 * ``algorithm_name`` (the tracker and its options), ``author``, ``code_permalink`` (the project's source),
   ``requirements`` (``sph4-env>=`` this version) and a description.

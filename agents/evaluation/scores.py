@@ -107,8 +107,8 @@ def score_references(tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = N
     found there is not run again (a report that ran ``paper_ik_optimal`` pays for it once).
 
     Returns:
-        ``{"random_return", "reference_return", "reference_agent", "candidates": {name: mean return},
-        "backend", "n_tasks", "seed"}``.
+        A dict: ``random_return``, ``reference_return`` (the best candidate's mean return), ``reference_agent``
+        (its name), ``candidates`` (each candidate's mean return by name), ``backend``, ``n_tasks``, ``seed``.
     """
     from agents.evaluation.episodes import run_agents
     from agents.trackers import EnvTracker
