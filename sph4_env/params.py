@@ -116,10 +116,15 @@ def goal_space() -> spaces.Box:
 
 def refuse_unknown_keywords(who: str, kwargs: dict, valid: list[str]) -> None:
     """The entry points' keyword check (``gymnasium.make`` and ``make_vec``): a ``TypeError`` naming every keyword of
-    ``kwargs`` not in ``valid`` and listing the valid ones, or nothing."""
+    ``kwargs`` not in ``valid`` and listing the valid ones, or nothing.
+
+    Each unknown keyword is named in Python's own words ("got an unexpected keyword argument 'frameskip'"): clients
+    that probe an env with a keyword and retry without it match that wording (TorchRL's ``GymEnv`` does, for
+    ``frameskip``), as they do for a Gymnasium env whose ``__init__`` lacks the keyword."""
     unknown = sorted(set(kwargs) - set(valid))
     if unknown:
-        raise TypeError(f"{who} got unknown keyword(s) {unknown}; valid keywords: {valid}")
+        named = ", ".join(f"an unexpected keyword argument {k!r}" for k in unknown)
+        raise TypeError(f"{who} got {named}; valid keywords: {valid}")
 
 
 def _positive_finite(name: str, value, unit: str) -> float:

@@ -26,7 +26,7 @@ def test_registered_under_both_ids():
 
 
 def test_unknown_keyword_lists_the_valid_ones():
-    with pytest.raises(TypeError, match=r"unknown keyword\(s\) \['speed'\]; valid keywords: \[.*'joint_speeds'"):
+    with pytest.raises(TypeError, match=r"got an unexpected keyword argument 'speed'; valid keywords: \[.*'joint_speeds'"):
         gym.make("Sph4StraightPath-v0", speed=3)
 
 

@@ -121,7 +121,7 @@ def test_bad_actions():
     np.testing.assert_array_equal(venv.joints, q)
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((3, 4)))
-    with pytest.raises(TypeError, match="unknown keyword"):
+    with pytest.raises(TypeError, match="unexpected keyword argument"):
         gym.make_vec("Sph4StraightPath-v0", num_envs=2, vectorization_mode="vector_entry_point", speed=1)
 
 
