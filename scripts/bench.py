@@ -482,9 +482,10 @@ def bench_env(ctx: Context) -> list[Figure]:
     """
     import statistics
 
-    stems = ["env", "env_task"] + [stem for stem, _ in REFERENCE_ENVS]
-    ids = dict([("env", ENV_ID), ("env_task", ENV_ID), *REFERENCE_ENVS])
-    options = {"env_task": {"action_mode": "task"}}  # the task-space action mode (its map runs in every step)
+    stems = ["env", "env_task", "env_goal"] + [stem for stem, _ in REFERENCE_ENVS]
+    ids = dict([("env", ENV_ID), ("env_task", ENV_ID), ("env_goal", ENV_ID), *REFERENCE_ENVS])
+    # the task-space action mode (its map runs in every step), goal mode (its Dict and compute_reward's reward)
+    options = {"env_task": {"action_mode": "task"}, "env_goal": {"observation_mode": "goal"}}
     loops: dict[str, _SingleEnvLoop] = {}
     for stem in stems:
         env, why = _make_env(ids[stem], **options.get(stem, {}))
@@ -513,7 +514,7 @@ def bench_env(ctx: Context) -> list[Figure]:
             figures.append(Figure(f"{stem}_step_us", None, "us/call", f"not measured: {env_id} unavailable"))
             continue
         per_1000 = 1000 * loop.ended / loop.steps
-        mode = " (action_mode='task')" if stem in options else ""
+        mode = "".join(f" ({k}={v!r})" for k, v in options.get(stem, {}).items())
         figures.append(Figure(f"{stem}_step_us", min(rounds[stem]), "us/call",
                               f"{env_id}{mode} step, resets included ({per_1000:.1f} episode ends/1000 steps), "
                               f"{counts[stem]} steps/round"))
@@ -535,6 +536,10 @@ def bench_env(ctx: Context) -> list[Figure]:
         figures.append(Figure("env_task_over_pendulum", statistics.median(per_round), "",
                               f"action_mode='task' step / Pendulum-v1 step: median of {len(per_round)} interleaved "
                               "rounds"))
+    per_round = [a / b for a, b in zip(rounds["env_goal"], rounds["env"])]
+    figures.append(Figure("env_goal_over_env", statistics.median(per_round), "",
+                          f"observation_mode='goal' step / the vector mode's step: median of {len(per_round)} "
+                          "interleaved rounds"))
     for loop in loops.values():
         loop.env.close()
     return figures

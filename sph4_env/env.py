@@ -306,7 +306,8 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
             self._reading = reading
         if self.observation_mode == "goal":
             obs = self._with_goals(obs)
-            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))  # GoalEnv only
+            # compute_reward's value (what HER relabels with), on the scalar path: the same bits, a quarter the time
+            reward = self.line.goal_reward_single(obs["achieved_goal"])
         if self.render_mode == "human":
             self.render()
         return obs, reward, bool(success), False, info

@@ -37,6 +37,7 @@ from .params import (
 from .reward import (
     REWARD_TERMS,
     goal_reward,
+    goal_reward_single,
     reward_terms_batch,
     reward_terms_single,
     segment_state_batch,
@@ -234,6 +235,12 @@ class LineTask:
         self.line0 = (self.start[:, 0].tolist(), self.direction[:, 0].tolist(), self.end[:, 0].tolist(),
                       float(self.length[0]))
         self._line_start0 = tuple(self.line0[0])  # immutable: safe to hand out in every info
+        # goal mode's fixed half of every step: the desired goal [end, start] / R (float32, as observed) and its
+        # points back in mm as compute_reward reads them from the observation
+        r = self.params.reach
+        self._desired0 = np.array([c / r for c in (*self.line0[2], *self.line0[0])], dtype=np.float32)
+        desired_mm = [c * r for c in self._desired0.tolist()]
+        self._goal_mm0, self._start_mm0 = desired_mm[GOAL.point], desired_mm[GOAL.segment_start]
         self.previous_action0 = [0.0] * N_JOINTS
         dev, dv, self.progress0, g, goal_dist = segment_state_single(tip, *self.line0)
         obs, reading = self._observe_single(q, tip, dv, g, goal_dist, singular_distance, encoders, rng)
@@ -280,13 +287,18 @@ class LineTask:
     def goals_single(self, tip: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`goals` of row 0 for the tip ``tip`` (3,) mm: ``(achieved, desired)``, (6,) float32 each."""
         r = self.params.reach
-        start, _, end, _ = self.line0
-        achieved = np.empty(GOAL.size, dtype=np.float32)
-        desired = np.empty(GOAL.size, dtype=np.float32)
-        achieved[GOAL.point] = [c / r for c in tip]
-        desired[GOAL.point] = [c / r for c in end]
-        achieved[GOAL.segment_start] = desired[GOAL.segment_start] = [c / r for c in start]
-        return achieved, desired
+        start = self.line0[0]  # GOAL's layout: [point, segment start]
+        achieved = np.array([tip[0] / r, tip[1] / r, tip[2] / r, start[0] / r, start[1] / r, start[2] / r],
+                            dtype=np.float32)
+        return achieved, self._desired0.copy()
+
+    def goal_reward_single(self, achieved_goal: np.ndarray) -> float:
+        """Row 0's goal-mode reward for its ``achieved_goal`` (6,) float32 against the episode's desired goal:
+        :func:`goal_reward_of_goals` of the two, bit for bit, in plain floats (the single env's step)."""
+        r, p = self.params.reach, self.params
+        a = achieved_goal.tolist()
+        return goal_reward_single(p.reward_weights, p.success_tolerance, [a[0] * r, a[1] * r, a[2] * r],
+                                  self._goal_mm0, self._start_mm0)
 
 
 class TaskBuffers:

@@ -21,7 +21,7 @@ import numpy as np
 
 from .arm import ArmSpec
 
-__all__ = ["REWARD_TERMS", "RewardWeights", "goal_reward", "reward_terms_batch", "reward_terms_single",
+__all__ = ["REWARD_TERMS", "RewardWeights", "goal_reward", "goal_reward_single", "reward_terms_batch", "reward_terms_single",
            "segment_state_batch", "segment_state_single", "total_reward"]
 
 #: The reward's terms, in the order of ``info["reward_terms"]`` (see :class:`RewardWeights`).
@@ -184,3 +184,22 @@ def goal_reward(w: RewardWeights, success_tolerance: float, tip: np.ndarray, goa
     deviation = np.linalg.norm(tip - (start + t[..., None] * axis), axis=-1)
     dist = np.linalg.norm(goal - tip, axis=-1)
     return -w.deviation * deviation - dist / np.sqrt(length2) + w.success * (dist <= success_tolerance)
+
+
+def goal_reward_single(w: RewardWeights, success_tolerance: float, tip: Sequence[float], goal: Sequence[float],
+                       start: Sequence[float]) -> float:
+    """:func:`goal_reward` of one tip in plain floats (the single env's goal-mode step: numpy on 3-vectors costs ~10x
+    the arithmetic); the same operations in the same order, so the two agree bit for bit (``tests/test_contract.py``).
+
+    Args:
+        w: the weights; success_tolerance: mm; tip, goal, start: 3 floats each, mm.
+    """
+    ax, ay, az = goal[0] - start[0], goal[1] - start[1], goal[2] - start[2]
+    length2 = max(ax * ax + ay * ay + az * az, 1e-12)
+    t = ((tip[0] - start[0]) * ax + (tip[1] - start[1]) * ay + (tip[2] - start[2]) * az) / length2
+    t = 0.0 if t < 0.0 else (min(t, 1.0))
+    dx, dy, dz = tip[0] - (start[0] + t * ax), tip[1] - (start[1] + t * ay), tip[2] - (start[2] + t * az)
+    gx, gy, gz = goal[0] - tip[0], goal[1] - tip[1], goal[2] - tip[2]
+    dist = math.sqrt(gx * gx + gy * gy + gz * gz)
+    return (-w.deviation * math.sqrt(dx * dx + dy * dy + dz * dz) - dist / math.sqrt(length2)
+            + w.success * (dist <= success_tolerance))

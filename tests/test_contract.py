@@ -157,3 +157,31 @@ def test_one_parameter_object_feeds_every_consumer():
         EnvParams.from_kwargs(speed=1.0)
     with pytest.raises(ValueError, match="success_tolerance = -1.0 mm must be finite and > 0"):
         env.params.replace(success_tolerance=-1.0)
+
+
+def test_the_scalar_goal_reward_is_the_batched_one_bit_for_bit():
+    from sph4_env.reward import RewardWeights, goal_reward, goal_reward_single
+
+    rng = np.random.default_rng(3)
+    w = RewardWeights(deviation=0.7, success=20.0)
+    start, goal = rng.uniform(-300, 300, (N, 3)), rng.uniform(-300, 300, (N, 3))
+    # tips before the start, past the goal, beside the line, inside the success ball
+    t = rng.uniform(-0.3, 1.3, N)[:, None]
+    tip = start + t * (goal - start) + rng.normal(0.0, 5.0, (N, 3)) * (rng.random((N, 1)) < 0.8)
+    tip[:40] = goal[:40] + rng.normal(0.0, 0.5, (40, 3))
+    batched = goal_reward(w, 2.0, tip, goal, start)
+    scalar = [goal_reward_single(w, 2.0, *(v.tolist() for v in (tip[i], goal[i], start[i]))) for i in range(N)]
+    np.testing.assert_array_equal(np.array(scalar), batched)
+    assert (batched > 10).sum() >= 30  # the success branch is exercised
+
+
+def test_the_goal_envs_step_reward_is_compute_rewards_bit_for_bit():
+    env = gym.make("Sph4StraightPath-v0", observation_mode="goal")
+    obs, _ = env.reset(seed=4)
+    env.action_space.seed(4)
+    for k in range(400):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample() if k % 3 else
+                                                            np.zeros(4, np.float32))
+        assert reward == float(env.unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        if terminated or truncated:
+            obs, _ = env.reset()

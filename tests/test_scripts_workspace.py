@@ -56,7 +56,7 @@ def test_bench_env_and_vector_json():
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=True)
     result = json.loads(proc.stdout)
     for key in ("env_step_us", "pendulum_step_us", "env_reset_us", "env_over_pendulum", "env_task_step_us",
-                "env_task_over_pendulum", "vector_peak_memory_mb_128"):
+                "env_task_over_pendulum", "env_goal_step_us", "env_goal_over_env", "vector_peak_memory_mb_128"):
         assert result[key] > 0, key
     for key in ("reacher_step_us", "env_over_reacher"):  # null where Reacher-v5 cannot be made (no mujoco/imageio)
         assert result[key] is None or result[key] > 0, key
