@@ -99,6 +99,46 @@ for script in "${console_scripts[@]}"; do
 done
 echo "   --help of the ${#console_scripts[@]} console scripts: ok"
 
+# The declared MuJoCo floor (pyproject's "mujoco>=X"), installed over the core venv's MuJoCo: the single env and
+# SyncVectorEnv work on it, and the native vector env's MuJoCo batch (MuJoCo >= 4) is refused in one line naming it.
+floor="$("$python" - "$repo/pyproject.toml" <<'EOF'
+import re, sys, tomllib
+with open(sys.argv[1], "rb") as f:
+    deps = tomllib.load(f)["project"]["dependencies"]
+(spec,) = [d for d in deps if re.match(r"mujoco\b", d)]
+print(re.fullmatch(r"mujoco>=([0-9.]+)", spec.split(";")[0].strip()).group(1))
+EOF
+)"
+echo "== the MuJoCo floor: mujoco==$floor"
+pip_install "$work/core" "mujoco==$floor"
+(cd "$outside" && MUJOCO_GL=egl "$work/core/bin/python" - "$floor" <<'EOF'
+import sys
+import gymnasium as gym
+import mujoco
+import numpy as np
+import sph4_env  # noqa: F401
+from gymnasium.utils.env_checker import check_env
+assert mujoco.__version__.startswith(sys.argv[1]), mujoco.__version__
+env = gym.make("Sph4StraightPath-v0", backend="mujoco")
+check_env(env.unwrapped, skip_render_check=True)
+obs, _ = env.reset(seed=0)
+for _ in range(100):
+    obs, *_ = env.step(env.action_space.sample())
+assert np.isfinite(obs).all()
+sync = gym.make_vec("Sph4StraightPath-v0", num_envs=2, vectorization_mode="sync", backend="mujoco")
+sync.reset(seed=0)
+sync.step(sync.action_space.sample())
+try:
+    gym.make_vec("Sph4StraightPath-v0", num_envs=2, backend="mujoco")
+except ImportError as err:
+    assert "needs MuJoCo >= 4.0" in str(err) and "vectorization_mode='sync'" in str(err), err
+else:
+    raise AssertionError("the native MuJoCo vector env ran without mujoco.batch")
+print(f"   MuJoCo {mujoco.__version__}: the single env (check_env, 100 steps) and SyncVectorEnv work; the native "
+      "vector env's batch is refused in one line")
+EOF
+)
+
 echo "== train extra"
 "$python" -m venv "$work/train"
 pip_install "$work/train" "$wheel[train]"

@@ -13,7 +13,11 @@ from ..assignment import checked_assignment
 from .backend import MujocoBackend
 from .params import FROM_SI, TO_SI
 
-__all__ = ["MujocoBatch"]
+#: The first MuJoCo with ``mujoco.batch`` (the native vector env's MuJoCo backend needs it; the single env and
+#: ``SyncVectorEnv`` need only the package's floor, ``mujoco>=3.10``: 3.4-3.9 have another ``mj_fullM``).
+BATCH_MUJOCO = "4.0"
+
+__all__ = ["BATCH_MUJOCO", "MujocoBatch"]
 
 
 class MujocoBatch:
@@ -37,7 +41,13 @@ class MujocoBatch:
     name = "mujoco"
 
     def __init__(self, backend: MujocoBackend, num_envs: int, nthread: int = 0):
-        import mujoco.batch as mjbatch  # MuJoCo >= 4
+        try:
+            import mujoco.batch as mjbatch  # MuJoCo >= 4
+        except ImportError:
+            raise ImportError(f"the native vector env's MuJoCo backend steps its simulations with mujoco.batch, which "
+                              f"needs MuJoCo >= {BATCH_MUJOCO} (this is MuJoCo {mujoco.__version__}): pip install "
+                              f"'mujoco>={BATCH_MUJOCO}', or make the vector env with vectorization_mode='sync' "
+                              "(the single env needs MuJoCo >= 3.10)", name="mujoco.batch") from None
 
         self.model = backend.model
         self.num_envs = int(num_envs)
