@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+# The installed package where there is one (an editable install is this checkout; a wheel has agents.configs and
+# agents.models, which a checkout's agents/ maps from configs/ and models/ only through its editable install);
+# the checkout itself only where nothing is installed.
+if importlib.util.find_spec("sph4_env") is None:
+    sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")  # autodoc imports the MuJoCo backend
 
 import sph4_env

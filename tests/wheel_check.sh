@@ -7,9 +7,10 @@
 # 1. python -m build: the wheel holds the code, the recipes (agents/configs) and the shipped models (agents/models);
 #    the sdist holds what building needs, and no tests (they need the checkout: docs/, scripts/).
 # 2. The core install (no extras): the env on both backends, one episode each, the shipped data, no sympy (the
-#    analysis extra's), and every console script's --help.
+#    analysis extra's), and every console script's --help; then the declared MuJoCo floor installed over it.
 # 3. The train extra: load_config() and a recipe by name, a 2,048-step PPO run and its evaluation with the console
 #    scripts, and a shipped model evaluated by name.
+#    The documentation built against the installed wheel (the docs extra), warnings as errors.
 # 4. A wheel built from the sdist has the same files as the wheel.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -161,6 +162,10 @@ logged eval "$work/train/bin/sph4-evaluate" --model run/model.zip --n-tasks 2 --
 need_file ev/eval.md "sph4-evaluate --model run/model.zip: ev/eval.md"
 logged eval2 "$work/train/bin/sph4-evaluate" --model ppo_analytic --n-tasks 2 --agents --no-plots
 need_file eval/ppo_analytic/eval.md "sph4-evaluate --model ppo_analytic: eval/ppo_analytic/eval.md"
+# The documentation built against the installed wheel (not the checkout's code): the docs extra over the train venv.
+pip_install "$work/train" "$wheel[docs]"
+logged docs "$work/train/bin/python" -m sphinx -W --keep-going -q -b html "$repo/docs" "$work/docs-html"
+need_file "$work/docs-html/api.html" "the documentation builds against the installed wheel, warnings as errors"
 cd "$work"
 
 echo "== a wheel from the sdist"
