@@ -98,7 +98,7 @@ class Sph4StraightPathEnv(EnvParamsView, gym.Env):
     (:mod:`sph4_env.reward`). Every term is reported in ``info["reward_terms"]`` (signed, summing to the
     reward); also ``info["deviation_mm"]``, ``info["singular_distance"]``, ``info["is_success"]``,
     ``info["ee_position_mm"]`` (the tip, after ``reset`` too), ``info["progress"]`` and ``info["line_start"]``
-    (the segment's start, mm). The task itself is ``env.unwrapped.task`` (:class:`~sph4_env.tasks.Task`).
+    (the segment's start, (3,) mm). The task itself is ``env.unwrapped.task`` (:class:`~sph4_env.tasks.Task`).
 
     What the terms are worth per episode with the training recipe's weights (``configs/ppo.yaml``: deviation 1.0,
     success 100, the rest the defaults; the env's own defaults are deviation 0.1 and success 20), means over the 386

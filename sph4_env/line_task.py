@@ -234,7 +234,7 @@ class LineTask:
         ``(observation, reading, info)`` as :meth:`step_single` returns them, every reward term 0."""
         self.line0 = (self.start[:, 0].tolist(), self.direction[:, 0].tolist(), self.end[:, 0].tolist(),
                       float(self.length[0]))
-        self._line_start0 = tuple(self.line0[0])  # immutable: safe to hand out in every info
+        self._line_start0 = self.line0[0]  # info["line_start"]: a new (3,) float64 array each call (below)
         # goal mode's fixed half of every step: the desired goal [end, start] / R (float32, as observed) and its
         # points back in mm as compute_reward reads them from the observation
         r = self.params.reach
@@ -246,7 +246,8 @@ class LineTask:
         obs, reading = self._observe_single(q, tip, dv, g, goal_dist, singular_distance, encoders, rng)
         info = step_info(dict.fromkeys(REWARD_TERMS, 0.0), dev, singular_distance, False, np.array(tip),
                          self.progress0)
-        info["line_start"] = self._line_start0
+        # (3,) float64 as the vector env's rows are: SyncVectorEnv stacks it into the native env's (N, 3) array
+        info["line_start"] = np.array(self._line_start0)
         return obs, reading, info
 
     def step_single(self, q: list[float], action: list[float], tip, singular_distance: float,
@@ -267,7 +268,8 @@ class LineTask:
         else:
             obs, reading = self._observe_single(q, tip, dv, g, goal_dist, singular_distance, encoders, rng)
         info = step_info(terms, dev, singular_distance, success, np.array(tip), progress)
-        info["line_start"] = self._line_start0
+        # (3,) float64 as the vector env's rows are: SyncVectorEnv stacks it into the native env's (N, 3) array
+        info["line_start"] = np.array(self._line_start0)
         return obs, reading, total_reward(terms), success, info
 
     def _observe_single(self, q, tip, dv, g, goal_dist: float, singular_distance: float, encoders, rng):

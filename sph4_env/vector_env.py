@@ -81,8 +81,8 @@ class Sph4StraightPathVectorEnv(EnvParamsView, VectorEnv):
 
     Infos (``reset`` and ``step``) are ``SyncVectorEnv``'s: the single env's keys, each an array over the sub-envs
     ((N,) or (N, 3) mm for ``ee_position_mm``) with its ``_key`` mask, ``reward_terms`` a dict of such arrays with
-    its own masks. The one difference: ``line_start`` is an (N, 3) float array (mm), where ``SyncVectorEnv`` gives an
-    object array of the single envs' tuples. In ``SAME_STEP`` a finished sub-env's row of the observation and of
+    its own masks; ``line_start`` (N, 3) mm. The same keys, dtypes and shapes (``tests/test_vector_parity.py``
+    compares them). In ``SAME_STEP`` a finished sub-env's row of the observation and of
     the info is its new episode's (its reset), and ``info["final_obs"]`` (an object array: the last observation of
     each finished sub-env, ``None`` elsewhere), ``info["final_info"]`` (its last step's info, zeros elsewhere) and
     their masks ``_final_obs`` / ``_final_info`` hold the finished episode's end.

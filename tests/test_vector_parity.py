@@ -42,8 +42,7 @@ def assert_obs_equal(got, want, where: str) -> None:
 
 
 def assert_info_equal(got: dict, want: dict, where: str = "info") -> None:
-    """``got`` (native) has SyncVectorEnv's keys, masks and values; ``line_start`` is an (N, 3) array where
-    SyncVectorEnv keeps an object array of the single envs' tuples (None where masked out)."""
+    """``got`` (native) has SyncVectorEnv's keys, masks, values and types: every array's dtype and shape."""
     assert set(got) == set(want), (where, sorted(set(got) ^ set(want)))
     for key, value in want.items():
         at = f"{where}[{key!r}]"
@@ -58,11 +57,6 @@ def assert_info_equal(got: dict, want: dict, where: str = "info") -> None:
                     assert got[key][k] is None, at
                 else:
                     assert_obs_equal(got[key][k], row, f"{at}[{k}]")
-        elif key == "line_start":
-            mask = want[f"_{key}"]
-            assert got[key].shape == (len(value), 3) and got[key].dtype == np.float64, at
-            np.testing.assert_allclose(got[key][mask], np.array([value[k] for k in np.flatnonzero(mask)]).reshape(-1, 3),
-                                       rtol=RTOL, atol=ATOL, err_msg=at)
         else:
             assert got[key].shape == value.shape and got[key].dtype == value.dtype, (at, got[key].dtype, value.dtype)
             np.testing.assert_allclose(got[key], value, rtol=RTOL, atol=ATOL, err_msg=at)
