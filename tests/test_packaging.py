@@ -120,3 +120,52 @@ def test_the_env_runs_without_sympy_and_the_analysis_says_which_extra_it_needs()
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == ("sph4_env.analysis needs sympy, which the package's analysis extra installs: "
                                    "pip install 'sph4-env[analysis]'")
+
+
+def _site_with_a_second_agents(tmp_path: Path, init: str | None, extra_file: str | None) -> Path:
+    """A folder to put first on the path, holding a copy of this ``agents`` package as two distributions that
+    both install ``agents/`` would leave it (``init``: the other's ``__init__.py`` over this one's; ``extra_file``: one
+    of its modules beside this package's), and the other distribution's metadata (``openai-agents``, top level
+    ``agents``)."""
+    import shutil
+
+    site = tmp_path / "site"
+    shutil.copytree(ROOT / "agents", site / "agents", ignore=shutil.ignore_patterns("__pycache__"))
+    if init is not None:
+        (site / "agents" / "__init__.py").write_text(init)
+    if extra_file is not None:
+        (site / "agents" / extra_file).write_text("class Agent:\n    pass\n")
+    info = site / "openai_agents-1.0.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: openai-agents\nVersion: 1.0.0\n")
+    (info / "top_level.txt").write_text("agents\n")
+    return site
+
+
+def _python(site: Path, code: str) -> subprocess.CompletedProcess:
+    import os
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=site.parent,
+                          timeout=120, check=False)
+
+
+def test_a_wing_refuses_to_load_under_another_distributions_agents_and_names_it(tmp_path):
+    site = _site_with_a_second_agents(tmp_path, init="from .agent import Agent\n", extra_file="agent.py")
+    proc = _python(site, "import agents\nassert agents.Agent\nimport agents.trackers")
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("ImportError: the import package 'agents' here (") and str(site / "agents") in last, last
+    assert "comes from the distribution(s) openai-agents" in last and "virtual environment of its own" in last, last
+
+
+def test_this_agents_warns_at_import_when_it_replaced_another_distributions(tmp_path):
+    site = _site_with_a_second_agents(tmp_path, init=None, extra_file="agent.py")
+    proc = _python(site, "import warnings\nwarnings.simplefilter('error')\nimport agents")
+    assert proc.returncode == 1
+    assert "UserWarning: the folder of the import package 'agents'" in proc.stderr, proc.stderr[-800:]
+    assert "1 entries that are not sph4-env's (agent.py), of openai-agents" in proc.stderr, proc.stderr[-800:]
+    # alone in its folder: silent, and the wings load
+    alone = _site_with_a_second_agents(tmp_path / "alone", init=None, extra_file=None)
+    proc = _python(alone, "import warnings\nwarnings.simplefilter('error')\nimport agents.trackers, agents.support")
+    assert proc.returncode == 0, proc.stderr[-800:]

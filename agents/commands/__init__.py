@@ -21,3 +21,7 @@ From a checkout, ``python scripts/<module>.py`` and ``python -m agents.commands.
 
 Nothing is imported here: each command loads only what it needs.
 """
+
+from agents.support.identity import require_own_package
+
+require_own_package()  # refuse to load under another distribution's 'agents' (agents.support.identity)

@@ -10,3 +10,7 @@ A wing of its own because nothing of the project's training or evaluation import
 one outside tool and imports that tool only where it is used, so the rest of the package never needs those extras.
 Nothing is imported here.
 """
+
+from agents.support.identity import require_own_package
+
+require_own_package()  # refuse to load under another distribution's 'agents' (agents.support.identity)

@@ -20,6 +20,10 @@ yaml) and ``--help`` works there.
 
 from __future__ import annotations
 
+from agents.support.identity import require_own_package
+
+require_own_package()  # refuse to load under another distribution's 'agents' (agents.support.identity)
+
 from agents.support.lazy import lazy_names
 
 #: Where each name of :data:`__all__` is defined: loaded on first use (PEP 562), so that importing one light

@@ -14,3 +14,7 @@ beside the native env's adapter; :meth:`~agents.policy.input.PolicyInput.wrap` s
 
 Nothing is imported here: the features need only numpy and Gymnasium, the residual and the input stable-baselines3.
 """
+
+from agents.support.identity import require_own_package
+
+require_own_package()  # refuse to load under another distribution's 'agents' (agents.support.identity)

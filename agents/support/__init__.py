@@ -14,3 +14,7 @@ either: the trackers, the training, the evaluation, the sweeps and the ecosystem
 and show progress, and read the shipped files. They import nothing of the project but ``sph4_env`` (the commands'
 argument parser, the file errors), so any module may import them; nothing is imported here.
 """
+
+from .identity import require_own_package
+
+require_own_package()  # refuse to load under another distribution's 'agents' (agents.support.identity)

@@ -13,6 +13,10 @@ each run, held-out tasks, time to final quality: ``scripts/compare_algorithms.py
 ``scripts/sweep.py`` is the command line over it. Ray is imported only when a sweep runs (the ``sweep`` extra).
 """
 
+from agents.support.identity import require_own_package
+
+require_own_package()  # refuse to load under another distribution's 'agents' (agents.support.identity)
+
 from agents.sweeps.report import TrialResult, summarize, write_report
 from agents.sweeps.runner import SweepInterrupted, SweepTrialsFailed, init_ray, run_sweep
 from agents.sweeps.spec import SweepError, SweepSpec, configuration_label, load_sweep, parse_sweep

@@ -46,6 +46,10 @@ sub-envs, or one env); :func:`make_tracker` builds any of them by name for an en
 
 from __future__ import annotations
 
+from agents.support.identity import require_own_package
+
+require_own_package()  # refuse to load under another distribution's 'agents' (agents.support.identity)
+
 from .adapter import EnvTracker
 from .adaptive import AdaptiveTracker
 from .base import STEERS_BY, Tracker
