@@ -245,9 +245,10 @@ def test_compare_sweeps_evaluates_each_trial_along_the_run_and_on_held_out_tasks
     for config in comparison["configs"]:
         runs = sorted((t for t in comparison["trials"] if t["label"] == config["label"]), key=lambda t: t["seed"])
         assert config["seeds"] == [t["seed"] for t in runs] == [0, 1]
-        m = config["metrics"]["held_out/mean_deviation_mm"]
-        assert m["values"] == [t["held_out"]["mean_deviation_mm"] for t in runs]
-        assert m["iqm"] == pytest.approx(iqm(m["values"])) and m["ci_low"] <= m["iqm"] <= m["ci_high"]
+        for name in ("mean_deviation_mm", "normalized_score"):
+            m = config["metrics"][f"held_out/{name}"]
+            assert m["values"] == [t["held_out"][name] for t in runs]
+            assert m["iqm"] == pytest.approx(iqm(m["values"])) and m["ci_low"] <= m["iqm"] <= m["ci_high"]
         assert config["metrics"]["wall_s_to_quality"]["values"] == [t["wall_s_to_quality"] for t in runs]
     first, second = (c["metrics"]["suite/success_rate"]["values"] for c in comparison["configs"])
     poi = comparison["configs"][1]["metrics"]["suite/success_rate"]["improvement_over_first"]

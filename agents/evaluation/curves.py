@@ -173,7 +173,7 @@ def suite_over_time(run: Path, *, n_tasks: int = 50, seed: int = 2024) -> list[d
 
     rows = []
     for steps, wall, model in run_points(run):
-        metrics = evaluate([model], [], n_tasks=n_tasks, seed=seed, plots=False, force=True,
+        metrics = evaluate([model], [], n_tasks=n_tasks, seed=seed, plots=False, force=True, scores=False,
                            out=Path(run) / "time_to_quality" / f"{steps:012d}")["agents"]["model"]
         rows.append({"steps": steps, "wall_s": wall, **{k: metrics[k] for k in SUITE_METRICS}})
     return rows

@@ -54,6 +54,9 @@ from sph4_env.files import atomic_write_text
 __all__ = ["COMPARISON_FILES", "TIME_METRICS", "compare_sweeps", "first_reaching", "time_to_quality", "write_comparison"]
 
 #: Metrics of a trial beside the suite's and the held-out tasks' (``suite/<metric>``, ``held_out/<metric>``).
+#: The held-out evaluation's metrics beside the suite's: the return and its normalized score
+#: (:mod:`agents.evaluation.scores`: 0 = random actions, 100 = the reference tracker on the same tasks).
+HELD_OUT_EXTRA = ("mean_return", "normalized_score")
 TIME_METRICS = ("steps_to_quality", "wall_s_to_quality", "env_steps", "train_wall_s")
 _LOWER = LOWER_IS_BETTER | set(TIME_METRICS)
 _NAMES = {"success_rate": "success", "mean_deviation_mm": "mean deviation mm", "max_deviation_mm": "largest deviation mm",
@@ -210,15 +213,16 @@ def compare_sweeps(sweeps: Sequence[str | os.PathLike], *, suite_tasks: int = 50
         imitation = int((summary.get("imitation") or {}).get("imitation/env_steps", 0) or 0)
         points = []
         for steps, wall, model in run_points(state.folder):
+            # the curve's points need the suite metrics only: no normalized score (its two reference runs)
             metrics = _evaluate_cached(model, state.folder / "comparison" / f"{suite_tag}-{steps:012d}",
-                                       n_tasks=suite_tasks, seed=suite_seed)["metrics"]
+                                       n_tasks=suite_tasks, seed=suite_seed, scores=False)["metrics"]
             points.append({"steps": steps + imitation, "algorithm_steps": steps, "wall_s": wall,
                            **{m: float(metrics[m]) for m in SUITE_METRICS}})
         final_model = state.folder / "model.zip"
         held_out = _evaluate_cached(final_model, state.folder / "comparison" / f"{held_tag}-{points[-1]['algorithm_steps']:012d}",
                                     n_tasks=held_out_tasks, seed=held_out_seed, trackable_only=True)
         entry = {"label": label, "seed": state.result.seed, "folder": str(state.folder), "points": points,
-                 "held_out": {m: float(held_out["metrics"][m]) for m in SUITE_METRICS},
+                 "held_out": {m: float(held_out["metrics"][m]) for m in (*SUITE_METRICS, *HELD_OUT_EXTRA)},
                  "held_out_n_tasks": held_out["n_tasks"],
                  "env_steps": points[-1]["steps"], "train_wall_s": points[-1]["wall_s"],
                  **time_to_quality(points, slack),
@@ -255,7 +259,9 @@ def _summarize(trials: Sequence[Mapping], *, reps: int, seed: int) -> list[dict]
         for t in members:
             for m in SUITE_METRICS:
                 values.setdefault(f"suite/{m}", []).append(t["points"][-1][m])
-                values.setdefault(f"held_out/{m}", []).append(t["held_out"][m])
+            for m in (*SUITE_METRICS, *HELD_OUT_EXTRA):
+                if m in t["held_out"]:  # a comparison.json of before the scores lacks them
+                    values.setdefault(f"held_out/{m}", []).append(t["held_out"][m])
             for m in TIME_METRICS:
                 values.setdefault(m, []).append(float(t[m]))
         metrics = {}
