@@ -92,6 +92,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--margin-bounds", action="store_true",
                    help="also compute each task's path bound on the singular margin (a plan per task, ~0.3 s each; "
                         "margin_bounds.csv, eval.md)")
+    p.add_argument("--return-bounds", type=int, default=None, metavar="N",
+                   help="also plan the first N tasks for paper_ik_optimal and on a finer grid within its step budget "
+                        "(analytic; a few seconds per task): return_bounds.csv, eval.md")
     p.add_argument("--near-singular-only", action="store_true",
                    help="keep only the tasks whose line brings paper_ik inside the singular margin (the "
                         "near-singular split: --n-tasks 400 --seed 99 --trackable-only --near-singular-only)")
@@ -122,6 +125,8 @@ def run(argv: Sequence[str] | None = None) -> dict:
         args = parser.parse_args(argv)
         if args.n_tasks < 0:
             parser.error(f"--n-tasks {args.n_tasks} must be >= 0")
+        if args.return_bounds is not None and args.return_bounds < 1:
+            parser.error(f"--return-bounds {args.return_bounds} must be >= 1 (the number of tasks)")
         from agents.evaluation import evaluate, load_tasks  # the train extra's stack, loaded here, under the guard
         from agents.evaluation.plants import load_plants
 
@@ -132,7 +137,8 @@ def run(argv: Sequence[str] | None = None) -> dict:
                           animations=args.animations, trackable_only=args.trackable_only,
                           near_singular_only=args.near_singular_only, margin_bounds=args.margin_bounds,
                           mujoco_options=args.mujoco_options,
-                          plants=load_plants(args.plants) if args.plants else None, resume=args.resume)
+                          plants=load_plants(args.plants) if args.plants else None, resume=args.resume,
+                          return_bounds=args.return_bounds)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")

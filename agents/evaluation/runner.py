@@ -71,7 +71,8 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
              title: str = "Evaluation", progress: bool | IO[str] = False, frontier: bool = False,
              frontier_speeds: Sequence[float] = FRONTIER_SPEEDS, animations: bool = False,
              trackable_only: bool = False, near_singular_only: bool = False, mujoco_options: Mapping | None = None,
-             plants: Sequence[Plant] | None = None, margin_bounds: bool = False, resume: bool = False) -> dict:
+             plants: Sequence[Plant] | None = None, margin_bounds: bool = False, resume: bool = False,
+             return_bounds: int | None = None) -> dict:
     """Evaluate models and baselines, write the report; returns the ``--json`` object of ``scripts/evaluate.py``.
 
     Args:
@@ -112,6 +113,9 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
             to ``plants/<name>/``, and ``robustness.png`` draws the deviations against the plants.
         margin_bounds: Also compute each task's path bound on the singular margin
             (:func:`~agents.evaluation.margin.task_margin_bounds`; the pointwise bound is always there).
+        return_bounds: Also plan the first ``return_bounds`` tasks for ``paper_ik_optimal`` and on a finer grid
+            (:func:`~agents.evaluation.return_bounds.task_return_bounds`; analytic backend; a few seconds per task):
+            ``return_bounds.csv`` and a section of ``eval.md``.
         resume: With ``plants``: finish an interrupted run into ``out``, keeping each plant it finished with the
             same agents, tasks, seed and options (:func:`~agents.evaluation.robustness.plant_fingerprint`) and running
             the others; a plant made by another command is an error. Not with ``force``.
@@ -194,7 +198,7 @@ def evaluate(models: Sequence[str | os.PathLike] = (), baselines: Sequence[str] 
                                   plots=plots, title=title, progress=progress, frontier=frontier,
                                   frontier_speeds=frontier_speeds, animations=animations, plants=plants,
                                   margin_bounds=margin_bounds, mujoco_options=mujoco_options, selection=selection,
-                                  resume=resume)
+                                  resume=resume, return_bounds=return_bounds)
     except KeyboardInterrupt:
         if plants is not None:
             raise Interrupted(f"the report in {out} is unfinished: the same command with --resume finishes it, "
@@ -207,7 +211,7 @@ def _evaluate_into(out: Path, agents: Sequence, models: Sequence[str], tasks: Se
                    env_kwargs: dict, backend: str | None, seed: int, plots: bool, title: str,
                    progress: bool | IO[str], frontier: bool, frontier_speeds: Sequence[float], animations: bool,
                    plants: Sequence[Plant] | None, margin_bounds: bool, mujoco_options: Mapping | None,
-                   selection: str, resume: bool = False) -> dict:
+                   selection: str, resume: bool = False, return_bounds: int | None = None) -> dict:
     """:func:`evaluate`'s work once its inputs are checked and ``out`` is chosen: every file of the report."""
     if plants is not None:
         stream = progress if hasattr(progress, "write") else sys.stderr if progress else None
@@ -229,6 +233,10 @@ def _evaluate_into(out: Path, agents: Sequence, models: Sequence[str], tasks: Se
             f"agents: {', '.join(results)}.")
     files = write_report(results, out, title=title, note=note)
     _margin_section(results, tasks, out, env_kwargs=env_kwargs, plots=plots, title=title, path_bounds=margin_bounds)
+    if return_bounds:
+        if backend_name != "analytic":
+            raise UserError("--return-bounds plans on the analytic model: evaluate on the analytic backend")
+        _return_section(results, tasks[:return_bounds], out, env_kwargs=env_kwargs, progress=progress)
     if plots:
         _paper_case_plots(agents, results, tasks, out, env_kwargs=env_kwargs, backend=backend, seed=seed)
     summary = {"agents": {name: res["metrics"] for name, res in results.items()}, "n_tasks": len(tasks),
@@ -264,6 +272,19 @@ def _margin_section(results: Mapping[str, dict], tasks: Sequence[Mapping], out: 
     if plots:
         plot_deviation_vs_margin(metrics, out / "deviation_margin.png", margin=margin,
                                  title=f"{title}: deviation against singular margin, {len(tasks)} tasks")
+
+
+def _return_section(results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *, env_kwargs: Mapping,
+                    progress: bool | IO[str]) -> None:
+    """The return-bound section of eval.md and return_bounds.csv, for ``tasks`` (the suite's first ones)."""
+    from agents.evaluation.return_bounds import return_bounds_markdown, task_return_bounds, write_return_bounds
+
+    stream = progress if hasattr(progress, "write") else sys.stderr if progress else None
+    rows = task_return_bounds(tasks, env_kwargs, progress=stream)
+    returns = {name: [e.episode_return for e in res["episodes"][:len(tasks)]] for name, res in results.items()}
+    write_return_bounds(rows, out / "return_bounds.csv", returns)
+    report = out / "eval.md"
+    atomic_write_text(report, report.read_text() + return_bounds_markdown(rows, returns))
 
 
 def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Mapping], out: Path, *,

@@ -1,81 +1,108 @@
-"""``paper_ik_optimal``: the paper's exact closed loop with its redundant joint planned for the env's own return.
+"""``paper_ik_optimal``: the exact motion with the best env return within ``paper_ik_safe``'s step budget, played back.
 
-``paper_ik_safe`` (:mod:`agents.trackers.safe`) plans q2 (and the branch) to keep the catalogue's distance
-largest, a bottleneck. This tracker plans over the same layered graph (the segment's points × a q2 grid × both
-branches, the speed box, edges checked inside) for the objective the env scores: the sum over the control steps
-of the path of the per-step reward of :func:`sph4_env.reward.reward_terms_single`, under the reward weights of
-the env it is built for,
+**The objective is the env's return, step by step.** On the analytic backend a joint action ``a`` moves the joints
+by exactly ``a · step`` (:class:`sph4_env.backends.analytic.AnalyticBackend`), and the env scores the joints and the
+tip *after* each step (:func:`sph4_env.reward.reward_terms_single`):
 
-    − w_sing · max(0, 1 − d / singular_margin)² − w_lim · Σ_j max(0, 1 − m_j / limit_margin)² − w_act · mean(a²)
-    + w_prog · Δprogress  (+ w_succ on arrival)
+    r = − w_dev · deviation − w_sing · max(0, 1 − d / singular_margin)² − w_lim · Σ_j max(0, 1 − m_j / limit_margin)²
+        − w_act · mean(a²) + w_prog · Δprogress + w_succ · [in the success ball]
 
-The deviation term is zero on the exact motion, and the progress (200 over the segment) and success terms are the
-same for every path that arrives, so undiscounted they do not choose between paths (they are added to the plan's
-:attr:`OptimalPlan.return_` so that it reads as an episode's return). With a discount γ (``gamma``, e.g.
-``ppo.gamma`` of ``configs/ppo.yaml``) they are discounted by when they come, and do choose.
+and ends the episode on arrival in the ball. So a motion is a sequence of joint states, one per control step, and
+its return is a sum over the steps of a function of two consecutive states. The plan is that sequence.
 
-**Time** is part of the state. An edge of the graph takes ``k`` time units of ``1 / resolution`` control steps, at
-least ``ceil(resolution · max_j |Δq_j| / step_j)`` (the speed box), and spreads its joint motion evenly over its
-``τ = k / resolution`` steps: the action is ``a_j = Δq_j / (τ · step_j)`` (q1 the short way) on each, an action cost
-of ``w_act · Σ_j (Δq_j / step_j)² / (4 τ)`` for the edge. The proximity penalties of an edge are ``τ`` times their
-mean over ``samples`` evenly spaced fractions ``j / samples`` (j = 1 … samples, the end node included; the start
-node is not counted, the env scores the joints after a step) of the motion the closed loop makes along it: the
-tip linear on the line between the two points, q2 linear between the two nodes, q3 and q4 in closed form on their
-branch (:meth:`SafeProfilePlanner._solve`, clipped into the ranges; between branches, where a crossing allows it,
-the mean of the two nodes'). That is the env's sum over the joints after each step only where an edge takes as
-many whole steps as it has samples; otherwise it is a Riemann sum of the penalty's time integral (of which the env's
-per-step sum is another, with step 1) (the planner's defaults cut the segment finer than a step's travel, so an edge's τ
-is mostly a fraction of a step, and samples are the fixed fractions above, not the steps' own positions).
+**The grid** (:meth:`OptimalProfilePlanner.grid`). The segment is cut into ``points`` equal intervals; at each point a
+grid of ``q2_grid`` slide positions over q2's range, on both branches, gives a node: its joints in closed form
+(eq. 23–26, :meth:`~agents.trackers.safe.SafeProfilePlanner._solve`), kept where q2–q4 are inside their ranges. Its
+tip is on the line (deviation 0 to round-off). A point inside the success ball is terminal (the episode ends there);
+points within ``1e-7`` mm of the ball's surface are not used, so that round-off cannot change an arrival.
 
-The plan maximises the path's return subject to its time ≤ ``budget`` × the fewest units any path needs (1.10, as
-``paper_ik_safe``'s): a resource-constrained longest path, solved exactly on the grid by dynamic programming over
-(point, node, time used). An edge never takes more than its fewest units plus the budget's slack (no path could),
-so one layer costs ``(slack + 1)`` gathers of (time × V × V). Without a time term the undiscounted optimum would
-crawl — the action cost falls as 1 / τ and the progress does not care when it comes — so the budget is what keeps
-the plan at about the loop's pace; inside it, slower edges pay for their smaller actions with τ times the
-penalties where the arm is inside a margin.
+**A step** (:meth:`OptimalProfilePlanner.edges`) goes from a node at point i to a node at point j ≥ i (j = i: the
+slide moves, the tip stays; steps back along the line are not considered), on either branch, where every joint moves
+at most its step (q1 the short way: off the z-axis that rules out changing branch, across the axis it allows it);
+q2 moves at most ``floor(step_2 / Δq2)`` grid positions, and j − i is at most the tip's travel bound
+``Δ2 + Δ4 + (q4_max + d4 + Δ4)(Δ1 + Δ3)`` over the point spacing. Its reward is the env's for that step:
+the action ``a = Δq / step`` (exactly the joint motion), the penalties of the node it ends on, the progress
+``(j − i) / points``; arriving at a terminal node adds ``w_succ``. The first step leaves the task's own start
+``q_initial`` (not a grid node) for any node one step away.
 
-**Following it**: :class:`~agents.trackers.safe.PlannedProfileLoop` with the plan's q2 profile, as ``paper_ik_safe``
-(every step to the farthest point of the segment a step reaches exactly, on its plan). The loop does not slow to
-the plan's pace: it moves as fast as the speed box allows, as ``paper_ik`` and ``paper_ik_safe`` do.
+**The programme** (:meth:`OptimalProfilePlanner.plan`) is a dynamic programme whose layers are control steps:
+the value of a node at step k is the best return of k steps from the start ending there (a max-plus product of the
+step's edges per layer; ``γ^(k−1)`` on the k-th step's reward with ``gamma``). ``fewest`` is the first step at which a
+terminal node is reached (or a candidate's, below, if fewer), and the plan is the best arrival within
+``floor(budget · fewest)`` steps (1.10, ``paper_ik_safe``'s budget) and the env's ``max_steps``: exact on the grid
+(``tests/test_optimal.py`` checks it against the enumeration of every step sequence on small grids, undiscounted
+and discounted). Without the budget the undiscounted optimum would crawl: progress pays 200 over the segment
+whatever the pace, and a slower motion costs less effort.
 
-Units: joints [rad, mm, rad, mm], time in control steps (the plan's in units of 1 / ``resolution``).
+**Candidates.** The grid cannot hold ``paper_ik``'s and ``paper_ik_safe``'s motions (their steps end anywhere on the
+line, at any q2), so :meth:`~OptimalProfilePlanner.plan` also takes whole motions as candidates:
+:class:`OptimalTracker` rolls both trackers out on the analytic model at every reset (:func:`rollout`, their own
+code, the env's integrator) and the plan is the best of the grid's optimum and those candidates that arrive within the
+budget, all scored by the same exact return (:meth:`~OptimalProfilePlanner.motion_return`). So the tracker's return
+is at least both of theirs on every task where they are within the budget — by construction, not because the grid
+contains their motions — and :attr:`OptimalPlan.source` says which motion won.
+
+**Following it** (:class:`OptimalTracker`): every step targets the plan's next state exactly,
+``a = (q_plan[k + 1] − q) / step`` (q1 the short way, clipped to [−1, 1]) — its pace as well as its profile — so on
+the analytic backend the episode is the planned motion and its return the plan's :attr:`OptimalPlan.return_` to
+round-off. An arm without a plan (none on the grid, no candidate arrives), or past its plan's last step, steps as
+``paper_ik`` does.
+
+Units: joints [rad, mm, rad, mm], lengths mm, time in control steps.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from sph4_env.arm import PAPER_ARM, ArmSpec, short_way
-from sph4_env.reward import RewardWeights
+from sph4_env.backends.analytic import AnalyticBackend
+from sph4_env.kinematics import forward, forward_single
+from sph4_env.reward import RewardWeights, reward_terms_single, segment_state_single, total_reward
 from sph4_env.singular import Catalogue
+from sph4_env.tasks import Task
 
-from .paper_ik import closed_loop_tracker
-from .safe import PlannedProfileLoop, SafeProfilePlanner, SafeTracker
+from .base import Tracker
+from .paper_ik import PaperIKTracker, closed_loop_tracker
+from .safe import SafeProfilePlanner, SafeTracker
 
-__all__ = ["GoalReachingLoop", "OptimalPlan", "OptimalProfilePlanner", "OptimalTracker"]
+__all__ = ["CANDIDATES", "MAX_STEPS", "OptimalPlan", "OptimalProfilePlanner", "OptimalTracker", "rollout"]
+
+#: The trackers :class:`OptimalTracker` rolls out as candidate motions by default.
+CANDIDATES = ("paper_ik", "paper_ik_safe")
+#: The episode's step limit (``gymnasium.make``'s ``max_episode_steps``): no plan is longer.
+MAX_STEPS = 200
+#: Nodes this close (mm) to the success ball's surface are not used: round-off must not decide an arrival.
+BALL_SLACK = 1e-7
+#: A step may move a joint by its step size times this (round-off: a grid's q2 positions ``step_2`` apart differ
+#: by a hair more or less than ``step_2``; the env clips the action to 1, which moves the joint by round-off).
+RATIO_SLACK = 1.0 + 1e-12
 
 
 @dataclass(frozen=True)
 class OptimalPlan:
-    """A planned path: per point of the segment (M + 1,) ``t`` (mm), ``q2`` (mm), ``branch``, the joints ``q``
-    (M + 1, 4) and ``time`` (steps from the start to the point); ``return_`` its return (the objective's sum plus
-    progress and success, undiscounted) and ``discounted_return`` (with ``gamma``; ``nan`` without), ``steps`` its
-    time (steps) and ``fewest_steps`` the fastest path's (both on the planner's time grid)."""
+    """A planned motion: the joints ``q`` (T + 1, 4) [rad, mm, rad, mm] after each of its T = ``steps`` control steps
+    (``q[0]`` the start) and their tip's distance ``t`` (T + 1,) mm along the segment; ``return_`` its episode return
+    (undiscounted, every term, :meth:`OptimalProfilePlanner.motion_return`) and ``discounted_return`` (with the
+    planner's ``report_gamma``; ``nan`` without); ``fewest_steps`` the fewest of any motion the planner saw
+    (the grid's and the candidates') and ``horizon`` the budget's steps; ``source`` ``"grid"`` or the candidate's
+    name; ``grid_return`` the grid optimum's return (the programme's value; ``nan`` without a grid path) and
+    ``candidate_returns`` each candidate's (``nan``: it did not arrive within the horizon)."""
 
-    t: np.ndarray
-    q2: np.ndarray
-    branch: np.ndarray
     q: np.ndarray
-    time: np.ndarray
+    t: np.ndarray
     return_: float
     discounted_return: float
-    steps: float
-    fewest_steps: float
+    steps: int
+    fewest_steps: int
+    horizon: int
+    source: str
+    grid_return: float
+    candidate_returns: dict[str, float] = field(default_factory=dict)
 
 
 class OptimalProfilePlanner(SafeProfilePlanner):
@@ -87,288 +114,452 @@ class OptimalProfilePlanner(SafeProfilePlanner):
         spec: The arm.
         points: Intervals of the segment (>= 1).
         q2_grid: Slide positions per point (>= 2).
-        budget: The plan's time may be this many times the fewest (>= 1).
-        resolution: Time units per control step (>= 1).
-        samples: Penalty samples per edge (>= 1; the end node is the last). ``paper_ik_safe``'s interior check
-            uses the same points.
-        start_samples: The same for the edges from the start (>= 1).
-        gamma: The discount of the objective (in (0, 1]; ``None``: undiscounted).
-        report_gamma: The discount the plan's ``discounted_return`` is reported with (default ``gamma``).
+        budget: The plan may take this many times the fewest steps (>= 1).
+        success_tolerance: The env's success ball (mm, > 0).
+        max_steps: The episode's step limit (>= 1).
+        azimuth_split: Extra points cut the line's azimuth into pieces of ``step_1 / azimuth_split`` (>= 1).
+        gamma: The objective's discount (in (0, 1]; ``None``: undiscounted).
+        report_gamma: The discount of the plan's ``discounted_return`` (default ``gamma``).
         cat: The singular catalogue (default: the arm's).
     """
 
     def __init__(self, step_size: Sequence[float], weights: RewardWeights, spec: ArmSpec = PAPER_ARM, *,
-                 points: int = 32, q2_grid: int = 41, budget: float = 1.10, resolution: int = 2, samples: int = 4,
-                 start_samples: int = 8, gamma: float | None = None, report_gamma: float | None = None,
-                 cat: Catalogue | None = None):
-        super().__init__(step_size, spec, points=points, q2_grid=q2_grid, budget=budget, interior_steps=samples,
-                         start_steps=start_samples, cat=cat)
+                 points: int = 64, q2_grid: int = 81, budget: float = 1.10, success_tolerance: float = 2.0,
+                 max_steps: int = MAX_STEPS, azimuth_split: int = 4, gamma: float | None = None,
+                 report_gamma: float | None = None, cat: Catalogue | None = None):
+        super().__init__(step_size, spec, points=points, q2_grid=q2_grid, budget=budget, cat=cat)
         for name, value, ok, allowed in (
-                ("resolution", resolution, resolution >= 1, ">= 1"),
+                ("success_tolerance", success_tolerance, success_tolerance > 0, "> 0 mm"),
+                ("max_steps", max_steps, isinstance(max_steps, (int, np.integer)) and max_steps >= 1,
+                 "an integer >= 1"),
+                ("azimuth_split", azimuth_split, azimuth_split >= 1, ">= 1"),
                 ("gamma", gamma, gamma is None or 0.0 < gamma <= 1.0, "in (0, 1] or None"),
                 ("report_gamma", report_gamma, report_gamma is None or 0.0 < report_gamma <= 1.0,
                  "in (0, 1] or None")):
             if not ok:
                 raise ValueError(f"{name} = {value!r} must be {allowed}")
-        self.weights, self.resolution = weights, int(resolution)
+        self.weights, self.success_tolerance, self.max_steps = weights, float(success_tolerance), int(max_steps)
+        self.azimuth_split = int(azimuth_split)
         self.gamma = None if gamma is None else float(gamma)
         self.report_gamma = self.gamma if report_gamma is None else float(report_gamma)
         self._range = spec.upper_array - spec.lower_array
         self._limited = list(spec.limited_joints)
+        #: q2 grid positions one step can move.
+        self.q2_shift = math.floor(self.step[1] / (self._range[1] / (self.q2_grid - 1)) + 1e-9)
+        self._backend = AnalyticBackend(spec, self.step)
 
     # ------------------------------------------------------------------ the reward's terms
     def penalty(self, q: np.ndarray) -> np.ndarray:
-        """The per-step proximity penalty ``w_sing · singular + w_lim · limit`` (…,) of joints ``q`` (…, 4) clipped
-        into their ranges (:func:`sph4_env.reward.reward_terms_single`'s two terms, as positive costs)."""
+        """The per-step proximity penalty ``w_sing · singular + w_lim · limit`` (…,) of joints ``q`` (…, 4) inside
+        their ranges (:func:`sph4_env.reward.reward_terms_single`'s two terms, as positive costs)."""
         w = self.weights
-        qc = np.clip(q, self._lo, self._hi)
-        singular = np.square(np.maximum(0.0, 1.0 - self.catalogue.distance(qc) / w.singular_margin))
-        limit = np.zeros(qc.shape[:-1])
+        singular = np.square(np.maximum(0.0, 1.0 - self.catalogue.distance(q) / w.singular_margin))
+        limit = np.zeros(q.shape[:-1])
         for j in self._limited:
-            m = np.minimum(qc[..., j] - self._lo[j], self._hi[j] - qc[..., j]) / self._range[j]
+            m = np.minimum(q[..., j] - self._lo[j], self._hi[j] - q[..., j]) / self._range[j]
             limit += np.square(np.maximum(0.0, 1.0 - m / w.limit_margin))
         return w.singular * singular + w.limit * limit
 
-    def edge_penalties(self, g: dict[str, np.ndarray], i: int) -> np.ndarray:
-        """The mean per-step proximity penalty (V, V) over each edge of interval ``i`` of the graph ``g``
-        (:meth:`nodes`): at fractions ``j / S`` (j = 1 … S; S ``samples``, ``start_samples`` from the start) of
-        the closed loop's motion, the last the end node; between branches the mean of the two nodes'. Entries
-        from or to invalid nodes are meaningless (those edges are not taken)."""
-        k, p = self.q2_grid, g["points"]
-        end = np.where(g["valid"][i + 1], self.penalty(g["q"][i + 1]), np.inf)  # (V,)
-        here = np.where(g["valid"][i], self.penalty(g["q"][i]), np.inf)
-        out = 0.5 * (here[:, None] + end[None, :])  # between branches
-        if i == 0:
-            steps = self.start_steps
-            s = np.arange(1, steps) / steps
-            q2 = (1.0 - s)[:, None] * g["q"][0, 0, 1] + s[:, None] * g["grid"][None, :]  # (S - 1, K)
-            b0 = int(g["branch"][0, 0])
-            q, _, _ = self._solve(p[0] + s[:, None] * (p[1] - p[0]), q2, clip=True)
-            inner = self.penalty(q[:, b0]).sum(axis=0) if steps > 1 else np.zeros(k)  # (K,)
-            out[0, b0 * k:(b0 + 1) * k] = (inner + end[b0 * k:(b0 + 1) * k]) / steps
-            return out
-        steps = self.interior_steps
-        s = np.arange(1, steps) / steps
-        fine = np.linspace(self._lo[1], self._hi[1], steps * (k - 1) + 1)
-        q, _, _ = self._solve(p[i] + s[:, None] * (p[i + 1] - p[i]), fine, clip=True)  # (S - 1, 2, fine, 4)
-        pen = self.penalty(q)  # (S - 1, 2, fine)
-        a, b = np.arange(k)[:, None], np.arange(k)[None, :]
-        for beta in (0, 1):
-            rows = slice(beta * k, (beta + 1) * k)
-            total = np.broadcast_to(end[rows][None, :], (k, k)).copy()
-            for j in range(1, steps):
-                total += pen[j - 1, beta][(steps - j) * a + j * b]
-            out[rows, rows] = total / steps
-        return out
-
-    def edge_effort(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
-        """``w_act · Σ_j (Δq_j / step_j)² / 4`` (V, V) between nodes ``q_from`` (V, 4) and ``q_to`` (V, 4) (q1 the
-        short way): an edge of τ steps costs this over τ in action."""
-        dq = q_to[None, :, :] - q_from[:, None, :]
-        dq[..., 0] = short_way(dq[..., 0])
+    def effort(self, dq: np.ndarray) -> np.ndarray:
+        """The action cost ``w_act · mean(a²)`` (…,) of the step that moves the joints by ``dq`` (…, 4) (q1 already
+        the short way): ``a = dq / step``."""
         return self.weights.action * np.sum(np.square(dq / self.step), axis=-1) / 4.0
 
-    def graph(self, q_initial: np.ndarray, q_goal: np.ndarray) -> dict:
-        """The graph :meth:`plan` solves: :meth:`nodes`' ``g`` and per interval (lists of M) ``units`` (V, V) the
-        fewest time units of each edge (``inf``: not taken), ``effort`` (:meth:`edge_effort`) and ``penalty``
-        (:meth:`edge_penalties`)."""
-        g = self.nodes(q_initial, q_goal)
-        q, valid = g["q"], g["valid"]
-        units, effort, penalty = [], [], []
-        for i in range(self.points):
-            steps = self.edge_steps(q[i], q[i + 1], g["branch"][i], g["branch"][i + 1], bool(g["crossing"][i]))
-            steps[self.edge_interiors(g, i) == -np.inf] = np.inf
-            steps[~valid[i][:, None] | ~valid[i + 1][None, :]] = np.inf
-            u = np.where(np.isfinite(steps), np.maximum(np.ceil(self.resolution * steps - 1e-9), 1.0), np.inf)
-            units.append(u)
-            effort.append(self.edge_effort(q[i], q[i + 1]))
-            penalty.append(self.edge_penalties(g, i))
-        return {"g": g, "units": units, "effort": effort, "penalty": penalty}
+    # ------------------------------------------------------------------ the graph
+    def grid(self, q_initial: np.ndarray, q_goal: np.ndarray) -> dict[str, np.ndarray]:
+        """The nodes: ``s`` (P,) the points' fractions of the segment (increasing, 0 and 1 among them), ``t`` (P,)
+        mm along it, ``length`` (mm), ``q`` (P, 2, K, 4) joints (branch 0 front, 1 back; inside the ranges),
+        ``usable`` (P, 2, K) bool, ``terminal`` (P,) bool (inside the success ball), ``penalty`` (P, 2, K)
+        (:meth:`penalty`), the points' ``xyz`` (P, 3) mm and ``q4_max`` (P,) (the largest usable q4, mm).
 
-    def edge_reward(self, effort: np.ndarray, penalty: np.ndarray, units: np.ndarray) -> np.ndarray:
-        """The undiscounted reward of edges taking ``units`` time units (without progress):
-        ``−effort / τ − penalty · τ``, τ = units / resolution."""
-        tau = units / self.resolution
-        return -effort / tau - penalty * tau
+        The points are the ``points + 1`` equally spaced ones and, where the line passes near the z-axis (q1 turns
+        fast), those that cut the azimuth into pieces of at most ``step_1 / azimuth_split``: a step there covers a
+        small stretch of the line, and equal spacing alone would leave no step that advances."""
+        spec = self.spec
+        start, end = forward(q_initial, spec=spec), forward(q_goal, spec=spec)
+        length = float(np.linalg.norm(end - start))
+        fine = np.linspace(0.0, 1.0, 8192 + 1)
+        xy = start[:2] + fine[:, None] * (end - start)[:2]
+        azimuth = np.unwrap(np.arctan2(xy[:, 1], xy[:, 0]))
+        swept = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(azimuth)))])
+        piece = self.step[0] / self.azimuth_split
+        marks = np.arange(piece, swept[-1], piece)
+        extra = np.interp(marks, swept, fine)
+        s = np.unique(np.concatenate([np.linspace(0.0, 1.0, self.points + 1), extra]))
+        s = s[np.r_[True, np.diff(s) > 1e-12]]
+        s[-1] = 1.0
+        p = start + s[:, None] * (end - start)
+        grid = np.linspace(self._lo[1], self._hi[1], self.q2_grid)
+        q, valid, _ = self._solve(p, grid, clip=True)  # (P, 2, K, 4)
+        q[..., 1:] = np.clip(q[..., 1:], self._lo[1:], self._hi[1:])  # round-off at the stops
+        valid &= (np.hypot(p[:, 0], p[:, 1]) > 1e-9)[:, None, None]  # on the z-axis q1 is free: no node
+        goal_distance = length * (1.0 - s)
+        terminal = goal_distance <= self.success_tolerance - BALL_SLACK
+        outside = goal_distance > self.success_tolerance + BALL_SLACK
+        usable = valid & (terminal | outside)[:, None, None]
+        return {"s": s, "t": s * length, "length": length, "q": q, "usable": usable, "terminal": terminal,
+                "penalty": np.where(usable, self.penalty(q), np.inf), "xyz": p,
+                "q4_max": np.where(usable, q[..., 3], -np.inf).max(axis=(1, 2))}
 
-    def _discount(self, gamma: float | None, start_units: np.ndarray, units: np.ndarray) -> np.ndarray:
-        """Σ of γ^i over the steps of an edge from ``start_units`` for ``units`` (as steps, the geometric sum's
-        closed form); τ without a discount."""
-        tau, t0 = units / self.resolution, start_units / self.resolution
-        if gamma is None or gamma == 1.0:
-            return np.broadcast_to(tau, np.broadcast(t0, tau).shape)
-        return gamma ** t0 * (1.0 - gamma ** tau) / (1.0 - gamma)
+    def _pairs(self, g: dict[str, np.ndarray], d: int) -> np.ndarray:
+        """The points i (R,) whose point i + d a step can reach at all, by conditions on the points alone: the tip
+        moves at most ``Δ2 + Δ4 + r (Δ1 + Δ3)`` (r = q4 + d4 at most), its height at most ``Δ2 + Δ4 + r Δ3`` and its
+        distance from the z-axis at most ``Δ4 + r Δ3`` in one step (necessary, not sufficient)."""
+        m = len(g["s"]) - 1
+        i = np.arange(m + 1 - d)
+        j = i + d
+        step, spec, p = self.step, self.spec, g["xyz"]
+        r = np.maximum(g["q4_max"][i], g["q4_max"][j]) + spec.d4 + step[3]
+        chord = (g["t"][j] - g["t"][i])
+        dz = np.abs(p[j, 2] - p[i, 2])
+        drho = np.abs(np.hypot(p[j, 0], p[j, 1]) - np.hypot(p[i, 0], p[i, 1]))
+        slack = 1e-9
+        with np.errstate(invalid="ignore"):
+            ok = ((chord <= step[1] + step[3] + r * (step[0] + step[2]) + slack)
+                  & (dz <= step[1] + step[3] + r * step[2] + slack) & (drho <= step[3] + r * step[2] + slack))
+        return i[ok & ~g["terminal"][i] & np.isfinite(r)]
 
-    def path_return(self, h: dict, nodes: Sequence[int], units: Sequence[int], gamma: float | None = None) -> float:
-        """The return of the path through ``nodes`` (M + 1,) whose edges take ``units`` (M,) time units, on the graph
-        ``h`` (:meth:`graph`): progress and success included, discounted by ``gamma`` (``None``: not)."""
-        w, m = self.weights, self.points
-        total, t = 0.0, 0
-        for i in range(m):
-            a, b, k = nodes[i], nodes[i + 1], units[i]
-            tau = k / self.resolution
-            rate = -h["effort"][i][a, b] / tau ** 2 - h["penalty"][i][a, b] + w.progress / m / tau  # per step
-            total += rate * float(self._discount(gamma, np.float64(t), np.float64(k)))
-            t += k
-        last = t / self.resolution - 1.0
-        return total + w.success * (1.0 if gamma is None else gamma ** last)
+    def edges(self, g: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Every step between grid nodes (:meth:`grid` ``g``) inside the speed box, from a non-terminal node: flat
+        node indices ``src``, ``dst`` (E,) (node ``((i · 2) + branch) · K + position``), sorted by ``dst``, and the
+        step's undiscounted ``reward`` (E,) without the success bonus."""
+        q, usable, pen = g["q"], g["usable"], g["penalty"]
+        m, k, w = len(g["s"]) - 1, self.q2_grid, self.q2_shift
+        step = self.step
+        far = step[1] + step[3] + (max(float(g["q4_max"].max()), 0.0) + self.spec.d4 + step[3]) * (step[0] + step[2])
+        width = 2 * w + 1
+        pad_q = np.full((m + 1, 2, k + 2 * w, 4), np.nan)
+        pad_q[:, :, w:w + k] = q
+        pad_ok = np.zeros((m + 1, 2, k + 2 * w), dtype=bool)
+        pad_ok[:, :, w:w + k] = usable
+        win_q = np.stack([pad_q[:, :, o:o + k] for o in range(width)], axis=3)  # (M + 1, 2, K, W, 4)
+        win_ok = np.stack([pad_ok[:, :, o:o + k] for o in range(width)], axis=3)  # (M + 1, 2, K, W)
+        win_pen = np.where(win_ok, np.stack([np.pad(pen, ((0, 0), (0, 0), (w, w)),
+                                                    constant_values=np.inf)[:, :, o:o + k]
+                                             for o in range(width)], axis=3), np.inf)
+        shift = np.arange(width) - w
+        source_ok = usable & ~g["terminal"][:, None, None]
+        srcs, dsts, rewards = [], [], []
+        for d in range(m + 1):
+            rows = self._pairs(g, d)
+            if not len(rows):
+                if d and np.min(g["t"][d:] - g["t"][:m + 1 - d]) > far:
+                    break  # no step covers this much of the line anywhere
+                continue
+            for b_from in (0, 1):
+                for b_to in (0, 1):
+                    dq1 = short_way(q[rows + d, b_to, 0, 0] - q[rows, b_from, 0, 0])
+                    near = np.abs(dq1) <= step[0]
+                    r = rows[near]
+                    if not len(r):
+                        continue
+                    dq = win_q[r + d, b_to] - q[r, b_from][:, :, None, :]  # (R, K, W, 4)
+                    dq[..., 0] = dq1[near][:, None, None]
+                    with np.errstate(invalid="ignore"):
+                        ratio = np.max(np.abs(dq) / step, axis=-1)
+                        ok = (ratio <= RATIO_SLACK) & win_ok[r + d, b_to] & source_ok[r, b_from][:, :, None]
+                    ri, ai, si = np.nonzero(ok)
+                    if not len(ri):
+                        continue
+                    i = r[ri]
+                    srcs.append((i * 2 + b_from) * k + ai)
+                    dsts.append(((i + d) * 2 + b_to) * k + ai + shift[si])
+                    rewards.append(-win_pen[i + d, b_to, ai, si] - self.effort(dq[ri, ai, si])
+                                   + self.weights.progress * (g["s"][i + d] - g["s"][i]))
+        if not srcs:
+            return {"src": np.zeros(0, np.intp), "dst": np.zeros(0, np.intp), "reward": np.zeros(0)}
+        src, dst, reward = np.concatenate(srcs), np.concatenate(dsts), np.concatenate(rewards)
+        order = np.argsort(dst, kind="stable")
+        return {"src": src[order], "dst": dst[order], "reward": reward[order]}
+
+    def first_steps(self, g: dict[str, np.ndarray], q_initial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The steps from the start ``q_initial`` (4,): the flat nodes (F,) one step reaches and their rewards (F,)
+        (undiscounted, without the success bonus)."""
+        dq = g["q"] - q_initial
+        dq[..., 0] = short_way(dq[..., 0])
+        ok = g["usable"] & (np.max(np.abs(dq) / self.step, axis=-1) <= RATIO_SLACK)
+        reward = -g["penalty"] - self.effort(dq) + self.weights.progress * g["s"][:, None, None]
+        flat = np.flatnonzero(ok.reshape(-1))
+        return flat, reward.reshape(-1)[flat]
+
+    # ------------------------------------------------------------------ the exact return of a motion
+    def motion_return(self, q: np.ndarray, start: Sequence[float] | None = None, end: Sequence[float] | None = None,
+                      gamma: float | None = None) -> dict:
+        """The episode of the playback of the motion ``q`` (T + 1, 4) (``q[0]`` the start) on the analytic backend:
+        every step the action ``(q[k + 1] − q_now) / step`` (q1 the short way, clipped to [−1, 1], as
+        :class:`OptimalTracker` commands it), integrated by the env's own backend and scored by the env's own
+        kernels (:func:`~sph4_env.reward.segment_state_single`, :func:`~sph4_env.reward.reward_terms_single`), on the
+        segment ``start → end`` (mm; default FK of ``q[0]`` and of the last state); it stops on arrival, at the
+        motion's end or at ``max_steps``.
+
+        Returns:
+            ``return`` (undiscounted), ``discounted`` (by ``gamma``; ``nan`` without), ``steps``, ``success``
+            (bool) and ``terms`` (the return's terms, :data:`sph4_env.reward.REWARD_TERMS`).
+        """
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != 4 or len(q) < 1 or not np.all(np.isfinite(q)):
+            raise ValueError(f"a motion is (T + 1, 4) finite joints, got shape {q.shape}")
+        spec, w = self.spec, self.weights
+        start = np.asarray(forward(q[0], spec=spec) if start is None else start, dtype=np.float64)
+        end = np.asarray(forward(q[-1], spec=spec) if end is None else end, dtype=np.float64)
+        axis = end - start
+        length = float(np.sqrt(np.sum(axis * axis)))
+        line = (start.tolist(), (axis / length).tolist(), end.tolist(), length)
+        backend = self._backend
+        backend.reset(q[0])
+        now = q[0].copy()
+        progress0 = segment_state_single(forward_single(now.tolist(), spec), *line)[2]
+        total = discounted = 0.0
+        terms = dict.fromkeys(("deviation", "singular", "limit", "action", "progress", "success"), 0.0)
+        success, steps = False, 0
+        for k in range(min(len(q) - 1, self.max_steps)):
+            action = np.clip(spec.joint_difference(q[k + 1], now) / self.step, -1.0, 1.0).tolist()
+            joints, tip = backend.advance(action)
+            now = np.array(joints)
+            dev, _, progress, _, goal_distance = segment_state_single(tip, *line)
+            success = goal_distance <= self.success_tolerance
+            step_terms = reward_terms_single(w, spec, joints, action, dev,
+                                             self.catalogue.distance_single(joints, check=False),
+                                             progress - progress0, success)
+            progress0 = progress
+            r = total_reward(step_terms)
+            total += r
+            discounted += (1.0 if gamma is None else gamma ** k) * r
+            for name, value in step_terms.items():
+                terms[name] += value
+            steps = k + 1
+            if success:
+                break
+        return {"return": total, "discounted": discounted if gamma is not None else math.nan, "steps": steps,
+                "success": bool(success), "terms": terms}
 
     # ------------------------------------------------------------------ the plan
-    def plan(self, q_initial: Sequence[float], q_goal: Sequence[float]) -> OptimalPlan:  # type: ignore[override]
-        """The plan for the segment ``FK(q_initial) → FK(q_goal)`` (joints (4,) [rad, mm, rad, mm]).
+    def plan(self, q_initial: Sequence[float], q_goal: Sequence[float],
+             candidates: Mapping[str, np.ndarray] | None = None, *, start: Sequence[float] | None = None,
+             end: Sequence[float] | None = None, horizon: int | None = None) -> OptimalPlan:
+        """The plan for the segment ``FK(q_initial) → FK(q_goal)`` (joints (4,) [rad, mm, rad, mm]; or the env's
+        ``start``, ``end`` (3,) mm where given).
+
+        Args:
+            candidates: Whole motions ``{name: (T + 1, 4) joints}`` from ``q_initial`` (a tracker's episode,
+                :func:`rollout`) to compare with the grid's optimum by the same exact return.
+            horizon: The grid's step budget (default ``floor(budget ·`` the grid's fewest steps ``)``): the bound
+                report (:mod:`agents.evaluation.return_bounds`) plans a finer grid within a coarser plan's.
 
         Raises:
-            ValueError: no path on the grid follows the segment within the joint ranges.
+            ValueError: no grid path and no candidate reaches the goal within the budget (or a bad input).
         """
         q_initial, q_goal = np.asarray(q_initial, np.float64), np.asarray(q_goal, np.float64)
-        h = self.graph(q_initial, q_goal)
-        g, m = h["g"], self.points
-        fewest, _ = self._fewest(h["units"], g["valid"])
+        for name, value in (("q_initial", q_initial), ("q_goal", q_goal)):
+            if value.shape != (4,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"{name} must be 4 finite joints [rad, mm, rad, mm], got {value!r}")
+        start = forward(q_initial, spec=self.spec) if start is None else np.asarray(start, np.float64)
+        end = forward(q_goal, spec=self.spec) if end is None else np.asarray(end, np.float64)
+        scored = {name: self.motion_return(c, start, end, self.gamma) for name, c in (candidates or {}).items()}
+        fewest_candidate = min((r["steps"] for r in scored.values() if r["success"]), default=math.inf)
+        if horizon is not None and not (isinstance(horizon, (int, np.integer)) and 1 <= horizon <= self.max_steps):
+            raise ValueError(f"horizon = {horizon!r} must be an integer in [1, max_steps = {self.max_steps}]")
+        path, grid_value, fewest_grid = self._grid_optimum(q_initial, q_goal, horizon)
+        fewest = min(fewest_grid, fewest_candidate)
         if not math.isfinite(fewest):
-            raise ValueError("no path on the grid follows this segment within the joint ranges")
-        fewest = round(fewest)  # a sum of whole units
-        horizon = math.floor(self.budget * fewest + 1e-9)
-        slack = horizon - fewest
-        w, gamma, n = self.weights, self.gamma, horizon + 1
-        times = np.arange(n)
-        value = np.full((n, g["q"].shape[1]), -np.inf)
-        value[0, 0] = 0.0
-        back = []
-        for i in range(m):
-            rows = np.flatnonzero(np.isfinite(value).any(axis=0))  # sources reached
-            cols = np.flatnonzero(g["valid"][i + 1])
-            units = h["units"][i][np.ix_(rows, cols)]
-            effort, penalty = h["effort"][i][np.ix_(rows, cols)], h["penalty"][i][np.ix_(rows, cols)]
-            best = np.full((n, len(cols)), -np.inf)
-            arg_a = np.zeros((n, len(cols)), dtype=np.intp)
-            arg_k = np.zeros((n, len(cols)), dtype=np.intp)
-            src_value = value[:, rows]  # (n, R)
-            ok = np.isfinite(units)
-            u0 = np.where(ok, units, 1).astype(np.intp)  # 1 where not taken: masked below
-            for e in range(slack + 1):
-                k = u0 + e  # (R, C)
-                tau = k / self.resolution
-                rate = np.where(ok, -effort / tau ** 2 - penalty, 0.0) + w.progress / m / tau  # per step
-                src = times[:, None, None] - k[None]  # (n, R, C)
-                fine = ok[None] & (src >= 0)
-                srcc = np.where(fine, src, 0)
-                cand = src_value[srcc, np.arange(len(rows))[None, :, None]]
-                cand = np.where(fine, cand + rate[None] * self._discount(gamma, srcc, k[None]), -np.inf)
-                a = np.argmax(cand, axis=1)  # (n, C)
-                got = np.take_along_axis(cand, a[:, None, :], axis=1)[:, 0, :]
-                better = got > best
-                best[better], arg_a[better], arg_k[better] = got[better], rows[a[better]], k[a, np.arange(len(cols))][better]
-            value = np.full_like(value, -np.inf)
-            value[:, cols] = best
-            back.append((cols, arg_a, arg_k))
-        last = times / self.resolution - 1.0
-        success = w.success * (np.ones(n) if gamma is None else gamma ** last)
-        final = value + success[:, None]
-        t_end, node = np.unravel_index(int(np.argmax(final)), final.shape)
-        if not np.isfinite(final[t_end, node]):
-            raise ValueError("no path on the grid follows this segment within the joint ranges")
-        nodes, units = [int(node)], []
-        t = int(t_end)
-        for cols, arg_a, arg_k in reversed(back):
-            c = int(np.flatnonzero(cols == nodes[-1])[0])
-            k = int(arg_k[t, c])
-            nodes.append(int(arg_a[t, c]))
-            units.append(k)
-            t -= k
-        nodes, units = nodes[::-1], units[::-1]
-        rows = np.arange(m + 1)
-        chosen = g["q"][rows, nodes]
-        time = np.concatenate([[0.0], np.cumsum(units)]) / self.resolution
-        undiscounted = self.path_return(h, nodes, units)
-        discounted = (self.path_return(h, nodes, units, self.report_gamma) if self.report_gamma is not None
-                      else math.nan)
-        return OptimalPlan(g["t"], chosen[:, 1], g["branch"][rows, nodes], chosen, time, undiscounted, discounted,
-                           time[-1], fewest / self.resolution)
+            raise ValueError("no exact motion along this segment reaches the goal within the joint ranges "
+                             "(none on the grid, no candidate)")
+        if horizon is None:
+            own = fewest_grid if math.isfinite(fewest_grid) else fewest_candidate
+            horizon = min(self.max_steps, math.floor(self.budget * own + 1e-9))
+        objective = "return" if self.gamma is None else "discounted"
+        motions = {}
+        if path is not None:
+            motions["grid"] = (path, self.motion_return(path, start, end, self.gamma))
+        for name, c in (candidates or {}).items():
+            r = scored[name]
+            if r["success"]:  # whatever its steps: the trackers the plan is compared with
+                motions[name] = (np.asarray(c, np.float64)[:r["steps"] + 1], r)
+        if not motions:
+            raise ValueError("no exact motion along this segment reaches the goal within the budget")
+        source = max(motions, key=lambda n: motions[n][1][objective])  # ties: the grid's (first)
+        q, r = motions[source]
+        report = (self.motion_return(q, start, end, self.report_gamma)["discounted"]
+                  if self.report_gamma is not None else math.nan)
+        axis = end - start
+        t = (forward(q, spec=self.spec) - start) @ (axis / np.linalg.norm(axis))
+        return OptimalPlan(q, t, r["return"], report, r["steps"], int(fewest), horizon, source, grid_value,
+                           {n: (motions[n][1]["return"] if n in motions else math.nan) for n in scored})
+
+    def _grid_optimum(self, q_initial: np.ndarray, q_goal: np.ndarray,
+                      horizon: int | None = None) -> tuple[np.ndarray | None, float, float]:
+        """The programme on the grid: the best motion (T + 1, 4) (``None``: no grid path), its value (the return
+        by the programme's own sums, success included; discounted with ``gamma``) and the grid's fewest steps
+        (``inf``: none within ``max_steps``, or within ``horizon``); the horizon is ``horizon`` or else ``budget`` ×
+        the grid's fewest steps (and ``max_steps``)."""
+        g = self.grid(q_initial, q_goal)
+        e = self.edges(g)
+        first, first_reward = self.first_steps(g, q_initial)
+        n = g["usable"].size
+        k_nodes = self.q2_grid
+        terminal = np.flatnonzero(np.repeat(g["terminal"], 2 * k_nodes) & g["usable"].reshape(-1))
+        src, dst, reward = e["src"], e["dst"], e["reward"]
+        starts = np.flatnonzero(np.r_[True, dst[1:] != dst[:-1]]) if len(dst) else np.zeros(0, np.intp)
+        targets = dst[starts]
+        segment = np.repeat(np.arange(len(starts)), np.diff(np.r_[starts, len(dst)]))
+        gamma = 1.0 if self.gamma is None else self.gamma
+        w_succ = self.weights.success
+        value = np.full(n, -np.inf)
+        value[first] = first_reward
+        back: list[np.ndarray] = []
+        best, best_at = -np.inf, None
+        fewest_grid = math.inf
+        limit = self.max_steps if horizon is None else int(horizon)
+        k = 1
+        while True:
+            arrived = value[terminal] + gamma ** (k - 1) * w_succ
+            if len(arrived) and np.isfinite(arrived).any():
+                if not math.isfinite(fewest_grid):
+                    fewest_grid = k
+                    if horizon is None:
+                        limit = min(limit, math.floor(self.budget * k + 1e-9))
+                j = int(np.argmax(arrived))
+                if arrived[j] > best:
+                    best, best_at = float(arrived[j]), (k, int(terminal[j]))
+            if k >= limit or not len(src) or not np.isfinite(value).any():
+                break
+            cand = value[src] + gamma ** k * reward
+            top = np.maximum.reduceat(cand, starts)
+            new = np.full(n, -np.inf)
+            new[targets] = top
+            hit = np.flatnonzero((cand == top[segment]) & (cand > -np.inf))
+            seg = segment[hit]
+            keep = np.r_[True, seg[1:] != seg[:-1]] if len(seg) else np.zeros(0, bool)
+            arg = np.full(n, -1, dtype=np.intp)
+            arg[targets[seg[keep]]] = hit[keep]
+            back.append(arg)
+            value = new
+            k += 1
+        if best_at is None:
+            return None, math.nan, math.inf
+        steps, node = best_at
+        nodes = [node]
+        for arg in reversed(back[:steps - 1]):
+            nodes.append(int(src[arg[nodes[-1]]]))
+        q_flat = g["q"].reshape(-1, 4)
+        path = np.concatenate([q_initial[None, :], q_flat[nodes[::-1]]])
+        return path, best, fewest_grid
 
     def margin_bounds(self, q_initial: Sequence[float], q_goal: Sequence[float], *, path: bool = True) -> dict[str, float]:
-        """:meth:`SafeProfilePlanner.margin_bounds` (the singular margin an exact tracker can keep): a property of the
-        segment and the speed box, not of this planner's objective, so it is the bottleneck planner's."""
-        return SafeProfilePlanner(self.step, self.spec, points=self.points, q2_grid=self.q2_grid, budget=self.budget,
-                                  interior_steps=self.interior_steps, start_steps=self.start_steps,
+        """:meth:`SafeProfilePlanner.margin_bounds` (the singular margin an exact tracker can keep) at the bottleneck
+        planner's own defaults: a property of the segment and the speed box, not of this planner's objective."""
+        return SafeProfilePlanner(self.step, self.spec, budget=self.budget,
                                   cat=self.catalogue).margin_bounds(q_initial, q_goal, path=path)
 
 
-class OptimalTracker(SafeTracker):
-    """``paper_ik_optimal``: :class:`~agents.trackers.safe.PlannedProfileLoop` with the return-optimal q2 profile.
+def rollout(tracker: Tracker, task: Task, step_size: Sequence[float], spec: ArmSpec = PAPER_ARM, *,
+            success_tolerance: float = 2.0, max_steps: int = MAX_STEPS) -> np.ndarray:
+    """The joints (T + 1, 4) of a one-arm ``tracker``'s episode on ``task`` on the analytic model: its actions
+    (clipped to [−1, 1] as the env clips them) integrated by the env's own backend, until the tip is within
+    ``success_tolerance`` (mm) of the goal or ``max_steps``. The tracker is reset to the task (its state is lost)."""
+    backend = AnalyticBackend(spec, step_size)
+    q0 = np.asarray(task.q_initial, dtype=np.float64)
+    backend.reset(q0)
+    tracker.reset([0], [task])
+    end = np.asarray(task.end, dtype=np.float64)
+    out = [q0.copy()]
+    q = q0
+    for _ in range(int(max_steps)):
+        action = np.clip(np.asarray(tracker.act(q[None, :])[0], dtype=np.float64), -1.0, 1.0).tolist()
+        joints, tip = backend.advance(action)
+        q = np.array(joints)
+        out.append(q)
+        if math.dist(tip, end) <= success_tolerance:
+            break
+    return np.array(out)
+
+
+class OptimalTracker(Tracker):
+    """``paper_ik_optimal``: the planned motion (:class:`OptimalProfilePlanner`) played back step by step.
 
     Args:
         params: The env's :class:`~sph4_env.params.EnvParams` (its reward weights are the objective's).
         num_envs: N.
-        points, q2_grid, budget, resolution, samples, gamma, report_gamma: The planner's
-            (:class:`OptimalProfilePlanner`; ``report_gamma`` defaults to 0.99, ``ppo.gamma`` of
-            ``configs/ppo.yaml``).
-        clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s.
+        points, q2_grid, budget, gamma, report_gamma: The planner's (``report_gamma`` defaults to 0.99,
+            ``ppo.gamma`` of ``configs/ppo.yaml``).
+        candidates: Trackers whose motions the plan compares with the grid's optimum (a subset of
+            :data:`CANDIDATES`; rolled out at every reset).
+        max_steps: The episode's step limit.
+        clik_options, ``**options``: As :class:`~agents.trackers.paper_ik.PaperIKTracker`'s (the law of arms
+            without a plan, and the ``paper_ik`` candidate's).
     """
 
     name = "paper_ik_optimal"
     steers_by = "joints"
 
-    def __init__(self, params, num_envs: int = 1, *, points: int = 32, q2_grid: int = 41, budget: float = 1.10,
-                 resolution: int = 2, samples: int = 4, gamma: float | None = None, report_gamma: float | None = 0.99,
+    def __init__(self, params, num_envs: int = 1, *, points: int = 64, q2_grid: int = 81, budget: float = 1.10,
+                 gamma: float | None = None, report_gamma: float | None = 0.99,
+                 candidates: Sequence[str] = CANDIDATES, max_steps: int = MAX_STEPS,
                  clik_options: dict | None = None, **options):
-        self.num_envs = int(num_envs)
+        unknown = [c for c in candidates if c not in CANDIDATES]
+        if unknown:
+            raise ValueError(f"candidates {unknown} are not among {list(CANDIDATES)}")
+        self.num_envs, self.params = int(num_envs), params
         self.planner = OptimalProfilePlanner(params.step_size, params.reward_weights, params.arm, points=points,
-                                             q2_grid=q2_grid, budget=budget, resolution=resolution,
-                                             samples=samples, gamma=gamma, report_gamma=report_gamma)
-        self.law = closed_loop_tracker(params, self.num_envs, clik_options, cls=GoalReachingLoop,
-                                       plan_points=points, **{"goal_tolerance": params.success_tolerance, **options})
-        #: (N,) the plans' returns (undiscounted, progress and success included; ``nan`` without a plan).
-        self.planned_return = np.zeros(self.num_envs)
-        #: (N,) the same discounted by ``report_gamma``.
-        self.planned_discounted_return = np.zeros(self.num_envs)
+                                             q2_grid=q2_grid, budget=budget, success_tolerance=params.success_tolerance,
+                                             max_steps=max_steps, gamma=gamma, report_gamma=report_gamma)
+        self.law = closed_loop_tracker(params, self.num_envs, clik_options, **options)
+        self._candidates: dict[str, Tracker] = {}
+        for c in candidates:
+            self._candidates[c] = (PaperIKTracker(params, 1, clik_options=clik_options, **options)
+                                   if c == "paper_ik" else SafeTracker(params, 1, budget=budget))
+        self.step = np.asarray(params.step_size, dtype=np.float64)
+        #: (N, max_steps + 1, 4) the planned joints per step; (N,) its steps and the step each arm is at.
+        self.plan_q = np.zeros((self.num_envs, self.planner.max_steps + 1, 4))
+        self.plan_steps = np.zeros(self.num_envs, dtype=np.intp)
+        self.at = np.zeros(self.num_envs, dtype=np.intp)
+        #: (N,) the plans' returns (undiscounted, every term; ``nan`` without a plan) and discounted by
+        #: ``report_gamma``; the index of each plan's source in ``("grid", *candidates)`` (-1: none).
+        self.planned_return = np.full(self.num_envs, np.nan)
+        self.planned_discounted_return = np.full(self.num_envs, np.nan)
+        self.sources = ("grid", *self._candidates)
+        self.plan_source = np.full(self.num_envs, -1, dtype=np.intp)
+        #: The last plan of each arm (``None``: none) and the candidates' motions it was chosen among, for reports.
+        self.plans: list[OptimalPlan | None] = [None] * self.num_envs
+        self.candidate_motions: list[dict[str, np.ndarray]] = [{} for _ in range(self.num_envs)]
 
-    def _keep(self, k: int, plan) -> None:
-        """Arm ``k``'s planned returns (``nan`` without a plan); the reset itself is ``paper_ik_safe``'s."""
-        if plan is None:
-            self.planned_return[k] = self.planned_discounted_return[k] = np.nan
-        else:
-            self.planned_return[k], self.planned_discounted_return[k] = plan.return_, plan.discounted_return
+    def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
+        idx = np.asarray(idx, dtype=np.intp).reshape(-1)
+        q0 = np.array([t.q_initial for t in tasks]).reshape(-1, 4)
+        q1 = np.array([t.q_goal for t in tasks]).reshape(-1, 4)
+        self.law.reset(idx, q0, q1)
+        p = self.params
+        for k, task in zip(idx, tasks):
+            candidates = {name: rollout(tracker, task, p.step_size, p.arm, success_tolerance=p.success_tolerance,
+                                        max_steps=self.planner.max_steps)
+                          for name, tracker in self._candidates.items()}
+            try:
+                plan = self.planner.plan(task.q_initial, task.q_goal, candidates, start=task.start, end=task.end)
+            except ValueError:  # no exact motion arrives: paper_ik's law
+                plan = None
+            self.plans[k], self.candidate_motions[k] = plan, candidates
+            self.at[k] = 0
+            if plan is None:
+                self.plan_steps[k] = 0
+                self.planned_return[k] = self.planned_discounted_return[k] = np.nan
+                self.plan_source[k] = -1
+            else:
+                self.plan_q[k, :plan.steps + 1] = plan.q
+                self.plan_steps[k] = plan.steps
+                self.planned_return[k], self.planned_discounted_return[k] = plan.return_, plan.discounted_return
+                self.plan_source[k] = self.sources.index(plan.source)
 
-
-class GoalReachingLoop(PlannedProfileLoop):
-    """:class:`~agents.trackers.safe.PlannedProfileLoop` whose last step lands on the goal.
-
-    The episode ends when the tip comes within the success tolerance of the goal, so a last step that lands short
-    of it, inside the ball, forgoes the progress it leaves (up to 200 × tolerance / length, more than a plan's
-    whole action cost): progress and success are the same for every path only if the last step lands on the goal.
-    So the goal itself is targetable wherever a step reaches it exactly, whether or not the plan's height is
-    admissible there, and the points inside the ball short of the goal are not targeted by an arm that has a point
-    outside the ball to advance to (one that has none steps into the ball exactly rather than leave the line).
-
-    Args:
-        *args, ``**kwargs``: :class:`~agents.trackers.safe.PlannedProfileLoop`'s.
-        goal_tolerance: The env's success tolerance (mm, >= 0).
-    """
-
-    def __init__(self, *args, goal_tolerance: float = 2.0, **kwargs):
-        super().__init__(*args, **kwargs)
-        if not goal_tolerance >= 0:
-            raise ValueError(f"goal_tolerance = {goal_tolerance!r} must be >= 0 mm")
-        self.goal_tolerance = float(goal_tolerance)
-        self._avoid = np.zeros(self.num_envs, dtype=bool)
-
-    def _short(self, t: np.ndarray, f: dict) -> tuple[np.ndarray, np.ndarray]:
-        """(N, K) bool: the points ``t`` that are the goal with an admissible height, and those inside the ball short
-        of it."""
-        length = self._length[:, None]
-        at_goal = (t >= length - 1e-9) & f["valid"].any(axis=(-1, -2))
-        return at_goal, (t > length - self.goal_tolerance) & ~at_goal
-
-    def _grid_targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
-        # the ball short of the goal is avoided only by arms that have a point to step to (one that advances)
-        # outside it: an arm with none steps into it exactly, as PlannedProfileLoop does, rather than fall back
-        self._avoid = np.zeros(self.num_envs, dtype=bool)
-        ok = super()._grid_targetable(q, t_now, t, f)
-        masked = ok & ~self._short(t, f)[1]
-        self._avoid = (masked & (t > t_now[:, None] + self.min_advance)).any(axis=1)
-        return np.where(self._avoid[:, None], masked, ok)
-
-    def _targetable(self, q: np.ndarray, t_now: np.ndarray, t: np.ndarray, f: dict) -> np.ndarray:
-        at_goal, short = self._short(t, f)
-        ok = super()._targetable(q, t_now, t, f) | at_goal
-        return np.where(self._avoid[:, None], ok & ~short, ok)
+    def act(self, q: np.ndarray) -> np.ndarray:
+        """Actions (N, 4): towards the plan's next state exactly (the arms on a plan), ``paper_ik``'s law (the
+        others)."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self.num_envs, 4):
+            raise ValueError(f"q must have shape ({self.num_envs}, 4), got {q.shape}")
+        on = self.at < self.plan_steps
+        rows = np.arange(self.num_envs)
+        target = self.plan_q[rows, np.minimum(self.at + 1, self.planner.max_steps)]
+        action = np.clip(self.params.arm.joint_difference(target, q) / self.step, -1.0, 1.0)
+        if not on.all():
+            action = np.where(on[:, None], action, self.law.act(q))
+        self.at = np.where(on, self.at + 1, self.at)
+        return action
