@@ -29,11 +29,13 @@ from agents.trackers.optimal import CANDIDATES, OptimalProfilePlanner, OptimalTr
 from sph4_env.files import atomic_write_text
 from sph4_env.tasks import pinned_task
 
-__all__ = ["FINE_GRID", "return_bounds_markdown", "task_return_bounds", "write_return_bounds"]
+__all__ = ["FINE_GRID", "GAMMA", "return_bounds_markdown", "task_return_bounds", "write_return_bounds"]
 
 #: The bound's grid: :class:`~agents.trackers.optimal.OptimalProfilePlanner` arguments (the tracker's default is
 #: 64 points × 81 slide positions, azimuth split 4).
 FINE_GRID = {"points": 128, "q2_grid": 81, "azimuth_split": 8}
+#: The discount of the discounted columns (``ppo.gamma`` of ``configs/ppo.yaml``).
+GAMMA = 0.99
 
 
 def task_return_bounds(tasks: Sequence[Mapping], env_kwargs: Mapping | None = None, *,
@@ -41,8 +43,10 @@ def task_return_bounds(tasks: Sequence[Mapping], env_kwargs: Mapping | None = No
     """Per task (paper units, planned as the env plans them): ``bound`` (the fine grid's best return within the
     coarse plan's ``horizon``, the candidates included) and its ``bound_source``, the coarse ``plan_return``,
     ``plan_source``, ``plan_steps``, ``fewest_steps``, ``grid_return`` (the coarse grid's optimum, ``nan`` without a
-    grid path), each candidate's return (``paper_ik``, ``paper_ik_safe``: their exact episodes) and the seconds
-    of the coarse plan (``plan_seconds``, candidates' rollouts included) and of the fine one (``fine_seconds``).
+    grid path), each candidate's return (``paper_ik``, ``paper_ik_safe``: their exact episodes), the discounted
+    returns (γ :data:`GAMMA`) of the plan and of the candidates (``plan_discounted``, ``<candidate>_discounted``),
+    and the seconds of the coarse plan's reset (``plan_seconds``: candidates' rollouts and programme), of its
+    rollouts alone (``rollout_seconds``) and of the fine plan (``fine_seconds``).
     ``fine``: the fine grid's planner arguments (default :data:`FINE_GRID`). ``progress``: a stream for a line per
     task."""
     spec, n_div = planning_settings(env_kwargs)
@@ -51,7 +55,7 @@ def task_return_bounds(tasks: Sequence[Mapping], env_kwargs: Mapping | None = No
     params = env.unwrapped.params
     max_steps = int(env.spec.max_episode_steps or 200)
     env.close()
-    tracker = OptimalTracker(params, 1, max_steps=max_steps)
+    tracker = OptimalTracker(params, 1, max_steps=max_steps, report_gamma=GAMMA)
     fine_planner = OptimalProfilePlanner(params.step_size, params.reward_weights, params.arm,
                                          success_tolerance=params.success_tolerance, max_steps=max_steps,
                                          **{**FINE_GRID, **dict(fine or {})})
@@ -64,14 +68,20 @@ def task_return_bounds(tasks: Sequence[Mapping], env_kwargs: Mapping | None = No
         plan, candidates = tracker.plans[0], tracker.candidate_motions[0]
         row = {"task": index, "bound": math.nan, "bound_source": "", "horizon": 0, "plan_return": math.nan,
                "plan_source": "", "plan_steps": 0, "fewest_steps": 0, "grid_return": math.nan,
-               **{c: math.nan for c in CANDIDATES}, "plan_seconds": t1 - t0, "fine_seconds": math.nan}
+               **{c: math.nan for c in CANDIDATES}, "plan_discounted": math.nan,
+               **{f"{c}_discounted": math.nan for c in CANDIDATES}, "plan_seconds": t1 - t0,
+               "rollout_seconds": float(tracker.rollout_seconds[0]), "fine_seconds": math.nan}
+        for name, motion in candidates.items():
+            scored = tracker.planner.motion_return(motion, planned.start, planned.end, GAMMA)
+            row[f"{name}_discounted"] = scored["discounted"] if scored["success"] else math.nan
         if plan is not None:
             bound = fine_planner.plan(planned.q_initial, planned.q_goal, candidates, start=planned.start,
                                       end=planned.end, horizon=plan.horizon)
             row.update(bound=bound.return_, bound_source=bound.source, horizon=plan.horizon,
                        plan_return=plan.return_, plan_source=plan.source, plan_steps=plan.steps,
                        fewest_steps=plan.fewest_steps, grid_return=plan.grid_return,
-                       fine_seconds=time.perf_counter() - t1, **plan.candidate_returns)
+                       plan_discounted=plan.discounted_return, **plan.candidate_returns)
+            row["fine_seconds"] = time.perf_counter() - t1
         rows.append(row)
         if progress is not None:
             print(f"return bound {index + 1}/{len(tasks)}: bound {row['bound']:.4f}, plan {row['plan_return']:.4f} "

@@ -54,6 +54,7 @@ Units: joints [rad, mm, rad, mm], lengths mm, time in control steps.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -522,6 +523,9 @@ class OptimalTracker(Tracker):
         #: The last plan of each arm (``None``: none) and the candidates' motions it was chosen among, for reports.
         self.plans: list[OptimalPlan | None] = [None] * self.num_envs
         self.candidate_motions: list[dict[str, np.ndarray]] = [{} for _ in range(self.num_envs)]
+        #: (N,) seconds of the last reset's candidate rollouts and of its plan (the programme and the scoring).
+        self.rollout_seconds = np.zeros(self.num_envs)
+        self.plan_seconds = np.zeros(self.num_envs)
 
     def reset(self, idx: Sequence[int], tasks: Sequence[Task]) -> None:
         idx = np.asarray(idx, dtype=np.intp).reshape(-1)
@@ -530,13 +534,16 @@ class OptimalTracker(Tracker):
         self.law.reset(idx, q0, q1)
         p = self.params
         for k, task in zip(idx, tasks):
+            t0 = time.perf_counter()
             candidates = {name: rollout(tracker, task, p.step_size, p.arm, success_tolerance=p.success_tolerance,
                                         max_steps=self.planner.max_steps)
                           for name, tracker in self._candidates.items()}
+            t1 = time.perf_counter()
             try:
                 plan = self.planner.plan(task.q_initial, task.q_goal, candidates, start=task.start, end=task.end)
             except ValueError:  # no exact motion arrives: paper_ik's law
                 plan = None
+            self.rollout_seconds[k], self.plan_seconds[k] = t1 - t0, time.perf_counter() - t1
             self.plans[k], self.candidate_motions[k] = plan, candidates
             self.at[k] = 0
             if plan is None:
