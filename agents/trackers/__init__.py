@@ -35,9 +35,10 @@
     the singular sets as far as possible within the speed box (:mod:`agents.trackers.safe`: a bottleneck dynamic
     programme over the segment's points and q2), followed exactly where a step can be.
 ``paper_ik_optimal``
-    The same closed loop with q2 planned at reset for the env's own return under its reward weights
-    (:mod:`agents.trackers.optimal`: a dynamic programme over the segment's points, q2 and the time used, within
-    ``paper_ik_safe``'s budget factor on its own half-step time grid).
+    The exact motion with the best env return under its reward weights, planned at reset and played back step by
+    step (:mod:`agents.trackers.optimal`: a dynamic programme whose layers are control steps over the segment's
+    points × q2 × branch, the env's reward of each step, within ``paper_ik_safe``'s budget factor of its grid's
+    fewest steps; ``paper_ik``'s and ``paper_ik_safe``'s own motions are candidates beside the grid's optimum).
 
 Every one implements :class:`~agents.trackers.base.Tracker` (N arms acting on joints: a native vector env's
 sub-envs, or one env); :func:`make_tracker` builds any of them by name for an env's parameters and N arms, and

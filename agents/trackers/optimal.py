@@ -10,8 +10,10 @@ tip *after* each step (:func:`sph4_env.reward.reward_terms_single`):
 and ends the episode on arrival in the ball. So a motion is a sequence of joint states, one per control step, and
 its return is a sum over the steps of a function of two consecutive states. The plan is that sequence.
 
-**The grid** (:meth:`OptimalProfilePlanner.grid`). The segment is cut into ``points`` equal intervals; at each point a
-grid of ``q2_grid`` slide positions over q2's range, on both branches, gives a node: its joints in closed form
+**The grid** (:meth:`OptimalProfilePlanner.grid`). The segment is cut into ``points`` equal intervals, and where the
+line passes near the z-axis (q1 turns fast) also at the points that cut its azimuth into pieces of
+``step_1 / azimuth_split``; at each point a grid of ``q2_grid`` slide positions over q2's range, on both branches,
+gives a node: its joints in closed form
 (eq. 23–26, :meth:`~agents.trackers.safe.SafeProfilePlanner._solve`), kept where q2–q4 are inside their ranges. Its
 tip is on the line (deviation 0 to round-off). A point inside the success ball is terminal (the episode ends there);
 points within ``1e-7`` mm of the ball's surface are not used, so that round-off cannot change an arrival.
@@ -19,17 +21,20 @@ points within ``1e-7`` mm of the ball's surface are not used, so that round-off 
 **A step** (:meth:`OptimalProfilePlanner.edges`) goes from a node at point i to a node at point j ≥ i (j = i: the
 slide moves, the tip stays; steps back along the line are not considered), on either branch, where every joint moves
 at most its step (q1 the short way: off the z-axis that rules out changing branch, across the axis it allows it);
-q2 moves at most ``floor(step_2 / Δq2)`` grid positions, and j − i is at most the tip's travel bound
-``Δ2 + Δ4 + (q4_max + d4 + Δ4)(Δ1 + Δ3)`` over the point spacing. Its reward is the env's for that step:
-the action ``a = Δq / step`` (exactly the joint motion), the penalties of the node it ends on, the progress
-``(j − i) / points``; arriving at a terminal node adds ``w_succ``. The first step leaves the task's own start
+q2 moves at most ``floor(step_2 / Δq2)`` grid positions, and pairs of points that no step can join are skipped by
+necessary conditions on the points alone (the tip's travel, its height and its distance from the z-axis in one step,
+:meth:`OptimalProfilePlanner._pairs`). Its reward is the env's for that step: the action ``a = Δq / step`` (exactly
+the joint motion), the penalties of the node it ends on, the progress ``s_j − s_i`` (fractions of the segment);
+arriving at a terminal node adds ``w_succ``. The first step leaves the task's own start
 ``q_initial`` (not a grid node) for any node one step away.
 
 **The programme** (:meth:`OptimalProfilePlanner.plan`) is a dynamic programme whose layers are control steps:
 the value of a node at step k is the best return of k steps from the start ending there (a max-plus product of the
-step's edges per layer; ``γ^(k−1)`` on the k-th step's reward with ``gamma``). ``fewest`` is the first step at which a
-terminal node is reached (or a candidate's, below, if fewer), and the plan is the best arrival within
-``floor(budget · fewest)`` steps (1.10, ``paper_ik_safe``'s budget) and the env's ``max_steps``: exact on the grid
+step's edges per layer; ``γ^(k−1)`` on the k-th step's reward with ``gamma``). The grid's fewest steps are
+the first step at which a terminal node is reached, and the grid's plan is the best arrival within
+``floor(budget · fewest)`` steps (1.10, ``paper_ik_safe``'s budget factor, on the grid's own fewest steps, which are
+above the continuous fewest: a step must end on a grid point at a grid q2) and the env's ``max_steps``: exact on
+the grid
 (``tests/test_optimal.py`` checks it against the enumeration of every step sequence on small grids, undiscounted
 and discounted). Without the budget the undiscounted optimum would crawl: progress pays 200 over the segment
 whatever the pace, and a slower motion costs less effort.
@@ -37,10 +42,11 @@ whatever the pace, and a slower motion costs less effort.
 **Candidates.** The grid cannot hold ``paper_ik``'s and ``paper_ik_safe``'s motions (their steps end anywhere on the
 line, at any q2), so :meth:`~OptimalProfilePlanner.plan` also takes whole motions as candidates:
 :class:`OptimalTracker` rolls both trackers out on the analytic model at every reset (:func:`rollout`, their own
-code, the env's integrator) and the plan is the best of the grid's optimum and those candidates that arrive within the
-budget, all scored by the same exact return (:meth:`~OptimalProfilePlanner.motion_return`). So the tracker's return
-is at least both of theirs on every task where they are within the budget — by construction, not because the grid
-contains their motions — and :attr:`OptimalPlan.source` says which motion won.
+code, the env's integrator) and the plan is the best of the grid's optimum and the candidates that arrive (whatever their
+steps: they are the trackers the plan is compared with; the budget bounds the grid's own motion), all scored by the
+same exact return (:meth:`~OptimalProfilePlanner.motion_return`). So the tracker's return is at least both of
+theirs on every task — by construction, not because the grid contains their motions — and
+:attr:`OptimalPlan.source` says which motion won.
 
 **Following it** (:class:`OptimalTracker`): every step targets the plan's next state exactly,
 ``a = (q_plan[k + 1] − q) / step`` (q1 the short way, clipped to [−1, 1]) — its pace as well as its profile — so on
@@ -91,7 +97,8 @@ class OptimalPlan:
     (undiscounted, every term, :meth:`OptimalProfilePlanner.motion_return`) and ``discounted_return`` (with the
     planner's ``report_gamma``; ``nan`` without); ``fewest_steps`` the fewest of any motion the planner saw
     (the grid's and the candidates') and ``horizon`` the budget's steps; ``source`` ``"grid"`` or the candidate's
-    name; ``grid_return`` the grid optimum's return (the programme's value; ``nan`` without a grid path) and
+    name; ``grid_return`` the programme's value, the grid optimum's return (discounted by ``gamma`` where the objective
+    is; ``nan`` without a grid path within the horizon) and
     ``candidate_returns`` each candidate's (``nan``: it did not arrive within the horizon)."""
 
     q: np.ndarray
@@ -115,7 +122,7 @@ class OptimalProfilePlanner(SafeProfilePlanner):
         spec: The arm.
         points: Intervals of the segment (>= 1).
         q2_grid: Slide positions per point (>= 2).
-        budget: The plan may take this many times the fewest steps (>= 1).
+        budget: The grid's plan may take this many times the grid's fewest steps (>= 1).
         success_tolerance: The env's success ball (mm, > 0).
         max_steps: The episode's step limit (>= 1).
         azimuth_split: Extra points cut the line's azimuth into pieces of ``step_1 / azimuth_split`` (>= 1).
