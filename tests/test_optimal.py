@@ -188,3 +188,19 @@ def test_the_margin_bounds_are_the_segments_not_the_objectives():
     optimal = OptimalProfilePlanner(PARAMS.step_size, PARAMS.reward_weights, points=8, q2_grid=9)
     assert optimal.margin_bounds(q_i, q_g, path=False) == SafeProfilePlanner(PARAMS.step_size).margin_bounds(
         q_i, q_g, path=False)
+
+
+def test_a_report_has_the_return_bounds_on_request(tmp_path):
+    """``evaluate(..., return_bounds=N)`` (``--return-bounds N``): return_bounds.csv for the first N tasks with the
+    agents' returns beside the bound, and the report's section; N < 1 on the command line is one error."""
+    from agents.commands.evaluate import run
+    from agents.evaluation.runner import evaluate
+
+    tasks = trackable_tasks(default_tasks(99, 3))[:2]
+    evaluate([], ["paper_ik"], tasks=tasks, out=tmp_path / "a", plots=False, return_bounds=1)
+    read = list(csv.DictReader((tmp_path / "a" / "return_bounds.csv").open()))
+    assert len(read) == 1 and float(read[0]["bound"]) >= float(read[0]["paper_ik_return"]) - 1e-9
+    assert float(read[0]["paper_ik"]) == pytest.approx(float(read[0]["paper_ik_return"]), abs=1e-9)
+    assert "## Return bound" in (tmp_path / "a" / "eval.md").read_text()
+    with pytest.raises(SystemExit):
+        run(["--agents", "paper_ik", "--return-bounds", "0", "--out", str(tmp_path / "b")])
