@@ -96,6 +96,9 @@ def build_parser() -> ArgumentParser:
                    help="skip the normalized score (0 = random actions, 100 = paper_ik_optimal on analytic, the best "
                         "of paper_ik and paper_ik_servo on MuJoCo: both run on the same tasks, ~0.4 s a task for "
                         "paper_ik_optimal's plan)")
+    p.add_argument("--return-bounds", type=int, default=None, metavar="N",
+                   help="also plan the first N tasks for paper_ik_optimal and on a finer grid within its step budget "
+                        "(analytic; a few seconds per task): return_bounds.csv, eval.md")
     p.add_argument("--near-singular-only", action="store_true",
                    help="keep only the tasks whose line brings paper_ik inside the singular margin (the "
                         "near-singular split: --n-tasks 400 --seed 99 --trackable-only --near-singular-only)")
@@ -126,6 +129,8 @@ def run(argv: Sequence[str] | None = None) -> dict:
         args = parser.parse_args(argv)
         if args.n_tasks < 0:
             parser.error(f"--n-tasks {args.n_tasks} must be >= 0")
+        if args.return_bounds is not None and args.return_bounds < 1:
+            parser.error(f"--return-bounds {args.return_bounds} must be >= 1 (the number of tasks)")
         from agents.evaluation import evaluate, load_tasks  # the train extra's stack, loaded here, under the guard
         from agents.evaluation.plants import load_plants
 
@@ -137,7 +142,8 @@ def run(argv: Sequence[str] | None = None) -> dict:
                           near_singular_only=args.near_singular_only, margin_bounds=args.margin_bounds,
                           scores=not args.no_scores,
                           mujoco_options=args.mujoco_options,
-                          plants=load_plants(args.plants) if args.plants else None, resume=args.resume)
+                          plants=load_plants(args.plants) if args.plants else None, resume=args.resume,
+                          return_bounds=args.return_bounds)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")
