@@ -1,14 +1,19 @@
-"""Test-wide setup: headless MuJoCo rendering, and the 7-DOF analysis shared by the tests that need it.
+"""Test-wide setup: headless MuJoCo rendering, the normalized score's reference runs cached outside the user's
+home, and the 7-DOF analysis shared by the tests that need it.
 
 ``import mujoco`` chooses its OpenGL backend from MUJOCO_GL once, so it must be set before any test
 module imports mujoco (EGL works on these machines; `.ci/run` sets it too).
 """
 
 import os
+import tempfile
 
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# The reference runs of the normalized score (agents.evaluation.scores): one cache for the suite's workers and
+# the commands they start, not ~/.cache (an entry is keyed by the code's fingerprint: a changed tree is a miss).
+os.environ.setdefault("SPH4_SCORES_CACHE", os.path.join(tempfile.gettempdir(), f"sph4-scores-{os.getuid()}"))
 
 
 @pytest.fixture(scope="session")

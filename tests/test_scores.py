@@ -109,3 +109,24 @@ def test_on_mujoco_the_reference_is_the_best_classical_tracker_on_that_plant():
     assert scale["candidates"] == pytest.approx(candidates, rel=1e-12)
     assert scale["reference_agent"] == max(candidates, key=candidates.get)
     assert scale["reference_return"] == max(candidates.values())
+
+
+def test_a_reference_run_is_read_back_from_the_cache_only_for_the_same_tasks_settings_and_seed(tmp_path, monkeypatch):
+    from agents.evaluation import episodes
+
+    monkeypatch.setenv("SPH4_SCORES_CACHE", str(tmp_path / "cache"))
+    tasks = default_tasks(seed=11, n_tasks=3)[2:4]
+    first = score_references(tasks, seed=5)
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 2  # random and paper_ik_optimal
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("ran an agent the cache holds")
+
+    monkeypatch.setattr(episodes, "run_agents", no_run)
+    assert score_references(tasks, seed=5) == first
+    for changed in ({"seed": 6}, {"env_kwargs": {"reward_weights": {"deviation": 1.0}}}):
+        with pytest.raises(AssertionError, match="ran an agent"):
+            score_references(tasks, **{"seed": 5, **changed})
+    monkeypatch.setenv("SPH4_SCORES_CACHE", "off")
+    with pytest.raises(AssertionError, match="ran an agent"):
+        score_references(tasks, seed=5)

@@ -94,8 +94,8 @@ def build_parser() -> ArgumentParser:
                         "margin_bounds.csv, eval.md)")
     p.add_argument("--no-scores", action="store_true",
                    help="skip the normalized score (0 = random actions, 100 = paper_ik_optimal on analytic, the best "
-                        "of paper_ik and paper_ik_servo on MuJoCo: both run on the same tasks, ~0.4 s a task for "
-                        "paper_ik_optimal's plan)")
+                        "of paper_ik and paper_ik_servo on MuJoCo: both run on the same tasks, ~1.4 s a task for "
+                        "paper_ik_optimal's plan, unless cached from an earlier evaluation of the same tasks)")
     p.add_argument("--return-bounds", type=int, default=None, metavar="N",
                    help="also plan the first N tasks for paper_ik_optimal and on a finer grid within its step budget "
                         "(analytic; a few seconds per task): return_bounds.csv, eval.md")

@@ -23,15 +23,19 @@ reference returns beside every score.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import IO
 
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["ANALYTIC_REFERENCE", "MUJOCO_REFERENCES", "RANDOM_AGENT", "SCORES_FILE", "RandomAgent",
+__all__ = ["ANALYTIC_REFERENCE", "CACHE_VARIABLE", "MUJOCO_REFERENCES", "RANDOM_AGENT", "SCORES_FILE", "RandomAgent",
            "add_normalized_scores", "normalized_score", "reference_agents", "score_references", "score_results",
-           "scores_markdown", "write_scores"]
+           "scores_cache", "scores_markdown", "write_scores"]
 
 #: The name of the random agent (a baseline of :data:`agents.evaluation.defaults.BASELINES`).
 RANDOM_AGENT = "random"
@@ -104,7 +108,9 @@ def score_references(tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = N
     :func:`~agents.evaluation.episodes.run_agents` runs them).
 
     ``results``: episodes already run on the same tasks and seeds (``{name: {"metrics", "episodes"}}``); an agent
-    found there is not run again (a report that ran ``paper_ik_optimal`` pays for it once).
+    found there is not run again (a report that ran ``paper_ik_optimal`` pays for it once). A reference run that an
+    earlier evaluation made on the same tasks, settings and code is read back from the cache
+    (:func:`scores_cache`) instead of run again.
 
     Returns:
         A dict: ``random_return``, ``reference_return`` (the best candidate's mean return), ``reference_agent``
@@ -114,17 +120,91 @@ def score_references(tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = N
     from agents.trackers import EnvTracker
 
     backend_name = backend or (env_kwargs or {}).get("backend") or "analytic"
-    results = dict(results or {})
     names = (RANDOM_AGENT, *reference_agents(backend_name))
-    todo = [RandomAgent() if n == RANDOM_AGENT else EnvTracker(n) for n in names if n not in results]
+    means = {n: float(results[n]["metrics"]["mean_return"]) for n in names if results and n in results}
+    cache = scores_cache()
+    keys = {n: _run_key(n, tasks, env_kwargs, backend_name, seed) for n in names}
+    for n in names:
+        if n not in means and cache is not None and (hit := _read_mean(cache / f"{keys[n]}.json")) is not None:
+            means[n] = hit
+    todo = [RandomAgent() if n == RANDOM_AGENT else EnvTracker(n) for n in names if n not in means]
     if todo:
-        results.update(run_agents(todo, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress,
-                                  label="score references"))
-    candidates = {n: float(results[n]["metrics"]["mean_return"]) for n in names[1:]}
+        ran = run_agents(todo, tasks, env_kwargs=env_kwargs, backend=backend, seed=seed, progress=progress,
+                         label="score references")
+        for n, res in ran.items():
+            means[n] = float(res["metrics"]["mean_return"])
+            if cache is not None:
+                _write_mean(cache / f"{keys[n]}.json", means[n], [r.episode_return for r in res["episodes"]])
+    candidates = {n: means[n] for n in names[1:]}
     best = max(candidates, key=candidates.get)
-    return {"random_return": float(results[RANDOM_AGENT]["metrics"]["mean_return"]),
-            "reference_return": candidates[best], "reference_agent": best, "candidates": candidates,
-            "backend": backend_name, "n_tasks": len(tasks), "seed": int(seed)}
+    return {"random_return": means[RANDOM_AGENT], "reference_return": candidates[best], "reference_agent": best,
+            "candidates": candidates, "backend": backend_name, "n_tasks": len(tasks), "seed": int(seed)}
+
+
+#: The environment variable naming the reference runs' cache folder; ``off`` turns the cache off.
+CACHE_VARIABLE = "SPH4_SCORES_CACHE"
+_FINGERPRINT: str | None = None
+
+
+def scores_cache() -> Path | None:
+    """The folder where reference runs are kept (``$SPH4_SCORES_CACHE``, else ``$XDG_CACHE_HOME/sph4-env/scores``
+    or ``~/.cache/sph4-env/scores``), or None where ``$SPH4_SCORES_CACHE`` is ``off``.
+
+    Why a cache of our own: a reference run (``paper_ik_optimal`` plans ~1.4 s a task) is the same for every model
+    evaluated on the same tasks, and the next evaluation of a suite (another model, a sweep's next trial) should not
+    pay for it again. An entry is keyed by everything its returns depend on: the agent, the tasks in order, the env
+    settings, the backend, the seed, and a fingerprint of the code (every source file of ``sph4_env`` and
+    ``agents.trackers``, this module and the episode runner, and the versions of NumPy, MuJoCo and Gymnasium), so a
+    change to the code or the stack is a miss, never a stale score.
+    """
+    value = os.environ.get(CACHE_VARIABLE)
+    if value == "off":
+        return None
+    if value:
+        return Path(value)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sph4-env" / "scores"
+
+
+def _code_fingerprint() -> str:
+    global _FINGERPRINT
+    if _FINGERPRINT is None:
+        import gymnasium
+        import mujoco
+
+        import agents.trackers
+        import sph4_env
+
+        digest = hashlib.sha256(f"{np.__version__} {mujoco.__version__} {gymnasium.__version__}".encode())
+        files = [*sorted(Path(sph4_env.__file__).parent.rglob("*.py")),
+                 *sorted(Path(agents.trackers.__file__).parent.rglob("*.py")),
+                 Path(__file__), Path(__file__).with_name("episodes.py")]
+        for path in files:
+            digest.update(path.read_bytes())
+        _FINGERPRINT = digest.hexdigest()
+    return _FINGERPRINT
+
+
+def _run_key(agent: str, tasks: Sequence[Mapping], env_kwargs: Mapping | None, backend: str, seed: int) -> str:
+    what = {"agent": agent, "tasks": [[list(t["q_initial"]), list(t["q_goal"])] for t in tasks],
+            "env": dict(env_kwargs or {}), "backend": backend, "seed": int(seed), "code": _code_fingerprint()}
+    return hashlib.sha256(json.dumps(what, sort_keys=True, default=repr).encode()).hexdigest()[:32]
+
+
+def _read_mean(path: Path) -> float | None:
+    try:
+        return float(json.loads(path.read_text())["mean_return"])
+    except (OSError, ValueError, KeyError, TypeError):  # absent, or cut short by a kill: run it again
+        return None
+
+
+def _write_mean(path: Path, mean: float, returns: list[float]) -> None:
+    from sph4_env.files import atomic_write_text
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps({"mean_return": mean, "returns": returns}))
+    except OSError:  # a cache that cannot be written only costs the next evaluation the run
+        pass
 
 
 def add_normalized_scores(metrics: Mapping[str, dict], references: Mapping) -> dict[str, dict]:
@@ -158,9 +238,6 @@ def score_results(results: Mapping[str, dict], tasks: Sequence[Mapping], *, env_
 
 def write_scores(references: Mapping, folder) -> None:
     """Append the scale's section to ``folder/eval.md`` and write it as ``folder/scores.json`` (atomically)."""
-    import json
-    from pathlib import Path
-
     from sph4_env.files import atomic_write_text
 
     folder = Path(folder)
