@@ -101,11 +101,11 @@ def _skrl_ppo(env, timesteps: int):
     return env, before, list(models["policy"].parameters())
 
 
-@pytest.mark.parametrize("num_envs", [1, 4])
-def test_skrl_ppo_trains_through_its_gymnasium_wrapper(num_envs):
-    """skrl's own PPO (its Pendulum example's pieces) on one env and on ``gym.make_vec`` of 4: 2048 env steps,
-    so 2048 / (256 x num_envs) updates."""
-    env = gym.make(ENV_ID) if num_envs == 1 else gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="sync")
+@pytest.mark.parametrize(("num_envs", "mode"), [(1, None), (4, "sync"), (4, "vector_entry_point")])
+def test_skrl_ppo_trains_through_its_gymnasium_wrapper(num_envs, mode):
+    """skrl's own PPO (its Pendulum example's pieces) on one env and on ``gym.make_vec`` of 4, Gymnasium's
+    SyncVectorEnv and the native vector env: 2048 env steps, so 2048 / (256 x num_envs) updates."""
+    env = gym.make(ENV_ID) if mode is None else gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode=mode)
     wrapped, before, after = _skrl_ppo(env, timesteps=2048 // num_envs)
     assert wrapped.num_envs == num_envs
     assert wrapped.observation_space.shape == OBS and wrapped.action_space.shape == ACT
