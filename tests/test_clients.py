@@ -34,8 +34,15 @@ def _one_torch_thread():
 def test_torchrl_gymenv_builds_the_env_by_name_and_its_specs_check():
     """TorchRL's GymEnv passes ``frameskip`` and retries without it only on Python's own wording of the refusal
     (``got an unexpected keyword argument 'frameskip'``): the env words it so (sph4_env.make)."""
-    from torchrl.envs import GymEnv
-    from torchrl.envs.utils import check_env_specs
+    import multiprocessing
+
+    start_method = multiprocessing.get_start_method(allow_none=True)
+    try:
+        from torchrl.envs import GymEnv
+        from torchrl.envs.utils import check_env_specs
+    finally:
+        # importing torchrl sets the process's start method to spawn (torchrl/__init__.py): not for the tests after
+        multiprocessing.set_start_method(start_method, force=True)
 
     env = GymEnv(ENV_ID)
     check_env_specs(env)
@@ -148,7 +155,8 @@ def test_tianshou_ppo_trains_with_its_own_vector_envs():
     assert result.train_step == 2048
     assert any(not torch.equal(b, a) for b, a in zip(before, actor.parameters()))  # the updates ran
 
-    subproc = SubprocVectorEnv([lambda: gym.make(ENV_ID) for _ in range(2)])
+    # "sph4_env:ID": a worker started by spawn (the start method after `import torchrl`) has not imported sph4_env
+    subproc = SubprocVectorEnv([lambda: gym.make(f"sph4_env:{ENV_ID}") for _ in range(2)])
     try:
         subproc.seed(1)
         stats = Collector[CollectStats](algo.policy, subproc).collect(n_step=400, reset_before_collect=True)
