@@ -42,6 +42,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     pool: 256                     # plants, drawn once with seed
     seed: 0
     design_probability: 0.3
+  action_mode: joints             # joints: joint-velocity fractions (4,) | task: line speed and q2 rate (2,), mapped by the closed-form IK (sph4_env/task_space.py)
 
 ppo:                              # stable_baselines3.PPO
   learning_rate: 1.0e-4           # small: the policy starts as its expert

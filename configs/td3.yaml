@@ -26,6 +26,7 @@ env:                              # keywords of Sph4StraightPath-v0 (see sph4_en
     trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
   mujoco_options: null            # backend mujoco: timestep and sph4_env.backends.mujoco.MujocoParams fields; null = defaults
   plant_distribution: null        # backend mujoco: a plant drawn per episode (sph4_env.plants.PlantDistribution fields, as in configs/adaptation/mujoco.yaml); null = the design
+  action_mode: joints             # joints: joint-velocity fractions (4,) | task: line speed and q2 rate (2,), mapped by the closed-form IK (sph4_env/task_space.py)
 
 ppo:                              # not read (train.algo: td3)
   learning_rate: 1.0e-4           # fine-tuning the clone

@@ -30,6 +30,7 @@ from agents.support.errors import RunDataError, RunFolderError
 from agents.support.shipped import resolve_model
 from agents.trackers import EnvTracker
 from sph4_env.params import OBS_SIZE
+from sph4_env.task_space import check_action_mode
 
 __all__ = ["BASELINES", "DEFAULT_BASELINES", "ModelAgent", "build_agents", "read_run_config"]
 
@@ -88,6 +89,12 @@ class ModelAgent:
         #: The algorithm that trained it (ppo where the config predates the key or there is none).
         run_cfg = read_run_config(path) or {}
         self.algo = algorithm_of_run(run_cfg)
+        #: The env's action mode it was trained in (its config's ``env.action_mode``; ``"joints"`` where the config
+        #: predates the key or there is none): the evaluation runs it in an env of that mode, the trackers in joints.
+        try:
+            self.action_mode = check_action_mode((run_cfg.get("env") or {}).get("action_mode") or "joints")
+        except ValueError as err:
+            raise RunDataError(f"{path.parent / 'config.yaml'}: env.{err}") from None
         custom = None
         if (run_cfg.get("offpolicy") or {}).get("her"):
             # A HER model builds its replay buffer on load, which needs the training env: for acting, a

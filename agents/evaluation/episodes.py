@@ -40,7 +40,8 @@ from sph4_env import ENV_ID
 from sph4_env.arm import ArmSpec
 from sph4_env.reward import REWARD_TERMS
 
-__all__ = ["LIMIT_CONTACT_TOL", "METRICS", "EpisodeRecord", "make_eval_env", "run_agents", "run_episode", "summarize"]
+__all__ = ["LIMIT_CONTACT_TOL", "METRICS", "EpisodeRecord", "action_mode_of", "agent_env_kwargs", "make_eval_env",
+           "run_agents", "run_episode", "summarize"]
 
 METRICS = ("success_rate", "mean_deviation_mm", "max_deviation_mm", "final_error_mm", "min_singular_distance",
            "median_min_singular_distance", "episodes_inside_margin", "inside_margin_fraction", "singular_penalty",
@@ -178,18 +179,34 @@ def run_agents(agents: Sequence, tasks: Sequence[Mapping], *, env_kwargs: Mappin
     ``progress``: show the episodes run (:class:`~agents.support.progress.Progress`) on stdout (``True``) or a stream.
     Returns ``{name: {"metrics": {...}, "episodes": [EpisodeRecord]}}``.
     """
-    env = make_eval_env(env_kwargs, backend)
+    envs: dict[str, gym.Env] = {}  # one env per action mode (agent_env_kwargs)
     results: dict[str, dict] = {}
     stream = None if isinstance(progress, bool) else progress
     shown = Progress("evaluation", len(agents) * len(tasks), "episodes", enabled=bool(progress), stream=stream)
     try:
         for agent in agents:
+            mode = action_mode_of(agent)
+            if mode not in envs:
+                envs[mode] = make_eval_env(agent_env_kwargs(env_kwargs, agent), backend)
             episodes = []
             for i, task in enumerate(tasks):
-                episodes.append(run_episode(env, agent, task, i, seed=seed + i))
+                episodes.append(run_episode(envs[mode], agent, task, i, seed=seed + i))
                 shown.update(1)
             results[agent.name] = {"metrics": summarize(episodes), "episodes": episodes}
     finally:
         shown.close()
-        env.close()
+        for env in envs.values():
+            env.close()
     return results
+
+
+def action_mode_of(agent) -> str:
+    """The env's ``action_mode`` an agent acts in: a model's own (its config's ``env.action_mode``,
+    :attr:`~agents.evaluation.agents.ModelAgent.action_mode`), ``"joints"`` for a tracker (joint-velocity actions)."""
+    return getattr(agent, "action_mode", "joints")
+
+
+def agent_env_kwargs(env_kwargs: Mapping | None, agent) -> dict:
+    """``env_kwargs`` with the action mode ``agent`` acts in (:func:`action_mode_of`): every other setting (reward
+    weights, tasks, backend) is shared, so a task-space model and the trackers beside it are scored alike."""
+    return {**(env_kwargs or {}), "action_mode": action_mode_of(agent)}

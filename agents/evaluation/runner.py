@@ -12,7 +12,7 @@ from typing import IO
 import numpy as np
 
 from agents.evaluation.agents import DEFAULT_BASELINES, ModelAgent, build_agents, read_run_config
-from agents.evaluation.episodes import make_eval_env, run_agents, run_episode
+from agents.evaluation.episodes import agent_env_kwargs, make_eval_env, run_agents, run_episode
 from agents.evaluation.frontier import (
     FRONTIER_SPEEDS,
     dominance_labels,
@@ -293,18 +293,19 @@ def _frontier(agents: Sequence, results: Mapping[str, dict], tasks: Sequence[Map
 def _paper_case_animations(agents: Sequence, out: Path, *, env_kwargs: Mapping, backend: str | None,
                            seed: int) -> list[Path]:
     """A GIF per paper case and agent, listed in a section of eval.md."""
-    env = make_eval_env({**env_kwargs, "render_mode": "rgb_array"}, backend)
     lines, written = ["", "## The paper's cases, animated", ""], []
-    try:
-        for k, case in enumerate(PAPER_CASES):
-            links = []
-            for agent in agents:
+    links: dict[int, list[str]] = {k: [] for k in range(len(PAPER_CASES))}
+    for agent in agents:  # each in the env of its own action mode
+        env = make_eval_env({**agent_env_kwargs(env_kwargs, agent), "render_mode": "rgb_array"}, backend)
+        try:
+            for k, case in enumerate(PAPER_CASES):
                 name = f"case{k}_{agent.name.replace('/', '_')}.gif"
                 written.append(animate_episode(env, agent, case, out / name, seed=seed))
-                links.append(f"[{agent.name}]({name})")
-            lines.append(f"- case {k} ({case['q_initial']} -> {case['q_goal']}): " + ", ".join(links))
-    finally:
-        env.close()
+                links[k].append(f"[{agent.name}]({name})")
+        finally:
+            env.close()
+    for k, case in enumerate(PAPER_CASES):
+        lines.append(f"- case {k} ({case['q_initial']} -> {case['q_goal']}): " + ", ".join(links[k]))
     report = out / "eval.md"
     atomic_write_text(report, report.read_text() + "\n".join(lines) + "\n")
     return written
@@ -315,14 +316,18 @@ def _paper_case_plots(agents: Sequence, results: Mapping[str, dict], tasks: Sequ
     """Plots of the paper's first case (taken from ``results`` when it is in the task set, else run now)."""
     case = PAPER_CASES[0]
     index = next((i for i, t in enumerate(tasks) if t == case), None)
+    if index is not None:
+        records = {name: res["episodes"][index] for name, res in results.items()}
+    else:
+        records = {}
+        for agent in agents:  # each in the env of its own action mode
+            env = make_eval_env(agent_env_kwargs(env_kwargs, agent), backend)
+            try:
+                records[agent.name] = run_episode(env, agent, case, 0, seed=seed)
+            finally:
+                env.close()
     env = make_eval_env(env_kwargs, backend)
-    try:
-        if index is not None:
-            records = {name: res["episodes"][index] for name, res in results.items()}
-        else:
-            records = {agent.name: run_episode(env, agent, case, 0, seed=seed) for agent in agents}
-        control_period = env.unwrapped.control_period
-    finally:
-        env.close()
+    control_period = env.unwrapped.control_period
+    env.close()
     return plot_case(records, out, control_period=control_period,
                      title=f"paper case {case['q_initial']} -> {case['q_goal']}")

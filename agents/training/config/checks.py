@@ -134,6 +134,14 @@ def check(cfg: Config) -> None:
     if cfg.env.plant_distribution is not None and cfg.train.subproc:
         raise ConfigError("config key env.plant_distribution needs train.subproc = false (the native env draws "
                           "the sub-envs' plants from one pool)")
+    if cfg.env.action_mode == "task":
+        if cfg.policy.residual is not None:
+            raise ConfigError(f"config key policy.residual = {cfg.policy.residual!r} needs env.action_mode = joints "
+                              "(the residual is added to its expert's joint action; task mode's action is (line "
+                              "speed, q2 rate))")
+        if cfg.bc.enabled:
+            raise ConfigError("config key bc.enabled = true needs env.action_mode = joints (the imitation experts "
+                              "label joint actions; task mode trains from scratch)")
     if cfg.policy.null_features and not cfg.policy.joint_features:
         raise ConfigError("config key policy.null_features = true needs policy.joint_features = true")
     try:  # the expert's own validation, reported under the config keys

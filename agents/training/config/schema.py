@@ -17,6 +17,7 @@ from typing import Any
 from agents.trackers.factory import IMITATION_EXPERTS, RESIDUAL_EXPERTS, TRACKERS
 from sph4_env.arm import DEFAULT_JOINT_SPEEDS
 from sph4_env.params import BACKENDS
+from sph4_env.task_space import ACTION_MODES
 
 __all__ = ["RESUME_MUTABLE", "BCSection", "Bounds", "Config", "DaggerSection", "EnvConfig", "EvalSection",
            "NormalizeConfig", "OffPolicyConfig", "PPOConfig", "PolicyConfig", "TrainSection", "env_kwargs"]
@@ -90,6 +91,10 @@ class EnvConfig:
     #: fields as [low, high], ``pool``, ``seed``), in training, validation and the final report alike; null = the
     #: design plant of mujoco_options every episode.
     plant_distribution: dict | None = None
+    #: ``"joints"`` (joint-velocity fractions (4,)) or ``"task"`` (line speed and q2 rate (2,), mapped by the
+    #: closed-form IK: :mod:`sph4_env.task_space`), in training, validation and the final report alike; a model's
+    #: evaluation reads it from its config.yaml (the trackers beside it act in joints).
+    action_mode: str = _f("joints", choices=ACTION_MODES)
 
 
 @dataclass
