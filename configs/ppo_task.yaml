@@ -1,0 +1,139 @@
+# PPO in the task-space action mode (env.action_mode: task, sph4_env/task_space.py): the action is the speed along
+# the line and the rate of q2, mapped to joint commands by the paper's closed-form IK, so the tip stays on the line
+# (analytic backend) and the policy learns only the pace and where to put the redundant slide. Trained from scratch
+# (python scripts/train.py --config configs/ppo_task.yaml; the shipped models/ppo_task/). Why these settings, by
+# measurement: docs/training.md. Every key of agents/training/config/schema.py's dataclasses is listed; an unknown
+# key is an error. Units: s, mm, rad (env keywords are the env's own).
+
+env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
+  backend: analytic
+  max_episode_steps: 200          # 10 s at the control period
+  control_period: 0.05            # s
+  joint_speeds: [1.5707963267948966, 200.0, 1.5707963267948966, 200.0]   # rad/s, mm/s, rad/s, mm/s (90 deg/s)
+  success_tolerance: 2.0          # mm (the benchmark's: validation and the final report use it)
+  reward_weights:                 # sph4_env.reward.RewardWeights
+    deviation: 1.0                # per mm from the segment, per step (why these weights: docs/experiments.md)
+    singular: 1.0
+    limit: 1.0
+    action: 0.01
+    progress: 200.0               # over the whole segment
+    success: 100.0
+    singular_margin: 0.05
+    limit_margin: 0.02
+  task_distribution:              # sph4_env.tasks.TaskDistribution
+    lower: null                   # [deg, mm, deg, mm]; null = the arm's limits
+    upper: null
+    min_length_mm: 50.0
+    n_div: 20
+    max_tries: 1000
+    trackable_only: true          # no task whose segment leaves the start branch's reach (~3 % of draws)
+  mujoco_options: null            # backend mujoco: timestep and sph4_env.backends.mujoco.MujocoParams fields; null = defaults
+  plant_distribution: null        # backend mujoco: a plant drawn per episode (sph4_env.plants.PlantDistribution fields, as in configs/adaptation/mujoco.yaml); null = the design
+  action_mode: task               # joints: joint-velocity fractions (4,) | task: line speed and q2 rate (2,), mapped by the closed-form IK (sph4_env/task_space.py)
+
+ppo:                              # stable_baselines3.PPO
+  learning_rate: 3.0e-4           # from scratch
+  n_steps: 32                     # per env: a rollout is n_steps * n_envs = 8192 steps
+  batch_size: 2048
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  clip_range_vf: null
+  normalize_advantage: true
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03                 # stops an update's epochs early
+  learning_rate_final: 3.0e-5     # linear decay of learning_rate to this value; null = constant
+
+offpolicy:                        # SAC / TD3 / TQC only (train.algo; configs/sac.yaml): not read by PPO
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  learning_starts: 5000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: null
+  target_entropy: null            # SAC, TQC: the entropy "auto" tunes to (nats); null = -dim(action) = -4
+  n_quantiles: 25
+  top_quantiles_to_drop_per_net: 2
+  action_noise_std: 0.1
+  policy_delay: 2
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  her: false                      # goal mode + HerReplayBuffer (configs/sac_her.yaml)
+  her_n_sampled_goal: 4           # relabelled goals per real one
+  her_goal_selection_strategy: future   # future | final | episode
+
+policy:                           # MlpPolicy: separate actor and critic MLPs
+  net_arch: [128, 128]
+  vf_net_arch: null                # the critic's hidden layers; null = net_arch
+  activation: tanh
+  log_std_init: -0.5
+  log_std_final: -3.5             # ceiling on log_std, falling linearly from log_std_init to this (std 0.03); null = none
+  ortho_init: true
+  fine_features_mm: 20.0          # fine goal features (agents.policy.features): clip(v / 20 mm); 0 = off
+  joint_features: true            # joint-space features (agents.policy.features): goal and line errors via the Jacobian
+  null_features: true             # null-space feature (agents.policy.features): the self-motion that centres q2-q4
+  residual: null                  # residual learning on an expert (agents.policy.residual: paper_ik); null = off
+  residual_scale: 0.25             # the residual's share of the full action range per joint
+  history: 1                      # memory: the policy sees the last `history` steps' inputs (VecFrameStack); 1 = the present only
+
+normalize:                        # VecNormalize (gamma = ppo.gamma)
+  norm_obs: true
+  norm_reward: true
+  clip_obs: 10.0
+  clip_reward: 10.0
+
+train:
+  algo: ppo                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
+  total_timesteps: 1000000         # PPO's env steps
+  n_envs: 256
+  seed: 0
+  device: cpu
+  torch_threads: 2                # torch.set_num_threads (the update runs alone on both cores)
+  subproc: false                  # MuJoCo only: SubprocVecEnv
+  success_tolerance: 1.0          # mm, the training envs' success ball: a margin inside the 2 mm benchmark (null = env's)
+  checkpoint_freq: 1000000        # env steps
+  keep_checkpoints: 2
+  log_interval: 10                # rollouts between log dumps
+  progress_bar: true
+  verbose: 1
+  plant_variants: null            # MuJoCo domain randomisation: [mujoco_options, ...], sub-env k on plant k mod len; null = one plant
+
+eval:
+  freq: 500000                    # env steps between validations
+  n_tasks: 10                     # validation tasks (sampled once with eval.seed)
+  seed: 7
+  final: true                     # the evaluation report into <run>/eval at the end
+  final_n_tasks: 50
+  final_seed: 2024
+  final_baselines: [paper_ik, paper_ik_safe]
+  final_plots: true
+
+bc:                               # behaviour cloning of an expert before PPO: off (task mode trains from scratch)
+  enabled: false
+  expert: clik                    # clik (projection-reference DLS) | geometric (the paper's IK closed loop) | plan (its open-loop plan)
+  n_envs: 256                     # sub-envs of the native vector env that demonstrations and DAgger run on
+  n_episodes: 800                 # expert episodes (~60 k transitions)
+  seed: 100
+  epochs: 10
+  batch_size: 1024
+  learning_rate: 1.0e-3
+  loss: mse                       # mse (mean action) | nll (log-likelihood, fits log_std too)
+  log_std_floor: -2.3             # log(0.1)
+  clik_null_gain: 2.0             # the CLIK expert's null-space gain k0 (s) and joint-centring weight (agents/trackers/clik/;
+  clik_limit_weight: 5.0          # its defaults 0.5 and 1): keeps q2 and q4 off their stops
+  value_epochs: 10
+  value_learning_rate: 1.0e-3
+
+dagger:                           # DAgger after BC: off
+  enabled: false
+  iterations: 5
+  episodes_per_iteration: 360
+  epochs: 2                       # BC epochs on the aggregate after each iteration
+  final_epochs: 0                 # BC epochs on the whole aggregate after the last iteration
+  beta: 0.3                       # probability of the expert's action, decaying linearly to 0
