@@ -43,7 +43,7 @@ def test_recipes_and_models_are_the_checkouts_folders_by_name():
     on_disk = sorted(p.relative_to(ROOT / "configs").with_suffix("").as_posix() for p in (ROOT / "configs").rglob("*.yaml"))
     assert recipes() == on_disk and "ppo" in on_disk and "sweeps/singular_weight" in on_disk
     assert recipe_path("ppo_mujoco") == recipe_path("ppo_mujoco.yaml") == recipes_dir() / "ppo_mujoco.yaml"
-    assert shipped_models() == ["ppo_analytic", "ppo_mujoco"]
+    assert shipped_models() == ["ppo_analytic", "ppo_mujoco", "ppo_task"]
     assert shipped_model("ppo_analytic") == models_dir() / "ppo_analytic" / "ppo_analytic.zip"
     # what a user types: a file wins, else a name; neither is an error that lists the names
     assert resolve_recipe(ROOT / "configs" / "sac.yaml") == ROOT / "configs" / "sac.yaml"

@@ -1,6 +1,7 @@
 """The trained models shipped under models/ (ppo_analytic: the main job's; ppo_mujoco: the residual policy on
-MuJoCo): scripts/evaluate.py --model works on each right after install, and reproduces the run's own evaluation
-(models/<name>/eval/episodes.csv) on the paper's cases; evaluating it again never replaces that committed report."""
+MuJoCo; ppo_task: PPO in the task-space action mode): scripts/evaluate.py --model works on each right after install,
+and reproduces the run's own evaluation (models/<name>/eval/episodes.csv) on the paper's cases; evaluating it again
+never replaces that committed report."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import pytest
 from agents.evaluation import PAPER_CASES
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED_MODELS = ("ppo_analytic", "ppo_mujoco")
+SHIPPED_MODELS = ("ppo_analytic", "ppo_mujoco", "ppo_task")
 
 
 @pytest.fixture(params=SHIPPED_MODELS)
@@ -69,3 +70,21 @@ def test_evaluating_the_shipped_model_keeps_its_committed_report(tmp_path):
         result = evaluate([copy / "ppo_analytic.zip"], [], tasks=[dict(PAPER_CASES[0])], plots=False)
     assert Path(result["report"]).parent == copy / "eval-2"
     assert {p.name: p.read_bytes() for p in (copy / "eval").iterdir()} == before
+
+
+def test_the_task_mode_model_scores_beside_the_trackers_in_its_own_mode(tmp_path):
+    """models/ppo_task acts in task mode (its config.yaml's env.action_mode), paper_ik beside it in joints, under the
+    model's env settings (one set of reward weights): on a few held-out tasks it stays on the line (the analytic
+    backend's task mode is exact) and finishes them, at a return near paper_ik's."""
+    model_zip = ROOT / "models" / "ppo_task" / "ppo_task.zip"
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "evaluate.py"), "--model", str(model_zip), "--agents",
+                           "paper_ik", "--n-tasks", "4", "--seed", "99", "--trackable-only", "--out",
+                           str(tmp_path / "eval"), "--no-plots", "--json"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    model, exact = result["agents"]["ppo_task"], result["agents"]["paper_ik"]
+    assert result["n_tasks"] >= 5  # the paper's two cases and the trackable ones of 4 held-out tasks
+    assert model["mean_deviation_mm"] < 0.01
+    assert model["success_rate"] == 1.0
+    assert model["mean_return"] > exact["mean_return"] - 10.0
