@@ -1,7 +1,8 @@
 # SAC in the task-space action mode (env.action_mode: task, sph4_env/task_space.py: line speed and q2 rate, mapped
 # by the closed-form IK), analytic backend (python scripts/train.py --config configs/sac_task.yaml). configs/sac.yaml
-# otherwise, for fewer steps: in task mode the 2-D action needs no inverse kinematics learned. One measured run,
-# docs/training.md. The offpolicy section is read, the ppo section is not (every key is listed). Units: s, mm, rad.
+# otherwise, for 40 k steps instead of 1 M and one torch thread: in task mode the 2-D action needs no inverse
+# kinematics learned. A first setting, not tuned; its one measured run is in docs/training.md. The offpolicy section
+# is read, the ppo section is not (every key is listed). Units: s, mm, rad.
 
 env:                              # keywords of Sph4StraightPath-v0 (see sph4_env/env.py)
   backend: analytic
@@ -88,11 +89,11 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
 
 train:
   algo: sac                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
-  total_timesteps: 100000
+  total_timesteps: 40000
   n_envs: 16
   seed: 0
   device: cpu
-  torch_threads: 2                # torch.set_num_threads (the update runs alone on both cores)
+  torch_threads: 1                # torch.set_num_threads (one: two spun against the other jobs of this shared 2-core box)
   subproc: false                  # MuJoCo only: SubprocVecEnv
   success_tolerance: 1.0          # mm, the training envs' success ball: a margin inside the 2 mm benchmark (null = env's)
   checkpoint_freq: 200000         # env steps
