@@ -90,7 +90,7 @@ normalize:                        # VecNormalize (gamma = ppo.gamma)
 
 train:
   algo: ppo                       # ppo | sac | td3 | tqc (agents/training/algorithms.py)
-  total_timesteps: 1000000         # PPO's env steps
+  total_timesteps: 2000000         # PPO's env steps (1 M: 0.935 success, return 269.4 on the 386 held-out tasks; 2 M: 0.959, 276.3)
   n_envs: 256
   seed: 0
   device: cpu

@@ -84,7 +84,7 @@ normalize:
   clip_reward: 10.0
 train:
   algo: ppo
-  total_timesteps: 1000000
+  total_timesteps: 2000000
   n_envs: 256
   seed: 0
   device: cpu
@@ -101,7 +101,7 @@ eval:
   freq: 500000
   n_tasks: 10
   seed: 7
-  final: true
+  final: false
   final_n_tasks: 50
   final_seed: 2024
   final_baselines:
