@@ -69,3 +69,4 @@ Sph4StraightPath-v0:
       n_div: 20
       max_tries: 1000
       trackable_only: true
+    action_mode: joints           # env.action_mode (joints: joint-velocity fractions; task: sph4_env/task_space.py)
