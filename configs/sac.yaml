@@ -110,6 +110,7 @@ eval:
   final_seed: 2024
   final_baselines: [geometric, clik, paper_ik]
   final_plots: true
+  final_scores: true              # the normalized score: random actions and paper_ik_optimal on the final tasks (agents.evaluation.scores)
 
 bc:                               # behaviour cloning of an expert before PPO (--no-imitation: off)
   enabled: false

@@ -28,7 +28,8 @@ BASE = str(ROOT / "configs" / "ppo_residual.yaml")
 # A training of seconds: no imitation (the residual recipe), 2048 steps, a checkpoint every 1024, 2 final tasks.
 TINY = {"train.total_timesteps": 2048, "train.n_envs": 4, "ppo.n_steps": 128, "ppo.batch_size": 128,
         "train.checkpoint_freq": 1024, "eval.freq": 0, "eval.final_n_tasks": 2, "eval.final_plots": False,
-        "eval.final_baselines": [], "train.torch_threads": 1}  # one thread: a test worker per core
+        "eval.final_baselines": [], "eval.final_scores": False,  # scores: the finished sweep's trials only
+        "train.torch_threads": 1}  # one thread: a test worker per core
 VARIANTS = {"scale-0.1": {}, "scale-0.05": {"policy.residual_scale": 0.05}}
 
 
@@ -51,7 +52,8 @@ def local_ray():
 @pytest.fixture(scope="module")
 def finished(local_ray, tmp_path_factory) -> tuple[Path, dict]:
     root = tmp_path_factory.mktemp("sweep")
-    report = run_sweep(write_sweep(root / "files", variants=VARIANTS, seeds=[0, 1]), root / "out", progress=None)
+    report = run_sweep(write_sweep(root / "files", set={**TINY, "eval.final_scores": True}, variants=VARIANTS,
+                                   seeds=[0, 1]), root / "out", progress=None)
     return root / "out", report
 
 

@@ -312,7 +312,8 @@ def train(cfg: Config, out: str | os.PathLike, *, resume: bool = False, force: b
         t1 = time.time()
         report = evaluate([run / "model.zip"], cfg.eval.final_baselines, out=run / "eval", force=True,
                           seed=cfg.eval.final_seed, n_tasks=cfg.eval.final_n_tasks, env_kwargs=env_kwargs(cfg),
-                          plots=cfg.eval.final_plots, device=cfg.train.device, progress=cfg.train.progress_bar,
+                          plots=cfg.eval.final_plots, scores=cfg.eval.final_scores, device=cfg.train.device,
+                          progress=cfg.train.progress_bar,
                           title=f"Evaluation of {run.name} after {model.num_timesteps} steps")
         summary["final_eval"] = report["agents"]
         summary["final_scores"] = report.get("scores")  # the normalized score's scale (agents.evaluation.scores)

@@ -225,6 +225,7 @@ class EvalSection:
     #: The final report's baselines beside the model: trackers (the evaluation's baselines are the trackers).
     final_baselines: list[str] = _f(factory=lambda: ["geometric", "clik", "paper_ik"], choices=TRACKERS)  # noqa: RUF009
     final_plots: bool = True
+    final_scores: bool = True  # the final report's normalized score (its reference runs: agents.evaluation.scores)
 
 
 @dataclass
@@ -280,7 +281,8 @@ class Config:
 #: Keys that ``--resume`` may override: they do not change the training trajectory.
 RESUME_MUTABLE = frozenset({"train.total_timesteps", "train.device", "train.progress_bar", "train.verbose",
                             "train.log_interval", "train.checkpoint_freq", "train.keep_checkpoints", "eval.final",
-                            "eval.final_n_tasks", "eval.final_seed", "eval.final_baselines", "eval.final_plots"})
+                            "eval.final_n_tasks", "eval.final_seed", "eval.final_baselines", "eval.final_plots",
+                            "eval.final_scores"})
 
 
 def env_kwargs(cfg: Config, *, training: bool = False) -> dict:
