@@ -23,3 +23,21 @@ def fingertip_analysis():
     from sph4_env.analysis.reference_models import fingertip_7dof
 
     return analyse(*fingertip_7dof())
+
+
+@pytest.fixture
+def gymnasium_as_it_was():
+    """Importing rl_zoo3 replaces Gymnasium's ``TimeLimit`` for the whole process (``rl_zoo3.gym_patches``: it adds
+    ``info["TimeLimit.truncated"]``); put it back after the test, so the tests after it see Gymnasium's own."""
+    import gymnasium as gym
+
+    places = ((gym.wrappers, "TimeLimit"), (gym.wrappers.common, "TimeLimit"), (gym.envs.registration, "TimeLimit"))
+    missing = object()
+    saved = [getattr(module, name, missing) for module, name in places]
+    yield
+    for (module, name), value in zip(places, saved):
+        if value is missing:
+            if hasattr(module, name):
+                delattr(module, name)
+        else:
+            setattr(module, name, value)

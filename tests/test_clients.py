@@ -214,21 +214,6 @@ def test_cleanrl_ppo_continuous_action_env_stack_runs_with_its_one_line_patch():
 
 
 # ============================================================================= rl-zoo3
-_TIME_LIMITS = ((gym.wrappers, "TimeLimit"), (gym.wrappers.common, "TimeLimit"), (gym.envs.registration, "TimeLimit"))
-
-
-@pytest.fixture
-def _gymnasium_as_it_was():
-    """Importing rl_zoo3 replaces Gymnasium's ``TimeLimit`` for the process (tests/test_ecosystem.py): put it back."""
-    missing = object()
-    saved = [getattr(module, name, missing) for module, name in _TIME_LIMITS]
-    yield
-    for (module, name), value in zip(_TIME_LIMITS, saved):
-        if value is missing:
-            if hasattr(module, name):
-                delattr(module, name)
-        else:
-            setattr(module, name, value)
 
 
 def _zoo_command(main, argv: list[str]) -> None:
@@ -241,7 +226,7 @@ def _zoo_command(main, argv: list[str]) -> None:
         sys.argv = saved
 
 
-def test_rl_zoo_trains_then_enjoy_replays_the_model_headless(tmp_path, capsys, _gymnasium_as_it_was):
+def test_rl_zoo_trains_then_enjoy_replays_the_model_headless(tmp_path, capsys, gymnasium_as_it_was):
     """docs/ecosystem.md's commands: train on the shipped zoo/ppo (2048 steps of 8 envs), then ``rl_zoo3.enjoy
     --no-render -n 400`` on that run folder (it imports requests: the zoo extra has it)."""
     from rl_zoo3.enjoy import enjoy

@@ -26,22 +26,9 @@ ENV_ID = "Sph4StraightPath-v0"
 
 
 # ============================================================================= rl-zoo3
-_TIME_LIMITS = ((gym.wrappers, "TimeLimit"), (gym.wrappers.common, "TimeLimit"), (gym.envs.registration, "TimeLimit"))
-
-
 @pytest.fixture(autouse=True)
-def _gymnasium_as_it_was():
-    """Importing rl_zoo3 replaces Gymnasium's ``TimeLimit`` for the whole process (``rl_zoo3.gym_patches``: it adds
-    ``info["TimeLimit.truncated"]``); put it back after each test, so the tests after these see Gymnasium's own."""
-    missing = object()
-    saved = [getattr(module, name, missing) for module, name in _TIME_LIMITS]
-    yield
-    for (module, name), value in zip(_TIME_LIMITS, saved):
-        if value is missing:
-            if hasattr(module, name):
-                delattr(module, name)
-        else:
-            setattr(module, name, value)
+def _gymnasium_restored(gymnasium_as_it_was):
+    """rl_zoo3's TimeLimit put back after each test of the module (tests/conftest.py)."""
 
 
 def _zoo(name: str) -> dict:
