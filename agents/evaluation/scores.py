@@ -123,7 +123,9 @@ def score_references(tasks: Sequence[Mapping], *, env_kwargs: Mapping | None = N
     names = (RANDOM_AGENT, *reference_agents(backend_name))
     means = {n: float(results[n]["metrics"]["mean_return"]) for n in names if results and n in results}
     cache = scores_cache()
-    keys = {n: _run_key(n, tasks, env_kwargs, backend_name, seed) for n in names}
+    # the references act in joints whatever the evaluated model's mode (agent_env_kwargs): one key for both modes
+    acting = {**(env_kwargs or {}), "action_mode": "joints"}
+    keys = {n: _run_key(n, tasks, acting, backend_name, seed) for n in names}
     for n in names:
         if n not in means and cache is not None and (hit := _read_mean(cache / f"{keys[n]}.json")) is not None:
             means[n] = hit
