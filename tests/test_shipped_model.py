@@ -88,3 +88,4 @@ def test_the_task_mode_model_scores_beside_the_trackers_in_its_own_mode(tmp_path
     assert model["mean_deviation_mm"] < 0.01
     assert model["success_rate"] == 1.0
     assert model["mean_return"] > exact["mean_return"] - 10.0
+    assert result["scores"]["reference_agent"] == "paper_ik_optimal" and 90.0 < model["normalized_score"] <= 100.5

@@ -10,6 +10,9 @@ from agents.trackers import STEERS_BY, TRACKERS, EnvTracker, Tracker, make_track
 from sph4_env.vector_env import Sph4StraightPathVectorEnv
 
 N = 5
+#: Options of the trackers whose plan dominates this file's time: the batched tracker against its one-arm adapters is
+#: what is tested here, not the plan (tests/test_optimal.py tests that), so a coarse grid and one candidate do.
+FAST = {"paper_ik_optimal": {"points": 16, "q2_grid": 21, "candidates": ("paper_ik",)}}
 
 
 @pytest.mark.parametrize("backend", ["analytic", "mujoco"])
@@ -19,14 +22,14 @@ def test_a_batched_tracker_acts_as_the_adapter_does_in_single_envs(name, backend
     the same actions step for step (the sub-envs step with the batched actions, the single envs with theirs)."""
     venv = Sph4StraightPathVectorEnv(N, backend=backend, max_episode_steps=200)
     venv.reset(seed=7)
-    tracker = make_tracker(name, venv.params, N)
+    tracker = make_tracker(name, venv.params, N, **FAST.get(name, {}))
     assert isinstance(tracker, Tracker) and tracker.num_envs == N and tracker.steers_by in STEERS_BY
     tracker.reset_from(venv, range(N))
     singles, agents = [], []
     for k in range(N):
         env = gym.make("Sph4StraightPath-v0", backend=backend)
         env.reset(options=venv.task(k).to_paper())
-        agent = EnvTracker(name)
+        agent = EnvTracker(name, **FAST.get(name, {}))
         agent.reset(env)
         singles.append(env)
         agents.append(agent)
