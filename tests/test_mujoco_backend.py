@@ -382,3 +382,12 @@ def test_renders_a_frame_with_line_and_trace():
     r, g, bl = (frame[..., i].astype(int) for i in range(3))
     assert ((r > 100) & (r > 2 * g) & (r > 2 * bl)).sum() > 100  # the red trace (and tip)
     assert ((g > 60) & (g > 1.5 * r) & (g > 1.5 * bl)).sum() > 100  # the green segment
+
+
+def test_the_native_batch_below_mujoco_4_is_one_import_error_naming_the_version(monkeypatch):
+    import gymnasium as gym
+    import mujoco
+
+    monkeypatch.setattr(mujoco, "__version__", "3.10.0")  # a MuJoCo 3 that still finds 4's mujoco/batch.py
+    with pytest.raises(ImportError, match=r"needs MuJoCo >= 4\.0 \(this is MuJoCo 3\.10\.0\).*vectorization_mode='sync'"):
+        gym.make_vec("Sph4StraightPath-v0", num_envs=2, backend="mujoco")

@@ -7,7 +7,7 @@
 # 1. python -m build: the wheel holds the code, the recipes (agents/configs) and the shipped models (agents/models);
 #    the sdist holds what building needs, and no tests (they need the checkout: docs/, scripts/).
 # 2. The core install (no extras): the env on both backends, one episode each, the shipped data, no sympy (the
-#    analysis extra's), and every console script's --help; then the declared MuJoCo floor installed over it.
+#    analysis extra's), and every console script's --help; then the declared MuJoCo floor, in a venv of its own.
 # 3. The train extra: load_config() and a recipe by name, a 2,048-step PPO run and its evaluation with the console
 #    scripts, and a shipped model evaluated by name.
 #    The documentation built against the installed wheel (the docs extra), warnings as errors.
@@ -100,8 +100,9 @@ for script in "${console_scripts[@]}"; do
 done
 echo "   --help of the ${#console_scripts[@]} console scripts: ok"
 
-# The declared MuJoCo floor (pyproject's "mujoco>=X"), installed over the core venv's MuJoCo: the single env and
-# SyncVectorEnv work on it, and the native vector env's MuJoCo batch (MuJoCo >= 4) is refused in one line naming it.
+# The declared MuJoCo floor (pyproject's "mujoco>=X") in a venv of its own (installed over MuJoCo 4 it would keep 4's
+# mujoco-core files): the single env and SyncVectorEnv work on it, and the native vector env's MuJoCo batch
+# (MuJoCo >= 4) is refused in one line naming it.
 floor="$("$python" - "$repo/pyproject.toml" <<'EOF'
 import re, sys, tomllib
 with open(sys.argv[1], "rb") as f:
@@ -111,8 +112,9 @@ print(re.fullmatch(r"mujoco>=([0-9.]+)", spec.split(";")[0].strip()).group(1))
 EOF
 )"
 echo "== the MuJoCo floor: mujoco==$floor"
-pip_install "$work/core" "mujoco==$floor"
-(cd "$outside" && MUJOCO_GL=egl "$work/core/bin/python" - "$floor" <<'EOF'
+"$python" -m venv "$work/floor"
+pip_install "$work/floor" "$wheel" "mujoco==$floor"
+(cd "$outside" && MUJOCO_GL=egl "$work/floor/bin/python" - "$floor" <<'EOF'
 import sys
 import gymnasium as gym
 import mujoco

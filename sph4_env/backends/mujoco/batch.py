@@ -42,6 +42,10 @@ class MujocoBatch:
 
     def __init__(self, backend: MujocoBackend, num_envs: int, nthread: int = 0):
         try:
+            if int(mujoco.__version__.split(".")[0]) < int(BATCH_MUJOCO.split(".")[0]):
+                # an older MuJoCo can still find a newer one's mujoco/batch.py (MuJoCo 4's mujoco-core distribution
+                # stays when pip installs 3.x over it): refuse by the version, not by what imports
+                raise ImportError(mujoco.__version__)
             import mujoco.batch as mjbatch  # MuJoCo >= 4
         except ImportError:
             raise ImportError(f"the native vector env's MuJoCo backend steps its simulations with mujoco.batch, which "
